@@ -1,0 +1,4 @@
+//! IA Planner: motion planning by instantaneous analysis for automated cars in dense highway
+//! traffic. See `ARCHITECTURE.md` for the pipeline and where each stage lives.
+
+pub mod vehicle;
