@@ -1,0 +1,1 @@
+//! Riccati recursion (placeholder).
