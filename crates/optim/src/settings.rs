@@ -14,6 +14,20 @@ pub struct SqpSettings {
     pub tol_feas: f64,
     /// Time limit in seconds (`f64::INFINITY` for none). Default infinity.
     pub max_time_s: f64,
+    /// Interior-point tolerance on the QP's scaled KKT residual and duality measure. Default 1e-10.
+    pub tol_qp: f64,
+    /// Converged when feasible and the step's largest entry is below
+    /// `tol_step·(1 + ‖z‖∞)`. Default 1e-8.
+    pub tol_step: f64,
+    /// Converged when feasible and the predicted merit decrease is below
+    /// `tol_obj·(1 + |objective|)`. Default 1e-9.
+    pub tol_obj: f64,
+    /// Regularisation added to the Gauss–Newton Hessian's diagonal. Default 1e-8.
+    pub reg: f64,
+    /// Maximum halvings in the line search. Default 20.
+    pub max_line_search: usize,
+    /// Armijo fraction of the predicted decrease. Default 1e-4.
+    pub armijo: f64,
 }
 
 impl Default for SqpSettings {
@@ -24,6 +38,12 @@ impl Default for SqpSettings {
             tol_stat: 1e-6,
             tol_feas: 1e-6,
             max_time_s: f64::INFINITY,
+            tol_qp: 1e-10,
+            tol_step: 1e-8,
+            tol_obj: 1e-9,
+            reg: 1e-8,
+            max_line_search: 20,
+            armijo: 1e-4,
         }
     }
 }
@@ -47,6 +67,18 @@ impl SqpSettings {
         pos("tol_stat", self.tol_stat)?;
         pos("tol_feas", self.tol_feas)?;
         pos("max_time_s", self.max_time_s)?;
+        pos("tol_qp", self.tol_qp)?;
+        pos("tol_step", self.tol_step)?;
+        pos("tol_obj", self.tol_obj)?;
+        pos("reg", self.reg)?;
+        pos("max_line_search", self.max_line_search as f64)?;
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return Err(OptimError::Setting {
+                field: "armijo",
+                value: self.armijo,
+                why: "must lie in (0, 0.5)",
+            });
+        }
         Ok(())
     }
 }

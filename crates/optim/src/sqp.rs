@@ -1,35 +1,493 @@
-//! Gauss–Newton SQP (placeholder until the solver lands).
-use crate::{Ocp, OcpDims, OptimError, SolveReport, SolveStatus, SqpSettings, Trajectory};
+//! Gauss–Newton SQP over multiple shooting, globalised by a backtracking line search on the
+//! exact L1 merit function `φ(z) = f(z) + Σ ρⱼ·violⱼ(z) + ν·(‖defects‖₁ + Σ hard violations)`.
+//!
+//! Each iteration linearises the dynamics and rows, takes the Gauss–Newton Hessian `JᵣᵀJᵣ` of
+//! the least-squares cost (plus a small regularisation), and solves the QP with the
+//! interior-point method in [`crate::ipm`]. Box bounds are linear, so the iterate is projected
+//! into them once and every step keeps it there. The step is accepted when `φ` decreases by an
+//! Armijo fraction of its directional derivative estimate
+//! `D = qᵀp + Σ ρⱼ(sⱼ − violⱼ) − ν·L1(z)` (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
+//! eq. 18.29, with the soft rows' exact penalties added).
 
-/// The default solver.
+use std::time::Instant;
+
+use crate::dense::{dot, matmul_tn_add, matvec_t_add, norm_inf};
+use crate::ipm::{Ipm, IpmSettings, QpData, QpStatus};
+use crate::{Ocp, OcpDims, OptimError, RowBounds, SolveReport, SolveStatus, SqpSettings, Trajectory};
+
+/// The default solver: Gauss–Newton SQP with a Riccati interior-point QP solver.
+///
+/// ```
+/// # use iaplan_optim::*;
+/// // Steer a scalar integrator x_{k+1} = x_k + u_k from 1 to 0 in 4 steps with cost ½Σu² + ½x_N²·100.
+/// struct P(OcpDims);
+/// impl Ocp for P {
+///     fn dims(&self) -> &OcpDims { &self.0 }
+///     fn x0(&self) -> &[f64] { &[1.0] }
+///     fn dynamics(&self, _k: usize, x: &[f64], u: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) {
+///         f[0] = x[0] + u[0];
+///         if let Some(j) = jac { j[0] = 1.0; j[1] = 1.0; }
+///     }
+///     fn residuals(&self, k: usize, x: &[f64], u: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
+///         let (v, dx, du) = if k < 4 { (u[0], 0.0, 1.0) } else { (10.0 * x[0], 10.0, 0.0) };
+///         r[0] = v;
+///         if let Some(j) = jac { j[0] = dx; j[1] = du; }
+///     }
+///     fn constraints(&self, _: usize, _: &[f64], _: &[f64], _: &mut [f64], _: Option<&mut [f64]>) {}
+///     fn row_bounds(&self, _: usize, _: RowBounds<'_>) {}
+/// }
+/// let p = P(OcpDims { n: 4, nx: 1, nu: 1, nr: vec![1; 5], ng: vec![0; 5] });
+/// let mut solver = SqpSolver::new(p.dims(), SqpSettings::default()).unwrap();
+/// let mut traj = Trajectory::zeros(p.dims());
+/// let report = solver.solve(&p, &mut traj).unwrap();
+/// assert_eq!(report.status, SolveStatus::Converged);
+/// // optimum: u_k = −100/(1 + 400) for every k
+/// assert!((traj.uk(0)[0] + 100.0 / 401.0).abs() < 1e-6);
+/// ```
 #[derive(Debug)]
 pub struct SqpSolver {
     settings: SqpSettings,
+    ws: Workspace,
+}
+
+#[derive(Debug, Default)]
+struct Workspace {
+    dims: Option<OcpDims>,
+    goff: Vec<usize>,
+    /// Iterate `(n+1)·nz`, stage-major `(x_k, u_k)`; `u_N ≡ 0`.
+    z: Vec<f64>,
+    ztrial: Vec<f64>,
+    h: Vec<f64>,
+    q: Vec<f64>,
+    ab: Vec<f64>,
+    c: Vec<f64>,
+    f: Vec<f64>,
+    r: Vec<f64>,
+    jr: Vec<f64>,
+    g: Vec<f64>,
+    gmat: Vec<f64>,
+    glo: Vec<f64>,
+    ghi: Vec<f64>,
+    grho: Vec<f64>,
+    blo: Vec<f64>,
+    bhi: Vec<f64>,
+    zero_u: Vec<f64>,
+    ipm: Ipm,
+}
+
+/// Merit-function ingredients at one point.
+#[derive(Debug, Clone, Copy, Default)]
+struct Merit {
+    cost: f64,
+    penalty: f64,
+    hard_l1: f64,
+    max_hard: f64,
+    max_soft: f64,
+}
+
+impl Merit {
+    fn phi(&self, nu: f64) -> f64 {
+        self.cost + self.penalty + nu * self.hard_l1
+    }
+}
+
+impl Workspace {
+    fn resize(&mut self, d: &OcpDims) {
+        if self.dims.as_ref() == Some(d) {
+            return;
+        }
+        let (n, nx, nu) = (d.n, d.nx, d.nu);
+        let nz = nx + nu;
+        self.goff.clear();
+        self.goff.push(0);
+        for &g in &d.ng {
+            let last = *self.goff.last().unwrap_or(&0);
+            self.goff.push(last + g);
+        }
+        let nd = self.goff[n + 1];
+        let nr_max = d.nr.iter().copied().max().unwrap_or(0);
+        self.z.resize((n + 1) * nz, 0.0);
+        self.ztrial.resize((n + 1) * nz, 0.0);
+        self.h.resize((n + 1) * nz * nz, 0.0);
+        self.q.resize((n + 1) * nz, 0.0);
+        self.ab.resize(n * nx * nz, 0.0);
+        self.c.resize(n * nx, 0.0);
+        self.f.resize(nx, 0.0);
+        self.r.resize(nr_max, 0.0);
+        self.jr.resize(nr_max * nz, 0.0);
+        self.g.resize(nd, 0.0);
+        self.gmat.resize(nd * nz, 0.0);
+        self.glo.resize(nd, 0.0);
+        self.ghi.resize(nd, 0.0);
+        self.grho.resize(nd, 0.0);
+        self.blo.resize((n + 1) * nz, 0.0);
+        self.bhi.resize((n + 1) * nz, 0.0);
+        self.zero_u.resize(nu, 0.0);
+        self.ipm.resize(n, nx, nu, &d.ng);
+        self.dims = Some(d.clone());
+    }
 }
 
 impl SqpSolver {
-    /// A solver with its workspace sized for `dims`.
+    /// A solver with its workspace sized for `dims`. Solving a problem with other dimensions
+    /// later is allowed: the workspace is resized then (and only then allocates).
     pub fn new(dims: &OcpDims, settings: SqpSettings) -> Result<Self, OptimError> {
         dims.validate()?;
         settings.validate()?;
-        Ok(Self { settings })
+        let mut ws = Workspace::default();
+        ws.resize(dims);
+        Ok(Self { settings, ws })
     }
 
-    /// Solves from the guess in `traj`, leaving the solution there.
+    /// The settings in use.
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+
+    /// Solves from the initial guess in `traj` (for receding horizon: the previous solution
+    /// after [`Trajectory::shift`]) and leaves the best point found there. `x_0` is set to the
+    /// problem's initial state and the guess is projected into the box bounds first.
     pub fn solve<P: Ocp + ?Sized>(
         &mut self,
         p: &P,
         traj: &mut Trajectory,
     ) -> Result<SolveReport, OptimError> {
-        let _ = (&self.settings, p, traj);
+        let start = Instant::now();
+        let d = p.dims();
+        d.validate()?;
+        if !traj.matches(d) {
+            return Err(OptimError::Dimension {
+                what: "initial guess length",
+                expected: (d.n + 1) * d.nx + d.n * d.nu,
+                got: traj.x.len() + traj.u.len(),
+            });
+        }
+        if p.x0().len() != d.nx {
+            return Err(OptimError::Dimension {
+                what: "x0",
+                expected: d.nx,
+                got: p.x0().len(),
+            });
+        }
+        self.ws.resize(d);
+        let (n, nx, nu) = (d.n, d.nx, d.nu);
+        let nz = nx + nu;
+        let st = self.settings.clone();
+        let ws = &mut self.ws;
+
+        // Guess → z, checked for finiteness.
+        for k in 0..=n {
+            for (j, &v) in traj.xk(k).iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(OptimError::NonFinite { what: "initial guess x", stage: k, index: j });
+                }
+                ws.z[k * nz + j] = v;
+            }
+            for j in 0..nu {
+                let v = if k < n { traj.uk(k)[j] } else { 0.0 };
+                if !v.is_finite() {
+                    return Err(OptimError::NonFinite { what: "initial guess u", stage: k, index: j });
+                }
+                ws.z[k * nz + nx + j] = v;
+            }
+        }
+        for (j, &v) in p.x0().iter().enumerate() {
+            if !v.is_finite() {
+                return Err(OptimError::NonFinite { what: "x0", stage: 0, index: j });
+            }
+            ws.z[j] = v;
+        }
+        fetch_bounds(p, ws)?;
+        // Project into the boxes (x_0 is fixed and exempt).
+        for (i, z) in ws.z.iter_mut().enumerate() {
+            if i >= nx {
+                *z = z.max(ws.blo[i]).min(ws.bhi[i]);
+            }
+        }
+
+        let ipm_st = IpmSettings {
+            max_iter: st.max_qp_iter,
+            tol: st.tol_qp,
+        };
+        let mut nu_pen: f64 = 0.0;
+        let mut qp_iters = 0usize;
+        let mut status = None;
+        let mut iters = 0usize;
+        let mut cur = merit(p, ws, false);
+        while iters < st.max_iter {
+            if !linearize(p, ws, st.reg) {
+                status = Some(SolveStatus::Failed);
+                break;
+            }
+            load_rows(ws, n, nx, nu);
+            let qp = QpData {
+                h: &ws.h,
+                q: &ws.q,
+                ab: &ws.ab,
+                c: &ws.c,
+                gmat: &ws.gmat,
+            };
+            let (qs, it) = ws.ipm.solve(&qp, ipm_st);
+            qp_iters += it;
+            if qs == QpStatus::Failed {
+                status = Some(SolveStatus::Failed);
+                break;
+            }
+            iters += 1;
+            let step = &ws.ipm.w;
+            let pnorm = norm_inf(step);
+            // Directional derivative estimate of the merit function.
+            let mut lam_hard: f64 = norm_inf(&ws.ipm.pi);
+            let mut soft_change = 0.0;
+            let nd = ws.ipm.n_dense();
+            for i in 0..nd {
+                if ws.grho[i] > 0.0 {
+                    let viol = (ws.glo[i] - ws.g[i]).max(ws.g[i] - ws.ghi[i]).max(0.0);
+                    soft_change += ws.grho[i] * (ws.ipm.s[i] - viol);
+                } else {
+                    lam_hard = lam_hard.max(ws.ipm.l_lo[i]).max(ws.ipm.l_hi[i]);
+                }
+            }
+            let qp_lin = dot(&ws.q, step);
+            if !(pnorm.is_finite() && lam_hard.is_finite()) {
+                status = Some(SolveStatus::Failed);
+                break;
+            }
+            nu_pen = nu_pen.max(1.1 * lam_hard + 1e-3);
+            let phi0 = cur.phi(nu_pen);
+            let dphi = qp_lin + soft_change - nu_pen * cur.hard_l1;
+            let obj = cur.cost + cur.penalty;
+            let feasible = cur.max_hard <= st.tol_feas;
+            let zscale = 1.0 + norm_inf(&ws.z);
+            if feasible && (pnorm <= st.tol_step * zscale || -dphi <= st.tol_obj * (1.0 + obj.abs())) {
+                status = Some(SolveStatus::Converged);
+                break;
+            }
+            // Backtracking line search.
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            for _ in 0..st.max_line_search {
+                for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
+                    *zt = z + alpha * s;
+                }
+                let trial = merit(p, ws, true);
+                let phi = trial.phi(nu_pen);
+                if phi.is_finite() && phi <= phi0 + st.armijo * alpha * dphi.min(0.0) {
+                    std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                    cur = trial;
+                    accepted = true;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if !accepted {
+                // No descent along the QP step: stop where we are.
+                status = Some(if feasible { SolveStatus::Approximate } else { SolveStatus::Failed });
+                break;
+            }
+            if start.elapsed().as_secs_f64() > st.max_time_s {
+                status = Some(if cur.max_hard <= st.tol_feas { SolveStatus::Approximate } else { SolveStatus::MaxTime });
+                break;
+            }
+        }
+        let status = status.unwrap_or(if cur.max_hard <= st.tol_feas {
+            SolveStatus::Approximate
+        } else {
+            SolveStatus::MaxIterations
+        });
+        // z → trajectory
+        for k in 0..=n {
+            traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
+            if k < n {
+                traj.uk_mut(k).copy_from_slice(&ws.z[k * nz + nx..(k + 1) * nz]);
+            }
+        }
+        let max_box = box_violation(ws, nx);
         Ok(SolveReport {
-            status: SolveStatus::Failed,
-            iterations: 0,
-            qp_iterations: 0,
-            objective: f64::NAN,
-            max_violation: f64::NAN,
-            max_soft_violation: f64::NAN,
-            solve_time_s: 0.0,
+            status,
+            iterations: iters,
+            qp_iterations: qp_iters,
+            objective: cur.cost + cur.penalty,
+            max_violation: cur.max_hard.max(max_box),
+            max_soft_violation: cur.max_soft,
+            solve_time_s: start.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// Reads row bounds and boxes once per solve and checks them.
+fn fetch_bounds<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace) -> Result<(), OptimError> {
+    let d = p.dims();
+    let (n, nx, nu) = (d.n, d.nx, d.nu);
+    let nz = nx + nu;
+    for k in 0..=n {
+        let (a, b) = (ws.goff[k], ws.goff[k + 1]);
+        p.row_bounds(
+            k,
+            RowBounds {
+                lo: &mut ws.glo[a..b],
+                hi: &mut ws.ghi[a..b],
+                soft: &mut ws.grho[a..b],
+            },
+        );
+        for i in a..b {
+            check_pair("row bounds", k, i - a, ws.glo[i], ws.ghi[i])?;
+            if !(ws.grho[i] >= 0.0 && ws.grho[i].is_finite()) {
+                return Err(OptimError::NonFinite { what: "soft weight", stage: k, index: i - a });
+            }
+        }
+        let (lo, hi) = (&mut ws.blo[k * nz..(k + 1) * nz], &mut ws.bhi[k * nz..(k + 1) * nz]);
+        p.state_bounds(k, &mut lo[..nx], &mut hi[..nx]);
+        if k < n {
+            p.input_bounds(k, &mut lo[nx..], &mut hi[nx..]);
+        } else {
+            lo[nx..].fill(f64::NEG_INFINITY);
+            hi[nx..].fill(f64::INFINITY);
+        }
+        for j in 0..nz {
+            check_pair("box bounds", k, j, lo[j], hi[j])?;
+        }
+    }
+    Ok(())
+}
+
+fn check_pair(what: &'static str, stage: usize, index: usize, lo: f64, hi: f64) -> Result<(), OptimError> {
+    if lo.is_nan() || hi.is_nan() {
+        return Err(OptimError::NonFinite { what, stage, index });
+    }
+    if lo > hi {
+        return Err(OptimError::Bounds { what, stage, index, lo, hi });
+    }
+    Ok(())
+}
+
+/// Evaluates every function and Jacobian at `z` and builds the QP data. Returns `false` on a
+/// non-finite value.
+fn linearize<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, reg: f64) -> bool {
+    let d = p.dims();
+    let (n, nx, nu) = (d.n, d.nx, d.nu);
+    let nz = nx + nu;
+    let mut ok = true;
+    for k in 0..=n {
+        let zk = &ws.z[k * nz..(k + 1) * nz];
+        let x = &zk[..nx];
+        let u = if k < n { &zk[nx..] } else { &ws.zero_u[..] };
+        if k < n {
+            let abk = &mut ws.ab[k * nx * nz..(k + 1) * nx * nz];
+            p.dynamics(k, x, u, &mut ws.f, Some(abk));
+            ok &= abk.iter().all(|v| v.is_finite());
+            for i in 0..nx {
+                ws.c[k * nx + i] = ws.f[i] - ws.z[(k + 1) * nz + i];
+            }
+            ok &= ws.f.iter().all(|v| v.is_finite());
+        }
+        let nr = d.nr[k];
+        let (r, jr) = (&mut ws.r[..nr], &mut ws.jr[..nr * nz]);
+        p.residuals(k, x, u, r, Some(jr));
+        let hk = &mut ws.h[k * nz * nz..(k + 1) * nz * nz];
+        let qk = &mut ws.q[k * nz..(k + 1) * nz];
+        hk.fill(0.0);
+        qk.fill(0.0);
+        // H = JᵣᵀJᵣ + reg·I,  q = Jᵣᵀr
+        matmul_tn_add(jr, jr, hk, nr, nz, nz);
+        matvec_t_add(jr, r, qk, nr, nz);
+        for i in 0..nz {
+            hk[i * nz + i] += reg;
+        }
+        if k == n {
+            for i in 0..nz {
+                for j in 0..nz {
+                    if i >= nx || j >= nx {
+                        hk[i * nz + j] = if i == j { 1.0 } else { 0.0 };
+                    }
+                }
+            }
+            qk[nx..].fill(0.0);
+        }
+        ok &= hk.iter().chain(qk.iter()).all(|v| v.is_finite());
+        let (a, b) = (ws.goff[k], ws.goff[k + 1]);
+        let (g, gm) = (&mut ws.g[a..b], &mut ws.gmat[a * nz..b * nz]);
+        p.constraints(k, x, u, g, Some(gm));
+        if k == n {
+            for row in gm.chunks_mut(nz) {
+                row[nx..].fill(0.0);
+            }
+        }
+        ok &= g.iter().chain(gm.iter()).all(|v| v.is_finite());
+    }
+    ok
+}
+
+/// Copies the linearised rows and the boxes into the interior-point workspace.
+fn load_rows(ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
+    let nz = nx + nu;
+    let nd = ws.ipm.n_dense();
+    let ipm = &mut ws.ipm;
+    ipm.lo[..nd].copy_from_slice(&ws.glo);
+    ipm.hi[..nd].copy_from_slice(&ws.ghi);
+    ipm.rho[..nd].copy_from_slice(&ws.grho);
+    ipm.g0[..nd].copy_from_slice(&ws.g);
+    for k in 0..=n {
+        for j in 0..nz {
+            let i = nd + k * nz + j;
+            let fixed = (k == 0 && j < nx) || (k == n && j >= nx);
+            ipm.lo[i] = if fixed { f64::NEG_INFINITY } else { ws.blo[k * nz + j] };
+            ipm.hi[i] = if fixed { f64::INFINITY } else { ws.bhi[k * nz + j] };
+            ipm.rho[i] = 0.0;
+            ipm.g0[i] = ws.z[k * nz + j];
+        }
+    }
+}
+
+/// Merit ingredients at `z` (or at `ztrial` when `trial`), without Jacobians.
+fn merit<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool) -> Merit {
+    let d = p.dims();
+    let (n, nx, nu) = (d.n, d.nx, d.nu);
+    let nz = nx + nu;
+    let z = if trial { &ws.ztrial } else { &ws.z };
+    let mut m = Merit::default();
+    for k in 0..=n {
+        let zk = &z[k * nz..(k + 1) * nz];
+        let x = &zk[..nx];
+        let u = if k < n { &zk[nx..] } else { &ws.zero_u[..] };
+        if k < n {
+            p.dynamics(k, x, u, &mut ws.f, None);
+            for i in 0..nx {
+                let e = (ws.f[i] - z[(k + 1) * nz + i]).abs();
+                m.hard_l1 += e;
+                m.max_hard = m.max_hard.max(e);
+            }
+        }
+        let r = &mut ws.r[..d.nr[k]];
+        p.residuals(k, x, u, r, None);
+        m.cost += 0.5 * r.iter().map(|v| v * v).sum::<f64>();
+        let (a, b) = (ws.goff[k], ws.goff[k + 1]);
+        let g = &mut ws.g[a..b];
+        p.constraints(k, x, u, g, None);
+        for (j, &gv) in g.iter().enumerate() {
+            let i = a + j;
+            let viol = (ws.glo[i] - gv).max(gv - ws.ghi[i]).max(0.0);
+            if ws.grho[i] > 0.0 {
+                m.penalty += ws.grho[i] * viol;
+                m.max_soft = m.max_soft.max(viol);
+            } else {
+                m.hard_l1 += viol;
+                m.max_hard = m.max_hard.max(viol);
+            }
+        }
+    }
+    if !(m.cost.is_finite() && m.penalty.is_finite() && m.hard_l1.is_finite()) {
+        m.cost = f64::INFINITY;
+    }
+    m
+}
+
+fn box_violation(ws: &Workspace, nx: usize) -> f64 {
+    let mut v: f64 = 0.0;
+    for (i, z) in ws.z.iter().enumerate() {
+        if i >= nx {
+            v = v.max(ws.blo[i] - z).max(z - ws.bhi[i]);
+        }
+    }
+    v.max(0.0)
 }
