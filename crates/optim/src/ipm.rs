@@ -222,16 +222,30 @@ impl Ipm {
                 let has_hi = hi[i] < f64::INFINITY;
                 let soft = rho[i] > 0.0 && (has_lo || has_hi);
                 let v = g0[i];
-                let viol = if has_lo { lo[i] - v } else { 0.0 }.max(if has_hi { v - hi[i] } else { 0.0 });
+                let viol =
+                    if has_lo { lo[i] - v } else { 0.0 }.max(if has_hi { v - hi[i] } else { 0.0 });
                 let s = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
+                // Soft rows start dual feasible in s: λ_lo + λ_hi + λ_s = ρ.
+                let sides = has_lo as usize + has_hi as usize;
+                let lam0 = |t: f64| {
+                    if soft {
+                        rho[i] / (sides as f64 + 1.0)
+                    } else {
+                        1.0 / t
+                    }
+                };
                 self.s[i] = s;
-                self.l_s[i] = if soft { 1.0 / s } else { 0.0 };
+                self.l_s[i] = if soft {
+                    rho[i] / (sides as f64 + 1.0)
+                } else {
+                    0.0
+                };
                 if soft {
                     ncomp += 1;
                 }
                 if has_lo {
                     self.t_lo[i] = (v - lo[i] + s).max(1.0);
-                    self.l_lo[i] = 1.0 / self.t_lo[i];
+                    self.l_lo[i] = lam0(self.t_lo[i]);
                     ncomp += 1;
                 } else {
                     self.t_lo[i] = 0.0;
@@ -239,7 +253,7 @@ impl Ipm {
                 }
                 if has_hi {
                     self.t_hi[i] = (hi[i] - v + s).max(1.0);
-                    self.l_hi[i] = 1.0 / self.t_hi[i];
+                    self.l_hi[i] = lam0(self.t_hi[i]);
                     ncomp += 1;
                 } else {
                     self.t_hi[i] = 0.0;
@@ -295,7 +309,8 @@ impl Ipm {
             for k in 0..n {
                 let abk = &qp.ab[k * nx * nz..(k + 1) * nx * nz];
                 for i in 0..nx {
-                    let v = qp.c[k * nx + i] + dot(&abk[i * nz..(i + 1) * nz], &self.w[k * nz..(k + 1) * nz])
+                    let v = qp.c[k * nx + i]
+                        + dot(&abk[i * nz..(i + 1) * nz], &self.w[k * nz..(k + 1) * nz])
                         - self.w[(k + 1) * nz + i];
                     self.bres[k * nx + i] = v;
                     res = res.max(v.abs());
@@ -313,7 +328,13 @@ impl Ipm {
                 });
                 for k in 0..n {
                     let abk = &qp.ab[k * nx * nz..(k + 1) * nx * nz];
-                    crate::dense::matvec_t_add(abk, &self.pi[k * nx..(k + 1) * nx], &mut rw[k * nz..(k + 1) * nz], nx, nz);
+                    crate::dense::matvec_t_add(
+                        abk,
+                        &self.pi[k * nx..(k + 1) * nx],
+                        &mut rw[k * nz..(k + 1) * nz],
+                        nx,
+                        nz,
+                    );
                     for i in 0..nx {
                         rw[(k + 1) * nz + i] -= self.pi[k * nx + i];
                     }
@@ -355,17 +376,34 @@ impl Ipm {
             let mut mu_aff = 0.0;
             self.for_rows(|i, _| {
                 if self.lo[i] > f64::NEG_INFINITY {
-                    mu_aff += (self.t_lo[i] + alpha_aff * self.d_tlo[i]) * (self.l_lo[i] + alpha_aff * self.d_llo[i]);
+                    mu_aff += (self.t_lo[i] + alpha_aff * self.d_tlo[i])
+                        * (self.l_lo[i] + alpha_aff * self.d_llo[i]);
                 }
                 if self.hi[i] < f64::INFINITY {
-                    mu_aff += (self.t_hi[i] + alpha_aff * self.d_thi[i]) * (self.l_hi[i] + alpha_aff * self.d_lhi[i]);
+                    mu_aff += (self.t_hi[i] + alpha_aff * self.d_thi[i])
+                        * (self.l_hi[i] + alpha_aff * self.d_lhi[i]);
                 }
                 if self.rho[i] > 0.0 {
-                    mu_aff += (self.s[i] + alpha_aff * self.d_s[i]) * (self.l_s[i] + alpha_aff * self.d_ls[i]);
+                    mu_aff += (self.s[i] + alpha_aff * self.d_s[i])
+                        * (self.l_s[i] + alpha_aff * self.d_ls[i]);
                 }
             });
             mu_aff /= ncomp;
             let sig = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
+            // A tiny affine step makes its second-order term meaningless (and huge): then
+            // take a pure centring step instead.
+            if alpha_aff < 0.1 {
+                for v in [
+                    &mut self.d_tlo,
+                    &mut self.d_thi,
+                    &mut self.d_llo,
+                    &mut self.d_lhi,
+                    &mut self.d_s,
+                    &mut self.d_ls,
+                ] {
+                    v.fill(0.0);
+                }
+            }
 
             // --- corrector and step ---------------------------------------------------------
             self.newton_direction(qp, Rc::Corrector(sig * mu));
@@ -391,9 +429,21 @@ impl Ipm {
 
     #[inline]
     fn scalings(&self, i: usize) -> (f64, f64, f64) {
-        let dlo = if self.lo[i] > f64::NEG_INFINITY { self.l_lo[i] / self.t_lo[i] } else { 0.0 };
-        let dhi = if self.hi[i] < f64::INFINITY { self.l_hi[i] / self.t_hi[i] } else { 0.0 };
-        let ds = if self.rho[i] > 0.0 { self.l_s[i] / self.s[i] } else { 0.0 };
+        let dlo = if self.lo[i] > f64::NEG_INFINITY {
+            self.l_lo[i] / self.t_lo[i]
+        } else {
+            0.0
+        };
+        let dhi = if self.hi[i] < f64::INFINITY {
+            self.l_hi[i] / self.t_hi[i]
+        } else {
+            0.0
+        };
+        let ds = if self.rho[i] > 0.0 {
+            self.l_s[i] / self.s[i]
+        } else {
+            0.0
+        };
         (dlo, dhi, ds)
     }
 
@@ -426,8 +476,16 @@ impl Ipm {
     #[inline]
     fn row_rhs(&self, i: usize, r: (f64, f64, f64)) -> (f64, f64) {
         let (dlo, dhi, ds) = self.scalings(i);
-        let a_lo = if self.lo[i] > f64::NEG_INFINITY { r.0 / self.t_lo[i] + dlo * self.e_lo[i] } else { 0.0 };
-        let a_hi = if self.hi[i] < f64::INFINITY { r.1 / self.t_hi[i] + dhi * self.e_hi[i] } else { 0.0 };
+        let a_lo = if self.lo[i] > f64::NEG_INFINITY {
+            r.0 / self.t_lo[i] + dlo * self.e_lo[i]
+        } else {
+            0.0
+        };
+        let a_hi = if self.hi[i] < f64::INFINITY {
+            r.1 / self.t_hi[i] + dhi * self.e_hi[i]
+        } else {
+            0.0
+        };
         if self.rho[i] > 0.0 {
             let dt = dlo + dhi + ds;
             let beta = a_lo + a_hi + r.2 / self.s[i] - self.r_s[i];
@@ -452,7 +510,8 @@ impl Ipm {
             let a = self.l_hi[i] - self.l_lo[i] + rt;
             Self::add_row_t(nd, nz, qp.gmat, i, a, &mut gtil[k * nz..(k + 1) * nz]);
         });
-        self.ric.solve(qp.ab, &gtil, &self.bres, &mut self.dw, &mut self.pi_new);
+        self.ric
+            .solve(qp.ab, &gtil, &self.bres, &mut self.dw, &mut self.pi_new);
         self.gtil = gtil;
         // Row deltas. The targets use the previous (affine) deltas, so compute before writing.
         let mut out = std::mem::take(&mut self.d_tlo);
@@ -464,14 +523,24 @@ impl Ipm {
         // `targets` reads the deltas of the row being processed only, so restore them per row.
         let this = &*self;
         this.for_rows(|i, k| {
-            let d = (out[i], out_thi[i], out_llo[i], out_lhi[i], out_s[i], out_ls[i]);
+            let d = (
+                out[i], out_thi[i], out_llo[i], out_lhi[i], out_s[i], out_ls[i],
+            );
             let r = this.targets_from(i, rc, d);
             let (dlo, dhi, ds) = this.scalings(i);
             let (_, beta) = this.row_rhs(i, r);
             let dl = this.row_dot(qp.gmat, i, k, &this.dw);
-            let dsv = if this.rho[i] > 0.0 { (beta + (dhi - dlo) * dl) / (dlo + dhi + ds) } else { 0.0 };
+            let dsv = if this.rho[i] > 0.0 {
+                (beta + (dhi - dlo) * dl) / (dlo + dhi + ds)
+            } else {
+                0.0
+            };
             out_s[i] = dsv;
-            out_ls[i] = if this.rho[i] > 0.0 { (r.2 - this.l_s[i] * dsv) / this.s[i] } else { 0.0 };
+            out_ls[i] = if this.rho[i] > 0.0 {
+                (r.2 - this.l_s[i] * dsv) / this.s[i]
+            } else {
+                0.0
+            };
             if this.lo[i] > f64::NEG_INFINITY {
                 let dt = dl + dsv - this.e_lo[i];
                 out[i] = dt;

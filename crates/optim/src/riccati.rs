@@ -74,7 +74,8 @@ impl Riccati {
             let p_next = &p_hi[..nx * nx];
             // M = P_{k+1} [A B];  Htot = H + [A B]ᵀ M
             matmul(p_next, abk, &mut self.m, nx, nx, nz);
-            self.htot.copy_from_slice(&h[k * nz * nz..(k + 1) * nz * nz]);
+            self.htot
+                .copy_from_slice(&h[k * nz * nz..(k + 1) * nz * nz]);
             matmul_tn_add(abk, &self.m, &mut self.htot, nx, nz, nz);
             // R̃ = Htot[u,u] → L
             let l = &mut self.l_mat[k * nu * nu..(k + 1) * nu * nu];
@@ -123,7 +124,14 @@ impl Riccati {
     /// Vector recursion and roll-out after [`Riccati::factor`]. `g` holds `n+1` gradient
     /// blocks of `nz`, `b` `n` dynamics offsets of `nx`. Writes `Δw` (`(n+1)·nz`, the last
     /// block's `u` part zero) and `π` (`n` blocks of `nx`: the multiplier of interval `k`).
-    pub(crate) fn solve(&mut self, ab: &[f64], g: &[f64], b: &[f64], dw: &mut [f64], pi: &mut [f64]) {
+    pub(crate) fn solve(
+        &mut self,
+        ab: &[f64],
+        g: &[f64],
+        b: &[f64],
+        dw: &mut [f64],
+        pi: &mut [f64],
+    ) {
         let (n, nx, nu) = (self.n, self.nx, self.nu);
         let nz = nx + nu;
         self.p_vec[n * nx..(n + 1) * nx].copy_from_slice(&g[n * nz..n * nz + nx]);

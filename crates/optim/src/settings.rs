@@ -20,7 +20,7 @@ pub struct SqpSettings {
     /// `tol_step·(1 + ‖z‖∞)`. Default 1e-8.
     pub tol_step: f64,
     /// Converged when feasible and the predicted merit decrease is below
-    /// `tol_obj·(1 + |objective|)`. Default 1e-9.
+    /// `tol_obj·(1 + |objective|)`. Default 1e-12.
     pub tol_obj: f64,
     /// Regularisation added to the Gauss–Newton Hessian's diagonal. Default 1e-8.
     pub reg: f64,
@@ -40,7 +40,7 @@ impl Default for SqpSettings {
             max_time_s: f64::INFINITY,
             tol_qp: 1e-10,
             tol_step: 1e-8,
-            tol_obj: 1e-9,
+            tol_obj: 1e-12,
             reg: 1e-8,
             max_line_search: 20,
             armijo: 1e-4,

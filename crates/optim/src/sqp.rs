@@ -13,7 +13,9 @@ use std::time::Instant;
 
 use crate::dense::{dot, matmul_tn_add, matvec_t_add, norm_inf};
 use crate::ipm::{Ipm, IpmSettings, QpData, QpStatus};
-use crate::{Ocp, OcpDims, OptimError, RowBounds, SolveReport, SolveStatus, SqpSettings, Trajectory};
+use crate::{
+    Ocp, OcpDims, OptimError, RowBounds, SolveReport, SolveStatus, SqpSettings, Trajectory,
+};
 
 /// The default solver: Gauss–Newton SQP with a Riccati interior-point QP solver.
 ///
@@ -179,21 +181,33 @@ impl SqpSolver {
         for k in 0..=n {
             for (j, &v) in traj.xk(k).iter().enumerate() {
                 if !v.is_finite() {
-                    return Err(OptimError::NonFinite { what: "initial guess x", stage: k, index: j });
+                    return Err(OptimError::NonFinite {
+                        what: "initial guess x",
+                        stage: k,
+                        index: j,
+                    });
                 }
                 ws.z[k * nz + j] = v;
             }
             for j in 0..nu {
                 let v = if k < n { traj.uk(k)[j] } else { 0.0 };
                 if !v.is_finite() {
-                    return Err(OptimError::NonFinite { what: "initial guess u", stage: k, index: j });
+                    return Err(OptimError::NonFinite {
+                        what: "initial guess u",
+                        stage: k,
+                        index: j,
+                    });
                 }
                 ws.z[k * nz + nx + j] = v;
             }
         }
         for (j, &v) in p.x0().iter().enumerate() {
             if !v.is_finite() {
-                return Err(OptimError::NonFinite { what: "x0", stage: 0, index: j });
+                return Err(OptimError::NonFinite {
+                    what: "x0",
+                    stage: 0,
+                    index: j,
+                });
             }
             ws.z[j] = v;
         }
@@ -259,7 +273,9 @@ impl SqpSolver {
             let obj = cur.cost + cur.penalty;
             let feasible = cur.max_hard <= st.tol_feas;
             let zscale = 1.0 + norm_inf(&ws.z);
-            if feasible && (pnorm <= st.tol_step * zscale || -dphi <= st.tol_obj * (1.0 + obj.abs())) {
+            if feasible
+                && (pnorm <= st.tol_step * zscale || -dphi <= st.tol_obj * (1.0 + obj.abs()))
+            {
                 status = Some(SolveStatus::Converged);
                 break;
             }
@@ -282,11 +298,19 @@ impl SqpSolver {
             }
             if !accepted {
                 // No descent along the QP step: stop where we are.
-                status = Some(if feasible { SolveStatus::Approximate } else { SolveStatus::Failed });
+                status = Some(if feasible {
+                    SolveStatus::Approximate
+                } else {
+                    SolveStatus::Failed
+                });
                 break;
             }
             if start.elapsed().as_secs_f64() > st.max_time_s {
-                status = Some(if cur.max_hard <= st.tol_feas { SolveStatus::Approximate } else { SolveStatus::MaxTime });
+                status = Some(if cur.max_hard <= st.tol_feas {
+                    SolveStatus::Approximate
+                } else {
+                    SolveStatus::MaxTime
+                });
                 break;
             }
         }
@@ -299,7 +323,8 @@ impl SqpSolver {
         for k in 0..=n {
             traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
             if k < n {
-                traj.uk_mut(k).copy_from_slice(&ws.z[k * nz + nx..(k + 1) * nz]);
+                traj.uk_mut(k)
+                    .copy_from_slice(&ws.z[k * nz + nx..(k + 1) * nz]);
             }
         }
         let max_box = box_violation(ws, nx);
@@ -333,10 +358,17 @@ fn fetch_bounds<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace) -> Result<(), OptimE
         for i in a..b {
             check_pair("row bounds", k, i - a, ws.glo[i], ws.ghi[i])?;
             if !(ws.grho[i] >= 0.0 && ws.grho[i].is_finite()) {
-                return Err(OptimError::NonFinite { what: "soft weight", stage: k, index: i - a });
+                return Err(OptimError::NonFinite {
+                    what: "soft weight",
+                    stage: k,
+                    index: i - a,
+                });
             }
         }
-        let (lo, hi) = (&mut ws.blo[k * nz..(k + 1) * nz], &mut ws.bhi[k * nz..(k + 1) * nz]);
+        let (lo, hi) = (
+            &mut ws.blo[k * nz..(k + 1) * nz],
+            &mut ws.bhi[k * nz..(k + 1) * nz],
+        );
         p.state_bounds(k, &mut lo[..nx], &mut hi[..nx]);
         if k < n {
             p.input_bounds(k, &mut lo[nx..], &mut hi[nx..]);
@@ -351,12 +383,24 @@ fn fetch_bounds<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace) -> Result<(), OptimE
     Ok(())
 }
 
-fn check_pair(what: &'static str, stage: usize, index: usize, lo: f64, hi: f64) -> Result<(), OptimError> {
+fn check_pair(
+    what: &'static str,
+    stage: usize,
+    index: usize,
+    lo: f64,
+    hi: f64,
+) -> Result<(), OptimError> {
     if lo.is_nan() || hi.is_nan() {
         return Err(OptimError::NonFinite { what, stage, index });
     }
     if lo > hi {
-        return Err(OptimError::Bounds { what, stage, index, lo, hi });
+        return Err(OptimError::Bounds {
+            what,
+            stage,
+            index,
+            lo,
+            hi,
+        });
     }
     Ok(())
 }
@@ -431,8 +475,16 @@ fn load_rows(ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
         for j in 0..nz {
             let i = nd + k * nz + j;
             let fixed = (k == 0 && j < nx) || (k == n && j >= nx);
-            ipm.lo[i] = if fixed { f64::NEG_INFINITY } else { ws.blo[k * nz + j] };
-            ipm.hi[i] = if fixed { f64::INFINITY } else { ws.bhi[k * nz + j] };
+            ipm.lo[i] = if fixed {
+                f64::NEG_INFINITY
+            } else {
+                ws.blo[k * nz + j]
+            };
+            ipm.hi[i] = if fixed {
+                f64::INFINITY
+            } else {
+                ws.bhi[k * nz + j]
+            };
             ipm.rho[i] = 0.0;
             ipm.g0[i] = ws.z[k * nz + j];
         }
