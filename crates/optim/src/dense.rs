@@ -78,7 +78,7 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
         for l in 0..j {
             d -= a[j * n + l] * a[j * n + l];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();

@@ -209,7 +209,11 @@ impl Ipm {
         let nd = self.nd;
         self.w.fill(0.0);
         self.pi.fill(0.0);
-        let scale = 1.0f64.max(norm_inf(qp.q)).max(norm_inf(qp.c));
+        // Residuals carry multipliers up to the largest soft weight: scale by it too.
+        let scale = 1.0f64
+            .max(norm_inf(qp.q))
+            .max(norm_inf(qp.c))
+            .max(norm_inf(&self.rho));
         let tol = st.tol * scale;
 
         // Cold start: slacks at max(current value, 1), multipliers 1/slack.
@@ -367,7 +371,10 @@ impl Ipm {
                 self.htil = htil;
             }
             if !self.ric.factor(&self.htil, qp.ab) {
-                return (QpStatus::Failed, it);
+                // Near the solution the barrier scaling can exceed what a Cholesky factor
+                // resolves in double precision; an almost converged iterate is still a step.
+                let nearly = res <= 1e3 * tol && mu <= 1e3 * tol;
+                return (if nearly { QpStatus::MaxIter } else { QpStatus::Failed }, it);
             }
 
             // --- predictor ------------------------------------------------------------------

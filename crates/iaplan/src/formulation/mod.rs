@@ -1,0 +1,552 @@
+//! The IA planner's optimisation problem (SPEC §3, paper Sec. III–IV) as an
+//! [`iaplan_optim::Ocp`].
+//!
+//! One [`IaProblem`] is built per planning cycle from a [`PlanRequest`] (ego state, reference
+//! speeds, target lane, road edges, obstacle predictions). It owns everything the solver asks
+//! for, precomputed so that evaluating it allocates nothing:
+//!
+//! * [`dynamics`]: the vehicle's discrete map per interval, state augmented with the previous
+//!   acceleration so that jerk is a stage-wise quantity;
+//! * [`cost`]: the paper's `w1·a² + w2·γ² + w3·(v − v_pre)²` plus our lane-centring, jerk and
+//!   terminal terms;
+//! * [`constraints`]: slip, rollover, road edges, jerk and the collision rows, instantaneous
+//!   (the paper's contribution) or swept (for the ablation), with a chance-constraint back-off
+//!   ([`collision`]).
+//!
+//! Choices where the paper is silent, each configurable in [`FormulationSettings`]:
+//! * `v` in the speed term is the longitudinal speed `vx` (`vy` is below 0.1 m/s on a
+//!   highway; with `vx` the residual is linear and the Gauss–Newton Hessian exact).
+//! * Every constraint that can make a subproblem infeasible (slip, rollover, road, jerk,
+//!   collision) is soft with an exact L1 penalty; bounds on inputs, steering angle and speed
+//!   are hard boxes. The speed's lower box at step k is `max(vx_min, vx₀ + a_min·t_k − 1)`,
+//!   which the acceleration bound implies anyway; it tells the discretisation the lowest speed
+//!   in each interval, so each interval gets just the RK4 substeps it needs to be stable.
+//! * Rows that only depend on the fixed initial state are left out (they are constants).
+
+pub mod collision;
+mod constraints;
+mod cost;
+mod dynamics;
+
+use iaplan_optim::{OcpDims, Trajectory};
+
+use crate::vehicle::{self, Discretisation, VehicleParams, NX as VNX};
+pub use constraints::{RowKind, RowSpec};
+
+/// Index of the augmented state entry holding the previous stage's acceleration.
+pub const A_PREV: usize = VNX;
+/// Dimension of the NLP state: the vehicle state plus the previous acceleration.
+pub const NX: usize = VNX + 1;
+/// Dimension of the NLP input `[γ, a]`.
+pub const NU: usize = vehicle::NU;
+
+/// Predicted motion of one obstacle over the horizon (from the prediction stage).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstaclePrediction {
+    /// Identifier (for diagnostics).
+    pub id: u64,
+    /// Rectangle length \[m\].
+    pub length: f64,
+    /// Rectangle width \[m\].
+    pub width: f64,
+    /// Mean pose `[x, y, θ]` of the rectangle's centre at `t_k = k·Δt`, `k = 0..=n`.
+    pub poses: Vec<[f64; 3]>,
+    /// Position covariance `[σxx, σxy, σyy]` \[m²\] at each `t_k`, `k = 0..=n`.
+    pub cov: Vec<[f64; 3]>,
+}
+
+/// Lateral extent of the drivable road (straight road along +x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadEdges {
+    /// Right edge y \[m\].
+    pub y_min: f64,
+    /// Left edge y \[m\].
+    pub y_max: f64,
+}
+
+/// What one cycle's problem is built from.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanRequest<'a> {
+    /// Ego state at its centre of gravity (vehicle state order, see [`crate::vehicle`]).
+    pub x0: vehicle::State,
+    /// Acceleration applied just before this cycle \[m/s²\] (for jerk continuity).
+    pub a_prev: f64,
+    /// Reference speed `v_pre` at `t_k`, `k = 0..=n` \[m/s\] (from the heuristic).
+    pub v_pre: &'a [f64],
+    /// Lateral position of the target lane's centre \[m\].
+    pub y_target: f64,
+    /// Road edges.
+    pub road: RoadEdges,
+    /// Obstacle predictions, each with `n + 1` poses and covariances.
+    pub obstacles: &'a [ObstaclePrediction],
+}
+
+/// How obstacles enter the collision rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CollisionMode {
+    /// Instantaneous analysis (the paper): ego step k against each obstacle at step k only,
+    /// `m_e·m_o` rows per obstacle per step.
+    #[default]
+    Instantaneous,
+    /// Swept space–time analysis (for the ablation): ego step k against each obstacle at every
+    /// step, `m_e·m_o·(n+1)` rows per obstacle per step.
+    Swept,
+}
+
+/// Cost weights. The cost is `Σ_k w1·a_k² + w2·γ_k² + w3·(vx_k − v_pre,k)² + …` exactly, no ½.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weights {
+    /// Acceleration, paper w1. Default 50.
+    pub accel: f64,
+    /// Steering rate, paper w2. Default 100.
+    pub steer_rate: f64,
+    /// Speed tracking of `v_pre`, paper w3. Default 10.
+    pub speed: f64,
+    /// Lane centring `(y − y_target)²` per step (our extension: the paper's cost has no
+    /// lateral term, so without it the car drifts). Default 2.
+    pub lane: f64,
+    /// Jerk `(a_k − a_{k−1})²` per step (our extension: keeps the acceleration continuous
+    /// across steps and cycles). Default 20.
+    pub jerk: f64,
+    /// Terminal lane centring `(y_N − y_target)²` (our extension). Default 20.
+    pub terminal_lane: f64,
+    /// Terminal heading and steering `θ_N² + δ_N²` (our extension: the plan ends settled
+    /// along the road rather than mid-manoeuvre). Default 200.
+    pub terminal_heading: f64,
+}
+
+impl Default for Weights {
+    fn default() -> Self {
+        Self {
+            accel: 50.0,
+            steer_rate: 100.0,
+            speed: 10.0,
+            lane: 2.0,
+            jerk: 20.0,
+            terminal_lane: 20.0,
+            terminal_heading: 200.0,
+        }
+    }
+}
+
+/// L1 penalty weights of the soft rows (cost per unit of violation). Each must exceed the
+/// row's multiplier for the penalty to be exact; the defaults are far above the multipliers
+/// seen on feasible scenes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoftWeights {
+    /// Per metre of intrusion into an obstacle's inflated circle. Default 1e5.
+    pub collision: f64,
+    /// Per metre beyond a road edge. Default 1e5.
+    pub road: f64,
+    /// Per radian of slip beyond the limit. Default 1e6.
+    pub slip: f64,
+    /// Per m/s² of lateral acceleration beyond the rollover limit. Default 1e4.
+    pub rollover: f64,
+    /// Per m/s² of acceleration change beyond the jerk limit. Default 1e4.
+    pub jerk: f64,
+}
+
+impl Default for SoftWeights {
+    fn default() -> Self {
+        Self {
+            collision: 1e5,
+            road: 1e5,
+            slip: 1e6,
+            rollover: 1e4,
+            jerk: 1e4,
+        }
+    }
+}
+
+/// Settings of the formulation. Defaults are the paper's where it has one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormulationSettings {
+    /// Number of planning steps n. Default 20 (paper).
+    pub n: usize,
+    /// Step Δt \[s\]. Default 0.5 (paper).
+    pub dt: f64,
+    /// Cost weights.
+    pub weights: Weights,
+    /// Soft-row penalty weights.
+    pub soft: SoftWeights,
+    /// Circles covering the ego. Default 2 (the paper's count, but covering the rectangle).
+    pub ego_circles: usize,
+    /// Circles covering each obstacle. Default 2.
+    pub obstacle_circles: usize,
+    /// Extra clearance between circles \[m\]. Default 0.2.
+    pub margin: f64,
+    /// Probability that a collision row holds under the obstacle's Gaussian position error
+    /// (`κ = Φ⁻¹(p)` standard deviations of back-off). Default 0.95. `0.5` disables it.
+    pub probability: f64,
+    /// Instantaneous (default) or swept collision rows.
+    pub collision_mode: CollisionMode,
+    /// Jerk limit `|a_k − a_{k−1}| ≤ jerk_max·Δt` \[m/s³\]. Default 4.
+    pub jerk_max: f64,
+    /// Drop (obstacle, step) pairs that the ego cannot reach within its acceleration limits.
+    /// Default true.
+    pub filter_unreachable: bool,
+}
+
+impl Default for FormulationSettings {
+    fn default() -> Self {
+        Self {
+            n: 20,
+            dt: 0.5,
+            weights: Weights::default(),
+            soft: SoftWeights::default(),
+            ego_circles: 2,
+            obstacle_circles: 2,
+            margin: 0.2,
+            probability: 0.95,
+            collision_mode: CollisionMode::Instantaneous,
+            jerk_max: 4.0,
+            filter_unreachable: true,
+        }
+    }
+}
+
+/// Bad input to the formulation. Every message names the field and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FormulationError {
+    /// A scalar is out of its valid range.
+    #[error("invalid {field} = {value}: {requirement}")]
+    Invalid {
+        /// Field name (dotted path).
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: String,
+    },
+    /// A sequence has the wrong length for the horizon.
+    #[error("{field} has {got} entries, expected {expected} (n + 1 for n = {n} steps)")]
+    Horizon {
+        /// Field name.
+        field: String,
+        /// Entries given.
+        got: usize,
+        /// Entries expected.
+        expected: usize,
+        /// Planning steps.
+        n: usize,
+    },
+    /// The vehicle parameters are invalid.
+    #[error(transparent)]
+    Vehicle(#[from] vehicle::VehicleError),
+}
+
+fn invalid(field: impl Into<String>, value: f64, requirement: impl Into<String>) -> FormulationError {
+    FormulationError::Invalid {
+        field: field.into(),
+        value,
+        requirement: requirement.into(),
+    }
+}
+
+impl FormulationSettings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), FormulationError> {
+        if self.n == 0 || self.n > 200 {
+            return Err(invalid("n", self.n as f64, "must be between 1 and 200"));
+        }
+        if !(self.dt > 0.0 && self.dt <= 2.0) {
+            return Err(invalid("dt", self.dt, "must be in (0, 2] seconds"));
+        }
+        let w = &self.weights;
+        for (f, v) in [
+            ("weights.accel", w.accel),
+            ("weights.steer_rate", w.steer_rate),
+            ("weights.speed", w.speed),
+            ("weights.lane", w.lane),
+            ("weights.jerk", w.jerk),
+            ("weights.terminal_lane", w.terminal_lane),
+            ("weights.terminal_heading", w.terminal_heading),
+            ("margin", self.margin),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(invalid(f, v, "must be finite and non-negative"));
+            }
+        }
+        if !(self.weights.accel > 0.0 && self.weights.steer_rate > 0.0) {
+            return Err(invalid(
+                "weights.accel / weights.steer_rate",
+                self.weights.accel.min(self.weights.steer_rate),
+                "must be positive (they make each step's input cost strictly convex)",
+            ));
+        }
+        let s = &self.soft;
+        for (f, v) in [
+            ("soft.collision", s.collision),
+            ("soft.road", s.road),
+            ("soft.slip", s.slip),
+            ("soft.rollover", s.rollover),
+            ("soft.jerk", s.jerk),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(f, v, "must be finite and positive"));
+            }
+        }
+        for (f, v) in [("ego_circles", self.ego_circles), ("obstacle_circles", self.obstacle_circles)] {
+            if v == 0 || v > 8 {
+                return Err(invalid(f, v as f64, "must be between 1 and 8"));
+            }
+        }
+        if !(self.probability >= 0.5 && self.probability < 1.0) {
+            return Err(invalid("probability", self.probability, "must be in [0.5, 1)"));
+        }
+        if !(self.jerk_max > 0.0 && self.jerk_max.is_finite()) {
+            return Err(invalid("jerk_max", self.jerk_max, "must be finite and positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Counts that describe one built problem.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FormulationStats {
+    /// Obstacles in the request.
+    pub obstacles: usize,
+    /// Obstacles with at least one collision row after reach filtering.
+    pub obstacles_in_reach: usize,
+    /// Collision rows over the horizon.
+    pub collision_rows: usize,
+    /// All general rows over the horizon.
+    pub rows: usize,
+}
+
+/// One cycle's NLP. Implements [`iaplan_optim::Ocp`].
+#[derive(Debug, Clone)]
+pub struct IaProblem {
+    pub(crate) params: VehicleParams,
+    pub(crate) settings: FormulationSettings,
+    pub(crate) dims: OcpDims,
+    pub(crate) x0: [f64; NX],
+    pub(crate) disc: Vec<Discretisation>,
+    pub(crate) vx_low: Vec<f64>,
+    pub(crate) v_pre: Vec<f64>,
+    pub(crate) y_target: f64,
+    pub(crate) road: RoadEdges,
+    pub(crate) rows: Vec<RowSpec>,
+    pub(crate) row_off: Vec<usize>,
+    pub(crate) ego_offsets: Vec<f64>,
+    pub(crate) ego_radius: f64,
+    pub(crate) stats: FormulationStats,
+}
+
+impl IaProblem {
+    /// Builds the problem, validating every input.
+    pub fn new(
+        params: &VehicleParams,
+        settings: &FormulationSettings,
+        req: &PlanRequest<'_>,
+    ) -> Result<Self, FormulationError> {
+        params.validate()?;
+        settings.validate()?;
+        validate_request(params, settings, req)?;
+        let n = settings.n;
+        let dt = settings.dt;
+        let mut x0 = [0.0; NX];
+        x0[..VNX].copy_from_slice(&req.x0);
+        x0[A_PREV] = req.a_prev.clamp(params.a_min, params.a_max);
+        // Lowest reachable speed at each step (the acceleration bound implies it).
+        let vx_low: Vec<f64> = (0..=n)
+            .map(|k| (req.x0[vehicle::VX] + params.a_min * dt * k as f64 - 1.0).max(params.vx_min))
+            .collect();
+        let disc = (0..n)
+            .map(|k| Discretisation::for_speed(params, vx_low[k + 1], dt))
+            .collect();
+        let (rect_offsets, ego_radius) = collision::circle_covering(params.length, params.width, settings.ego_circles);
+        // Rectangle centre relative to the CG: midway between the axles (equal overhangs).
+        let centre = 0.5 * (params.l1 - params.l2);
+        let ego_offsets: Vec<f64> = rect_offsets.iter().map(|o| o + centre).collect();
+        let mut p = Self {
+            params: *params,
+            settings: settings.clone(),
+            dims: OcpDims {
+                n,
+                nx: NX,
+                nu: NU,
+                nr: Vec::new(),
+                ng: Vec::new(),
+            },
+            x0,
+            disc,
+            vx_low,
+            v_pre: req.v_pre.to_vec(),
+            y_target: req.y_target,
+            road: req.road,
+            rows: Vec::new(),
+            row_off: Vec::new(),
+            ego_offsets,
+            ego_radius,
+            stats: FormulationStats::default(),
+        };
+        p.dims.nr = (0..=n).map(|k| cost::residual_count(k, n)).collect();
+        constraints::build_rows(&mut p, req);
+        p.dims.ng = (0..=n).map(|k| p.row_off[k + 1] - p.row_off[k]).collect();
+        Ok(p)
+    }
+
+    /// Counts describing the problem (rows, obstacles kept after filtering).
+    pub fn stats(&self) -> FormulationStats {
+        self.stats
+    }
+
+    /// The rows of stage `k` (what each general constraint is).
+    pub fn rows(&self, k: usize) -> &[RowSpec] {
+        &self.rows[self.row_off[k]..self.row_off[k + 1]]
+    }
+
+    /// Ego circle offsets from the CG along the heading, and their radius.
+    pub fn ego_circles(&self) -> (&[f64], f64) {
+        (&self.ego_offsets, self.ego_radius)
+    }
+
+    /// The discretisation of interval `k`.
+    pub fn discretisation(&self, k: usize) -> Discretisation {
+        self.disc[k]
+    }
+
+    /// A dynamically consistent initial guess: stay straight in the current lane and track
+    /// `v_pre` with a saturated proportional speed controller.
+    pub fn initial_guess(&self) -> Trajectory {
+        let mut t = Trajectory::zeros(&self.dims);
+        t.xk_mut(0).copy_from_slice(&self.x0);
+        let mut f = [0.0; NX];
+        for k in 0..self.dims.n {
+            let x: [f64; NX] = t.xk(k).try_into().unwrap_or([0.0; NX]);
+            let dv = self.v_pre[k + 1] - x[vehicle::VX];
+            let a = (dv / self.settings.dt).clamp(self.params.a_min, self.params.a_max);
+            let u = [0.0, a];
+            t.uk_mut(k).copy_from_slice(&u);
+            dynamics::step(self, k, &x, &u, &mut f, None);
+            t.xk_mut(k + 1).copy_from_slice(&f);
+        }
+        t
+    }
+}
+
+fn validate_request(p: &VehicleParams, s: &FormulationSettings, r: &PlanRequest<'_>) -> Result<(), FormulationError> {
+    const NAMES: [&str; VNX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
+    for (i, &v) in r.x0.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(invalid(format!("ego.{}", NAMES[i]), v, "must be finite"));
+        }
+    }
+    let vx = r.x0[vehicle::VX];
+    if vx < p.vx_min || vx > p.vx_max {
+        return Err(invalid(
+            "ego.vx",
+            vx,
+            format!("must lie in [vx_min, vx_max] = [{}, {}] m/s", p.vx_min, p.vx_max),
+        ));
+    }
+    let steer = r.x0[vehicle::DELTA];
+    if steer.abs() > p.delta_max {
+        return Err(invalid("ego.steer", steer, format!("must lie within ±delta_max = {} rad", p.delta_max)));
+    }
+    if !r.a_prev.is_finite() {
+        return Err(invalid("a_prev", r.a_prev, "must be finite"));
+    }
+    if !r.y_target.is_finite() {
+        return Err(invalid("y_target", r.y_target, "must be finite"));
+    }
+    let n = s.n;
+    if r.v_pre.len() != n + 1 {
+        return Err(FormulationError::Horizon {
+            field: "v_pre".into(),
+            got: r.v_pre.len(),
+            expected: n + 1,
+            n,
+        });
+    }
+    for (k, &v) in r.v_pre.iter().enumerate() {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(invalid(format!("v_pre[{k}]"), v, "must be finite and non-negative"));
+        }
+    }
+    if !(r.road.y_min.is_finite() && r.road.y_max.is_finite() && r.road.y_max > r.road.y_min) {
+        return Err(invalid("road.y_max", r.road.y_max, format!("must be finite and above road.y_min = {}", r.road.y_min)));
+    }
+    for o in r.obstacles {
+        let name = |f: &str| format!("obstacle {}.{f}", o.id);
+        for (f, v) in [("length", o.length), ("width", o.width)] {
+            if !(v > 0.0 && v.is_finite() && v < 100.0) {
+                return Err(invalid(name(f), v, "must be positive, finite and below 100 m"));
+            }
+        }
+        for (f, len) in [("poses", o.poses.len()), ("cov", o.cov.len())] {
+            if len != n + 1 {
+                return Err(FormulationError::Horizon {
+                    field: name(f),
+                    got: len,
+                    expected: n + 1,
+                    n,
+                });
+            }
+        }
+        for (k, q) in o.poses.iter().enumerate() {
+            if let Some(v) = q.iter().find(|v| !v.is_finite()) {
+                return Err(invalid(name(&format!("poses[{k}]")), *v, "must be finite"));
+            }
+        }
+        for (k, c) in o.cov.iter().enumerate() {
+            let psd = c[0] >= 0.0 && c[2] >= 0.0 && c[0] * c[2] >= c[1] * c[1] - 1e-12;
+            if !(c.iter().all(|v| v.is_finite()) && psd) {
+                return Err(invalid(
+                    name(&format!("cov[{k}]")),
+                    c[1],
+                    "must be a finite positive semi-definite [sxx, sxy, syy]",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+impl iaplan_optim::Ocp for IaProblem {
+    fn dims(&self) -> &OcpDims {
+        &self.dims
+    }
+
+    fn x0(&self) -> &[f64] {
+        &self.x0
+    }
+
+    fn dynamics(&self, k: usize, x: &[f64], u: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) {
+        dynamics::step(self, k, x, u, f, jac);
+    }
+
+    fn residuals(&self, k: usize, x: &[f64], u: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
+        cost::residuals(self, k, x, u, r, jac);
+    }
+
+    fn constraints(&self, k: usize, x: &[f64], u: &[f64], g: &mut [f64], jac: Option<&mut [f64]>) {
+        constraints::evaluate(self, k, x, u, g, jac);
+    }
+
+    fn row_bounds(&self, k: usize, b: iaplan_optim::RowBounds<'_>) {
+        for (j, r) in self.rows(k).iter().enumerate() {
+            b.lo[j] = r.lo;
+            b.hi[j] = r.hi;
+            b.soft[j] = r.soft;
+        }
+    }
+
+    fn state_bounds(&self, k: usize, lo: &mut [f64], hi: &mut [f64]) {
+        lo.fill(f64::NEG_INFINITY);
+        hi.fill(f64::INFINITY);
+        lo[vehicle::DELTA] = -self.params.delta_max;
+        hi[vehicle::DELTA] = self.params.delta_max;
+        lo[vehicle::VX] = self.vx_low[k];
+        hi[vehicle::VX] = self.params.vx_max;
+    }
+
+    fn input_bounds(&self, _k: usize, lo: &mut [f64], hi: &mut [f64]) {
+        lo[vehicle::GAMMA] = -self.params.gamma_max;
+        hi[vehicle::GAMMA] = self.params.gamma_max;
+        lo[vehicle::ACCEL] = self.params.a_min;
+        hi[vehicle::ACCEL] = self.params.a_max;
+    }
+}
