@@ -58,18 +58,6 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `h += w · v vᵀ` on the upper and lower triangle of the `n×n` matrix `h`.
-pub(crate) fn rank1_add(h: &mut [f64], v: &[f64], w: f64, n: usize) {
-    for i in 0..n {
-        let wi = w * v[i];
-        if wi != 0.0 {
-            for (hij, vj) in h[i * n..(i + 1) * n].iter_mut().zip(&v[..n]) {
-                *hij += wi * vj;
-            }
-        }
-    }
-}
-
 /// In-place Cholesky `a = L Lᵀ` of the `n×n` symmetric matrix `a` (lower triangle written,
 /// upper triangle zeroed). Returns `false` if `a` is not numerically positive definite.
 pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {

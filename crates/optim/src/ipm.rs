@@ -6,8 +6,8 @@
 //!      loᵢ − sᵢ ≤ ℓᵢ(w) = g0ᵢ + Gᵢ·w_{k(i)} ≤ hiᵢ + sᵢ,   sᵢ ≥ 0 (sᵢ ≡ 0 for hard rows)
 //! ```
 //!
-//! Each side of a row has a slack `t ≥ 0` with multiplier `λ ≥ 0`; a soft row's `s ≥ 0` has
-//! multiplier `λ_s`. Eliminating `t`, `λ`, `s` row by row leaves a QP with the same stage
+//! Each finite side of a row has a slack `t ≥ 0` with multiplier `λ ≥ 0`; a soft row's `s ≥ 0`
+//! has multiplier `λ_s`. Eliminating `t`, `λ`, `s` row by row leaves a QP with the same stage
 //! structure and Hessian `H + Σ σᵢ GᵢᵀGᵢ`, whose Newton system the [`Riccati`] recursion solves
 //! in `O(N)`. Per row, with `D = λ/t` for each side and `D_t = D_lo + D_hi + D_s`:
 //!
@@ -17,7 +17,9 @@
 //! a   = r_c/t + D·e     (e: residual of t = ℓ − lo + s, resp. t = hi − ℓ + s)
 //! ```
 //!
-//! Rows are either dense (a row of `G`) or boxes (one column of `w`).
+//! Rows are stored sparsely (the columns of `wₖ` they touch): a collision row touches three
+//! of ten columns, a box one, so forming `GᵢᵀGᵢ` costs a few flops instead of `nz²`. The
+//! caller lists only rows with a finite bound; the row list keeps its capacity across solves.
 
 use crate::dense::{dot, norm_inf};
 use crate::riccati::Riccati;
@@ -32,8 +34,6 @@ pub(crate) struct QpData<'a> {
     pub ab: &'a [f64],
     /// `n·nx` dynamics offsets `c`.
     pub c: &'a [f64],
-    /// `Σng·nz` dense row Jacobians.
-    pub gmat: &'a [f64],
 }
 
 /// How an IPM solve ended.
@@ -50,32 +50,121 @@ enum Rc {
     Corrector(f64),
 }
 
-/// Interior-point workspace. The caller fills `lo`, `hi`, `rho`, `g0` (one entry per row:
-/// first the `Σng` dense rows stage by stage, then `nz` box rows per stage), then calls
-/// [`Ipm::solve`]; the solution is in `w`, `pi` and the row multipliers.
+/// Settings of the inner solver, taken from [`crate::SqpSettings`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct IpmSettings {
+    pub max_iter: usize,
+    pub tol: f64,
+}
+
+/// One row's data and iterates (struct of arrays, one entry per row).
 #[derive(Debug, Default)]
-pub(crate) struct Ipm {
-    n: usize,
-    nx: usize,
-    nu: usize,
-    goff: Vec<usize>,
-    nd: usize,
+pub(crate) struct Rows {
+    pub stage: Vec<u32>,
+    /// CSR pointers into `cols` / `vals` (`len + 1` entries).
+    pub ptr: Vec<u32>,
+    pub cols: Vec<u16>,
+    pub vals: Vec<f64>,
+    pub g0: Vec<f64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
     pub rho: Vec<f64>,
-    pub g0: Vec<f64>,
-    /// Primal solution `(n+1)·nz`.
-    pub w: Vec<f64>,
-    /// Dynamics multipliers `n·nx`.
-    pub pi: Vec<f64>,
-    pub t_lo: Vec<f64>,
-    pub t_hi: Vec<f64>,
-    pub l_lo: Vec<f64>,
-    pub l_hi: Vec<f64>,
-    /// Soft-row slacks (the linearised violation the QP pays for).
-    pub s: Vec<f64>,
-    pub l_s: Vec<f64>,
-    ell: Vec<f64>,
+    /// Index of the caller's dense row this row came from (`u32::MAX` for boxes).
+    pub src: Vec<u32>,
+    pub has_lo: Vec<bool>,
+    pub has_hi: Vec<bool>,
+}
+
+impl Rows {
+    pub(crate) fn clear(&mut self) {
+        self.stage.clear();
+        self.ptr.clear();
+        self.ptr.push(0);
+        self.cols.clear();
+        self.vals.clear();
+        self.g0.clear();
+        self.lo.clear();
+        self.hi.clear();
+        self.rho.clear();
+        self.src.clear();
+        self.has_lo.clear();
+        self.has_hi.clear();
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.stage.len()
+    }
+
+    /// Appends a row `lo ≤ g0 + Σ vals·w[cols] ≤ hi` of stage `k`; skipped when both bounds
+    /// are infinite. Zero entries of `dense` are left out.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push_dense(
+        &mut self,
+        k: usize,
+        dense: &[f64],
+        g0: f64,
+        lo: f64,
+        hi: f64,
+        rho: f64,
+        src: u32,
+    ) {
+        let (has_lo, has_hi) = (lo > f64::NEG_INFINITY, hi < f64::INFINITY);
+        if !(has_lo || has_hi) {
+            return;
+        }
+        for (j, &v) in dense.iter().enumerate() {
+            if v != 0.0 {
+                self.cols.push(j as u16);
+                self.vals.push(v);
+            }
+        }
+        self.finish(k, g0, lo, hi, rho, src, has_lo, has_hi);
+    }
+
+    /// Appends a box row on column `j` of stage `k`.
+    pub(crate) fn push_box(&mut self, k: usize, j: usize, z: f64, lo: f64, hi: f64) {
+        let (has_lo, has_hi) = (lo > f64::NEG_INFINITY, hi < f64::INFINITY);
+        if !(has_lo || has_hi) {
+            return;
+        }
+        self.cols.push(j as u16);
+        self.vals.push(1.0);
+        self.finish(k, z, lo, hi, 0.0, u32::MAX, has_lo, has_hi);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        k: usize,
+        g0: f64,
+        lo: f64,
+        hi: f64,
+        rho: f64,
+        src: u32,
+        has_lo: bool,
+        has_hi: bool,
+    ) {
+        self.stage.push(k as u32);
+        self.ptr.push(self.cols.len() as u32);
+        self.g0.push(g0);
+        self.lo.push(lo);
+        self.hi.push(hi);
+        self.rho.push(rho);
+        self.src.push(src);
+        self.has_lo.push(has_lo);
+        self.has_hi.push(has_hi);
+    }
+}
+
+/// Per-row iterates and work values.
+#[derive(Debug, Default)]
+struct RowState {
+    t_lo: Vec<f64>,
+    t_hi: Vec<f64>,
+    l_lo: Vec<f64>,
+    l_hi: Vec<f64>,
+    s: Vec<f64>,
+    l_s: Vec<f64>,
     d_tlo: Vec<f64>,
     d_thi: Vec<f64>,
     d_llo: Vec<f64>,
@@ -85,49 +174,26 @@ pub(crate) struct Ipm {
     e_lo: Vec<f64>,
     e_hi: Vec<f64>,
     r_s: Vec<f64>,
-    htil: Vec<f64>,
-    gtil: Vec<f64>,
-    hw: Vec<f64>,
-    dw: Vec<f64>,
-    pi_new: Vec<f64>,
-    bres: Vec<f64>,
-    ric: Riccati,
+    /// Complementarity targets and β of the last Newton direction.
+    tg0: Vec<f64>,
+    tg1: Vec<f64>,
+    tg2: Vec<f64>,
+    beta: Vec<f64>,
+    /// Scalings `D_lo`, `D_hi`, `D_s` of the current iterate.
+    dlo: Vec<f64>,
+    dhi: Vec<f64>,
+    ds: Vec<f64>,
 }
 
-/// Settings of the inner solver, taken from [`crate::SqpSettings`].
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct IpmSettings {
-    pub max_iter: usize,
-    pub tol: f64,
-}
-
-impl Ipm {
-    /// Sizes the workspace; allocates only if the problem grew.
-    pub(crate) fn resize(&mut self, n: usize, nx: usize, nu: usize, ng: &[usize]) {
-        let nz = nx + nu;
-        self.n = n;
-        self.nx = nx;
-        self.nu = nu;
-        self.goff.clear();
-        self.goff.push(0);
-        for &g in ng {
-            let last = *self.goff.last().unwrap_or(&0);
-            self.goff.push(last + g);
-        }
-        self.nd = self.goff[n + 1];
-        let nrow = self.nd + (n + 1) * nz;
+impl RowState {
+    fn resize(&mut self, m: usize) {
         for v in [
-            &mut self.lo,
-            &mut self.hi,
-            &mut self.rho,
-            &mut self.g0,
             &mut self.t_lo,
             &mut self.t_hi,
             &mut self.l_lo,
             &mut self.l_hi,
             &mut self.s,
             &mut self.l_s,
-            &mut self.ell,
             &mut self.d_tlo,
             &mut self.d_thi,
             &mut self.d_llo,
@@ -137,9 +203,49 @@ impl Ipm {
             &mut self.e_lo,
             &mut self.e_hi,
             &mut self.r_s,
+            &mut self.tg0,
+            &mut self.tg1,
+            &mut self.tg2,
+            &mut self.beta,
+            &mut self.dlo,
+            &mut self.dhi,
+            &mut self.ds,
         ] {
-            v.resize(nrow, 0.0);
+            v.clear();
+            v.resize(m, 0.0);
         }
+    }
+}
+
+/// Interior-point workspace. The caller fills `rows`, then calls [`Ipm::solve`]; the solution
+/// is in `w`, `pi` and the row multipliers ([`Ipm::multipliers`], [`Ipm::soft_slack`]).
+#[derive(Debug, Default)]
+pub(crate) struct Ipm {
+    n: usize,
+    nx: usize,
+    nu: usize,
+    pub rows: Rows,
+    st: RowState,
+    /// Primal solution `(n+1)·nz`.
+    pub w: Vec<f64>,
+    /// Dynamics multipliers `n·nx`.
+    pub pi: Vec<f64>,
+    htil: Vec<f64>,
+    gtil: Vec<f64>,
+    hw: Vec<f64>,
+    dw: Vec<f64>,
+    pi_new: Vec<f64>,
+    bres: Vec<f64>,
+    ric: Riccati,
+}
+
+impl Ipm {
+    /// Sizes the stage workspace; allocates only if the problem grew.
+    pub(crate) fn resize(&mut self, n: usize, nx: usize, nu: usize) {
+        let nz = nx + nu;
+        self.n = n;
+        self.nx = nx;
+        self.nu = nu;
         self.w.resize((n + 1) * nz, 0.0);
         self.hw.resize((n + 1) * nz, 0.0);
         self.dw.resize((n + 1) * nz, 0.0);
@@ -149,56 +255,42 @@ impl Ipm {
         self.pi_new.resize(n * nx, 0.0);
         self.bres.resize(n * nx, 0.0);
         self.ric.resize(n, nx, nu);
+        self.rows.clear();
     }
 
-    /// Number of dense rows before the box rows.
-    pub(crate) fn n_dense(&self) -> usize {
-        self.nd
+    /// `(λ_lo, λ_hi)` of row `i`.
+    pub(crate) fn multipliers(&self, i: usize) -> (f64, f64) {
+        (self.st.l_lo[i], self.st.l_hi[i])
+    }
+
+    /// The soft slack `s` of row `i` (the linearised violation the QP pays for).
+    pub(crate) fn soft_slack(&self, i: usize) -> f64 {
+        self.st.s[i]
     }
 
     fn nz(&self) -> usize {
         self.nx + self.nu
     }
 
-    /// `Gᵢ · v_k` for row `i` of stage `k`, `v` a full `(n+1)·nz` vector.
+    /// `Gᵢ · v_{k(i)}`.
     #[inline]
-    fn row_dot(&self, gmat: &[f64], i: usize, k: usize, v: &[f64]) -> f64 {
-        let nz = self.nz();
-        if i < self.nd {
-            dot(&gmat[i * nz..(i + 1) * nz], &v[k * nz..(k + 1) * nz])
-        } else {
-            v[k * nz + (i - self.nd) % nz]
+    fn row_dot(&self, i: usize, v: &[f64]) -> f64 {
+        let r = &self.rows;
+        let base = r.stage[i] as usize * self.nz();
+        let (a, b) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
+        let mut acc = 0.0;
+        for p in a..b {
+            acc += r.vals[p] * v[base + r.cols[p] as usize];
         }
+        acc
     }
 
-    /// Calls `f(i, k)` for every row that has a finite bound.
+    /// `y_{k(i)} += a · Gᵢᵀ`.
     #[inline]
-    fn for_rows(&self, mut f: impl FnMut(usize, usize)) {
-        let nz = self.nz();
-        for k in 0..=self.n {
-            for i in self.goff[k]..self.goff[k + 1] {
-                if self.lo[i] > f64::NEG_INFINITY || self.hi[i] < f64::INFINITY {
-                    f(i, k);
-                }
-            }
-            let b0 = self.nd + k * nz;
-            for i in b0..b0 + nz {
-                if self.lo[i] > f64::NEG_INFINITY || self.hi[i] < f64::INFINITY {
-                    f(i, k);
-                }
-            }
-        }
-    }
-
-    /// `y_k += a · Gᵢᵀ` (dense row or unit column).
-    #[inline]
-    fn add_row_t(nd: usize, nz: usize, gmat: &[f64], i: usize, a: f64, yk: &mut [f64]) {
-        if i < nd {
-            for (y, g) in yk.iter_mut().zip(&gmat[i * nz..(i + 1) * nz]) {
-                *y += a * g;
-            }
-        } else {
-            yk[(i - nd) % nz] += a;
+    fn add_row_t(rows: &Rows, nz: usize, i: usize, a: f64, y: &mut [f64]) {
+        let base = rows.stage[i] as usize * nz;
+        for p in rows.ptr[i] as usize..rows.ptr[i + 1] as usize {
+            y[base + rows.cols[p] as usize] += a * rows.vals[p];
         }
     }
 
@@ -206,62 +298,42 @@ impl Ipm {
     pub(crate) fn solve(&mut self, qp: &QpData<'_>, st: IpmSettings) -> (QpStatus, usize) {
         let (n, nx, nu) = (self.n, self.nx, self.nu);
         let nz = nx + nu;
-        let nd = self.nd;
+        let m = self.rows.len();
+        self.st.resize(m);
         self.w.fill(0.0);
         self.pi.fill(0.0);
         // Residuals carry multipliers up to the largest soft weight: scale by it too.
         let scale = 1.0f64
             .max(norm_inf(qp.q))
             .max(norm_inf(qp.c))
-            .max(norm_inf(&self.rho));
+            .max(norm_inf(&self.rows.rho));
         let tol = st.tol * scale;
 
-        // Cold start: slacks at max(current value, 1), multipliers 1/slack.
+        // Cold start: slacks at max(current value, 1); hard multipliers 1/slack, soft rows
+        // dual feasible in s (λ_lo + λ_hi + λ_s = ρ).
         let mut ncomp = 0usize;
         {
-            let (lo, hi, rho, g0) = (&self.lo, &self.hi, &self.rho, &self.g0);
-            let nrow = lo.len();
-            for i in 0..nrow {
-                let has_lo = lo[i] > f64::NEG_INFINITY;
-                let has_hi = hi[i] < f64::INFINITY;
-                let soft = rho[i] > 0.0 && (has_lo || has_hi);
-                let v = g0[i];
-                let viol =
-                    if has_lo { lo[i] - v } else { 0.0 }.max(if has_hi { v - hi[i] } else { 0.0 });
-                let s = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
-                // Soft rows start dual feasible in s: λ_lo + λ_hi + λ_s = ρ.
-                let sides = has_lo as usize + has_hi as usize;
-                let lam0 = |t: f64| {
-                    if soft {
-                        rho[i] / (sides as f64 + 1.0)
-                    } else {
-                        1.0 / t
-                    }
-                };
-                self.s[i] = s;
-                self.l_s[i] = if soft {
-                    rho[i] / (sides as f64 + 1.0)
+            let (r, s) = (&self.rows, &mut self.st);
+            for i in 0..m {
+                let (has_lo, has_hi, rho, v) = (r.has_lo[i], r.has_hi[i], r.rho[i], r.g0[i]);
+                let soft = rho > 0.0;
+                let viol = if has_lo { r.lo[i] - v } else { 0.0 }.max(if has_hi {
+                    v - r.hi[i]
                 } else {
                     0.0
-                };
-                if soft {
-                    ncomp += 1;
-                }
+                });
+                let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
+                let share = rho / (1.0 + has_lo as u8 as f64 + has_hi as u8 as f64);
+                s.s[i] = sv;
+                s.l_s[i] = if soft { share } else { 0.0 };
+                ncomp += soft as usize + has_lo as usize + has_hi as usize;
                 if has_lo {
-                    self.t_lo[i] = (v - lo[i] + s).max(1.0);
-                    self.l_lo[i] = lam0(self.t_lo[i]);
-                    ncomp += 1;
-                } else {
-                    self.t_lo[i] = 0.0;
-                    self.l_lo[i] = 0.0;
+                    s.t_lo[i] = (v - r.lo[i] + sv).max(1.0);
+                    s.l_lo[i] = if soft { share } else { 1.0 / s.t_lo[i] };
                 }
                 if has_hi {
-                    self.t_hi[i] = (hi[i] - v + s).max(1.0);
-                    self.l_hi[i] = lam0(self.t_hi[i]);
-                    ncomp += 1;
-                } else {
-                    self.t_hi[i] = 0.0;
-                    self.l_hi[i] = 0.0;
+                    s.t_hi[i] = (r.hi[i] - v + sv).max(1.0);
+                    s.l_hi[i] = if soft { share } else { 1.0 / s.t_hi[i] };
                 }
             }
         }
@@ -278,38 +350,30 @@ impl Ipm {
             }
             let mut res: f64 = 0.0;
             let mut mu = 0.0;
-            {
-                let mut ell = std::mem::take(&mut self.ell);
-                let mut e_lo = std::mem::take(&mut self.e_lo);
-                let mut e_hi = std::mem::take(&mut self.e_hi);
-                let mut r_s = std::mem::take(&mut self.r_s);
-                self.for_rows(|i, k| {
-                    let l = self.g0[i] + self.row_dot(qp.gmat, i, k, &self.w);
-                    ell[i] = l;
-                    let s = self.s[i];
-                    if self.lo[i] > f64::NEG_INFINITY {
-                        e_lo[i] = self.t_lo[i] - (l - self.lo[i] + s);
-                        res = res.max(e_lo[i].abs());
-                        mu += self.t_lo[i] * self.l_lo[i];
-                    }
-                    if self.hi[i] < f64::INFINITY {
-                        e_hi[i] = self.t_hi[i] - (self.hi[i] - l + s);
-                        res = res.max(e_hi[i].abs());
-                        mu += self.t_hi[i] * self.l_hi[i];
-                    }
-                    if self.rho[i] > 0.0 {
-                        r_s[i] = self.rho[i] - self.l_lo[i] - self.l_hi[i] - self.l_s[i];
-                        res = res.max(r_s[i].abs());
-                        mu += s * self.l_s[i];
-                    }
-                });
-                self.ell = ell;
-                self.e_lo = e_lo;
-                self.e_hi = e_hi;
-                self.r_s = r_s;
+            for i in 0..m {
+                let l = self.rows.g0[i] + self.row_dot(i, &self.w);
+                let (r, s) = (&self.rows, &mut self.st);
+                let sv = s.s[i];
+                if r.has_lo[i] {
+                    s.e_lo[i] = s.t_lo[i] - (l - r.lo[i] + sv);
+                    res = res.max(s.e_lo[i].abs());
+                    mu += s.t_lo[i] * s.l_lo[i];
+                    s.dlo[i] = s.l_lo[i] / s.t_lo[i];
+                }
+                if r.has_hi[i] {
+                    s.e_hi[i] = s.t_hi[i] - (r.hi[i] - l + sv);
+                    res = res.max(s.e_hi[i].abs());
+                    mu += s.t_hi[i] * s.l_hi[i];
+                    s.dhi[i] = s.l_hi[i] / s.t_hi[i];
+                }
+                if r.rho[i] > 0.0 {
+                    s.r_s[i] = r.rho[i] - s.l_lo[i] - s.l_hi[i] - s.l_s[i];
+                    res = res.max(s.r_s[i].abs());
+                    mu += sv * s.l_s[i];
+                    s.ds[i] = s.l_s[i] / sv;
+                }
             }
             mu /= ncomp;
-            // dynamics residual and dual residual
             for k in 0..n {
                 let abk = &qp.ab[k * nx * nz..(k + 1) * nx * nz];
                 for i in 0..nx {
@@ -322,14 +386,13 @@ impl Ipm {
             }
             {
                 // r_w = H w + q + Gᵀ(λ_hi − λ_lo) + [A B]ᵀπ_k − [π_{k−1}; 0]
-                let mut rw = std::mem::take(&mut self.gtil);
+                let rw = &mut self.gtil;
                 for (r, (a, b)) in rw.iter_mut().zip(self.hw.iter().zip(qp.q)) {
                     *r = a + b;
                 }
-                self.for_rows(|i, k| {
-                    let a = self.l_hi[i] - self.l_lo[i];
-                    Self::add_row_t(nd, nz, qp.gmat, i, a, &mut rw[k * nz..(k + 1) * nz]);
-                });
+                for i in 0..m {
+                    Self::add_row_t(&self.rows, nz, i, self.st.l_hi[i] - self.st.l_lo[i], rw);
+                }
                 for k in 0..n {
                     let abk = &qp.ab[k * nx * nz..(k + 1) * nx * nz];
                     crate::dense::matvec_t_add(
@@ -343,9 +406,8 @@ impl Ipm {
                         rw[(k + 1) * nz + i] -= self.pi[k * nx + i];
                     }
                 }
-                // stage 0's state is fixed and stage N has no input: not free variables
+                // stage 0's state is fixed: not a free variable
                 res = res.max(norm_inf(&rw[nx..]));
-                self.gtil = rw;
             }
             if !(res.is_finite() && mu.is_finite()) {
                 return (QpStatus::Failed, it);
@@ -356,57 +418,66 @@ impl Ipm {
 
             // --- scaling and factorisation --------------------------------------------------
             self.htil.copy_from_slice(qp.h);
-            {
-                let mut htil = std::mem::take(&mut self.htil);
-                self.for_rows(|i, k| {
-                    let sigma = self.sigma(i);
-                    let hk = &mut htil[k * nz * nz..(k + 1) * nz * nz];
-                    if i < nd {
-                        crate::dense::rank1_add(hk, &qp.gmat[i * nz..(i + 1) * nz], sigma, nz);
-                    } else {
-                        let j = (i - nd) % nz;
-                        hk[j * nz + j] += sigma;
+            for i in 0..m {
+                let sigma = self.sigma(i);
+                let r = &self.rows;
+                let hk = &mut self.htil[r.stage[i] as usize * nz * nz..];
+                let (a, b) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
+                for p in a..b {
+                    let (ca, va) = (r.cols[p] as usize, sigma * r.vals[p]);
+                    for q in a..b {
+                        hk[ca * nz + r.cols[q] as usize] += va * r.vals[q];
                     }
-                });
-                self.htil = htil;
+                }
             }
             if !self.ric.factor(&self.htil, qp.ab) {
                 // Near the solution the barrier scaling can exceed what a Cholesky factor
                 // resolves in double precision; an almost converged iterate is still a step.
                 let nearly = res <= 1e3 * tol && mu <= 1e3 * tol;
-                return (if nearly { QpStatus::MaxIter } else { QpStatus::Failed }, it);
+                return (
+                    if nearly {
+                        QpStatus::MaxIter
+                    } else {
+                        QpStatus::Failed
+                    },
+                    it,
+                );
             }
 
             // --- predictor ------------------------------------------------------------------
             self.newton_direction(qp, Rc::Affine);
             let alpha_aff = self.max_step();
             let mut mu_aff = 0.0;
-            self.for_rows(|i, _| {
-                if self.lo[i] > f64::NEG_INFINITY {
-                    mu_aff += (self.t_lo[i] + alpha_aff * self.d_tlo[i])
-                        * (self.l_lo[i] + alpha_aff * self.d_llo[i]);
+            {
+                let (r, s) = (&self.rows, &self.st);
+                for i in 0..m {
+                    if r.has_lo[i] {
+                        mu_aff += (s.t_lo[i] + alpha_aff * s.d_tlo[i])
+                            * (s.l_lo[i] + alpha_aff * s.d_llo[i]);
+                    }
+                    if r.has_hi[i] {
+                        mu_aff += (s.t_hi[i] + alpha_aff * s.d_thi[i])
+                            * (s.l_hi[i] + alpha_aff * s.d_lhi[i]);
+                    }
+                    if r.rho[i] > 0.0 {
+                        mu_aff +=
+                            (s.s[i] + alpha_aff * s.d_s[i]) * (s.l_s[i] + alpha_aff * s.d_ls[i]);
+                    }
                 }
-                if self.hi[i] < f64::INFINITY {
-                    mu_aff += (self.t_hi[i] + alpha_aff * self.d_thi[i])
-                        * (self.l_hi[i] + alpha_aff * self.d_lhi[i]);
-                }
-                if self.rho[i] > 0.0 {
-                    mu_aff += (self.s[i] + alpha_aff * self.d_s[i])
-                        * (self.l_s[i] + alpha_aff * self.d_ls[i]);
-                }
-            });
+            }
             mu_aff /= ncomp;
             let sig = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
             // A tiny affine step makes its second-order term meaningless (and huge): then
             // take a pure centring step instead.
             if alpha_aff < 0.1 {
+                let s = &mut self.st;
                 for v in [
-                    &mut self.d_tlo,
-                    &mut self.d_thi,
-                    &mut self.d_llo,
-                    &mut self.d_lhi,
-                    &mut self.d_s,
-                    &mut self.d_ls,
+                    &mut s.d_tlo,
+                    &mut s.d_thi,
+                    &mut s.d_llo,
+                    &mut s.d_lhi,
+                    &mut s.d_s,
+                    &mut s.d_ls,
                 ] {
                     v.fill(0.0);
                 }
@@ -421,197 +492,164 @@ impl Ipm {
             for (p, pn) in self.pi.iter_mut().zip(&self.pi_new) {
                 *p += alpha * (pn - *p);
             }
-            let nrow = self.lo.len();
-            for i in 0..nrow {
-                self.t_lo[i] += alpha * self.d_tlo[i];
-                self.t_hi[i] += alpha * self.d_thi[i];
-                self.l_lo[i] += alpha * self.d_llo[i];
-                self.l_hi[i] += alpha * self.d_lhi[i];
-                self.s[i] += alpha * self.d_s[i];
-                self.l_s[i] += alpha * self.d_ls[i];
+            let s = &mut self.st;
+            for i in 0..m {
+                s.t_lo[i] += alpha * s.d_tlo[i];
+                s.t_hi[i] += alpha * s.d_thi[i];
+                s.l_lo[i] += alpha * s.d_llo[i];
+                s.l_hi[i] += alpha * s.d_lhi[i];
+                s.s[i] += alpha * s.d_s[i];
+                s.l_s[i] += alpha * s.d_ls[i];
             }
         }
         (QpStatus::MaxIter, st.max_iter)
     }
 
     #[inline]
-    fn scalings(&self, i: usize) -> (f64, f64, f64) {
-        let dlo = if self.lo[i] > f64::NEG_INFINITY {
-            self.l_lo[i] / self.t_lo[i]
-        } else {
-            0.0
-        };
-        let dhi = if self.hi[i] < f64::INFINITY {
-            self.l_hi[i] / self.t_hi[i]
-        } else {
-            0.0
-        };
-        let ds = if self.rho[i] > 0.0 {
-            self.l_s[i] / self.s[i]
-        } else {
-            0.0
-        };
-        (dlo, dhi, ds)
-    }
-
-    #[inline]
     fn sigma(&self, i: usize) -> f64 {
-        let (dlo, dhi, ds) = self.scalings(i);
-        if self.rho[i] > 0.0 {
-            let dt = dlo + dhi + ds;
+        let s = &self.st;
+        let (dlo, dhi) = (s.dlo[i], s.dhi[i]);
+        if self.rows.rho[i] > 0.0 {
+            let dt = dlo + dhi + s.ds[i];
             dlo + dhi - (dlo - dhi) * (dlo - dhi) / dt
         } else {
             dlo + dhi
         }
     }
 
-    /// Complementarity targets `(r_lo, r_hi, r_s)` of row `i`.
-    #[inline]
-    fn targets(&self, i: usize, rc: Rc) -> (f64, f64, f64) {
-        let d = (
-            self.d_tlo[i],
-            self.d_thi[i],
-            self.d_llo[i],
-            self.d_lhi[i],
-            self.d_s[i],
-            self.d_ls[i],
-        );
-        self.targets_from(i, rc, d)
-    }
-
-    /// `(ρ̃, β)` of row `i` for the given targets.
-    #[inline]
-    fn row_rhs(&self, i: usize, r: (f64, f64, f64)) -> (f64, f64) {
-        let (dlo, dhi, ds) = self.scalings(i);
-        let a_lo = if self.lo[i] > f64::NEG_INFINITY {
-            r.0 / self.t_lo[i] + dlo * self.e_lo[i]
-        } else {
-            0.0
-        };
-        let a_hi = if self.hi[i] < f64::INFINITY {
-            r.1 / self.t_hi[i] + dhi * self.e_hi[i]
-        } else {
-            0.0
-        };
-        if self.rho[i] > 0.0 {
-            let dt = dlo + dhi + ds;
-            let beta = a_lo + a_hi + r.2 / self.s[i] - self.r_s[i];
-            (a_hi - a_lo + (dlo - dhi) * beta / dt, beta)
-        } else {
-            (a_hi - a_lo, 0.0)
-        }
-    }
-
     /// Solves the Newton system for the given complementarity targets and writes every
-    /// direction (`dw`, `pi_new` and the row deltas).
+    /// direction (`dw`, `pi_new` and the row deltas). With `Rc::Corrector(σμ)` the targets
+    /// include Mehrotra's second-order term from the affine deltas still stored in the delta
+    /// arrays.
     fn newton_direction(&mut self, qp: &QpData<'_>, rc: Rc) {
         let nz = self.nz();
-        let nd = self.nd;
+        let m = self.rows.len();
+        let (smu, second) = match rc {
+            Rc::Affine => (0.0, 0.0),
+            Rc::Corrector(smu) => (smu, 1.0),
+        };
         // g̃ = H w + q + Gᵀ(λ_hi − λ_lo + ρ̃)
-        let mut gtil = std::mem::take(&mut self.gtil);
-        for (g, (a, b)) in gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {
+        for (g, (a, b)) in self.gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {
             *g = a + b;
         }
-        self.for_rows(|i, k| {
-            let (rt, _) = self.row_rhs(i, self.targets(i, rc));
-            let a = self.l_hi[i] - self.l_lo[i] + rt;
-            Self::add_row_t(nd, nz, qp.gmat, i, a, &mut gtil[k * nz..(k + 1) * nz]);
-        });
-        self.ric
-            .solve(qp.ab, &gtil, &self.bres, &mut self.dw, &mut self.pi_new);
-        self.gtil = gtil;
-        // Row deltas. The targets use the previous (affine) deltas, so compute before writing.
-        let mut out = std::mem::take(&mut self.d_tlo);
-        let mut out_thi = std::mem::take(&mut self.d_thi);
-        let mut out_llo = std::mem::take(&mut self.d_llo);
-        let mut out_lhi = std::mem::take(&mut self.d_lhi);
-        let mut out_s = std::mem::take(&mut self.d_s);
-        let mut out_ls = std::mem::take(&mut self.d_ls);
-        // `targets` reads the deltas of the row being processed only, so restore them per row.
-        let this = &*self;
-        this.for_rows(|i, k| {
-            let d = (
-                out[i], out_thi[i], out_llo[i], out_lhi[i], out_s[i], out_ls[i],
+        {
+            let r = &self.rows;
+            let s = &mut self.st;
+            let (has_lo, has_hi, rho) = (&r.has_lo[..m], &r.has_hi[..m], &r.rho[..m]);
+            let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
+                &s.t_lo[..m],
+                &s.t_hi[..m],
+                &s.l_lo[..m],
+                &s.l_hi[..m],
+                &s.s[..m],
+                &s.l_s[..m],
             );
-            let r = this.targets_from(i, rc, d);
-            let (dlo, dhi, ds) = this.scalings(i);
-            let (_, beta) = this.row_rhs(i, r);
-            let dl = this.row_dot(qp.gmat, i, k, &this.dw);
-            let dsv = if this.rho[i] > 0.0 {
-                (beta + (dhi - dlo) * dl) / (dlo + dhi + ds)
+            let (dlo, dhi, ds) = (&s.dlo[..m], &s.dhi[..m], &s.ds[..m]);
+            let (e_lo, e_hi, r_s) = (&s.e_lo[..m], &s.e_hi[..m], &s.r_s[..m]);
+            let (d_tlo, d_thi, d_llo, d_lhi, d_s, d_ls) = (
+                &s.d_tlo[..m],
+                &s.d_thi[..m],
+                &s.d_llo[..m],
+                &s.d_lhi[..m],
+                &s.d_s[..m],
+                &s.d_ls[..m],
+            );
+            let (tg0, tg1, tg2, bet) = (
+                &mut s.tg0[..m],
+                &mut s.tg1[..m],
+                &mut s.tg2[..m],
+                &mut s.beta[..m],
+            );
+            for i in 0..m {
+                // complementarity targets
+                let r0 = smu - t_lo[i] * l_lo[i] - second * d_tlo[i] * d_llo[i];
+                let r1 = smu - t_hi[i] * l_hi[i] - second * d_thi[i] * d_lhi[i];
+                let r2 = smu - sv[i] * l_s[i] - second * d_s[i] * d_ls[i];
+                let a_lo = if has_lo[i] {
+                    r0 / t_lo[i] + dlo[i] * e_lo[i]
+                } else {
+                    0.0
+                };
+                let a_hi = if has_hi[i] {
+                    r1 / t_hi[i] + dhi[i] * e_hi[i]
+                } else {
+                    0.0
+                };
+                let rt = if rho[i] > 0.0 {
+                    let dt = dlo[i] + dhi[i] + ds[i];
+                    let beta = a_lo + a_hi + r2 / sv[i] - r_s[i];
+                    bet[i] = beta;
+                    a_hi - a_lo + (dlo[i] - dhi[i]) * beta / dt
+                } else {
+                    bet[i] = 0.0;
+                    a_hi - a_lo
+                };
+                tg0[i] = r0;
+                tg1[i] = r1;
+                tg2[i] = r2;
+                Self::add_row_t(r, nz, i, l_hi[i] - l_lo[i] + rt, &mut self.gtil);
+            }
+        }
+        self.ric.solve(
+            qp.ab,
+            &self.gtil,
+            &self.bres,
+            &mut self.dw,
+            &mut self.pi_new,
+        );
+        // Row deltas.
+        for i in 0..m {
+            let dl = self.row_dot(i, &self.dw);
+            let (rows, s) = (&self.rows, &mut self.st);
+            let (dlo, dhi) = (s.dlo[i], s.dhi[i]);
+            let soft = rows.rho[i] > 0.0;
+            let dsv = if soft {
+                (s.beta[i] + (dhi - dlo) * dl) / (dlo + dhi + s.ds[i])
             } else {
                 0.0
             };
-            out_s[i] = dsv;
-            out_ls[i] = if this.rho[i] > 0.0 {
-                (r.2 - this.l_s[i] * dsv) / this.s[i]
+            s.d_s[i] = dsv;
+            s.d_ls[i] = if soft {
+                (s.tg2[i] - s.l_s[i] * dsv) / s.s[i]
             } else {
                 0.0
             };
-            if this.lo[i] > f64::NEG_INFINITY {
-                let dt = dl + dsv - this.e_lo[i];
-                out[i] = dt;
-                out_llo[i] = (r.0 - this.l_lo[i] * dt) / this.t_lo[i];
-            } else {
-                out[i] = 0.0;
-                out_llo[i] = 0.0;
+            if rows.has_lo[i] {
+                let dt = dl + dsv - s.e_lo[i];
+                s.d_tlo[i] = dt;
+                s.d_llo[i] = (s.tg0[i] - s.l_lo[i] * dt) / s.t_lo[i];
             }
-            if this.hi[i] < f64::INFINITY {
-                let dt = -dl + dsv - this.e_hi[i];
-                out_thi[i] = dt;
-                out_lhi[i] = (r.1 - this.l_hi[i] * dt) / this.t_hi[i];
-            } else {
-                out_thi[i] = 0.0;
-                out_lhi[i] = 0.0;
+            if rows.has_hi[i] {
+                let dt = -dl + dsv - s.e_hi[i];
+                s.d_thi[i] = dt;
+                s.d_lhi[i] = (s.tg1[i] - s.l_hi[i] * dt) / s.t_hi[i];
             }
-        });
-        self.d_tlo = out;
-        self.d_thi = out_thi;
-        self.d_llo = out_llo;
-        self.d_lhi = out_lhi;
-        self.d_s = out_s;
-        self.d_ls = out_ls;
-    }
-
-    /// Targets with explicitly given affine deltas `(Δt_lo, Δt_hi, Δλ_lo, Δλ_hi, Δs, Δλ_s)`.
-    #[inline]
-    fn targets_from(&self, i: usize, rc: Rc, d: (f64, f64, f64, f64, f64, f64)) -> (f64, f64, f64) {
-        match rc {
-            Rc::Affine => (
-                -self.t_lo[i] * self.l_lo[i],
-                -self.t_hi[i] * self.l_hi[i],
-                -self.s[i] * self.l_s[i],
-            ),
-            Rc::Corrector(smu) => (
-                smu - self.t_lo[i] * self.l_lo[i] - d.0 * d.2,
-                smu - self.t_hi[i] * self.l_hi[i] - d.1 * d.3,
-                smu - self.s[i] * self.l_s[i] - d.4 * d.5,
-            ),
         }
     }
 
-    /// Largest step in `(0, 1/0.995]`-ish keeping every slack and multiplier positive.
+    /// Largest step (up to 1/0.995) keeping every slack and multiplier positive.
     fn max_step(&self) -> f64 {
         let mut a: f64 = 1.0 / 0.995;
+        let (r, s) = (&self.rows, &self.st);
         let mut upd = |v: f64, d: f64| {
             if d < 0.0 {
                 a = a.min(-v / d);
             }
         };
-        self.for_rows(|i, _| {
-            if self.lo[i] > f64::NEG_INFINITY {
-                upd(self.t_lo[i], self.d_tlo[i]);
-                upd(self.l_lo[i], self.d_llo[i]);
+        for i in 0..r.len() {
+            if r.has_lo[i] {
+                upd(s.t_lo[i], s.d_tlo[i]);
+                upd(s.l_lo[i], s.d_llo[i]);
             }
-            if self.hi[i] < f64::INFINITY {
-                upd(self.t_hi[i], self.d_thi[i]);
-                upd(self.l_hi[i], self.d_lhi[i]);
+            if r.has_hi[i] {
+                upd(s.t_hi[i], s.d_thi[i]);
+                upd(s.l_hi[i], s.d_lhi[i]);
             }
-            if self.rho[i] > 0.0 {
-                upd(self.s[i], self.d_s[i]);
-                upd(self.l_s[i], self.d_ls[i]);
+            if r.rho[i] > 0.0 {
+                upd(s.s[i], s.d_s[i]);
+                upd(s.l_s[i], s.d_ls[i]);
             }
-        });
+        }
         a
     }
 }

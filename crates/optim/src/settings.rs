@@ -19,8 +19,8 @@ pub struct SqpSettings {
     /// Converged when feasible and the step's largest entry is below
     /// `tol_step·(1 + ‖z‖∞)`. Default 1e-8.
     pub tol_step: f64,
-    /// Converged when feasible and the predicted merit decrease is below
-    /// `tol_obj·(1 + |objective|)`. Default 1e-12.
+    /// Converged when feasible and the QP model's predicted decrease of the objective is below
+    /// `tol_obj·(1 + |objective|)`. Default 1e-9.
     pub tol_obj: f64,
     /// Regularisation added to the Gauss–Newton Hessian's diagonal. Default 1e-8.
     pub reg: f64,
@@ -28,6 +28,8 @@ pub struct SqpSettings {
     pub max_line_search: usize,
     /// Armijo fraction of the predicted decrease. Default 1e-4.
     pub armijo: f64,
+    /// Try one second-order correction when the full step is rejected. Default true.
+    pub second_order_correction: bool,
 }
 
 impl Default for SqpSettings {
@@ -40,10 +42,11 @@ impl Default for SqpSettings {
             max_time_s: f64::INFINITY,
             tol_qp: 1e-10,
             tol_step: 1e-8,
-            tol_obj: 1e-12,
+            tol_obj: 1e-9,
             reg: 1e-8,
             max_line_search: 20,
             armijo: 1e-4,
+            second_order_correction: true,
         }
     }
 }

@@ -74,6 +74,11 @@ struct Workspace {
     blo: Vec<f64>,
     bhi: Vec<f64>,
     zero_u: Vec<f64>,
+    /// Dynamics defects at the last merit evaluation (`n·nx`).
+    dtrial: Vec<f64>,
+    /// Second-order-correction offsets (`n·nx`) and the saved full step.
+    csoc: Vec<f64>,
+    p0: Vec<f64>,
     ipm: Ipm,
 }
 
@@ -125,7 +130,10 @@ impl Workspace {
         self.blo.resize((n + 1) * nz, 0.0);
         self.bhi.resize((n + 1) * nz, 0.0);
         self.zero_u.resize(nu, 0.0);
-        self.ipm.resize(n, nx, nu, &d.ng);
+        self.dtrial.resize(n * nx, 0.0);
+        self.csoc.resize(n * nx, 0.0);
+        self.p0.resize((n + 1) * nz, 0.0);
+        self.ipm.resize(n, nx, nu);
         self.dims = Some(d.clone());
     }
 }
@@ -223,7 +231,6 @@ impl SqpSolver {
             max_iter: st.max_qp_iter,
             tol: st.tol_qp,
         };
-        let mut nu_pen: f64 = 0.0;
         let mut qp_iters = 0usize;
         let mut status = None;
         let mut iters = 0usize;
@@ -239,7 +246,6 @@ impl SqpSolver {
                 q: &ws.q,
                 ab: &ws.ab,
                 c: &ws.c,
-                gmat: &ws.gmat,
             };
             let (qs, it) = ws.ipm.solve(&qp, ipm_st);
             qp_iters += it;
@@ -253,13 +259,18 @@ impl SqpSolver {
             // Directional derivative estimate of the merit function.
             let mut lam_hard: f64 = norm_inf(&ws.ipm.pi);
             let mut soft_change = 0.0;
-            let nd = ws.ipm.n_dense();
-            for i in 0..nd {
+            for r in 0..ws.ipm.rows.len() {
+                let i = ws.ipm.rows.src[r];
+                if i == u32::MAX {
+                    continue; // boxes stay satisfied: not part of the merit
+                }
+                let i = i as usize;
                 if ws.grho[i] > 0.0 {
                     let viol = (ws.glo[i] - ws.g[i]).max(ws.g[i] - ws.ghi[i]).max(0.0);
-                    soft_change += ws.grho[i] * (ws.ipm.s[i] - viol);
+                    soft_change += ws.grho[i] * (ws.ipm.soft_slack(r) - viol);
                 } else {
-                    lam_hard = lam_hard.max(ws.ipm.l_lo[i]).max(ws.ipm.l_hi[i]);
+                    let (a, b) = ws.ipm.multipliers(r);
+                    lam_hard = lam_hard.max(a).max(b);
                 }
             }
             let qp_lin = dot(&ws.q, step);
@@ -267,22 +278,53 @@ impl SqpSolver {
                 status = Some(SolveStatus::Failed);
                 break;
             }
-            nu_pen = nu_pen.max(1.1 * lam_hard + 1e-3);
+            // The penalty follows the current multipliers (not their running maximum): early
+            // iterates with violated soft rows have multipliers at the soft weights, and a
+            // penalty stuck there turns the merit into a pure feasibility measure that rejects
+            // full steps near the solution (the Maratos effect).
+            let nu_pen = 1.1 * lam_hard + 1e-3;
             let phi0 = cur.phi(nu_pen);
             let dphi = qp_lin + soft_change - nu_pen * cur.hard_l1;
             let obj = cur.cost + cur.penalty;
             let feasible = cur.max_hard <= st.tol_feas;
             let zscale = 1.0 + norm_inf(&ws.z);
+            // Converged: feasible, and the QP model predicts no further objective decrease.
+            let model_decrease = -(qp_lin + soft_change);
             if feasible
-                && (pnorm <= st.tol_step * zscale || -dphi <= st.tol_obj * (1.0 + obj.abs()))
+                && (pnorm <= st.tol_step * zscale
+                    || model_decrease <= st.tol_obj * (1.0 + obj.abs()))
             {
+                // Take the last (tiny) step too when it does not worsen the merit: it carries
+                // the QP's full accuracy at the cost of one evaluation.
+                for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
+                    *zt = z + s;
+                }
+                let trial = merit(p, ws, true);
+                if trial.phi(nu_pen) <= phi0 && trial.max_hard <= st.tol_feas {
+                    std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                    cur = trial;
+                }
                 status = Some(SolveStatus::Converged);
                 break;
             }
-            // Backtracking line search.
+            // Backtracking line search, with one second-order correction when the full step
+            // is rejected (Nocedal & Wright, Sec. 18.3): the QP again with the constraints'
+            // constants taken at the trial point, which bends the step back onto the curved
+            // constraints instead of shortening it.
             let mut alpha = 1.0;
             let mut accepted = false;
-            for _ in 0..st.max_line_search {
+            for ls in 0..st.max_line_search {
+                if ls == 1 && st.second_order_correction {
+                    if let Some(trial) = second_order_correction(p, ws, ipm_st, &mut qp_iters) {
+                        if trial.phi(nu_pen) <= phi0 + st.armijo * dphi.min(0.0) {
+                            std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                            cur = trial;
+                            accepted = true;
+                            alpha = 1.0;
+                            break;
+                        }
+                    }
+                }
                 for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
                     *zt = z + alpha * s;
                 }
@@ -295,6 +337,9 @@ impl SqpSolver {
                     break;
                 }
                 alpha *= 0.5;
+            }
+            if std::env::var_os("SQP_DEBUG").is_some() {
+                eprintln!("sqp it {iters} qp {it} alpha {alpha:.3e} |p| {pnorm:.3e} obj {obj:.6e} hard {:.2e} nu {nu_pen:.2e} dphi {dphi:.3e} soft {:.2e}", cur.max_hard, cur.max_soft);
             }
             if !accepted {
                 // No descent along the QP step: stop where we are.
@@ -337,6 +382,64 @@ impl SqpSolver {
             max_soft_violation: cur.max_soft,
             solve_time_s: start.elapsed().as_secs_f64(),
         })
+    }
+}
+
+/// Solves the QP again with the constraint constants of the rejected full step `p` (in
+/// `ws.ipm.w`, saved to `ws.p0`): dynamics offsets `c(z+p) − J·p`, rows `g(z+p) − G·p`. On
+/// success the corrected point is in `ws.ztrial` and its merit is returned; otherwise `p` is
+/// restored in `ws.ipm.w`.
+fn second_order_correction<P: Ocp + ?Sized>(
+    p: &P,
+    ws: &mut Workspace,
+    ipm_st: IpmSettings,
+    qp_iters: &mut usize,
+) -> Option<Merit> {
+    let d = p.dims();
+    let (n, nx, nu) = (d.n, d.nx, d.nu);
+    let nz = nx + nu;
+    ws.p0.copy_from_slice(&ws.ipm.w);
+    // Constants at the full step (the last trial evaluated was α = 1).
+    for (zt, (z, s)) in ws.ztrial.iter_mut().zip(ws.z.iter().zip(&ws.p0)) {
+        *zt = z + s;
+    }
+    let _ = merit(p, ws, true);
+    for k in 0..n {
+        let abk = &ws.ab[k * nx * nz..(k + 1) * nx * nz];
+        for i in 0..nx {
+            let jp = dot(&abk[i * nz..(i + 1) * nz], &ws.p0[k * nz..(k + 1) * nz])
+                - ws.p0[(k + 1) * nz + i];
+            ws.csoc[k * nx + i] = ws.dtrial[k * nx + i] - jp;
+        }
+    }
+    let rows = &mut ws.ipm.rows;
+    for r in 0..rows.len() {
+        let i = rows.src[r];
+        if i != u32::MAX {
+            let (i, k) = (i as usize, rows.stage[r] as usize);
+            let gp = dot(&ws.gmat[i * nz..(i + 1) * nz], &ws.p0[k * nz..(k + 1) * nz]);
+            rows.g0[r] = ws.g[i] - gp;
+        }
+    }
+    let qp = QpData {
+        h: &ws.h,
+        q: &ws.q,
+        ab: &ws.ab,
+        c: &ws.csoc,
+    };
+    let (qs, it) = ws.ipm.solve(&qp, ipm_st);
+    *qp_iters += it;
+    let ok = qs != QpStatus::Failed && ws.ipm.w.iter().all(|v| v.is_finite());
+    if ok {
+        for (zt, (z, s)) in ws.ztrial.iter_mut().zip(ws.z.iter().zip(&ws.ipm.w)) {
+            *zt = z + s;
+        }
+        let m = merit(p, ws, true);
+        ws.ipm.w.copy_from_slice(&ws.p0);
+        Some(m)
+    } else {
+        ws.ipm.w.copy_from_slice(&ws.p0);
+        None
     }
 }
 
@@ -462,31 +565,28 @@ fn linearize<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, reg: f64) -> bool {
     ok
 }
 
-/// Copies the linearised rows and the boxes into the interior-point workspace.
+/// Lists the linearised rows and the boxes in the interior-point workspace.
 fn load_rows(ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
     let nz = nx + nu;
-    let nd = ws.ipm.n_dense();
-    let ipm = &mut ws.ipm;
-    ipm.lo[..nd].copy_from_slice(&ws.glo);
-    ipm.hi[..nd].copy_from_slice(&ws.ghi);
-    ipm.rho[..nd].copy_from_slice(&ws.grho);
-    ipm.g0[..nd].copy_from_slice(&ws.g);
+    let rows = &mut ws.ipm.rows;
+    rows.clear();
     for k in 0..=n {
-        for j in 0..nz {
-            let i = nd + k * nz + j;
-            let fixed = (k == 0 && j < nx) || (k == n && j >= nx);
-            ipm.lo[i] = if fixed {
-                f64::NEG_INFINITY
-            } else {
-                ws.blo[k * nz + j]
-            };
-            ipm.hi[i] = if fixed {
-                f64::INFINITY
-            } else {
-                ws.bhi[k * nz + j]
-            };
-            ipm.rho[i] = 0.0;
-            ipm.g0[i] = ws.z[k * nz + j];
+        for i in ws.goff[k]..ws.goff[k + 1] {
+            rows.push_dense(
+                k,
+                &ws.gmat[i * nz..(i + 1) * nz],
+                ws.g[i],
+                ws.glo[i],
+                ws.ghi[i],
+                ws.grho[i],
+                i as u32,
+            );
+        }
+        // x_0 is fixed and u_N does not exist: no boxes there.
+        let (j0, j1) = (if k == 0 { nx } else { 0 }, if k == n { nx } else { nz });
+        for j in j0..j1 {
+            let b = k * nz + j;
+            rows.push_box(k, j, ws.z[b], ws.blo[b], ws.bhi[b]);
         }
     }
 }
@@ -505,7 +605,9 @@ fn merit<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool) -> Merit {
         if k < n {
             p.dynamics(k, x, u, &mut ws.f, None);
             for i in 0..nx {
-                let e = (ws.f[i] - z[(k + 1) * nz + i]).abs();
+                let dv = ws.f[i] - z[(k + 1) * nz + i];
+                ws.dtrial[k * nx + i] = dv;
+                let e = dv.abs();
                 m.hard_l1 += e;
                 m.max_hard = m.max_hard.max(e);
             }

@@ -30,7 +30,9 @@
 pub fn circle_covering(length: f64, width: f64, m: usize) -> (Vec<f64>, f64) {
     let m = m.max(1);
     let seg = length / m as f64;
-    let offsets = (0..m).map(|j| (j as f64 + 0.5) * seg - 0.5 * length).collect();
+    let offsets = (0..m)
+        .map(|j| (j as f64 + 0.5) * seg - 0.5 * length)
+        .collect();
     let radius = ((0.5 * seg).powi(2) + (0.5 * width).powi(2)).sqrt();
     (offsets, radius)
 }
@@ -98,7 +100,11 @@ pub fn ellipse_metric(d: f64, kappa: f64, cov: [f64; 3]) -> [f64; 3] {
     let a1 = d + kappa * l1.sqrt();
     let a2 = d + kappa * l2.sqrt();
     let (i1, i2) = (1.0 / (a1 * a1), 1.0 / (a2 * a2));
-    [c * c * i1 + s * s * i2, c * s * (i1 - i2), s * s * i1 + c * c * i2]
+    [
+        c * c * i1 + s * s * i2,
+        c * s * (i1 - i2),
+        s * s * i1 + c * c * i2,
+    ]
 }
 
 /// Value and gradient (w.r.t. `Δ`) of `d·√(ΔᵀMΔ)`.
@@ -123,20 +129,34 @@ mod tests {
             for i in 0..=48 {
                 for j in 0..=19 {
                     let (px, py) = (-2.4 + 0.1 * i as f64, -0.95 + 0.1 * j as f64);
-                    let inside = off.iter().any(|o| ((px - o).powi(2) + py * py).sqrt() <= r + 1e-9);
+                    let inside = off
+                        .iter()
+                        .any(|o| ((px - o).powi(2) + py * py).sqrt() <= r + 1e-9);
                     assert!(inside, "m = {m}: ({px}, {py}) not covered");
                 }
             }
         }
         let (off, r) = circle_covering(4.8, 1.875, 2);
-        assert!((off[0] + 1.2).abs() < 1e-12 && (off[1] - 1.2).abs() < 1e-12, "{off:?}");
+        assert!(
+            (off[0] + 1.2).abs() < 1e-12 && (off[1] - 1.2).abs() < 1e-12,
+            "{off:?}"
+        );
         assert!((r - (1.2f64.powi(2) + 0.9375f64.powi(2)).sqrt()).abs() < 1e-12);
     }
 
     #[test]
     fn normal_quantile_known_values() {
-        for (p, z) in [(0.5, 0.0), (0.95, 1.6448536269514722), (0.99, 2.3263478740408408), (0.025, -1.959963984540054)] {
-            assert!((normal_quantile(p) - z).abs() < 1e-8, "{p}: {} vs {z}", normal_quantile(p));
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.95, 1.6448536269514722),
+            (0.99, 2.3263478740408408),
+            (0.025, -1.959963984540054),
+        ] {
+            assert!(
+                (normal_quantile(p) - z).abs() < 1e-8,
+                "{p}: {} vs {z}",
+                normal_quantile(p)
+            );
         }
     }
 
@@ -149,7 +169,10 @@ mod tests {
             let h = 1e-6;
             let fx = (f(dx + h, dy) - f(dx - h, dy)) / (2.0 * h);
             let fy = (f(dx, dy + h) - f(dx, dy - h)) / (2.0 * h);
-            assert!((g[0] - fx).abs() < 1e-6 && (g[1] - fy).abs() < 1e-6, "{g:?} vs {fx}, {fy}");
+            assert!(
+                (g[0] - fx).abs() < 1e-6 && (g[1] - fy).abs() < 1e-6,
+                "{g:?} vs {fx}, {fy}"
+            );
         }
     }
 
@@ -158,7 +181,11 @@ mod tests {
         // Σ with σ = 2 along 30° and σ = 0.5 across: the boundary g = d lies at d + κσ on each axis.
         let (th, s1, s2, d, k) = (0.5236f64, 2.0, 0.5, 3.0, 1.645);
         let (s, c) = th.sin_cos();
-        let cov = [c * c * s1 * s1 + s * s * s2 * s2, c * s * (s1 * s1 - s2 * s2), s * s * s1 * s1 + c * c * s2 * s2];
+        let cov = [
+            c * c * s1 * s1 + s * s * s2 * s2,
+            c * s * (s1 * s1 - s2 * s2),
+            s * s * s1 * s1 + c * c * s2 * s2,
+        ];
         let m = ellipse_metric(d, k, cov);
         let a1 = d + k * s1;
         let a2 = d + k * s2;

@@ -66,7 +66,11 @@ pub struct RowSpec {
 
 /// Distance travelled in `t` from `v0` at constant `a` until the speed reaches `vlim`.
 fn travel(v0: f64, a: f64, vlim: f64, t: f64) -> f64 {
-    let t1 = if a == 0.0 { t } else { ((vlim - v0) / a).clamp(0.0, t) };
+    let t1 = if a == 0.0 {
+        t
+    } else {
+        ((vlim - v0) / a).clamp(0.0, t)
+    };
     v0 * t1 + 0.5 * a * t1 * t1 + (v0 + a * t1) * (t - t1)
 }
 
@@ -98,9 +102,20 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
         if k == 0 {
             continue;
         }
-        p.rows.push(soft_row(RowKind::SlipFront, -prm.alpha_f_max, prm.alpha_f_max, sw.slip));
-        p.rows.push(soft_row(RowKind::SlipRear, -prm.alpha_r_max, prm.alpha_r_max, sw.slip));
-        p.rows.push(soft_row(RowKind::Rollover, -ay_max, ay_max, sw.rollover));
+        p.rows.push(soft_row(
+            RowKind::SlipFront,
+            -prm.alpha_f_max,
+            prm.alpha_f_max,
+            sw.slip,
+        ));
+        p.rows.push(soft_row(
+            RowKind::SlipRear,
+            -prm.alpha_r_max,
+            prm.alpha_r_max,
+            sw.slip,
+        ));
+        p.rows
+            .push(soft_row(RowKind::Rollover, -ay_max, ay_max, sw.rollover));
         for &o in &p.ego_offsets {
             p.rows.push(soft_row(
                 RowKind::Road { offset: o },
@@ -159,7 +174,14 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
 }
 
 /// Evaluates the rows of stage `k` and, when asked, their Jacobian (`ng × (NX+NU)`).
-pub(super) fn evaluate(p: &IaProblem, k: usize, x: &[f64], u: &[f64], g: &mut [f64], mut jac: Option<&mut [f64]>) {
+pub(super) fn evaluate(
+    p: &IaProblem,
+    k: usize,
+    x: &[f64],
+    u: &[f64],
+    g: &mut [f64],
+    mut jac: Option<&mut [f64]>,
+) {
     let nz = NX + NU;
     let mut xv = [0.0; vehicle::NX];
     xv.copy_from_slice(&x[..vehicle::NX]);
@@ -172,7 +194,8 @@ pub(super) fn evaluate(p: &IaProblem, k: usize, x: &[f64], u: &[f64], g: &mut [f
         let jrow = jac.as_deref_mut().map(|j| &mut j[i * nz..(i + 1) * nz]);
         match row.kind {
             RowKind::SlipFront | RowKind::SlipRear => {
-                let (a, da) = *slip.get_or_insert_with(|| vehicle::slip_angles_jacobian(&p.params, &xv));
+                let (a, da) =
+                    *slip.get_or_insert_with(|| vehicle::slip_angles_jacobian(&p.params, &xv));
                 let w = usize::from(row.kind == RowKind::SlipRear);
                 g[i] = a[w];
                 if let Some(jr) = jrow {

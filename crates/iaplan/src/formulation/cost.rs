@@ -20,7 +20,14 @@ pub(super) fn residual_count(k: usize, n: usize) -> usize {
     }
 }
 
-pub(super) fn residuals(p: &IaProblem, k: usize, x: &[f64], u: &[f64], r: &mut [f64], jac: Option<&mut [f64]>) {
+pub(super) fn residuals(
+    p: &IaProblem,
+    k: usize,
+    x: &[f64],
+    u: &[f64],
+    r: &mut [f64],
+    jac: Option<&mut [f64]>,
+) {
     let w = &p.settings.weights;
     let n = p.dims.n;
     let nz = NX + NU;
@@ -28,7 +35,13 @@ pub(super) fn residuals(p: &IaProblem, k: usize, x: &[f64], u: &[f64], r: &mut [
     // (residual index, column, coefficient) entries of a linear map plus offsets
     if k < n {
         let state = if k > 0 { 1.0 } else { 0.0 };
-        let (wa, wg, wj, wv, wl) = (s(w.accel), s(w.steer_rate), s(w.jerk), s(w.speed) * state, s(w.lane) * state);
+        let (wa, wg, wj, wv, wl) = (
+            s(w.accel),
+            s(w.steer_rate),
+            s(w.jerk),
+            s(w.speed) * state,
+            s(w.lane) * state,
+        );
         r[0] = wa * u[ACCEL];
         r[1] = wg * u[GAMMA];
         r[2] = wj * (u[ACCEL] - x[A_PREV]);

@@ -5,7 +5,14 @@ use super::{IaProblem, A_PREV, NU, NX};
 use crate::vehicle::{self, ACCEL, NX as VNX};
 
 /// `x_{k+1} = f_k(x, u)` and, when asked, `[∂f/∂x ∂f/∂u]` (`NX × (NX+NU)`, row-major).
-pub(super) fn step(p: &IaProblem, k: usize, x: &[f64], u: &[f64], f: &mut [f64], jac: Option<&mut [f64]>) {
+pub(super) fn step(
+    p: &IaProblem,
+    k: usize,
+    x: &[f64],
+    u: &[f64],
+    f: &mut [f64],
+    jac: Option<&mut [f64]>,
+) {
     let mut xv = [0.0; VNX];
     xv.copy_from_slice(&x[..VNX]);
     let uv = [u[0], u[1]];

@@ -236,7 +236,11 @@ pub enum FormulationError {
     Vehicle(#[from] vehicle::VehicleError),
 }
 
-fn invalid(field: impl Into<String>, value: f64, requirement: impl Into<String>) -> FormulationError {
+fn invalid(
+    field: impl Into<String>,
+    value: f64,
+    requirement: impl Into<String>,
+) -> FormulationError {
     FormulationError::Invalid {
         field: field.into(),
         value,
@@ -287,16 +291,27 @@ impl FormulationSettings {
                 return Err(invalid(f, v, "must be finite and positive"));
             }
         }
-        for (f, v) in [("ego_circles", self.ego_circles), ("obstacle_circles", self.obstacle_circles)] {
+        for (f, v) in [
+            ("ego_circles", self.ego_circles),
+            ("obstacle_circles", self.obstacle_circles),
+        ] {
             if v == 0 || v > 8 {
                 return Err(invalid(f, v as f64, "must be between 1 and 8"));
             }
         }
         if !(self.probability >= 0.5 && self.probability < 1.0) {
-            return Err(invalid("probability", self.probability, "must be in [0.5, 1)"));
+            return Err(invalid(
+                "probability",
+                self.probability,
+                "must be in [0.5, 1)",
+            ));
         }
         if !(self.jerk_max > 0.0 && self.jerk_max.is_finite()) {
-            return Err(invalid("jerk_max", self.jerk_max, "must be finite and positive"));
+            return Err(invalid(
+                "jerk_max",
+                self.jerk_max,
+                "must be finite and positive",
+            ));
         }
         Ok(())
     }
@@ -356,7 +371,8 @@ impl IaProblem {
         let disc = (0..n)
             .map(|k| Discretisation::for_speed(params, vx_low[k + 1], dt))
             .collect();
-        let (rect_offsets, ego_radius) = collision::circle_covering(params.length, params.width, settings.ego_circles);
+        let (rect_offsets, ego_radius) =
+            collision::circle_covering(params.length, params.width, settings.ego_circles);
         // Rectangle centre relative to the CG: midway between the axles (equal overhangs).
         let centre = 0.5 * (params.l1 - params.l2);
         let ego_offsets: Vec<f64> = rect_offsets.iter().map(|o| o + centre).collect();
@@ -427,7 +443,11 @@ impl IaProblem {
     }
 }
 
-fn validate_request(p: &VehicleParams, s: &FormulationSettings, r: &PlanRequest<'_>) -> Result<(), FormulationError> {
+fn validate_request(
+    p: &VehicleParams,
+    s: &FormulationSettings,
+    r: &PlanRequest<'_>,
+) -> Result<(), FormulationError> {
     const NAMES: [&str; VNX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
     for (i, &v) in r.x0.iter().enumerate() {
         if !v.is_finite() {
@@ -439,12 +459,19 @@ fn validate_request(p: &VehicleParams, s: &FormulationSettings, r: &PlanRequest<
         return Err(invalid(
             "ego.vx",
             vx,
-            format!("must lie in [vx_min, vx_max] = [{}, {}] m/s", p.vx_min, p.vx_max),
+            format!(
+                "must lie in [vx_min, vx_max] = [{}, {}] m/s",
+                p.vx_min, p.vx_max
+            ),
         ));
     }
     let steer = r.x0[vehicle::DELTA];
     if steer.abs() > p.delta_max {
-        return Err(invalid("ego.steer", steer, format!("must lie within ±delta_max = {} rad", p.delta_max)));
+        return Err(invalid(
+            "ego.steer",
+            steer,
+            format!("must lie within ±delta_max = {} rad", p.delta_max),
+        ));
     }
     if !r.a_prev.is_finite() {
         return Err(invalid("a_prev", r.a_prev, "must be finite"));
@@ -463,17 +490,29 @@ fn validate_request(p: &VehicleParams, s: &FormulationSettings, r: &PlanRequest<
     }
     for (k, &v) in r.v_pre.iter().enumerate() {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(invalid(format!("v_pre[{k}]"), v, "must be finite and non-negative"));
+            return Err(invalid(
+                format!("v_pre[{k}]"),
+                v,
+                "must be finite and non-negative",
+            ));
         }
     }
     if !(r.road.y_min.is_finite() && r.road.y_max.is_finite() && r.road.y_max > r.road.y_min) {
-        return Err(invalid("road.y_max", r.road.y_max, format!("must be finite and above road.y_min = {}", r.road.y_min)));
+        return Err(invalid(
+            "road.y_max",
+            r.road.y_max,
+            format!("must be finite and above road.y_min = {}", r.road.y_min),
+        ));
     }
     for o in r.obstacles {
         let name = |f: &str| format!("obstacle {}.{f}", o.id);
         for (f, v) in [("length", o.length), ("width", o.width)] {
             if !(v > 0.0 && v.is_finite() && v < 100.0) {
-                return Err(invalid(name(f), v, "must be positive, finite and below 100 m"));
+                return Err(invalid(
+                    name(f),
+                    v,
+                    "must be positive, finite and below 100 m",
+                ));
             }
         }
         for (f, len) in [("poses", o.poses.len()), ("cov", o.cov.len())] {

@@ -80,7 +80,9 @@ pub fn follow_lane(
             }
             let free = 1.0 - (v / desired).powf(fp.delta);
             let inter = if gap.is_finite() {
-                let sstar = fp.min_gap + v * fp.headway + v * (v - vl) / (2.0 * (a_max * fp.comfort_decel).sqrt());
+                let sstar = fp.min_gap
+                    + v * fp.headway
+                    + v * (v - vl) / (2.0 * (a_max * fp.comfort_decel).sqrt());
                 (sstar.max(0.0) / gap.max(0.1)).powi(2)
             } else {
                 0.0
@@ -110,8 +112,23 @@ mod tests {
 
     #[test]
     fn free_lane_accelerates_towards_desired_speed_within_limits() {
-        let v = follow_lane(0.0, 2.0, 25.0, 33.0, 2.0, 4.0, &[], 20, 0.5, -2.0, 2.0, &FollowParams::default());
-        assert!(v.windows(2).all(|w| w[1] >= w[0] - 1e-12 && w[1] - w[0] <= 2.0 * 0.5 + 1e-9));
+        let v = follow_lane(
+            0.0,
+            2.0,
+            25.0,
+            33.0,
+            2.0,
+            4.0,
+            &[],
+            20,
+            0.5,
+            -2.0,
+            2.0,
+            &FollowParams::default(),
+        );
+        assert!(v
+            .windows(2)
+            .all(|w| w[1] >= w[0] - 1e-12 && w[1] - w[0] <= 2.0 * 0.5 + 1e-9));
         assert!(v[20] > 31.0 && v[20] <= 33.0, "{}", v[20]);
     }
 
@@ -119,7 +136,20 @@ mod tests {
     fn slow_leader_brings_speed_down_to_its_speed() {
         let n = 60;
         let l = leader(80.0, 20.0, n, 0.5);
-        let v = follow_lane(0.0, 2.0, 28.0, 33.0, 2.0, 4.0, &[l], n, 0.5, -2.0, 2.0, &FollowParams::default());
+        let v = follow_lane(
+            0.0,
+            2.0,
+            28.0,
+            33.0,
+            2.0,
+            4.0,
+            &[l],
+            n,
+            0.5,
+            -2.0,
+            2.0,
+            &FollowParams::default(),
+        );
         assert!((v[n] - 20.0).abs() < 0.5, "{}", v[n]);
     }
 
@@ -129,7 +159,20 @@ mod tests {
         for p in &mut l.poses {
             p[1] = 6.0;
         }
-        let v = follow_lane(0.0, 2.0, 25.0, 25.0, 2.0, 4.0, &[l], 20, 0.5, -2.0, 2.0, &FollowParams::default());
+        let v = follow_lane(
+            0.0,
+            2.0,
+            25.0,
+            25.0,
+            2.0,
+            4.0,
+            &[l],
+            20,
+            0.5,
+            -2.0,
+            2.0,
+            &FollowParams::default(),
+        );
         assert!(v.iter().all(|&s| (s - 25.0).abs() < 1e-9));
     }
 }

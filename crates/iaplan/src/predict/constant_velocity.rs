@@ -30,7 +30,12 @@ impl Default for CvNoise {
 }
 
 /// Predicts `n + 1` poses at `t_k = k·dt` moving straight along the heading at constant speed.
-pub fn constant_velocity(v: &ObservedVehicle, n: usize, dt: f64, noise: CvNoise) -> ObstaclePrediction {
+pub fn constant_velocity(
+    v: &ObservedVehicle,
+    n: usize,
+    dt: f64,
+    noise: CvNoise,
+) -> ObstaclePrediction {
     let (s, c) = v.heading.sin_cos();
     let mut poses = Vec::with_capacity(n + 1);
     let mut cov = Vec::with_capacity(n + 1);
@@ -41,7 +46,11 @@ pub fn constant_velocity(v: &ObservedVehicle, n: usize, dt: f64, noise: CvNoise)
         let sa = noise.lat0 + noise.lat_rate * t;
         let (vl, va) = (sl * sl, sa * sa);
         // R diag(vl, va) Rᵀ
-        cov.push([c * c * vl + s * s * va, c * s * (vl - va), s * s * vl + c * c * va]);
+        cov.push([
+            c * c * vl + s * s * va,
+            c * s * (vl - va),
+            s * s * vl + c * c * va,
+        ]);
     }
     ObstaclePrediction {
         id: v.id,

@@ -70,7 +70,10 @@ pub fn dense_two_lane(seed: u64, count: usize) -> DenseScene {
             }
         }
         let y = road.lanes[lane].center;
-        if vehicles.iter().any(|o| (o.y - y).abs() < 0.1 && (o.x - x).abs() < len + 8.0) {
+        if vehicles
+            .iter()
+            .any(|o| (o.y - y).abs() < 0.1 && (o.x - x).abs() < len + 8.0)
+        {
             continue;
         }
         vehicles.push(ObservedVehicle {
