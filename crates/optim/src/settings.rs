@@ -12,6 +12,9 @@ pub struct SqpSettings {
     pub tol_stat: f64,
     /// Feasibility tolerance on dynamics, hard rows and boxes. Default 1e-6.
     pub tol_feas: f64,
+    /// Largest hard violation of a point still reported as [`crate::SolveStatus::Approximate`]
+    /// when the solve stops early (iteration or time limit, no further descent). Default 1e-4.
+    pub tol_feas_approx: f64,
     /// Time limit in seconds (`f64::INFINITY` for none). Default infinity.
     pub max_time_s: f64,
     /// Interior-point tolerance on the QP's scaled KKT residual and duality measure. Default 1e-10.
@@ -30,6 +33,14 @@ pub struct SqpSettings {
     pub armijo: f64,
     /// Try one second-order correction when the full step is rejected. Default true.
     pub second_order_correction: bool,
+    /// Smallest Levenberg–Marquardt damping once damping is switched on (it starts at 0, is
+    /// raised ×4 after a shortened step and lowered ×¼ after a full one). Default 1e-2.
+    pub lm_min: f64,
+    /// Largest Levenberg–Marquardt damping. Default 1e4.
+    pub lm_max: f64,
+    /// Add a damped-BFGS estimate of the constraint curvature to each stage's Gauss–Newton
+    /// Hessian. Default true.
+    pub quasi_newton: bool,
 }
 
 impl Default for SqpSettings {
@@ -39,6 +50,7 @@ impl Default for SqpSettings {
             max_qp_iter: 60,
             tol_stat: 1e-6,
             tol_feas: 1e-6,
+            tol_feas_approx: 1e-4,
             max_time_s: f64::INFINITY,
             tol_qp: 1e-10,
             tol_step: 1e-8,
@@ -47,6 +59,9 @@ impl Default for SqpSettings {
             max_line_search: 20,
             armijo: 1e-4,
             second_order_correction: true,
+            lm_min: 1e-2,
+            lm_max: 1e4,
+            quasi_newton: true,
         }
     }
 }
@@ -69,12 +84,15 @@ impl SqpSettings {
         pos("max_qp_iter", self.max_qp_iter as f64)?;
         pos("tol_stat", self.tol_stat)?;
         pos("tol_feas", self.tol_feas)?;
+        pos("tol_feas_approx", self.tol_feas_approx)?;
         pos("max_time_s", self.max_time_s)?;
         pos("tol_qp", self.tol_qp)?;
         pos("tol_step", self.tol_step)?;
         pos("tol_obj", self.tol_obj)?;
         pos("reg", self.reg)?;
         pos("max_line_search", self.max_line_search as f64)?;
+        pos("lm_min", self.lm_min)?;
+        pos("lm_max", self.lm_max)?;
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(OptimError::Setting {
                 field: "armijo",

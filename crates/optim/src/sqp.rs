@@ -79,6 +79,17 @@ struct Workspace {
     /// Second-order-correction offsets (`n·nx`) and the saved full step.
     csoc: Vec<f64>,
     p0: Vec<f64>,
+    /// Quasi-Newton curvature blocks `B_k` (`(n+1)·nz²`), the previous iterate, its
+    /// Jacobians and multipliers (for the secant pair), and scratch vectors.
+    bq: Vec<f64>,
+    z_old: Vec<f64>,
+    ab_old: Vec<f64>,
+    gmat_old: Vec<f64>,
+    pi_old: Vec<f64>,
+    lam_old: Vec<f64>,
+    sv: Vec<f64>,
+    yv: Vec<f64>,
+    bs: Vec<f64>,
     ipm: Ipm,
 }
 
@@ -133,6 +144,19 @@ impl Workspace {
         self.dtrial.resize(n * nx, 0.0);
         self.csoc.resize(n * nx, 0.0);
         self.p0.resize((n + 1) * nz, 0.0);
+        let nb = (n + 1) * nz * nz;
+        if self.bq.len() != nb {
+            self.bq.clear();
+            self.bq.resize(nb, 0.0);
+        }
+        self.z_old.resize((n + 1) * nz, 0.0);
+        self.ab_old.resize(n * nx * nz, 0.0);
+        self.gmat_old.resize(nd * nz, 0.0);
+        self.pi_old.resize(n * nx, 0.0);
+        self.lam_old.resize(nd, 0.0);
+        self.sv.resize(nz, 0.0);
+        self.yv.resize(nz, 0.0);
+        self.bs.resize(nz, 0.0);
         self.ipm.resize(n, nx, nu);
         self.dims = Some(d.clone());
     }
@@ -152,6 +176,22 @@ impl SqpSolver {
     /// The settings in use.
     pub fn settings(&self) -> &SqpSettings {
         &self.settings
+    }
+
+    /// Shifts the learned curvature by one stage, as [`Trajectory::shift`] does the guess, so
+    /// that a receding-horizon solve starts with the previous solve's curvature estimate.
+    pub fn shift_curvature(&mut self) {
+        if let Some(d) = &self.ws.dims {
+            let nz2 = d.nz() * d.nz();
+            if self.ws.bq.len() > nz2 {
+                self.ws.bq.copy_within(nz2.., 0);
+            }
+        }
+    }
+
+    /// Forgets the learned curvature (for a new, unrelated problem).
+    pub fn reset_curvature(&mut self) {
+        self.ws.bq.fill(0.0);
     }
 
     /// Solves from the initial guess in `traj` (for receding horizon: the previous solution
@@ -235,10 +275,22 @@ impl SqpSolver {
         let mut status = None;
         let mut iters = 0usize;
         let mut cur = merit(p, ws, false);
+        // Levenberg–Marquardt damping of the Gauss–Newton Hessian: raised after a shortened
+        // step (the model overshot: curvature it does not see, e.g. of the dynamics weighted by
+        // their multipliers), lowered after a full one.
+        let mut damping = 0.0;
         while iters < st.max_iter {
-            if !linearize(p, ws, st.reg) {
+            if !linearize(p, ws, st.reg + damping) {
                 status = Some(SolveStatus::Failed);
                 break;
+            }
+            if st.quasi_newton {
+                if iters > 0 {
+                    update_curvature(ws, n, nx, nu);
+                }
+                for (h, b) in ws.h.iter_mut().zip(&ws.bq) {
+                    *h += b;
+                }
             }
             load_rows(ws, n, nx, nu);
             let qp = QpData {
@@ -250,10 +302,30 @@ impl SqpSolver {
             let (qs, it) = ws.ipm.solve(&qp, ipm_st);
             qp_iters += it;
             if qs == QpStatus::Failed {
+                if st.quasi_newton && ws.bq.iter().any(|&b| b != 0.0) {
+                    // The curvature estimate may have spoilt the QP: forget it and retry.
+                    ws.bq.fill(0.0);
+                    continue;
+                }
                 status = Some(SolveStatus::Failed);
                 break;
             }
             iters += 1;
+            if st.quasi_newton {
+                // Remember the point, its Jacobians and the QP's multipliers for the secant pair.
+                ws.z_old.copy_from_slice(&ws.z);
+                ws.ab_old.copy_from_slice(&ws.ab);
+                ws.gmat_old.copy_from_slice(&ws.gmat);
+                ws.pi_old.copy_from_slice(&ws.ipm.pi);
+                ws.lam_old.fill(0.0);
+                for r in 0..ws.ipm.rows.len() {
+                    let i = ws.ipm.rows.src[r];
+                    if i != u32::MAX {
+                        let (lo, hi) = ws.ipm.multipliers(r);
+                        ws.lam_old[i as usize] = hi - lo;
+                    }
+                }
+            }
             let step = &ws.ipm.w;
             let pnorm = norm_inf(step);
             // Directional derivative estimate of the merit function.
@@ -330,7 +402,12 @@ impl SqpSolver {
                 }
                 let trial = merit(p, ws, true);
                 let phi = trial.phi(nu_pen);
-                if phi.is_finite() && phi <= phi0 + st.armijo * alpha * dphi.min(0.0) {
+                // Near a solution, rounding can make the predicted decrease vanish or change
+                // sign; a step that then restores feasibility without costing merit is taken.
+                let restores =
+                    trial.hard_l1 <= 0.5 * cur.hard_l1 && phi <= phi0 + 1e-9 * phi0.abs();
+                if phi.is_finite() && (phi <= phi0 + st.armijo * alpha * dphi.min(0.0) || restores)
+                {
                     std::mem::swap(&mut ws.z, &mut ws.ztrial);
                     cur = trial;
                     accepted = true;
@@ -338,12 +415,23 @@ impl SqpSolver {
                 }
                 alpha *= 0.5;
             }
+            if accepted {
+                damping = if alpha >= 1.0 {
+                    damping * 0.25
+                } else {
+                    (damping * 4.0).max(st.lm_min)
+                }
+                .min(st.lm_max);
+                if damping < st.lm_min {
+                    damping = 0.0;
+                }
+            }
             if std::env::var_os("SQP_DEBUG").is_some() {
                 eprintln!("sqp it {iters} qp {it} alpha {alpha:.3e} |p| {pnorm:.3e} obj {obj:.6e} hard {:.2e} nu {nu_pen:.2e} dphi {dphi:.3e} soft {:.2e}", cur.max_hard, cur.max_soft);
             }
             if !accepted {
                 // No descent along the QP step: stop where we are.
-                status = Some(if feasible {
+                status = Some(if cur.max_hard <= st.tol_feas_approx {
                     SolveStatus::Approximate
                 } else {
                     SolveStatus::Failed
@@ -351,7 +439,7 @@ impl SqpSolver {
                 break;
             }
             if start.elapsed().as_secs_f64() > st.max_time_s {
-                status = Some(if cur.max_hard <= st.tol_feas {
+                status = Some(if cur.max_hard <= st.tol_feas_approx {
                     SolveStatus::Approximate
                 } else {
                     SolveStatus::MaxTime
@@ -359,11 +447,14 @@ impl SqpSolver {
                 break;
             }
         }
-        let status = status.unwrap_or(if cur.max_hard <= st.tol_feas {
+        let status = status.unwrap_or(if cur.max_hard <= st.tol_feas_approx {
             SolveStatus::Approximate
         } else {
             SolveStatus::MaxIterations
         });
+        if std::env::var_os("SQP_DEBUG").is_some() {
+            eprintln!("sqp end {status:?} after {iters}");
+        }
         // z → trajectory
         for k in 0..=n {
             traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
@@ -440,6 +531,92 @@ fn second_order_correction<P: Ocp + ?Sized>(
     } else {
         ws.ipm.w.copy_from_slice(&ws.p0);
         None
+    }
+}
+
+/// Damped BFGS update (Powell 1978) of each stage's curvature block `B_k`, the part of the
+/// Lagrangian Hessian the Gauss–Newton term misses (dynamics and rows weighted by their
+/// multipliers). Secant pair per stage: `s = z_k − z_k^old`,
+/// `y = (J_k − J_k^old)ᵀ·multipliers^old`, so `B_k` learns `Σ μ·∇²c` along the steps taken.
+/// The damping keeps every `B_k` positive semi-definite, so the QP stays convex.
+fn update_curvature(ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
+    let nz = nx + nu;
+    for k in 0..=n {
+        let w = if k < n { nz } else { nx };
+        let mut ss = 0.0;
+        for j in 0..nz {
+            let v = if j < w {
+                ws.z[k * nz + j] - ws.z_old[k * nz + j]
+            } else {
+                0.0
+            };
+            ws.sv[j] = v;
+            ss += v * v;
+        }
+        if ss < 1e-20 {
+            continue;
+        }
+        ws.yv.fill(0.0);
+        if k < n {
+            for i in 0..nx {
+                let pi = ws.pi_old[k * nx + i];
+                if pi != 0.0 {
+                    let (a, b) = (
+                        &ws.ab[(k * nx + i) * nz..(k * nx + i + 1) * nz],
+                        &ws.ab_old[(k * nx + i) * nz..(k * nx + i + 1) * nz],
+                    );
+                    for j in 0..nz {
+                        ws.yv[j] += (a[j] - b[j]) * pi;
+                    }
+                }
+            }
+        }
+        for i in ws.goff[k]..ws.goff[k + 1] {
+            let lam = ws.lam_old[i];
+            if lam != 0.0 {
+                let (a, b) = (
+                    &ws.gmat[i * nz..(i + 1) * nz],
+                    &ws.gmat_old[i * nz..(i + 1) * nz],
+                );
+                for j in 0..nz {
+                    ws.yv[j] += (a[j] - b[j]) * lam;
+                }
+            }
+        }
+        if !ws.yv.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let bk = &mut ws.bq[k * nz * nz..(k + 1) * nz * nz];
+        let mut sbs = 0.0;
+        for i in 0..nz {
+            ws.bs[i] = dot(&bk[i * nz..(i + 1) * nz], &ws.sv);
+            sbs += ws.sv[i] * ws.bs[i];
+        }
+        let mut sy = dot(&ws.sv, &ws.yv);
+        if sbs > 1e-12 * ss {
+            if sy < 0.2 * sbs {
+                let th = 0.8 * sbs / (sbs - sy);
+                for j in 0..nz {
+                    ws.yv[j] = th * ws.yv[j] + (1.0 - th) * ws.bs[j];
+                }
+                sy = dot(&ws.sv, &ws.yv);
+            }
+            for i in 0..nz {
+                for j in 0..nz {
+                    bk[i * nz + j] += ws.yv[i] * ws.yv[j] / sy - ws.bs[i] * ws.bs[j] / sbs;
+                }
+            }
+        } else if sy > 1e-8 * ss.sqrt() * norm_inf(&ws.yv) && sy > 0.0 {
+            // First curvature seen along this stage: the rank-one secant matrix y yᵀ / sᵀy.
+            for i in 0..nz {
+                for j in 0..nz {
+                    bk[i * nz + j] += ws.yv[i] * ws.yv[j] / sy;
+                }
+            }
+        }
+        if !bk.iter().all(|v| v.is_finite()) {
+            bk.fill(0.0);
+        }
     }
 }
 

@@ -1,0 +1,320 @@
+//! The paper's Fig. 15 experiment (E3, SPEC §7): planning time per cycle versus the number of
+//! obstacles in range, over warm-started receding-horizon sequences on seeded dense two-lane
+//! scenes.
+//!
+//! One sequence: a [`dense_two_lane`] scene with `count` cars; every cycle predicts each car
+//! at constant velocity, builds the car-following reference `v_pre` for the ego's lane,
+//! builds the [`IaProblem`] and solves it warm-started from the previous plan shifted by one
+//! step. The ego then moves to the plan's first step (the cycle period is the planning step
+//! Δt, so the shift is exact) and the traffic moves on at constant speed. Traffic that leaves
+//! the window −60 … +250 m around the ego re-enters at its other end, so `count` cars stay in
+//! perception range throughout. The planning time of a cycle is the time to build the
+//! problem (prediction, reference, formulation) plus the solve.
+//!
+//! With the `ipopt` feature the same problems are also solved by IPOPT, warm-started from its
+//! own previous solution, in the same run.
+
+use std::time::Instant;
+
+use iaplan_optim::{SqpSettings, SqpSolver, Trajectory};
+
+use crate::formulation::{FormulationSettings, IaProblem, PlanRequest};
+use crate::heuristic::{follow_lane, FollowParams};
+use crate::predict::{constant_velocity, CvNoise};
+use crate::scene::generate::dense_two_lane;
+use crate::vehicle::{self, VehicleParams};
+
+/// Which solvers to time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchSolver {
+    /// The pure-Rust SQP / Riccati interior-point solver.
+    Sqp,
+    /// IPOPT on the identical NLP (feature `ipopt`).
+    Ipopt,
+}
+
+impl BenchSolver {
+    /// Name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sqp => "iaplan-sqp",
+            Self::Ipopt => "ipopt",
+        }
+    }
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// Obstacle counts, one table row each. Default 0, 2, 4, 6, 8, 10, 15, 20, 30 (Fig. 15).
+    pub obstacles: Vec<usize>,
+    /// Sequences (scene seeds) per count. Default 5.
+    pub sequences: usize,
+    /// Cycles per sequence. Default 40 (20 s of driving).
+    pub cycles: usize,
+    /// Seed of the first sequence. Default 0.
+    pub seed: u64,
+    /// Solvers to time. Default: ours, plus IPOPT when built with it.
+    pub solvers: Vec<BenchSolver>,
+    /// Formulation settings.
+    pub formulation: FormulationSettings,
+    /// Our solver's settings.
+    pub sqp: SqpSettings,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        let mut solvers = vec![BenchSolver::Sqp];
+        if cfg!(feature = "ipopt") {
+            solvers.push(BenchSolver::Ipopt);
+        }
+        Self {
+            obstacles: vec![0, 2, 4, 6, 8, 10, 15, 20, 30],
+            sequences: 5,
+            cycles: 40,
+            seed: 0,
+            solvers,
+            formulation: FormulationSettings::default(),
+            sqp: SqpSettings::default(),
+        }
+    }
+}
+
+/// One row of the table: a solver at one obstacle count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchRow {
+    /// Solver name.
+    pub solver: String,
+    /// Obstacles in range.
+    pub obstacles: usize,
+    /// Cycles timed.
+    pub samples: usize,
+    /// Median planning time \[ms\].
+    pub p50_ms: f64,
+    /// 95th percentile \[ms\].
+    pub p95_ms: f64,
+    /// 99th percentile \[ms\].
+    pub p99_ms: f64,
+    /// Maximum \[ms\].
+    pub max_ms: f64,
+    /// Mean outer iterations per cycle.
+    pub mean_iterations: f64,
+    /// Cycles whose status was not usable (neither converged nor approximate).
+    pub failures: usize,
+}
+
+/// Percentile `q ∈ [0, 1]` of sorted data (nearest rank).
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+#[derive(Default)]
+struct Samples {
+    ms: Vec<f64>,
+    iterations: usize,
+    failures: usize,
+}
+
+impl Samples {
+    fn row(mut self, solver: BenchSolver, obstacles: usize) -> BenchRow {
+        self.ms.sort_by(f64::total_cmp);
+        let n = self.ms.len();
+        BenchRow {
+            solver: solver.name().to_string(),
+            obstacles,
+            samples: n,
+            p50_ms: percentile(&self.ms, 0.5),
+            p95_ms: percentile(&self.ms, 0.95),
+            p99_ms: percentile(&self.ms, 0.99),
+            max_ms: self.ms.last().copied().unwrap_or(f64::NAN),
+            mean_iterations: self.iterations as f64 / n.max(1) as f64,
+            failures: self.failures,
+        }
+    }
+}
+
+/// Runs the benchmark; `progress(done, total)` is called after every sequence.
+pub fn run(cfg: &BenchConfig, progress: &mut dyn FnMut(usize, usize)) -> Vec<BenchRow> {
+    let total = cfg.obstacles.len() * cfg.sequences;
+    let mut done = 0;
+    let mut rows = Vec::new();
+    for &count in &cfg.obstacles {
+        let mut per: Vec<Samples> = cfg.solvers.iter().map(|_| Samples::default()).collect();
+        for seq in 0..cfg.sequences {
+            run_sequence(cfg, cfg.seed + seq as u64, count, &mut per);
+            done += 1;
+            progress(done, total);
+        }
+        for (s, samples) in cfg.solvers.iter().zip(per) {
+            rows.push(samples.row(*s, count));
+        }
+    }
+    rows
+}
+
+fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples]) {
+    let params = VehicleParams::default();
+    let fs = &cfg.formulation;
+    let (n, dt) = (fs.n, fs.dt);
+    let mut scene = dense_two_lane(seed, count);
+    let mut ego = scene.ego;
+    let mut a_prev = 0.0;
+    let mut warm: Vec<Option<Trajectory>> = cfg.solvers.iter().map(|_| None).collect();
+    let mut sqp: Option<SqpSolver> = None;
+    let road = scene.road.clone();
+    let lane = road.nearest_lane(ego[vehicle::Y]);
+    for _cycle in 0..cfg.cycles {
+        // Keep the traffic within −60 … +250 m of the ego.
+        for v in &mut scene.vehicles {
+            let rel = v.x - ego[vehicle::X];
+            if rel > 250.0 {
+                v.x -= 310.0;
+            } else if rel < -60.0 {
+                v.x += 310.0;
+            }
+        }
+        let mut plan_x1 = None;
+        for (si, &solver) in cfg.solvers.iter().enumerate() {
+            let start = Instant::now();
+            let preds: Vec<_> = scene
+                .vehicles
+                .iter()
+                .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
+                .collect();
+            let lane_c = road.lanes[lane];
+            let v_pre = follow_lane(
+                ego[vehicle::X],
+                params.length / 2.0 + 0.5 * (params.l1 - params.l2),
+                ego[vehicle::VX],
+                scene.desired_speed,
+                lane_c.center,
+                lane_c.width,
+                &preds,
+                n,
+                dt,
+                params.a_min,
+                params.a_max,
+                &FollowParams::default(),
+            );
+            let req = PlanRequest {
+                x0: ego,
+                a_prev,
+                v_pre: &v_pre,
+                y_target: lane_c.center,
+                road: road.edges(),
+                obstacles: &preds,
+            };
+            let Ok(problem) = IaProblem::new(&params, fs, &req) else {
+                per[si].failures += 1;
+                continue;
+            };
+            let mut traj = match warm[si].take() {
+                Some(mut t) if t.matches(iaplan_optim::Ocp::dims(&problem)) => {
+                    t.shift();
+                    t
+                }
+                _ => problem.initial_guess(),
+            };
+            let report = match solver {
+                BenchSolver::Sqp => {
+                    let dims = iaplan_optim::Ocp::dims(&problem);
+                    let s = match sqp.as_mut() {
+                        Some(s) => {
+                            s.shift_curvature();
+                            s
+                        }
+                        None => sqp
+                            .insert(SqpSolver::new(dims, cfg.sqp.clone()).expect("valid settings")),
+                    };
+                    s.solve(&problem, &mut traj)
+                }
+                BenchSolver::Ipopt => solve_ipopt(&problem, &mut traj),
+            };
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let samples = &mut per[si];
+            samples.ms.push(ms);
+            match report {
+                Ok(r) => {
+                    samples.iterations += r.iterations;
+                    if !r.status.is_usable() {
+                        samples.failures += 1;
+                    }
+                }
+                Err(_) => samples.failures += 1,
+            }
+            if si == 0 {
+                plan_x1 = Some((
+                    traj.xk(1)[..vehicle::NX].to_vec(),
+                    traj.uk(0)[vehicle::ACCEL],
+                ));
+            }
+            warm[si] = Some(traj);
+        }
+        // Advance: the ego to the first plan's next state, traffic at constant speed.
+        if let Some((x1, a0)) = plan_x1 {
+            ego.copy_from_slice(&x1);
+            ego[vehicle::VX] = ego[vehicle::VX].clamp(params.vx_min, params.vx_max);
+            a_prev = a0;
+        }
+        for v in &mut scene.vehicles {
+            v.x += v.speed * dt;
+        }
+    }
+}
+
+#[cfg(feature = "ipopt")]
+fn solve_ipopt(
+    p: &IaProblem,
+    traj: &mut Trajectory,
+) -> Result<iaplan_optim::SolveReport, iaplan_optim::OptimError> {
+    iaplan_optim::ipopt::solve(p, traj, &iaplan_optim::ipopt::IpoptSettings::default())
+}
+
+#[cfg(not(feature = "ipopt"))]
+fn solve_ipopt(
+    _p: &IaProblem,
+    _traj: &mut Trajectory,
+) -> Result<iaplan_optim::SolveReport, iaplan_optim::OptimError> {
+    Err(iaplan_optim::OptimError::Reference(
+        "built without the `ipopt` feature".into(),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let d: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&d, 0.5), 50.0);
+        assert_eq!(percentile(&d, 0.99), 99.0);
+        assert_eq!(percentile(&d, 1.0), 100.0);
+        assert_eq!(percentile(&[3.0], 0.95), 3.0);
+        assert!(percentile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn a_short_run_times_every_cycle_and_plans_usably() {
+        let cfg = BenchConfig {
+            obstacles: vec![0, 6],
+            sequences: 2,
+            cycles: 6,
+            solvers: vec![BenchSolver::Sqp],
+            ..BenchConfig::default()
+        };
+        let mut calls = 0;
+        let rows = run(&cfg, &mut |_, _| calls += 1);
+        assert_eq!(calls, 4);
+        assert_eq!(rows.len(), 2);
+        for r in &rows {
+            assert_eq!(r.samples, 12);
+            assert_eq!(r.failures, 0, "{r:?}");
+            assert!(r.p50_ms <= r.p95_ms && r.p95_ms <= r.p99_ms && r.p99_ms <= r.max_ms);
+        }
+    }
+}

@@ -1,0 +1,214 @@
+//! The `iaplan` command line: definitions and glue only; the work lives in the library.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use iaplan::bench::{self, BenchConfig, BenchRow, BenchSolver};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "iaplan",
+    version,
+    about = "IA Planner: motion planning by instantaneous analysis for automated cars in dense highway traffic",
+    after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --obstacles 0,10,20 --sequences 10 --json"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
+    #[command(
+        after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
+    )]
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum SolverArg {
+    /// The pure-Rust SQP solver.
+    Sqp,
+    /// IPOPT (needs a build with `--features ipopt`).
+    Ipopt,
+    /// Every solver this build has.
+    All,
+}
+
+#[derive(clap::Args, Debug)]
+struct BenchArgs {
+    /// Obstacle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0usize, 2, 4, 6, 8, 10, 15, 20, 30])]
+    obstacles: Vec<usize>,
+    /// Warm-started sequences (scene seeds) per obstacle count.
+    #[arg(long, default_value_t = 5)]
+    sequences: usize,
+    /// Planning cycles per sequence.
+    #[arg(long, default_value_t = 40)]
+    cycles: usize,
+    /// Seed of the first sequence.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Which solvers to time.
+    #[arg(long, value_enum, default_value_t = SolverArg::All)]
+    solver: SolverArg,
+    /// A short run: 2 sequences of 20 cycles.
+    #[arg(long)]
+    quick: bool,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Also write the JSON object to this file (written atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Bench(a) => cmd_bench(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    let mut cfg = BenchConfig {
+        obstacles: a.obstacles,
+        sequences: a.sequences,
+        cycles: a.cycles,
+        seed: a.seed,
+        ..BenchConfig::default()
+    };
+    if a.quick {
+        cfg.sequences = 2;
+        cfg.cycles = 20;
+    }
+    if cfg.sequences == 0 || cfg.cycles == 0 || cfg.obstacles.is_empty() {
+        bail!("--sequences, --cycles and --obstacles must be non-empty and positive");
+    }
+    if let Some(&big) = cfg.obstacles.iter().find(|&&c| c > 60) {
+        bail!("--obstacles {big}: at most 60 cars fit the benchmark's 310 m two-lane window");
+    }
+    cfg.solvers = match a.solver {
+        SolverArg::Sqp => vec![BenchSolver::Sqp],
+        SolverArg::Ipopt if !cfg!(feature = "ipopt") => {
+            bail!("--solver ipopt: this build has no IPOPT; rebuild with `--features ipopt`")
+        }
+        SolverArg::Ipopt => vec![BenchSolver::Ipopt],
+        SolverArg::All => cfg.solvers,
+    };
+    let mut progress = |done: usize, total: usize| {
+        let width = 30;
+        let filled = done * width / total.max(1);
+        eprint!(
+            "\r[{}{}] {done}/{total} sequences",
+            "#".repeat(filled),
+            " ".repeat(width - filled)
+        );
+        if done == total {
+            eprintln!();
+        }
+    };
+    let rows = bench::run(&cfg, &mut progress);
+    let json = bench_json(&cfg, &rows);
+    if let Some(path) = &a.out {
+        write_atomic(path, serde_json::to_string_pretty(&json)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&json)?);
+    } else {
+        print_table(&rows);
+    }
+    Ok(())
+}
+
+fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
+    let rows: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "solver": r.solver,
+                "obstacles": r.obstacles,
+                "samples": r.samples,
+                "p50_ms": r.p50_ms,
+                "p95_ms": r.p95_ms,
+                "p99_ms": r.p99_ms,
+                "max_ms": r.max_ms,
+                "mean_iterations": r.mean_iterations,
+                "failures": r.failures,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "rows": rows,
+        "sequences": cfg.sequences,
+        "cycles": cfg.cycles,
+        "seed": cfg.seed,
+        "horizon_steps": cfg.formulation.n,
+        "dt_s": cfg.formulation.dt,
+    })
+}
+
+fn print_table(rows: &[BenchRow]) {
+    println!(
+        "{:<11} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>12}",
+        "solver",
+        "obstacles",
+        "cycles",
+        "p50 ms",
+        "p95 ms",
+        "p99 ms",
+        "max ms",
+        "iters",
+        "fail",
+        "p99/ours"
+    );
+    for r in rows {
+        let ours = rows
+            .iter()
+            .find(|o| o.obstacles == r.obstacles && o.solver == BenchSolver::Sqp.name());
+        let ratio = ours.map_or(String::from("-"), |o| {
+            format!("{:.1}x", r.p99_ms / o.p99_ms)
+        });
+        println!(
+            "{:<11} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>5} {:>12}",
+            r.solver,
+            r.obstacles,
+            r.samples,
+            r.p50_ms,
+            r.p95_ms,
+            r.p99_ms,
+            r.max_ms,
+            r.mean_iterations,
+            r.failures,
+            ratio
+        );
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path`, then renames it over `path`.
+fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
+        std::process::id()
+    ));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
