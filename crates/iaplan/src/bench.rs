@@ -18,10 +18,10 @@ use std::time::Instant;
 
 use iaplan_optim::{SqpSettings, SqpSolver, Trajectory};
 
-use crate::formulation::{FormulationSettings, IaProblem, PlanRequest};
+use crate::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
 use crate::heuristic::{follow_lane, FollowParams};
 use crate::predict::{constant_velocity, CvNoise};
-use crate::scene::generate::dense_two_lane;
+use crate::scene::generate::{dense_two_lane, DenseScene};
 use crate::vehicle::{self, VehicleParams};
 
 /// Which solvers to time.
@@ -75,8 +75,18 @@ impl Default for BenchConfig {
             seed: 0,
             solvers,
             formulation: FormulationSettings::default(),
-            sqp: SqpSettings::default(),
+            sqp: planner_settings(),
         }
+    }
+}
+
+/// The solver settings of a planning cycle: the defaults, with the tolerances a plan needs
+/// (objective to 1e-6 relative, constraints to 1e-5) rather than the defaults' tighter ones.
+pub fn planner_settings() -> SqpSettings {
+    SqpSettings {
+        tol_obj: 1e-6,
+        tol_feas: 1e-5,
+        ..SqpSettings::default()
     }
 }
 
@@ -159,7 +169,7 @@ pub fn run(cfg: &BenchConfig, progress: &mut dyn FnMut(usize, usize)) -> Vec<Ben
 fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples]) {
     let params = VehicleParams::default();
     let fs = &cfg.formulation;
-    let (n, dt) = (fs.n, fs.dt);
+    let dt = fs.dt;
     let mut scene = dense_two_lane(seed, count);
     let mut ego = scene.ego;
     let mut a_prev = 0.0;
@@ -180,26 +190,8 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
         let mut plan_x1 = None;
         for (si, &solver) in cfg.solvers.iter().enumerate() {
             let start = Instant::now();
-            let preds: Vec<_> = scene
-                .vehicles
-                .iter()
-                .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
-                .collect();
+            let (preds, v_pre) = cycle_inputs(&scene, &ego, lane, fs, &params);
             let lane_c = road.lanes[lane];
-            let v_pre = follow_lane(
-                ego[vehicle::X],
-                params.length / 2.0 + 0.5 * (params.l1 - params.l2),
-                ego[vehicle::VX],
-                scene.desired_speed,
-                lane_c.center,
-                lane_c.width,
-                &preds,
-                n,
-                dt,
-                params.a_min,
-                params.a_max,
-                &FollowParams::default(),
-            );
             let req = PlanRequest {
                 x0: ego,
                 a_prev,
@@ -213,11 +205,8 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
                 continue;
             };
             let mut traj = match warm[si].take() {
-                Some(mut t) if t.matches(iaplan_optim::Ocp::dims(&problem)) => {
-                    t.shift();
-                    t
-                }
-                _ => problem.initial_guess(),
+                Some(t) => problem.warm_start(&t),
+                None => problem.initial_guess(),
             };
             let report = match solver {
                 BenchSolver::Sqp => {
@@ -264,6 +253,41 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
             v.x += v.speed * dt;
         }
     }
+}
+
+/// The inputs of one planning cycle on a [`DenseScene`]: constant-velocity predictions of
+/// every car and the car-following reference speed in lane `lane`.
+pub fn cycle_inputs(
+    scene: &DenseScene,
+    ego: &vehicle::State,
+    lane: usize,
+    fs: &FormulationSettings,
+    params: &VehicleParams,
+) -> (Vec<ObstaclePrediction>, Vec<f64>) {
+    let (n, dt) = (fs.n, fs.dt);
+    let preds: Vec<_> = scene
+        .vehicles
+        .iter()
+        .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
+        .collect();
+    let lane_c = scene.road.lanes[lane];
+    // the ego's front bumper relative to its CG (rectangle centre midway between the axles)
+    let front = params.length / 2.0 + 0.5 * (params.l1 - params.l2);
+    let v_pre = follow_lane(
+        ego[vehicle::X],
+        front,
+        ego[vehicle::VX],
+        scene.desired_speed,
+        lane_c.center,
+        lane_c.width,
+        &preds,
+        n,
+        dt,
+        params.a_min,
+        params.a_max,
+        &FollowParams::default(),
+    );
+    (preds, v_pre)
 }
 
 #[cfg(feature = "ipopt")]

@@ -47,7 +47,10 @@ pub(crate) enum QpStatus {
 #[derive(Clone, Copy)]
 enum Rc {
     Affine,
+    /// Mehrotra's corrector: target σμ plus the affine step's second-order term.
     Corrector(f64),
+    /// Pure centring towards σμ (no second-order term).
+    Centring(f64),
 }
 
 /// Settings of the inner solver, taken from [`crate::SqpSettings`].
@@ -55,6 +58,7 @@ enum Rc {
 pub(crate) struct IpmSettings {
     pub max_iter: usize,
     pub tol: f64,
+    pub warm_floor: f64,
 }
 
 /// One row's data and iterates (struct of arrays, one entry per row).
@@ -226,6 +230,8 @@ pub(crate) struct Ipm {
     nu: usize,
     pub rows: Rows,
     st: RowState,
+    /// Row count of the last solve (its iterates are valid for a warm start).
+    solved_rows: usize,
     /// Primal solution `(n+1)·nz`.
     pub w: Vec<f64>,
     /// Dynamics multipliers `n·nx`.
@@ -295,24 +301,52 @@ impl Ipm {
     }
 
     /// Solves the QP from a cold start.
-    pub(crate) fn solve(&mut self, qp: &QpData<'_>, st: IpmSettings) -> (QpStatus, usize) {
+    /// Solves the QP. With `warm`, and the same rows as the previous solve, the slacks and
+    /// multipliers start from that solve's, raised to at least `st.warm_floor` (the previous
+    /// SQP iteration's QP has nearly the same active set); otherwise from a cold start.
+    pub(crate) fn solve(
+        &mut self,
+        qp: &QpData<'_>,
+        st: IpmSettings,
+        warm: bool,
+    ) -> (QpStatus, usize) {
         let (n, nx, nu) = (self.n, self.nx, self.nu);
         let nz = nx + nu;
         let m = self.rows.len();
-        self.st.resize(m);
+        let warm = warm && self.st.t_lo.len() == m && self.solved_rows == m;
+        self.solved_rows = m;
+        if !warm {
+            self.st.resize(m);
+        }
         self.w.fill(0.0);
         self.pi.fill(0.0);
-        // Residuals carry multipliers up to the largest soft weight: scale by it too.
-        let scale = 1.0f64
-            .max(norm_inf(qp.q))
-            .max(norm_inf(qp.c))
-            .max(norm_inf(&self.rows.rho));
+        // Soft rows' dual residuals (ρ − λ_lo − λ_hi − λ_s) are measured relative to ρ.
+        let scale = 1.0f64.max(norm_inf(qp.q)).max(norm_inf(qp.c));
         let tol = st.tol * scale;
 
-        // Cold start: slacks at max(current value, 1); hard multipliers 1/slack, soft rows
-        // dual feasible in s (λ_lo + λ_hi + λ_s = ρ).
+        // Cold start: slacks at max(current value, 1), multipliers 1/slack; soft rows dual
+        // feasible in s (λ_lo + λ_hi + λ_s = ρ).
         let mut ncomp = 0usize;
-        {
+        if warm {
+            let (r, s) = (&self.rows, &mut self.st);
+            let fl = st.warm_floor;
+            for i in 0..m {
+                let soft = r.rho[i] > 0.0;
+                ncomp += soft as usize + r.has_lo[i] as usize + r.has_hi[i] as usize;
+                if soft {
+                    s.s[i] = s.s[i].max(fl);
+                    s.l_s[i] = s.l_s[i].max(fl);
+                }
+                if r.has_lo[i] {
+                    s.t_lo[i] = s.t_lo[i].max(fl);
+                    s.l_lo[i] = s.l_lo[i].max(fl);
+                }
+                if r.has_hi[i] {
+                    s.t_hi[i] = s.t_hi[i].max(fl);
+                    s.l_hi[i] = s.l_hi[i].max(fl);
+                }
+            }
+        } else {
             let (r, s) = (&self.rows, &mut self.st);
             for i in 0..m {
                 let (has_lo, has_hi, rho, v) = (r.has_lo[i], r.has_hi[i], r.rho[i], r.g0[i]);
@@ -322,11 +356,13 @@ impl Ipm {
                 } else {
                     0.0
                 });
-                let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
+                // Soft rows start dual feasible in s with the weight shared evenly,
+                // λ_lo + λ_hi + λ_s = ρ, and s one above the current violation.
+                ncomp += soft as usize + has_lo as usize + has_hi as usize;
                 let share = rho / (1.0 + has_lo as u8 as f64 + has_hi as u8 as f64);
+                let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
                 s.s[i] = sv;
                 s.l_s[i] = if soft { share } else { 0.0 };
-                ncomp += soft as usize + has_lo as usize + has_hi as usize;
                 if has_lo {
                     s.t_lo[i] = (v - r.lo[i] + sv).max(1.0);
                     s.l_lo[i] = if soft { share } else { 1.0 / s.t_lo[i] };
@@ -338,6 +374,7 @@ impl Ipm {
             }
         }
         let ncomp = ncomp.max(1) as f64;
+        let (mut best_res, mut stall) = (f64::INFINITY, 0usize);
 
         for it in 0..st.max_iter {
             // --- residuals at the current iterate -----------------------------------------
@@ -368,7 +405,7 @@ impl Ipm {
                 }
                 if r.rho[i] > 0.0 {
                     s.r_s[i] = r.rho[i] - s.l_lo[i] - s.l_hi[i] - s.l_s[i];
-                    res = res.max(s.r_s[i].abs());
+                    res = res.max(s.r_s[i].abs() * scale / r.rho[i].max(1.0));
                     mu += sv * s.l_s[i];
                     s.ds[i] = s.l_s[i] / sv;
                 }
@@ -414,6 +451,19 @@ impl Ipm {
             }
             if res <= tol && mu <= tol {
                 return (QpStatus::Converged, it);
+            }
+            // Stalled at the rounding floor (the barrier scaling of nearly active rows limits
+            // what the factorisation resolves): the iterate is as good as it gets.
+            if mu <= tol {
+                if res < 0.5 * best_res {
+                    best_res = res;
+                    stall = 0;
+                } else {
+                    stall += 1;
+                    if stall >= 3 {
+                        return (QpStatus::MaxIter, it);
+                    }
+                }
             }
 
             // --- scaling and factorisation --------------------------------------------------
@@ -467,25 +517,19 @@ impl Ipm {
             }
             mu_aff /= ncomp;
             let sig = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-            // A tiny affine step makes its second-order term meaningless (and huge): then
-            // take a pure centring step instead.
-            if alpha_aff < 0.1 {
-                let s = &mut self.st;
-                for v in [
-                    &mut s.d_tlo,
-                    &mut s.d_thi,
-                    &mut s.d_llo,
-                    &mut s.d_lhi,
-                    &mut s.d_s,
-                    &mut s.d_ls,
-                ] {
-                    v.fill(0.0);
-                }
-            }
-
+            // Keep complementarity from collapsing ahead of feasibility: once the slacks hit
+            // 1e-20 the barrier scaling is beyond what the factorisation resolves and the
+            // residuals stall.
+            let target = (sig * mu).max(1e-2 * res.min(mu)).max(1e-3 * tol);
             // --- corrector and step ---------------------------------------------------------
-            self.newton_direction(qp, Rc::Corrector(sig * mu));
-            let alpha = (0.995 * self.max_step()).min(1.0);
+            self.newton_direction(qp, Rc::Corrector(target));
+            let mut alpha = (0.995 * self.max_step()).min(1.0);
+            if alpha < 0.1 && alpha_aff < 0.1 {
+                // Both directions are blocked: the affine step's second-order term misleads
+                // the corrector (it then trades multipliers back and forth). Re-centre.
+                self.newton_direction(qp, Rc::Centring(mu.max(target)));
+                alpha = (0.995 * self.max_step()).min(1.0);
+            }
             for (w, d) in self.w.iter_mut().zip(&self.dw) {
                 *w += alpha * d;
             }
@@ -527,6 +571,7 @@ impl Ipm {
         let (smu, second) = match rc {
             Rc::Affine => (0.0, 0.0),
             Rc::Corrector(smu) => (smu, 1.0),
+            Rc::Centring(smu) => (smu, 0.0),
         };
         // g̃ = H w + q + Gᵀ(λ_hi − λ_lo + ρ̃)
         for (g, (a, b)) in self.gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {

@@ -31,13 +31,19 @@ pub struct SqpSettings {
     pub max_line_search: usize,
     /// Armijo fraction of the predicted decrease. Default 1e-4.
     pub armijo: f64,
-    /// Try one second-order correction when the full step is rejected. Default true.
+    /// Try one second-order correction when the full step is rejected. Default false: on the
+    /// planner's problems the extra QP per rejected step cost more time than it saved.
     pub second_order_correction: bool,
     /// Smallest Levenberg–Marquardt damping once damping is switched on (it starts at 0, is
     /// raised ×4 after a shortened step and lowered ×¼ after a full one). Default 1e-2.
     pub lm_min: f64,
     /// Largest Levenberg–Marquardt damping. Default 1e4.
     pub lm_max: f64,
+    /// Start each QP after the first from the previous QP's slacks and multipliers. Default
+    /// false (measured: fewer interior-point iterations, but more SQP iterations and failures).
+    pub warm_qp: bool,
+    /// Floor applied to warm-started slacks and multipliers. Default 1e-2.
+    pub warm_qp_floor: f64,
     /// Add a damped-BFGS estimate of the constraint curvature to each stage's Gauss–Newton
     /// Hessian. Default true.
     pub quasi_newton: bool,
@@ -58,10 +64,12 @@ impl Default for SqpSettings {
             reg: 1e-8,
             max_line_search: 20,
             armijo: 1e-4,
-            second_order_correction: true,
+            second_order_correction: false,
             lm_min: 1e-2,
             lm_max: 1e4,
             quasi_newton: true,
+            warm_qp: false,
+            warm_qp_floor: 1e-2,
         }
     }
 }
@@ -92,6 +100,7 @@ impl SqpSettings {
         pos("reg", self.reg)?;
         pos("max_line_search", self.max_line_search as f64)?;
         pos("lm_min", self.lm_min)?;
+        pos("warm_qp_floor", self.warm_qp_floor)?;
         pos("lm_max", self.lm_max)?;
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(OptimError::Setting {

@@ -270,6 +270,7 @@ impl SqpSolver {
         let ipm_st = IpmSettings {
             max_iter: st.max_qp_iter,
             tol: st.tol_qp,
+            warm_floor: st.warm_qp_floor,
         };
         let mut qp_iters = 0usize;
         let mut status = None;
@@ -279,12 +280,13 @@ impl SqpSolver {
         // step (the model overshot: curvature it does not see, e.g. of the dynamics weighted by
         // their multipliers), lowered after a full one.
         let mut damping = 0.0;
+        let mut use_curvature = st.quasi_newton;
         while iters < st.max_iter {
             if !linearize(p, ws, st.reg + damping) {
                 status = Some(SolveStatus::Failed);
                 break;
             }
-            if st.quasi_newton {
+            if use_curvature {
                 if iters > 0 {
                     update_curvature(ws, n, nx, nu);
                 }
@@ -299,19 +301,21 @@ impl SqpSolver {
                 ab: &ws.ab,
                 c: &ws.c,
             };
-            let (qs, it) = ws.ipm.solve(&qp, ipm_st);
+            let (qs, it) = ws.ipm.solve(&qp, ipm_st, st.warm_qp && iters > 0);
             qp_iters += it;
             if qs == QpStatus::Failed {
-                if st.quasi_newton && ws.bq.iter().any(|&b| b != 0.0) {
-                    // The curvature estimate may have spoilt the QP: forget it and retry.
+                if use_curvature && ws.bq.iter().any(|&b| b != 0.0) {
+                    // The curvature estimate may have spoilt the QP: forget it and retry
+                    // without it for the rest of this solve.
                     ws.bq.fill(0.0);
+                    use_curvature = false;
                     continue;
                 }
                 status = Some(SolveStatus::Failed);
                 break;
             }
             iters += 1;
-            if st.quasi_newton {
+            if use_curvature {
                 // Remember the point, its Jacobians and the QP's multipliers for the secant pair.
                 ws.z_old.copy_from_slice(&ws.z);
                 ws.ab_old.copy_from_slice(&ws.ab);
@@ -426,18 +430,6 @@ impl SqpSolver {
                     damping = 0.0;
                 }
             }
-            if std::env::var_os("SQP_DEBUG").is_some() {
-                eprintln!("sqp it {iters} qp {it} alpha {alpha:.3e} |p| {pnorm:.3e} obj {obj:.6e} hard {:.2e} nu {nu_pen:.2e} dphi {dphi:.3e} soft {:.2e}", cur.max_hard, cur.max_soft);
-            }
-            if !accepted {
-                // No descent along the QP step: stop where we are.
-                status = Some(if cur.max_hard <= st.tol_feas_approx {
-                    SolveStatus::Approximate
-                } else {
-                    SolveStatus::Failed
-                });
-                break;
-            }
             if start.elapsed().as_secs_f64() > st.max_time_s {
                 status = Some(if cur.max_hard <= st.tol_feas_approx {
                     SolveStatus::Approximate
@@ -452,9 +444,6 @@ impl SqpSolver {
         } else {
             SolveStatus::MaxIterations
         });
-        if std::env::var_os("SQP_DEBUG").is_some() {
-            eprintln!("sqp end {status:?} after {iters}");
-        }
         // z → trajectory
         for k in 0..=n {
             traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
@@ -518,7 +507,7 @@ fn second_order_correction<P: Ocp + ?Sized>(
         ab: &ws.ab,
         c: &ws.csoc,
     };
-    let (qs, it) = ws.ipm.solve(&qp, ipm_st);
+    let (qs, it) = ws.ipm.solve(&qp, ipm_st, false);
     *qp_iters += it;
     let ok = qs != QpStatus::Failed && ws.ipm.w.iter().all(|v| v.is_finite());
     if ok {

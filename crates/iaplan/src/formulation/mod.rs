@@ -134,26 +134,26 @@ impl Default for Weights {
 /// seen on feasible scenes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SoftWeights {
-    /// Per metre of intrusion into an obstacle's inflated circle. Default 1e5.
+    /// Per metre of intrusion into an obstacle's inflated circle. Default 1e4.
     pub collision: f64,
-    /// Per metre beyond a road edge. Default 1e5.
+    /// Per metre beyond a road edge. Default 1e4.
     pub road: f64,
-    /// Per radian of slip beyond the limit. Default 1e6.
+    /// Per radian of slip beyond the limit. Default 1e4.
     pub slip: f64,
-    /// Per m/s² of lateral acceleration beyond the rollover limit. Default 1e4.
+    /// Per m/s² of lateral acceleration beyond the rollover limit. Default 1e3.
     pub rollover: f64,
-    /// Per m/s² of acceleration change beyond the jerk limit. Default 1e4.
+    /// Per m/s² of acceleration change beyond the jerk limit. Default 1e3.
     pub jerk: f64,
 }
 
 impl Default for SoftWeights {
     fn default() -> Self {
         Self {
-            collision: 1e5,
-            road: 1e5,
-            slip: 1e6,
-            rollover: 1e4,
-            jerk: 1e4,
+            collision: 1e4,
+            road: 1e4,
+            slip: 1e4,
+            rollover: 1e3,
+            jerk: 1e3,
         }
     }
 }
@@ -422,6 +422,28 @@ impl IaProblem {
     /// The discretisation of interval `k`.
     pub fn discretisation(&self, k: usize) -> Discretisation {
         self.disc[k]
+    }
+
+    /// The previous cycle's solution as this cycle's initial guess (paper Sec. V-D): shifted
+    /// by one step, the freed last interval filled by holding the last input, and `x_0` set to
+    /// this cycle's initial state. Falls back to [`IaProblem::initial_guess`] when the
+    /// horizon changed.
+    pub fn warm_start(&self, previous: &Trajectory) -> Trajectory {
+        if !previous.matches(&self.dims) {
+            return self.initial_guess();
+        }
+        let mut t = previous.clone();
+        t.shift();
+        let n = self.dims.n;
+        t.xk_mut(0).copy_from_slice(&self.x0);
+        if n >= 1 {
+            let x: [f64; NX] = t.xk(n - 1).try_into().unwrap_or(self.x0);
+            let u = [t.uk(n - 1)[0], t.uk(n - 1)[1]];
+            let mut f = [0.0; NX];
+            dynamics::step(self, n - 1, &x, &u, &mut f, None);
+            t.xk_mut(n).copy_from_slice(&f);
+        }
+        t
     }
 
     /// A dynamically consistent initial guess: stay straight in the current lane and track

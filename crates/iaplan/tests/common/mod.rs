@@ -1,0 +1,73 @@
+//! Shared by the formulation tests: one planning cycle's problem built from a seeded dense
+//! scene, exactly as the benchmark builds it, and a small seeded generator.
+#![allow(dead_code)]
+
+use iaplan::bench::cycle_inputs;
+use iaplan::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
+use iaplan::scene::generate::{dense_two_lane, DenseScene};
+use iaplan::vehicle::{self, VehicleParams};
+
+/// splitmix64, uniform in [lo, hi).
+#[derive(Debug, Clone)]
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// One cycle: the scene, the predictions the problem was built from, and the problem.
+#[derive(Debug)]
+pub struct Cycle {
+    pub scene: DenseScene,
+    pub preds: Vec<ObstaclePrediction>,
+    pub v_pre: Vec<f64>,
+    pub y_target: f64,
+    pub problem: IaProblem,
+}
+
+/// Builds the problem of one cycle for `ego` (CG state) in `scene`, tracking lane `lane`.
+pub fn build_cycle(
+    scene: &DenseScene,
+    ego: &vehicle::State,
+    a_prev: f64,
+    lane: usize,
+    params: &VehicleParams,
+    fs: &FormulationSettings,
+) -> Cycle {
+    let (preds, v_pre) = cycle_inputs(scene, ego, lane, fs, params);
+    let y_target = scene.road.lanes[lane].center;
+    let req = PlanRequest {
+        x0: *ego,
+        a_prev,
+        v_pre: &v_pre,
+        y_target,
+        road: scene.road.edges(),
+        obstacles: &preds,
+    };
+    let problem = IaProblem::new(params, fs, &req).expect("the scene builds a valid problem");
+    Cycle {
+        scene: scene.clone(),
+        preds,
+        v_pre,
+        y_target,
+        problem,
+    }
+}
+
+/// The first cycle of `dense_two_lane(seed, count)`: the ego tracks the lane it starts in.
+pub fn first_cycle(seed: u64, count: usize, fs: &FormulationSettings) -> Cycle {
+    let params = VehicleParams::default();
+    let scene = dense_two_lane(seed, count);
+    let lane = scene.road.nearest_lane(scene.ego[vehicle::Y]);
+    build_cycle(&scene, &scene.ego, 0.0, lane, &params, fs)
+}
