@@ -324,7 +324,7 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
         t_theirs += r.t_theirs;
         it_ours += r.ours.iterations;
         it_theirs += r.theirs.iterations;
-        let tag = format!("seed {seed} ({count} cars)");
+        let tag = format!("seed {} ({} cars)", r.seed, r.count);
         eprintln!(
             "{tag}: ours {} obj {:.6} soft {:.2e} [{} it, {:.1} ms] | ipopt {} obj {:.6} soft {:.2e} [{} it, {:.1} ms]",
             r.ours.status,
