@@ -374,7 +374,7 @@ impl Ipm {
             }
         }
         let ncomp = ncomp.max(1) as f64;
-        let (mut best_res, mut stall) = (f64::INFINITY, 0usize);
+        let (mut best_res, mut stall, mut res0) = (f64::INFINITY, 0usize, f64::INFINITY);
 
         for it in 0..st.max_iter {
             // --- residuals at the current iterate -----------------------------------------
@@ -452,6 +452,9 @@ impl Ipm {
             if res <= tol && mu <= tol {
                 return (QpStatus::Converged, it);
             }
+            if it == 0 {
+                res0 = res;
+            }
             // Stalled at the rounding floor (the barrier scaling of nearly active rows limits
             // what the factorisation resolves): the iterate is as good as it gets.
             if mu <= tol {
@@ -482,8 +485,9 @@ impl Ipm {
             }
             if !self.ric.factor(&self.htil, qp.ab) {
                 // Near the solution the barrier scaling can exceed what a Cholesky factor
-                // resolves in double precision; an almost converged iterate is still a step.
-                let nearly = res <= 1e3 * tol && mu <= 1e3 * tol;
+                // resolves in double precision; a nearly converged iterate is still a step
+                // (the SQP line search judges it).
+                let nearly = (res <= 1e3 * tol || res <= 1e-6 * res0) && mu <= 1e3 * tol;
                 return (
                     if nearly {
                         QpStatus::MaxIter

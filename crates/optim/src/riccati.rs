@@ -79,13 +79,26 @@ impl Riccati {
             matmul_tn_add(abk, &self.m, &mut self.htot, nx, nz, nz);
             // R̃ = Htot[u,u] → L
             let l = &mut self.l_mat[k * nu * nu..(k + 1) * nu * nu];
-            for i in 0..nu {
-                for j in 0..nu {
-                    l[i * nu + j] = 0.5
-                        * (self.htot[(nx + i) * nz + nx + j] + self.htot[(nx + j) * nz + nx + i]);
+            // R̃ is positive definite in exact arithmetic; when rounding (huge barrier
+            // scalings) spoils that, shift its diagonal a little and retry.
+            let diag = (0..nu).fold(0.0f64, |m, i| m.max(self.htot[(nx + i) * nz + nx + i].abs()));
+            let mut shift = 0.0;
+            let mut ok = false;
+            for _ in 0..6 {
+                for i in 0..nu {
+                    for j in 0..nu {
+                        l[i * nu + j] = 0.5
+                            * (self.htot[(nx + i) * nz + nx + j] + self.htot[(nx + j) * nz + nx + i]);
+                    }
+                    l[i * nu + i] += shift;
                 }
+                if cholesky(l, nu) {
+                    ok = true;
+                    break;
+                }
+                shift = if shift == 0.0 { 1e-12 * (1.0 + diag) } else { shift * 100.0 };
             }
-            if !cholesky(l, nu) {
+            if !ok {
                 return false;
             }
             // K = −R̃⁻¹ S̃ with S̃ = Htot[u,x], column by column
