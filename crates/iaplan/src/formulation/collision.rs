@@ -44,7 +44,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         -3.969683028665376e1,
         2.209460984245205e2,
         -2.759285104469687e2,
-        1.383577518672690e2,
+        1.383_577_518_672_69e2,
         -3.066479806614716e1,
         2.506628277459239,
     ];
@@ -70,7 +70,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         3.754408661907416,
     ];
     let plow = 0.02425;
-    let x = if p < plow {
+    if p < plow {
         let q = (-2.0 * p.ln()).sqrt();
         (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
@@ -83,8 +83,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         let q = (-2.0 * (1.0 - p).ln()).sqrt();
         -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    };
-    x
+    }
 }
 
 /// The matrix `M` of the collision ellipse (`[m_xx, m_xy, m_yy]`) for separation `d`,
@@ -179,7 +178,7 @@ mod tests {
     #[test]
     fn ellipse_has_the_backed_off_semi_axes() {
         // Σ with σ = 2 along 30° and σ = 0.5 across: the boundary g = d lies at d + κσ on each axis.
-        let (th, s1, s2, d, k) = (0.5236f64, 2.0, 0.5, 3.0, 1.645);
+        let (th, s1, s2, d, k) = (0.5f64, 2.0, 0.5, 3.0, 1.645);
         let (s, c) = th.sin_cos();
         let cov = [
             c * c * s1 * s1 + s * s * s2 * s2,

@@ -157,11 +157,10 @@ fn stage_sens(j: &Partials, sz: &Dyn, t: f64) -> Full {
     let x = lin3(j.x_th, &sz.th, j.x_vx, &sz.vx, j.x_vy, &sz.vy);
     let y = lin3(j.y_th, &sz.th, j.y_vx, &sz.vx, j.y_vy, &sz.vy);
     let th = sz.r;
-    let mut vx = [0.0; W];
-    for q in 0..W {
-        vx[q] = j.vx_vy * sz.vy[q] + j.vx_r * sz.r[q];
-    }
+    let mut vx = lin3(j.vx_vx, &sz.vx, j.vx_vy, &sz.vy, j.vx_r, &sz.r);
     vx[C_A] += 1.0;
+    vx[C_D] += j.vx_d;
+    vx[C_G] += j.vx_d * t;
     let mut vy = lin3(j.vy_vx, &sz.vx, j.vy_vy, &sz.vy, j.vy_r, &sz.r);
     vy[C_D] += j.vy_d;
     vy[C_G] += j.vy_d * t;

@@ -4,7 +4,7 @@
 //! α_f = δ − (vy + l1·r)/vx          α_r = (l2·r − vy)/vx
 //! F_yf = 2·Cαf·α_f                  F_yr = 2·Cαr·α_r
 //! ẋ = vx·cosθ − vy·sinθ             ẏ = vx·sinθ + vy·cosθ          θ̇ = r        δ̇ = γ
-//! v̇x = a + r·vy                     v̇y = (F_yf·cosδ + F_yr)/m − r·vx
+//! v̇x = a + r·vy − F_yf·sinδ/m       v̇y = (F_yf·cosδ + F_yr)/m − r·vx
 //! ṙ  = (l1·F_yf·cosδ − l2·F_yr)/Iz
 //! a_y = (F_yf·cosδ + F_yr)/m
 //! ```
@@ -97,7 +97,7 @@ fn rhs(p: &VehicleParams, x: &State, u: &Input, f: &Forces) -> State {
         vx * sin_t + vy * cos_t,
         r,
         u[GAMMA],
-        u[ACCEL] + r * vy,
+        u[ACCEL] + r * vy - f.f_yf * f.sin_d / p.mass,
         (fyf_c + f.f_yr) / p.mass - r * vx,
         (p.l1 * fyf_c - p.l2 * f.f_yr) / p.iz,
     ]
@@ -115,7 +115,9 @@ pub(crate) struct Partials {
     pub y_th: f64,
     pub y_vx: f64,
     pub y_vy: f64,
-    /// ∂v̇x/∂vy = r, ∂v̇x/∂r = vy.
+    /// ∂v̇x/∂(δ, vx, vy, r).
+    pub vx_d: f64,
+    pub vx_vx: f64,
     pub vx_vy: f64,
     pub vx_r: f64,
     /// ∂v̇y/∂(δ, vx, vy, r).
@@ -157,8 +159,11 @@ pub(crate) fn derivative_partials(p: &VehicleParams, x: &State, u: &Input) -> (S
         y_th: vx * cos_t - vy * sin_t,
         y_vx: sin_t,
         y_vy: cos_t,
-        vx_vy: r,
-        vx_r: vy,
+        // v̇x = a + r·vy − F_yf·sinδ/m
+        vx_d: -(f.cf * s.af_d * f.sin_d + f.f_yf * f.cos_d) * im,
+        vx_vx: -f.cf * s.af_vx * f.sin_d * im,
+        vx_vy: r - f.cf * s.af_vy * f.sin_d * im,
+        vx_r: vy - f.cf * s.af_r * f.sin_d * im,
         vy_d: g_d * im,
         vy_vx: (g_vx + h_vx) * im - r,
         vy_vy: (g_vy + h_vy) * im,
@@ -188,6 +193,8 @@ pub fn derivative_jacobian(p: &VehicleParams, x: &State, u: &Input) -> (State, C
     j[1][VY] = d.y_vy;
     j[2][R] = 1.0;
     j[3][NX + GAMMA] = 1.0;
+    j[4][DELTA] = d.vx_d;
+    j[4][VX] = d.vx_vx;
     j[4][VY] = d.vx_vy;
     j[4][R] = d.vx_r;
     j[4][NX + ACCEL] = 1.0;

@@ -12,10 +12,16 @@
 //! α_f = δ − (vy + l1·r)/vx          α_r = (l2·r − vy)/vx
 //! F_yf = 2·Cαf·α_f                  F_yr = 2·Cαr·α_r            (two tyres per axle)
 //! ẋ = vx·cosθ − vy·sinθ             ẏ = vx·sinθ + vy·cosθ          θ̇ = r        δ̇ = γ
-//! v̇x = a + r·vy                     v̇y = (F_yf·cosδ + F_yr)/m − r·vx
+//! v̇x = a + r·vy − F_yf·sinδ/m       v̇y = (F_yf·cosδ + F_yr)/m − r·vx
 //! ṙ  = (l1·F_yf·cosδ − l2·F_yr)/Iz
 //! a_y = (F_yf·cosδ + F_yr)/m        (lateral acceleration of the CG, = v̇y + r·vx)
 //! ```
+//!
+//! The `−F_yf·sinδ/m` term (the longitudinal component of the front tyre force, standard in
+//! the dynamic bicycle model) is not in SPEC §2's equations. Without it, weaving adds kinetic
+//! energy: on dense scenes IPOPT found plans that zig-zag at the rollover limit to gain
+//! 0.15–0.3 m/s for free and so beat any straight plan on the paper's cost. With it, lateral
+//! motion costs speed, as it does on a real car.
 //!
 //! Sign conventions: right-handed world frame, θ measured counter-clockwise from the world x
 //! axis; body x forward, body y to the left; positive δ, r, vy, α and a_y all mean "to the
