@@ -3,18 +3,19 @@
 //! `Σ w·(…)²`:
 //!
 //! ```text
-//! k < N:  r = [√(2w1)·a, √(2w2)·γ, √(2w_jerk)·(a − a_prev), √(2w3)·(vx − v_pre,k), √(2w_lane)·(y − y_t)]
-//!         (the last two are zero at k = 0, where the state is fixed)
+//! k < N:  r = [√(2w1)·a, √(2w2)·γ, √(2w_jerk)·(a − a_prev), √(2w3)·(vx − v_pre,k),
+//!              √(2w_lane)·(y − y_t), √(2w_lat)·a_y]
+//!         (the state terms are zero at k = 0, where the state is fixed)
 //! k = N:  r = [√(2w3)·(vx − v_pre,N), √(2w_tl)·(y − y_t), √(2w_th)·θ, √(2w_th)·δ]
 //! ```
 
 use super::{IaProblem, A_PREV, NU, NX};
-use crate::vehicle::{ACCEL, DELTA, GAMMA, THETA, VX, Y};
+use crate::vehicle::{self, ACCEL, DELTA, GAMMA, THETA, VX, Y};
 
 /// Residuals per stage.
 pub(super) fn residual_count(k: usize, n: usize) -> usize {
     if k < n {
-        5
+        6
     } else {
         4
     }
@@ -47,6 +48,11 @@ pub(super) fn residuals(
         r[2] = wj * (u[ACCEL] - x[A_PREV]);
         r[3] = wv * (x[VX] - p.v_pre[k]);
         r[4] = wl * (x[Y] - p.y_target);
+        let wy = s(w.lateral_accel) * state;
+        let mut xv = [0.0; vehicle::NX];
+        xv.copy_from_slice(&x[..vehicle::NX]);
+        let (ay, day) = vehicle::lateral_accel_gradient(&p.params, &xv);
+        r[5] = wy * ay;
         if let Some(j) = jac {
             j.fill(0.0);
             j[NX + ACCEL] = wa;
@@ -55,6 +61,9 @@ pub(super) fn residuals(
             j[2 * nz + A_PREV] = -wj;
             j[3 * nz + VX] = wv;
             j[4 * nz + Y] = wl;
+            for (c, d) in j[5 * nz..5 * nz + vehicle::NX].iter_mut().zip(&day) {
+                *c = wy * d;
+            }
         }
     } else {
         let (wv, wl, wh) = (s(w.speed), s(w.terminal_lane), s(w.terminal_heading));

@@ -108,6 +108,10 @@ pub struct Weights {
     /// Jerk `(a_k − a_{k−1})²` per step (our extension: keeps the acceleration continuous
     /// across steps and cycles). Default 20.
     pub jerk: f64,
+    /// Lateral acceleration `a_y²` per step (our extension: comfort; without it the model's
+    /// coupling of lateral and longitudinal motion lets the optimiser weave at the rollover
+    /// limit to change speed without paying for acceleration). Default 2.
+    pub lateral_accel: f64,
     /// Terminal lane centring `(y_N − y_target)²` (our extension). Default 20.
     pub terminal_lane: f64,
     /// Terminal heading and steering `θ_N² + δ_N²` (our extension: the plan ends settled
@@ -123,6 +127,7 @@ impl Default for Weights {
             speed: 10.0,
             lane: 2.0,
             jerk: 20.0,
+            lateral_accel: 2.0,
             terminal_lane: 20.0,
             terminal_heading: 200.0,
         }
@@ -264,6 +269,7 @@ impl FormulationSettings {
             ("weights.speed", w.speed),
             ("weights.lane", w.lane),
             ("weights.jerk", w.jerk),
+            ("weights.lateral_accel", w.lateral_accel),
             ("weights.terminal_lane", w.terminal_lane),
             ("weights.terminal_heading", w.terminal_heading),
             ("margin", self.margin),
