@@ -7,3 +7,8 @@ pub mod heuristic;
 pub mod predict;
 pub mod scene;
 pub mod vehicle;
+
+/// The README's examples, compiled and run as doctests.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

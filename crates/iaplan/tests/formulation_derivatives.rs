@@ -15,6 +15,10 @@ const NZ: usize = NX + NU;
 const TOL: f64 = 1e-6;
 
 /// Seeded noise on the guess: position, heading, steering, speeds, yaw rate, a_prev, inputs.
+
+/// A stage function of the `Ocp` trait: `(x, u, out, jacobian)`.
+type StageFn<'a> = dyn Fn(&[f64], &[f64], &mut [f64], Option<&mut [f64]>) + 'a;
+
 fn perturb(t: &mut Trajectory, rng: &mut Rng) {
     const SX: [f64; NX] = [0.2, 0.2, 0.02, 0.02, 0.3, 0.05, 0.02, 0.2];
     const SU: [f64; NU] = [0.05, 0.3];
@@ -67,7 +71,7 @@ fn check_stage(
     x: &[f64],
     u: &[f64],
     cols: usize,
-    eval: &dyn Fn(&[f64], &[f64], &mut [f64], Option<&mut [f64]>),
+    eval: &StageFn<'_>,
     failures: &mut Vec<String>,
     worst: &mut Worst,
 ) {

@@ -81,14 +81,17 @@ impl Riccati {
             let l = &mut self.l_mat[k * nu * nu..(k + 1) * nu * nu];
             // R̃ is positive definite in exact arithmetic; when rounding (huge barrier
             // scalings) spoils that, shift its diagonal a little and retry.
-            let diag = (0..nu).fold(0.0f64, |m, i| m.max(self.htot[(nx + i) * nz + nx + i].abs()));
+            let diag = (0..nu).fold(0.0f64, |m, i| {
+                m.max(self.htot[(nx + i) * nz + nx + i].abs())
+            });
             let mut shift = 0.0;
             let mut ok = false;
             for _ in 0..6 {
                 for i in 0..nu {
                     for j in 0..nu {
                         l[i * nu + j] = 0.5
-                            * (self.htot[(nx + i) * nz + nx + j] + self.htot[(nx + j) * nz + nx + i]);
+                            * (self.htot[(nx + i) * nz + nx + j]
+                                + self.htot[(nx + j) * nz + nx + i]);
                     }
                     l[i * nu + i] += shift;
                 }
@@ -96,7 +99,11 @@ impl Riccati {
                     ok = true;
                     break;
                 }
-                shift = if shift == 0.0 { 1e-12 * (1.0 + diag) } else { shift * 100.0 };
+                shift = if shift == 0.0 {
+                    1e-12 * (1.0 + diag)
+                } else {
+                    shift * 100.0
+                };
             }
             if !ok {
                 return false;

@@ -1,0 +1,94 @@
+//! The `iaplan bench` command from the outside: spawn the binary, read its JSON back.
+
+use std::process::Command;
+
+#[test]
+fn bench_json_has_the_documented_rows() {
+    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args([
+            "bench",
+            "--obstacles",
+            "0,4",
+            "--sequences",
+            "1",
+            "--cycles",
+            "3",
+            "--solver",
+            "sqp",
+            "--json",
+        ])
+        .output()
+        .expect("iaplan runs");
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    for (row, n) in rows.iter().zip([0, 4]) {
+        assert_eq!(row["solver"], "iaplan-sqp");
+        assert_eq!(row["obstacles"], n);
+        let p = |k: &str| {
+            row[k]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{k} missing in {row}"))
+        };
+        assert!(p("p50_ms") > 0.0 && p("p50_ms") <= p("p95_ms"));
+        assert!(p("p95_ms") <= p("p99_ms") && p("p99_ms") <= p("max_ms"));
+    }
+}
+
+#[test]
+fn bench_rejects_bad_arguments_with_a_message() {
+    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args(["bench", "--obstacles", "500"])
+        .output()
+        .expect("iaplan runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--obstacles 500"), "{err}");
+    if !cfg!(feature = "ipopt") {
+        let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+            .args(["bench", "--solver", "ipopt"])
+            .output()
+            .expect("iaplan runs");
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--features ipopt"));
+    }
+}
+
+#[test]
+fn bench_out_file_is_written_whole() {
+    let dir = std::env::temp_dir().join(format!("iaplan-bench-{}", std::process::id()));
+    let path = dir.join("bench.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args([
+            "bench",
+            "--obstacles",
+            "2",
+            "--sequences",
+            "1",
+            "--cycles",
+            "2",
+            "--solver",
+            "sqp",
+            "--out",
+        ])
+        .arg(&path)
+        .output()
+        .expect("iaplan runs");
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(v["rows"][0]["obstacles"], 2);
+    // the table went to stdout
+    assert!(String::from_utf8_lossy(&out.stdout).contains("p99 ms"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
