@@ -14,11 +14,10 @@ const NZ: usize = NX + NU;
 /// Relative and absolute tolerance of a Jacobian entry (scaled by the entry and its row).
 const TOL: f64 = 1e-6;
 
-/// Seeded noise on the guess: position, heading, steering, speeds, yaw rate, a_prev, inputs.
-
 /// A stage function of the `Ocp` trait: `(x, u, out, jacobian)`.
 type StageFn<'a> = dyn Fn(&[f64], &[f64], &mut [f64], Option<&mut [f64]>) + 'a;
 
+/// Seeded noise on the guess: position, heading, steering, speeds, yaw rate, a_prev, inputs.
 fn perturb(t: &mut Trajectory, rng: &mut Rng) {
     const SX: [f64; NX] = [0.2, 0.2, 0.02, 0.02, 0.3, 0.05, 0.02, 0.2];
     const SU: [f64; NU] = [0.05, 0.3];
