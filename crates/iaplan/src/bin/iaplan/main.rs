@@ -58,6 +58,10 @@ struct BenchArgs {
     /// A short run: 2 sequences of 20 cycles.
     #[arg(long)]
     quick: bool,
+    /// Cap on SQP iterations per cycle (real-time mode; the plan of a capped solve is used
+    /// when it is feasible within 1e-4). Default: the planner's cap.
+    #[arg(long)]
+    max_iter: Option<usize>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -85,6 +89,12 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         seed: a.seed,
         ..BenchConfig::default()
     };
+    if let Some(m) = a.max_iter {
+        if m == 0 {
+            bail!("--max-iter 0: at least one SQP iteration is needed");
+        }
+        cfg.sqp.max_iter = m;
+    }
     if a.quick {
         cfg.sequences = 2;
         cfg.cycles = 20;
