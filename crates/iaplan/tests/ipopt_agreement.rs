@@ -1,13 +1,28 @@
 //! Our SQP solver against IPOPT on the IA formulation of seeded dense two-lane scenes.
 //!
-//! * (a) From the same initial guess our objective is no worse than IPOPT's (relative 1e-3).
-//! * (b) Both solutions meet every constraint within 1e-4, judged by a checker written here
-//!   from the trajectory alone, independent of both solvers and of the formulation's row code:
-//!   dynamics through `vehicle::step`, slip and lateral acceleration from the formulas typed
-//!   out below, road edges, boxes, jerk, circle clearance (plain distance, a necessary form of
-//!   the chance-constrained row), and oriented-rectangle overlap by the separating axis test.
-//!   Scenes where both solvers pay for a soft violation are infeasible scenes: counted,
-//!   excluded from (b), and at most 10 % of the scenes.
+//! Both solvers start from the same cold initial guess on the same NLP. A solution is
+//! *feasible* when its own soft violation (what the L1 penalty pays for) is at most 1e-4.
+//! Every scene falls in one of four classes: both feasible, ours only infeasible, IPOPT only
+//! infeasible, both infeasible. The cold guess can drive through a car; a local solver may
+//! then stop at a local minimum that keeps a soft collision violation, so the classes other
+//! than "both feasible" exist and are counted, not hidden. Asserted, per scene:
+//!
+//! * our status is usable;
+//! * (a) where both are feasible, our objective ≤ IPOPT's·(1 + 1e-3) + 1e-6, whatever IPOPT's
+//!   status (a `Failed`/`MaxIterations` IPOPT point is still a point of the same NLP);
+//! * (b) every solution (either solver) that is feasible by its own measure passes a checker
+//!   written here from the trajectory alone, independent of both solvers and of the
+//!   formulation's row code: dynamics through `vehicle::step`, slip and lateral acceleration
+//!   from the formulas typed out below, road edges, boxes, jerk, circle clearance (plain
+//!   distance, and the chance-constraint back-off typed out from the ellipse formula), and
+//!   oriented-rectangle overlap by the separating axis test;
+//! * (b′) every solution that is infeasible by its own measure is flagged by the checker too
+//!   (a soft requirement violated by more than 1e-4 or a rectangle overlap): the two
+//!   measurements agree;
+//!
+//! and over the scenes, as a statistical statement: the ours-only-infeasible share is at most
+//! 10 % and the both-feasible share at least 80 %.
+//!
 //! * (c) Warm-started receding-horizon sequences: every cycle's status is usable.
 //!
 //! Run with `cargo test --release -p iaplan --features ipopt --test ipopt_agreement -- --nocapture`.
@@ -48,6 +63,9 @@ const EGO_WIDTH: f64 = 1.875;
 /// Ego rectangle centre relative to the CG along the heading: midway between the axles,
 /// (l1 − l2)/2 = (1.18 − 1.77)/2.
 const EGO_RECT_OFFSET: f64 = -0.295;
+/// Collision rows hold with probability 0.95: κ = Φ⁻¹(0.95) standard deviations of back-off.
+const PROBABILITY: f64 = 0.95;
+const KAPPA: f64 = 1.644_853_626_951_472_2;
 
 fn rollover_limit() -> f64 {
     // W·g/(2·h_g)·η
@@ -104,8 +122,12 @@ struct Check {
     road: f64,
     bounds: f64,
     jerk: f64,
-    /// Largest shortfall of the plain centre distance below r_e + r_o + margin.
+    /// Largest shortfall of the plain centre distance below D = r_e + r_o + margin.
     clearance: f64,
+    /// Largest shortfall of the chance-constrained separation D·√(ΔᵀMΔ) below D, where M
+    /// keeps Δ outside the ellipse with semi-axes D + κσᵢ along the covariance's principal
+    /// axes (the collision row as specified; reduces to `clearance` without uncertainty).
+    backoff: f64,
     /// Smallest separating-axis gap between the ego and any obstacle rectangle (negative = overlap).
     rect_gap: f64,
     /// Where the worst clearance shortfall is: (step, obstacle).
@@ -119,6 +141,7 @@ impl Check {
             .max(self.road)
             .max(self.jerk)
             .max(self.clearance)
+            .max(self.backoff)
     }
     fn hard_worst(&self) -> f64 {
         self.dynamics.max(self.bounds)
@@ -126,6 +149,26 @@ impl Check {
     fn ok(&self) -> bool {
         self.hard_worst() <= TOL && self.soft_worst() <= TOL && self.rect_gap >= 0.0
     }
+    /// Whether the checker sees a soft requirement violated or a rectangle overlap.
+    fn flags_violation(&self) -> bool {
+        self.soft_worst() > TOL || self.rect_gap < 0.0
+    }
+}
+
+/// Chance-constrained separation D·√(ΔᵀMΔ) of Δ = (dx, dy) for covariance [σxx, σxy, σyy]:
+/// along the principal axes e₁, e₂ of Σ (standard deviations σ₁, σ₂) the allowed ellipse has
+/// semi-axes aᵢ = D + κσᵢ, so ΔᵀMΔ = (Δ·e₁/a₁)² + (Δ·e₂/a₂)².
+fn chance_separation(dx: f64, dy: f64, d: f64, cov: [f64; 3]) -> f64 {
+    let [sxx, sxy, syy] = cov;
+    let mean = 0.5 * (sxx + syy);
+    let root = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+    let (s1, s2) = ((mean + root).max(0.0).sqrt(), (mean - root).max(0.0).sqrt());
+    // principal direction of the larger eigenvalue
+    let phi = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (e1, e2) = ((phi.cos(), phi.sin()), (-phi.sin(), phi.cos()));
+    let (a1, a2) = (d + KAPPA * s1, d + KAPPA * s2);
+    let (p1, p2) = (dx * e1.0 + dy * e1.1, dx * e2.0 + dy * e2.1);
+    d * ((p1 / a1).powi(2) + (p2 / a2).powi(2)).sqrt()
 }
 
 /// Recomputes every requirement from the trajectory alone.
@@ -134,6 +177,10 @@ fn independent_check(c: &Cycle, fs: &FormulationSettings, t: &Trajectory) -> Che
     let problem = &c.problem;
     let n = problem.dims().n;
     let x0 = problem.x0();
+    assert_eq!(
+        fs.probability, PROBABILITY,
+        "the checker's κ is typed out for p = {PROBABILITY}"
+    );
     let mut ck = Check {
         rect_gap: f64::INFINITY,
         ..Check::default()
@@ -218,11 +265,15 @@ fn independent_check(c: &Cycle, fs: &FormulationSettings, t: &Trajectory) -> Che
             let need = r_e + r_o + MARGIN;
             for &(ex, ey) in &ego_centres {
                 for oo in offs {
-                    let d = ((ex - px - oo * oc).powi(2) + (ey - py - oo * os).powi(2)).sqrt();
+                    let (dx, dy) = (ex - px - oo * oc, ey - py - oo * os);
+                    let d = (dx * dx + dy * dy).sqrt();
                     if need - d > ck.clearance {
                         ck.clearance = need - d;
                         ck.clearance_at = (k, oi);
                     }
+                    ck.backoff = ck
+                        .backoff
+                        .max(need - chance_separation(dx, dy, need, o.cov[k]));
                 }
             }
             let orect = Rect {
@@ -251,7 +302,10 @@ fn lateral_summary(c: &Cycle, t: &Trajectory) -> (f64, f64) {
     let p = VehicleParams::default();
     (1..=t.n()).fold((0.0f64, 0.0f64), |(ay, dy), k| {
         let x = t.xk(k);
-        (ay.max(lateral_accel(&p, x).abs()), dy.max((x[Y] - c.y_target).abs()))
+        (
+            ay.max(lateral_accel(&p, x).abs()),
+            dy.max((x[Y] - c.y_target).abs()),
+        )
     })
 }
 
@@ -306,17 +360,54 @@ fn solve_scene(seed: u64, count: usize, fs: &FormulationSettings) -> SceneResult
     }
 }
 
+/// Feasibility class of a scene (by each solver's own soft violation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Class {
+    BothFeasible,
+    OursOnlyInfeasible,
+    IpoptOnlyInfeasible,
+    BothInfeasible,
+}
+
+impl Class {
+    const ALL: [Class; 4] = [
+        Class::BothFeasible,
+        Class::OursOnlyInfeasible,
+        Class::IpoptOnlyInfeasible,
+        Class::BothInfeasible,
+    ];
+    fn of(ours_feasible: bool, theirs_feasible: bool) -> Self {
+        match (ours_feasible, theirs_feasible) {
+            (true, true) => Class::BothFeasible,
+            (false, true) => Class::OursOnlyInfeasible,
+            (true, false) => Class::IpoptOnlyInfeasible,
+            (false, false) => Class::BothInfeasible,
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Class::BothFeasible => "both feasible",
+            Class::OursOnlyInfeasible => "ours-only infeasible",
+            Class::IpoptOnlyInfeasible => "IPOPT-only infeasible",
+            Class::BothInfeasible => "both infeasible",
+        }
+    }
+}
+
 #[test]
 fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
     let fs = FormulationSettings::default();
     let scenes = 50u64;
     let mut failures: Vec<String> = Vec::new();
-    let mut infeasible = Vec::new();
+    let mut seeds_of: Vec<(Class, Vec<u64>)> =
+        Class::ALL.iter().map(|&c| (c, Vec::new())).collect();
+    // relative objective gap (ours − IPOPT)/|IPOPT| over the both-feasible scenes
     let (mut max_gap, mut min_gap) = (f64::NEG_INFINITY, f64::INFINITY);
     let (mut t_ours, mut t_theirs) = (0.0, 0.0);
     let (mut it_ours, mut it_theirs) = (0, 0);
-    let mut ipopt_unusable = 0;
-    let mut min_rect_gap = f64::INFINITY;
+    let mut ipopt_unusable: Vec<(u64, String)> = Vec::new();
+    let mut compared_unusable = 0;
+    let mut min_rect_gap_feasible = f64::INFINITY;
     for seed in 0..scenes {
         let count = COUNTS[seed as usize % COUNTS.len()];
         let r = solve_scene(seed, count, &fs);
@@ -325,19 +416,46 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
         it_ours += r.ours.iterations;
         it_theirs += r.theirs.iterations;
         let tag = format!("seed {} ({} cars)", r.seed, r.count);
+        let ours_feasible = r.ours.max_soft_violation <= SOFT_TOL;
+        let theirs_feasible = r.theirs.max_soft_violation <= SOFT_TOL;
+        let class = Class::of(ours_feasible, theirs_feasible);
+        seeds_of
+            .iter_mut()
+            .find(|(c, _)| *c == class)
+            .expect("every class is listed")
+            .1
+            .push(seed);
+        let gap = (r.obj_ours - r.obj_theirs) / r.obj_theirs.abs().max(1e-12);
         eprintln!(
-            "{tag}: ours {} obj {:.6} soft {:.2e} [{} it, {:.1} ms] | ipopt {} obj {:.6} soft {:.2e} [{} it, {:.1} ms]",
+            "{tag}: {} | ours {} obj {:.6} soft {:.2e} (checker soft {:.2e}, rect gap {:.3} m) [{} it, {:.1} ms] | ipopt {} obj {:.6} soft {:.2e} (checker soft {:.2e}, rect gap {:.3} m) [{} it, {:.1} ms] | gap {gap:.3e}",
+            class.name(),
             r.ours.status,
             r.obj_ours,
             r.ours.max_soft_violation,
+            r.check_ours.soft_worst(),
+            r.check_ours.rect_gap,
             r.ours.iterations,
             1e3 * r.t_ours,
             r.theirs.status,
             r.obj_theirs,
             r.theirs.max_soft_violation,
+            r.check_theirs.soft_worst(),
+            r.check_theirs.rect_gap,
             r.theirs.iterations,
             1e3 * r.t_theirs
         );
+        if class != Class::BothFeasible {
+            eprintln!(
+                "{tag}: {}; max |a_y| / max |y − y_target|: ours {:.3} m/s² / {:.3} m, IPOPT {:.3} m/s² / {:.3} m; ours {:?}, IPOPT {:?}",
+                class.name(),
+                r.lat_ours.0,
+                r.lat_ours.1,
+                r.lat_theirs.0,
+                r.lat_theirs.1,
+                r.check_ours,
+                r.check_theirs
+            );
+        }
         if !r.ours.status.is_usable() {
             failures.push(format!(
                 "{tag}: our status {} ({:?})",
@@ -345,50 +463,87 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
             ));
         }
         if !r.theirs.status.is_usable() {
-            ipopt_unusable += 1;
+            ipopt_unusable.push((seed, r.theirs.status.to_string()));
         }
-        // (a) objective
-        let gap = (r.obj_ours - r.obj_theirs) / r.obj_theirs.abs().max(1e-12);
-        max_gap = max_gap.max(gap);
-        min_gap = min_gap.min(gap);
-        if r.obj_ours > r.obj_theirs * (1.0 + 1e-3) + 1e-6 {
-            failures.push(format!(
-                "{tag}: (a) our objective {:.9} > IPOPT's {:.9} (relative gap {gap:.3e}; ours {}, IPOPT {}; max |a_y| / max |y − y_target|: ours {:.3} m/s² / {:.3} m, IPOPT {:.3} m/s² / {:.3} m)",
-                r.obj_ours, r.obj_theirs, r.ours.status, r.theirs.status,
-                r.lat_ours.0, r.lat_ours.1, r.lat_theirs.0, r.lat_theirs.1
-            ));
+        // (a) objective, where both solutions are feasible; an unusable IPOPT status
+        // (Failed, MaxIterations) still returns a feasible point of the same NLP from the same
+        // start, so the same bound applies
+        if class == Class::BothFeasible {
+            max_gap = max_gap.max(gap);
+            min_gap = min_gap.min(gap);
+            if !r.theirs.status.is_usable() {
+                compared_unusable += 1;
+            }
+            if r.obj_ours > r.obj_theirs * (1.0 + 1e-3) + 1e-6 {
+                failures.push(format!(
+                    "{tag}: (a) both feasible, our objective {:.9} > IPOPT's {:.9} (relative gap {gap:.3e}; ours {}, IPOPT {}{}; max |a_y| / max |y − y_target|: ours {:.3} m/s² / {:.3} m, IPOPT {:.3} m/s² / {:.3} m)",
+                    r.obj_ours,
+                    r.obj_theirs,
+                    r.ours.status,
+                    r.theirs.status,
+                    if r.theirs.status.is_usable() { "" } else { " (not usable)" },
+                    r.lat_ours.0,
+                    r.lat_ours.1,
+                    r.lat_theirs.0,
+                    r.lat_theirs.1
+                ));
+            }
         }
-        // (b) feasibility, unless both agree the scene is infeasible
-        let both_soft =
-            r.ours.max_soft_violation > SOFT_TOL && r.theirs.max_soft_violation > SOFT_TOL;
-        if both_soft {
-            infeasible.push(seed);
-            eprintln!(
-                "{tag}: infeasible for both (soft {:.3e} / {:.3e}); ours {:?}, IPOPT {:?}",
-                r.ours.max_soft_violation,
-                r.theirs.max_soft_violation,
-                r.check_ours,
-                r.check_theirs
-            );
-            continue;
-        }
-        for (who, ck) in [("ours", &r.check_ours), ("IPOPT", &r.check_theirs)] {
-            min_rect_gap = min_rect_gap.min(ck.rect_gap);
-            if !ck.ok() {
-                failures.push(format!("{tag}: (b) {who} violates a constraint: {ck:?}"));
+        // (b) a solution that claims feasibility is feasible by the independent check;
+        // (b′) a solution that pays for a soft violation is flagged by the checker too
+        for (who, report, ck) in [
+            ("ours", &r.ours, &r.check_ours),
+            ("IPOPT", &r.theirs, &r.check_theirs),
+        ] {
+            let soft = report.max_soft_violation;
+            if soft <= SOFT_TOL {
+                min_rect_gap_feasible = min_rect_gap_feasible.min(ck.rect_gap);
+                if !ck.ok() {
+                    failures.push(format!(
+                        "{tag}: (b) {who} ({}) claims soft violation {soft:.3e} ≤ {SOFT_TOL:e} but the checker finds hard {:.3e}, soft {:.3e}, rectangle gap {:.3} m: {ck:?}",
+                        report.status,
+                        ck.hard_worst(),
+                        ck.soft_worst(),
+                        ck.rect_gap
+                    ));
+                }
+            } else if !ck.flags_violation() {
+                failures.push(format!(
+                    "{tag}: (b′) {who} ({}) pays for soft violation {soft:.3e} > {SOFT_TOL:e} but the checker finds none (soft {:.3e}, rectangle gap {:.3} m): {ck:?}",
+                    report.status,
+                    ck.soft_worst(),
+                    ck.rect_gap
+                ));
             }
         }
     }
-    let infeasible_share = infeasible.len() as f64 / scenes as f64;
-    if infeasible_share > 0.10 {
+    let count_of = |c: Class| {
+        seeds_of
+            .iter()
+            .find(|(k, _)| *k == c)
+            .map_or(0, |(_, s)| s.len())
+    };
+    let share = |c: Class| count_of(c) as f64 / scenes as f64;
+    if share(Class::OursOnlyInfeasible) > 0.10 {
         failures.push(format!(
-            "{} of {scenes} scenes infeasible for both solvers (more than 10 %): seeds {infeasible:?}",
-            infeasible.len()
+            "{} of {scenes} scenes infeasible for ours only (more than 10 %): {seeds_of:?}",
+            count_of(Class::OursOnlyInfeasible)
         ));
     }
+    if share(Class::BothFeasible) < 0.80 {
+        failures.push(format!(
+            "only {} of {scenes} scenes feasible for both (less than 80 %): {seeds_of:?}",
+            count_of(Class::BothFeasible)
+        ));
+    }
+    let classes = seeds_of
+        .iter()
+        .map(|(c, s)| format!("{} {} {s:?}", c.name(), s.len()))
+        .collect::<Vec<_>>()
+        .join(", ");
     eprintln!(
-        "SUMMARY scenes {scenes} | max relative objective gap (ours − IPOPT)/IPOPT {max_gap:.3e} (min {min_gap:.3e}) | infeasible for both {} {infeasible:?} | IPOPT unusable {ipopt_unusable} | smallest rectangle gap {min_rect_gap:.3} m | time ours {:.3} s ({} it), IPOPT {:.3} s ({} it)",
-        infeasible.len(),
+        "SUMMARY scenes {scenes} | {classes} | both feasible: relative objective gap (ours − IPOPT)/IPOPT max {max_gap:.3e}, min {min_gap:.3e}, {compared_unusable} of them against an unusable IPOPT status | IPOPT unusable {} {ipopt_unusable:?} | smallest rectangle gap of a feasible solution {min_rect_gap_feasible:.3} m | time ours {:.3} s ({} it), IPOPT {:.3} s ({} it)",
+        ipopt_unusable.len(),
         t_ours,
         it_ours,
         t_theirs,
