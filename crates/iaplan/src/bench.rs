@@ -90,6 +90,19 @@ pub fn planner_settings() -> SqpSettings {
     }
 }
 
+/// The real-time settings: at most `max_iter` SQP iterations per cycle (the next cycle goes on
+/// from the warm start, as in real-time iteration schemes), QPs solved to 1e-8 and started
+/// from the previous QP's iterate. A capped solve returns its inputs with the states
+/// simulated from them, reported `Approximate` when feasible within 1e-4.
+pub fn realtime_settings(max_iter: usize) -> SqpSettings {
+    SqpSettings {
+        max_iter,
+        tol_qp: 1e-8,
+        warm_qp: true,
+        ..planner_settings()
+    }
+}
+
 /// One row of the table: a solver at one obstacle count.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchRow {
@@ -111,6 +124,11 @@ pub struct BenchRow {
     pub mean_iterations: f64,
     /// Cycles whose status was not usable (neither converged nor approximate).
     pub failures: usize,
+    /// Cycles whose plan pays for a soft-constraint violation above 1e-4 (an intrusion into
+    /// an obstacle's inflated circle, the road edge, slip, rollover or jerk limits).
+    pub soft_violations: usize,
+    /// Cycles that ended converged (the rest hit the iteration cap or stopped early).
+    pub converged: usize,
 }
 
 /// Percentile `q ∈ [0, 1]` of sorted data (nearest rank).
@@ -127,6 +145,8 @@ struct Samples {
     ms: Vec<f64>,
     iterations: usize,
     failures: usize,
+    soft_violations: usize,
+    converged: usize,
 }
 
 impl Samples {
@@ -143,6 +163,8 @@ impl Samples {
             max_ms: self.ms.last().copied().unwrap_or(f64::NAN),
             mean_iterations: self.iterations as f64 / n.max(1) as f64,
             failures: self.failures,
+            soft_violations: self.soft_violations,
+            converged: self.converged,
         }
     }
 }
@@ -171,6 +193,7 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
     let fs = &cfg.formulation;
     let dt = fs.dt;
     let mut scene = dense_two_lane(seed, count);
+    let desired: Vec<f64> = scene.vehicles.iter().map(|v| v.speed).collect();
     let mut ego = scene.ego;
     let mut a_prev = 0.0;
     let mut warm: Vec<Option<Trajectory>> = cfg.solvers.iter().map(|_| None).collect();
@@ -232,6 +255,12 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
                     if !r.status.is_usable() {
                         samples.failures += 1;
                     }
+                    if r.max_soft_violation > 1e-4 {
+                        samples.soft_violations += 1;
+                    }
+                    if r.status == iaplan_optim::SolveStatus::Converged {
+                        samples.converged += 1;
+                    }
                 }
                 Err(_) => samples.failures += 1,
             }
@@ -249,14 +278,46 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
             ego[vehicle::VX] = ego[vehicle::VX].clamp(params.vx_min, params.vx_max);
             a_prev = a0;
         }
-        for v in &mut scene.vehicles {
-            v.x += v.speed * dt;
+        advance_traffic(&mut scene, &desired, &ego, dt);
+    }
+}
+
+/// Moves the traffic on by `dt`: each car drives at its own speed, but not faster than the
+/// vehicle ahead of it in its lane (the ego included) when that one is within 50 m — the
+/// following mode of SPEC §7, reduced to speed matching. Without it, cars behind a braking ego
+/// would drive into it and make the scenes infeasible for any planner.
+pub fn advance_traffic(scene: &mut DenseScene, desired: &[f64], ego: &vehicle::State, dt: f64) {
+    let n = scene.vehicles.len();
+    let mut speeds = Vec::with_capacity(n);
+    for (i, v) in scene.vehicles.iter().enumerate() {
+        let mut speed = desired[i];
+        let same_lane = |y: f64| (y - v.y).abs() < 1.0;
+        let ahead = scene
+            .vehicles
+            .iter()
+            .filter(|o| same_lane(o.y) && o.x > v.x)
+            .map(|o| (o.x - v.x, o.speed))
+            .chain(
+                (same_lane(ego[vehicle::Y]) && ego[vehicle::X] > v.x)
+                    .then(|| (ego[vehicle::X] - v.x, ego[vehicle::VX])),
+            )
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((gap, vl)) = ahead {
+            if gap < 50.0 {
+                speed = speed.min(vl);
+            }
         }
+        speeds.push(speed);
+    }
+    for (v, s) in scene.vehicles.iter_mut().zip(speeds) {
+        v.speed = s;
+        v.x += s * dt;
     }
 }
 
 /// The inputs of one planning cycle on a [`DenseScene`]: constant-velocity predictions of
-/// every car and the car-following reference speed in lane `lane`.
+/// every car (a car behind the ego in its lane capped at the ego's reference speed) and the
+/// car-following reference speed in lane `lane`.
 pub fn cycle_inputs(
     scene: &DenseScene,
     ego: &vehicle::State,
@@ -287,6 +348,20 @@ pub fn cycle_inputs(
         params.a_max,
         &FollowParams::default(),
     );
+    // Traffic follows whatever leads it in its lane, the ego included (SPEC §7): a car behind
+    // the ego in its lane is predicted to drive no faster than the ego's reference speed, so
+    // that it does not drive into the ego.
+    let mut preds = preds;
+    for (p, v) in preds.iter_mut().zip(&scene.vehicles) {
+        let same_lane = (v.y - ego[vehicle::Y]).abs() < 0.5 * lane_c.width;
+        if same_lane && v.x < ego[vehicle::X] {
+            let mut x = v.x;
+            for k in 1..=n {
+                x += dt * v.speed.min(v_pre[k - 1]);
+                p.poses[k][0] = x;
+            }
+        }
+    }
     (preds, v_pre)
 }
 

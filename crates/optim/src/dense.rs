@@ -6,13 +6,10 @@ pub(crate) fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n:
     for i in 0..m {
         let ci = &mut c[i * n..(i + 1) * n];
         ci.fill(0.0);
-        for l in 0..k {
-            let ail = a[i * k + l];
-            if ail != 0.0 {
-                let bl = &b[l * n..(l + 1) * n];
-                for (cij, blj) in ci.iter_mut().zip(bl) {
-                    *cij += ail * blj;
-                }
+        for (l, &ail) in a[i * k..(i + 1) * k].iter().enumerate() {
+            let bl = &b[l * n..(l + 1) * n];
+            for (cij, blj) in ci.iter_mut().zip(bl) {
+                *cij += ail * blj;
             }
         }
     }
@@ -24,11 +21,9 @@ pub(crate) fn matmul_tn_add(a: &[f64], b: &[f64], c: &mut [f64], k: usize, m: us
         let al = &a[l * m..(l + 1) * m];
         let bl = &b[l * n..(l + 1) * n];
         for (i, &ali) in al.iter().enumerate() {
-            if ali != 0.0 {
-                let ci = &mut c[i * n..(i + 1) * n];
-                for (cij, blj) in ci.iter_mut().zip(bl) {
-                    *cij += ali * blj;
-                }
+            let ci = &mut c[i * n..(i + 1) * n];
+            for (cij, blj) in ci.iter_mut().zip(bl) {
+                *cij += ali * blj;
             }
         }
     }

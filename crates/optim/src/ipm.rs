@@ -387,27 +387,53 @@ impl Ipm {
             }
             let mut res: f64 = 0.0;
             let mut mu = 0.0;
+            // One pass over the rows: primal residuals, complementarity, scalings, the rows'
+            // part of the dual residual r_w and of the condensed Hessian H + Σ σᵢGᵢᵀGᵢ.
+            for (r, (a, b)) in self.gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {
+                *r = a + b;
+            }
+            self.htil.copy_from_slice(qp.h);
             for i in 0..m {
                 let l = self.rows.g0[i] + self.row_dot(i, &self.w);
                 let (r, s) = (&self.rows, &mut self.st);
                 let sv = s.s[i];
+                let (mut dlo, mut dhi) = (0.0, 0.0);
                 if r.has_lo[i] {
                     s.e_lo[i] = s.t_lo[i] - (l - r.lo[i] + sv);
                     res = res.max(s.e_lo[i].abs());
                     mu += s.t_lo[i] * s.l_lo[i];
-                    s.dlo[i] = s.l_lo[i] / s.t_lo[i];
+                    dlo = s.l_lo[i] / s.t_lo[i];
+                    s.dlo[i] = dlo;
                 }
                 if r.has_hi[i] {
                     s.e_hi[i] = s.t_hi[i] - (r.hi[i] - l + sv);
                     res = res.max(s.e_hi[i].abs());
                     mu += s.t_hi[i] * s.l_hi[i];
-                    s.dhi[i] = s.l_hi[i] / s.t_hi[i];
+                    dhi = s.l_hi[i] / s.t_hi[i];
+                    s.dhi[i] = dhi;
                 }
-                if r.rho[i] > 0.0 {
+                let sigma = if r.rho[i] > 0.0 {
                     s.r_s[i] = r.rho[i] - s.l_lo[i] - s.l_hi[i] - s.l_s[i];
                     res = res.max(s.r_s[i].abs() * scale / r.rho[i].max(1.0));
                     mu += sv * s.l_s[i];
-                    s.ds[i] = s.l_s[i] / sv;
+                    let ds = s.l_s[i] / sv;
+                    s.ds[i] = ds;
+                    dlo + dhi - (dlo - dhi) * (dlo - dhi) / (dlo + dhi + ds)
+                } else {
+                    dlo + dhi
+                };
+                let lam = s.l_hi[i] - s.l_lo[i];
+                let base = r.stage[i] as usize;
+                let (pa, pb) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
+                let hk = &mut self.htil[base * nz * nz..(base + 1) * nz * nz];
+                let gk = &mut self.gtil[base * nz..(base + 1) * nz];
+                for p in pa..pb {
+                    let (ca, va) = (r.cols[p] as usize, r.vals[p]);
+                    gk[ca] += lam * va;
+                    let sva = sigma * va;
+                    for q in pa..pb {
+                        hk[ca * nz + r.cols[q] as usize] += sva * r.vals[q];
+                    }
                 }
             }
             mu /= ncomp;
@@ -424,12 +450,6 @@ impl Ipm {
             {
                 // r_w = H w + q + Gᵀ(λ_hi − λ_lo) + [A B]ᵀπ_k − [π_{k−1}; 0]
                 let rw = &mut self.gtil;
-                for (r, (a, b)) in rw.iter_mut().zip(self.hw.iter().zip(qp.q)) {
-                    *r = a + b;
-                }
-                for i in 0..m {
-                    Self::add_row_t(&self.rows, nz, i, self.st.l_hi[i] - self.st.l_lo[i], rw);
-                }
                 for k in 0..n {
                     let abk = &qp.ab[k * nx * nz..(k + 1) * nx * nz];
                     crate::dense::matvec_t_add(
@@ -469,20 +489,7 @@ impl Ipm {
                 }
             }
 
-            // --- scaling and factorisation --------------------------------------------------
-            self.htil.copy_from_slice(qp.h);
-            for i in 0..m {
-                let sigma = self.sigma(i);
-                let r = &self.rows;
-                let hk = &mut self.htil[r.stage[i] as usize * nz * nz..];
-                let (a, b) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
-                for p in a..b {
-                    let (ca, va) = (r.cols[p] as usize, sigma * r.vals[p]);
-                    for q in a..b {
-                        hk[ca * nz + r.cols[q] as usize] += va * r.vals[q];
-                    }
-                }
-            }
+            // --- factorisation (the condensed Hessian was assembled above) ------------------
             if !self.ric.factor(&self.htil, qp.ab) {
                 // Near the solution the barrier scaling can exceed what a Cholesky factor
                 // resolves in double precision; a nearly converged iterate is still a step
@@ -501,21 +508,19 @@ impl Ipm {
             // --- predictor ------------------------------------------------------------------
             self.newton_direction(qp, Rc::Affine);
             let alpha_aff = self.max_step();
+            // Absent sides contribute (0 + α·0)·(0 + α·0) = 0.
             let mut mu_aff = 0.0;
             {
-                let (r, s) = (&self.rows, &self.st);
-                for i in 0..m {
-                    if r.has_lo[i] {
-                        mu_aff += (s.t_lo[i] + alpha_aff * s.d_tlo[i])
-                            * (s.l_lo[i] + alpha_aff * s.d_llo[i]);
-                    }
-                    if r.has_hi[i] {
-                        mu_aff += (s.t_hi[i] + alpha_aff * s.d_thi[i])
-                            * (s.l_hi[i] + alpha_aff * s.d_lhi[i]);
-                    }
-                    if r.rho[i] > 0.0 {
-                        mu_aff +=
-                            (s.s[i] + alpha_aff * s.d_s[i]) * (s.l_s[i] + alpha_aff * s.d_ls[i]);
+                let s = &self.st;
+                for (t, (dt, (l, dl))) in [
+                    (&s.t_lo, &s.d_tlo, &s.l_lo, &s.d_llo),
+                    (&s.t_hi, &s.d_thi, &s.l_hi, &s.d_lhi),
+                    (&s.s, &s.d_s, &s.l_s, &s.d_ls),
+                ]
+                .map(|(a, b, c, d)| (&a[..m], (&b[..m], (&c[..m], &d[..m]))))
+                {
+                    for i in 0..m {
+                        mu_aff += (t[i] + alpha_aff * dt[i]) * (l[i] + alpha_aff * dl[i]);
                     }
                 }
             }
@@ -551,18 +556,6 @@ impl Ipm {
             }
         }
         (QpStatus::MaxIter, st.max_iter)
-    }
-
-    #[inline]
-    fn sigma(&self, i: usize) -> f64 {
-        let s = &self.st;
-        let (dlo, dhi) = (s.dlo[i], s.dhi[i]);
-        if self.rows.rho[i] > 0.0 {
-            let dt = dlo + dhi + s.ds[i];
-            dlo + dhi - (dlo - dhi) * (dlo - dhi) / dt
-        } else {
-            dlo + dhi
-        }
     }
 
     /// Solves the Newton system for the given complementarity targets and writes every
@@ -676,27 +669,27 @@ impl Ipm {
         }
     }
 
-    /// Largest step (up to 1/0.995) keeping every slack and multiplier positive.
+    /// Largest step (up to 1/0.995) keeping every slack and multiplier positive. Absent
+    /// sides and hard rows' soft slacks have zero values and zero deltas, so the scan needs no
+    /// branches per row.
     fn max_step(&self) -> f64 {
+        let s = &self.st;
+        let m = self.rows.len();
         let mut a: f64 = 1.0 / 0.995;
-        let (r, s) = (&self.rows, &self.st);
-        let mut upd = |v: f64, d: f64| {
-            if d < 0.0 {
-                a = a.min(-v / d);
-            }
-        };
-        for i in 0..r.len() {
-            if r.has_lo[i] {
-                upd(s.t_lo[i], s.d_tlo[i]);
-                upd(s.l_lo[i], s.d_llo[i]);
-            }
-            if r.has_hi[i] {
-                upd(s.t_hi[i], s.d_thi[i]);
-                upd(s.l_hi[i], s.d_lhi[i]);
-            }
-            if r.rho[i] > 0.0 {
-                upd(s.s[i], s.d_s[i]);
-                upd(s.l_s[i], s.d_ls[i]);
+        for (v, d) in [
+            (&s.t_lo, &s.d_tlo),
+            (&s.t_hi, &s.d_thi),
+            (&s.l_lo, &s.d_llo),
+            (&s.l_hi, &s.d_lhi),
+            (&s.s, &s.d_s),
+            (&s.l_s, &s.d_ls),
+        ] {
+            for (&v, &d) in v[..m].iter().zip(&d[..m]) {
+                // v + a·d < 0 ⇔ the step a crosses the boundary (only possible for d < 0);
+                // divide only then.
+                if v + a * d < 0.0 {
+                    a = -v / d;
+                }
             }
         }
         a

@@ -44,6 +44,10 @@ pub struct SqpSettings {
     pub warm_qp: bool,
     /// Floor applied to warm-started slacks and multipliers. Default 1e-2.
     pub warm_qp_floor: f64,
+    /// When the solve stops early (iteration or time limit), replace the states by the
+    /// simulation of the inputs from `x̄_0` if that does not worsen the merit by more than 1 %
+    /// and keeps the boxes: the returned plan is then dynamically consistent. Default true.
+    pub rollout_on_stop: bool,
     /// Add a damped-BFGS estimate of the constraint curvature to each stage's Gauss–Newton
     /// Hessian. Default true.
     pub quasi_newton: bool,
@@ -68,6 +72,7 @@ impl Default for SqpSettings {
             lm_min: 1e-2,
             lm_max: 1e4,
             quasi_newton: true,
+            rollout_on_stop: true,
             warm_qp: false,
             warm_qp_floor: 1e-2,
         }

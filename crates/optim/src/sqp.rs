@@ -439,11 +439,28 @@ impl SqpSolver {
                 break;
             }
         }
-        let status = status.unwrap_or(if cur.max_hard <= st.tol_feas_approx {
+        let mut status = status.unwrap_or(if cur.max_hard <= st.tol_feas_approx {
             SolveStatus::Approximate
         } else {
             SolveStatus::MaxIterations
         });
+        if st.rollout_on_stop && status != SolveStatus::Converged && status != SolveStatus::Failed {
+            // Stopped early (iteration or time limit): the inputs are the plan, so make the
+            // states consistent with them by simulating from x̄_0, and keep that when it does
+            // not worsen the merit by more than 1 %.
+            let phi_cur = cur.phi(1.0);
+            rollout(p, ws, n, nx, nu);
+            let trial = merit(p, ws, true);
+            if trial.phi(1.0) <= phi_cur + 0.01 * phi_cur.abs()
+                && box_violation_of(&ws.ztrial, ws, nx) <= st.tol_feas_approx
+            {
+                std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                cur = trial;
+                if cur.max_hard <= st.tol_feas_approx {
+                    status = SolveStatus::Approximate;
+                }
+            }
+        }
         // z → trajectory
         for k in 0..=n {
             traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
@@ -802,9 +819,24 @@ fn merit<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool) -> Merit {
     m
 }
 
+/// `ws.ztrial ← ` the states simulated from `x̄_0` with the inputs of `ws.z`.
+fn rollout<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
+    let nz = nx + nu;
+    ws.ztrial.copy_from_slice(&ws.z);
+    for k in 0..n {
+        let (cur, next) = ws.ztrial.split_at_mut((k + 1) * nz);
+        let zk = &cur[k * nz..];
+        p.dynamics(k, &zk[..nx], &zk[nx..nz], &mut next[..nx], None);
+    }
+}
+
 fn box_violation(ws: &Workspace, nx: usize) -> f64 {
+    box_violation_of(&ws.z, ws, nx)
+}
+
+fn box_violation_of(z: &[f64], ws: &Workspace, nx: usize) -> f64 {
     let mut v: f64 = 0.0;
-    for (i, z) in ws.z.iter().enumerate() {
+    for (i, z) in z.iter().enumerate() {
         if i >= nx {
             v = v.max(ws.blo[i] - z).max(z - ws.bhi[i]);
         }

@@ -58,8 +58,9 @@ struct BenchArgs {
     /// A short run: 2 sequences of 20 cycles.
     #[arg(long)]
     quick: bool,
-    /// Cap on SQP iterations per cycle (real-time mode; the plan of a capped solve is used
-    /// when it is feasible within 1e-4). Default: the planner's cap.
+    /// Real-time mode: at most this many SQP iterations per cycle, QPs warm-started and solved
+    /// to 1e-8; a capped solve returns its inputs with the states simulated from them.
+    /// Default: iterate to convergence (at most 50).
     #[arg(long)]
     max_iter: Option<usize>,
     /// Print one JSON object on stdout instead of the table.
@@ -93,7 +94,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         if m == 0 {
             bail!("--max-iter 0: at least one SQP iteration is needed");
         }
-        cfg.sqp.max_iter = m;
+        cfg.sqp = bench::realtime_settings(m);
     }
     if a.quick {
         cfg.sequences = 2;
@@ -153,6 +154,8 @@ fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
                 "max_ms": r.max_ms,
                 "mean_iterations": r.mean_iterations,
                 "failures": r.failures,
+                "converged": r.converged,
+                "soft_violations": r.soft_violations,
             })
         })
         .collect();
@@ -168,7 +171,7 @@ fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
 
 fn print_table(rows: &[BenchRow]) {
     println!(
-        "{:<11} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>12}",
+        "{:<11} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9}",
         "solver",
         "obstacles",
         "cycles",
@@ -177,6 +180,8 @@ fn print_table(rows: &[BenchRow]) {
         "p99 ms",
         "max ms",
         "iters",
+        "conv",
+        "soft",
         "fail",
         "p99/ours"
     );
@@ -188,7 +193,7 @@ fn print_table(rows: &[BenchRow]) {
             format!("{:.1}x", r.p99_ms / o.p99_ms)
         });
         println!(
-            "{:<11} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>5} {:>12}",
+            "{:<11} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>5} {:>5} {:>5} {:>9}",
             r.solver,
             r.obstacles,
             r.samples,
@@ -197,6 +202,8 @@ fn print_table(rows: &[BenchRow]) {
             r.p99_ms,
             r.max_ms,
             r.mean_iterations,
+            r.converged,
+            r.soft_violations,
             r.failures,
             ratio
         );
