@@ -20,6 +20,12 @@ fn steady_state(p: &VehicleParams, vx: f64, delta: f64) -> (f64, f64) {
     (r, p.l2 * r - vx * alpha_r)
 }
 
+/// Acceleration command that holds vx at the steady state: v̇x = a + r·vy − F_yf·sinδ/m = 0
+/// with F_yf = m·r·vx·l2/(L·cos δ) (from the steady-state force balance above).
+fn holding_accel(p: &VehicleParams, vx: f64, delta: f64, r: f64, vy: f64) -> f64 {
+    r * vx * p.l2 * delta.tan() / p.wheelbase() - r * vy
+}
+
 /// Small-angle understeer gradient for two tyres per axle, K = m/L·(l2/(2Cαf) − l1/(2Cαr)) [s²/m].
 fn understeer_gradient(p: &VehicleParams) -> f64 {
     p.mass / p.wheelbase() * (p.l2 / (2.0 * p.c_af) - p.l1 / (2.0 * p.c_ar))
@@ -39,9 +45,9 @@ fn analytic_steady_state_is_an_equilibrium() {
     for (vx, delta) in [(10.0, 0.05), (20.0, 0.02), (30.0, 0.01), (40.0, -0.005)] {
         let (r, vy) = steady_state(&p, vx, delta);
         let x: State = [0.0, 0.0, 0.0, delta, vx, vy, r];
-        let f = derivative(&p, &x, &[0.0, -r * vy]);
+        let f = derivative(&p, &x, &[0.0, holding_accel(&p, vx, delta, r, vy)]);
         assert!(
-            f[VY].abs() < 1e-10 && f[R].abs() < 1e-10 && f[VX].abs() < 1e-14,
+            f[VY].abs() < 1e-10 && f[R].abs() < 1e-10 && f[VX].abs() < 1e-12,
             "{f:?}"
         );
     }
@@ -52,13 +58,15 @@ fn steady_state_cornering_matches_yaw_rate_gain() {
     let p = VehicleParams::default();
     let k = understeer_gradient(&p);
     for (vx0, delta) in [(10.0, 0.05), (20.0, 0.02), (30.0, 0.01), (40.0, 0.006)] {
-        // Start driving straight with the wheel already turned; hold vx with a = −r·vy of the
-        // steady state (v̇x = a + r·vy = 0 there).
+        // Start driving straight with the wheel already turned; hold vx with the acceleration
+        // that makes v̇x = 0 at the steady state.
         let (r0, vy0) = steady_state(&p, vx0, delta);
         let x0: State = [0.0, 0.0, 0.0, delta, vx0, 0.0, 0.0];
-        let x = integrate_fine(&p, &x0, &[0.0, -r0 * vy0], 5.0, 1e-3);
+        let a = holding_accel(&p, vx0, delta, r0, vy0);
+        let x = integrate_fine(&p, &x0, &[0.0, a], 5.0, 1e-3);
         let vx = x[VX];
-        assert!((vx - vx0).abs() < 1e-2, "vx drifted to {vx}");
+        // the transient front force costs a little speed before the steady state settles
+        assert!((vx - vx0).abs() < 5e-2, "vx drifted to {vx}");
         assert_eq!(x[DELTA], delta);
 
         let (r_exact, vy_exact) = steady_state(&p, vx, delta);
