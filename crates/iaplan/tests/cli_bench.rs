@@ -1,6 +1,13 @@
 //! The `iaplan bench` command from the outside: spawn the binary, read its JSON back.
 
-use std::process::Command;
+use std::process::{Command, Output};
+
+fn iaplan<I: IntoIterator<Item = S>, S: AsRef<std::ffi::OsStr>>(args: I) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args(args)
+        .output()
+        .expect("iaplan runs")
+}
 
 #[test]
 fn bench_json_has_the_documented_rows() {
@@ -43,18 +50,12 @@ fn bench_json_has_the_documented_rows() {
 
 #[test]
 fn bench_rejects_bad_arguments_with_a_message() {
-    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
-        .args(["bench", "--obstacles", "500"])
-        .output()
-        .expect("iaplan runs");
+    let out = iaplan(["bench", "--obstacles", "500"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--obstacles 500"), "{err}");
     if !cfg!(feature = "ipopt") {
-        let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
-            .args(["bench", "--solver", "ipopt"])
-            .output()
-            .expect("iaplan runs");
+        let out = iaplan(["bench", "--solver", "ipopt"]);
         assert!(!out.status.success());
         assert!(String::from_utf8_lossy(&out.stderr).contains("--features ipopt"));
     }

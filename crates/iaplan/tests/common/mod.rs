@@ -7,23 +7,8 @@ use iaplan::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, Pl
 use iaplan::scene::generate::{dense_two_lane, DenseScene};
 use iaplan::vehicle::{self, VehicleParams};
 
-/// splitmix64, uniform in [lo, hi).
-#[derive(Debug, Clone)]
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
+/// The library's seeded generator (splitmix64).
+pub use iaplan::scene::generate::SplitMix64 as Rng;
 
 /// One cycle: the scene, the predictions the problem was built from, and the problem.
 #[derive(Debug)]
