@@ -97,6 +97,7 @@ pub fn planner_settings() -> SqpSettings {
 pub fn realtime_settings(max_iter: usize) -> SqpSettings {
     SqpSettings {
         max_iter,
+        max_qp_iter: 15,
         tol_qp: 1e-8,
         warm_qp: true,
         ..planner_settings()

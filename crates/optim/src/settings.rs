@@ -44,9 +44,9 @@ pub struct SqpSettings {
     pub warm_qp: bool,
     /// Floor applied to warm-started slacks and multipliers. Default 1e-2.
     pub warm_qp_floor: f64,
-    /// When the solve stops early (iteration or time limit), replace the states by the
-    /// simulation of the inputs from `x̄_0` if that does not worsen the merit by more than 1 %
-    /// and keeps the boxes: the returned plan is then dynamically consistent. Default true.
+    /// When the solve stops early (iteration or time limit), return the inputs with the states
+    /// they produce, simulated from `x̄_0`, and the violations of that trajectory: the returned
+    /// plan is then dynamically consistent. Default true.
     pub rollout_on_stop: bool,
     /// Add a damped-BFGS estimate of the constraint curvature to each stage's Gauss–Newton
     /// Hessian. Default true.

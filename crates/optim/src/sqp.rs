@@ -445,21 +445,17 @@ impl SqpSolver {
             SolveStatus::MaxIterations
         });
         if st.rollout_on_stop && status != SolveStatus::Converged && status != SolveStatus::Failed {
-            // Stopped early (iteration or time limit): the inputs are the plan, so make the
-            // states consistent with them by simulating from x̄_0, and keep that when it does
-            // not worsen the merit by more than 1 %.
-            let phi_cur = cur.phi(1.0);
+            // Stopped early (iteration or time limit): the inputs are the plan, so return the
+            // states they actually produce, simulated from x̄_0 — with their true violations —
+            // rather than an iterate whose shooting nodes do not join up.
             rollout(p, ws, n, nx, nu);
-            let trial = merit(p, ws, true);
-            if trial.phi(1.0) <= phi_cur + 0.01 * phi_cur.abs()
-                && box_violation_of(&ws.ztrial, ws, nx) <= st.tol_feas_approx
-            {
-                std::mem::swap(&mut ws.z, &mut ws.ztrial);
-                cur = trial;
-                if cur.max_hard <= st.tol_feas_approx {
-                    status = SolveStatus::Approximate;
-                }
-            }
+            std::mem::swap(&mut ws.z, &mut ws.ztrial);
+            cur = merit(p, ws, false);
+            status = if cur.max_hard.max(box_violation(ws, nx)) <= st.tol_feas_approx {
+                SolveStatus::Approximate
+            } else {
+                SolveStatus::MaxIterations
+            };
         }
         // z → trajectory
         for k in 0..=n {
