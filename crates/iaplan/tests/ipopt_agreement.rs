@@ -20,8 +20,10 @@
 //!   (a soft requirement violated by more than 1e-4 or a rectangle overlap): the two
 //!   measurements agree;
 //!
-//! and over the scenes, as a statistical statement: the ours-only-infeasible share is at most
-//! 10 % and the both-feasible share at least 80 %.
+//! and over the scenes: every scene is feasible for both solvers (so (a) and (b) hold on all
+//! of them). Earlier versions of the scenes (traffic behind the ego predicted at constant
+//! speed into it) had infeasible ones; the classification is kept so that a regression shows
+//! which scenes and why.
 //!
 //! * (c) Warm-started receding-horizon sequences: every cycle's status is usable.
 //!
@@ -524,15 +526,9 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
             .map_or(0, |(_, s)| s.len())
     };
     let share = |c: Class| count_of(c) as f64 / scenes as f64;
-    if share(Class::OursOnlyInfeasible) > 0.10 {
+    if share(Class::BothFeasible) < 1.0 {
         failures.push(format!(
-            "{} of {scenes} scenes infeasible for ours only (more than 10 %): {seeds_of:?}",
-            count_of(Class::OursOnlyInfeasible)
-        ));
-    }
-    if share(Class::BothFeasible) < 0.80 {
-        failures.push(format!(
-            "only {} of {scenes} scenes feasible for both (less than 80 %): {seeds_of:?}",
+            "only {} of {scenes} scenes feasible for both: {seeds_of:?}",
             count_of(Class::BothFeasible)
         ));
     }

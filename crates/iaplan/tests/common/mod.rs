@@ -8,6 +8,7 @@ use iaplan::scene::generate::{dense_two_lane, DenseScene};
 use iaplan::vehicle::{self, VehicleParams};
 
 /// The library's seeded generator (splitmix64).
+#[allow(unused_imports)]
 pub use iaplan::scene::generate::SplitMix64 as Rng;
 
 /// One cycle: the scene, the predictions the problem was built from, and the problem.
