@@ -58,7 +58,7 @@ pub struct BenchConfig {
     pub solvers: Vec<BenchSolver>,
     /// Formulation settings.
     pub formulation: FormulationSettings,
-    /// Our solver's settings.
+    /// Our solver's settings. Default: [`realtime_settings`]`(3)`.
     pub sqp: SqpSettings,
 }
 
@@ -75,7 +75,7 @@ impl Default for BenchConfig {
             seed: 0,
             solvers,
             formulation: FormulationSettings::default(),
-            sqp: planner_settings(),
+            sqp: realtime_settings(3),
         }
     }
 }

@@ -23,7 +23,7 @@ struct Cli {
 enum Command {
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
     #[command(
-        after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
+        after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
     )]
     Bench(BenchArgs),
 }
@@ -36,6 +36,14 @@ enum SolverArg {
     Ipopt,
     /// Every solver this build has.
     All,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ModeArg {
+    /// At most `--max-iter` (default 3) SQP iterations per cycle.
+    Realtime,
+    /// Iterate to the tolerances (at most `--max-iter`, default 50).
+    Converged,
 }
 
 #[derive(clap::Args, Debug)]
@@ -58,9 +66,12 @@ struct BenchArgs {
     /// A short run: 2 sequences of 20 cycles.
     #[arg(long)]
     quick: bool,
-    /// Real-time mode: at most this many SQP iterations per cycle, QPs warm-started and solved
-    /// to 1e-8; a capped solve returns its inputs with the states simulated from them.
-    /// Default: iterate to convergence (at most 50).
+    /// How each cycle is solved: `realtime` caps the SQP iterations (the next cycle goes on
+    /// from the warm start) and returns a capped solve's inputs with the states they produce;
+    /// `converged` iterates until the solution meets the tolerances.
+    #[arg(long, value_enum, default_value_t = ModeArg::Realtime)]
+    mode: ModeArg,
+    /// Cap on SQP iterations per cycle. Default 3 in real-time mode, 50 when converging.
     #[arg(long)]
     max_iter: Option<usize>,
     /// Print one JSON object on stdout instead of the table.
@@ -90,12 +101,16 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         seed: a.seed,
         ..BenchConfig::default()
     };
-    if let Some(m) = a.max_iter {
-        if m == 0 {
-            bail!("--max-iter 0: at least one SQP iteration is needed");
-        }
-        cfg.sqp = bench::realtime_settings(m);
+    if a.max_iter == Some(0) {
+        bail!("--max-iter 0: at least one SQP iteration is needed");
     }
+    cfg.sqp = match a.mode {
+        ModeArg::Realtime => bench::realtime_settings(a.max_iter.unwrap_or(3)),
+        ModeArg::Converged => iaplan_optim::SqpSettings {
+            max_iter: a.max_iter.unwrap_or(50),
+            ..bench::planner_settings()
+        },
+    };
     if a.quick {
         cfg.sequences = 2;
         cfg.cycles = 20;
@@ -164,6 +179,7 @@ fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
         "sequences": cfg.sequences,
         "cycles": cfg.cycles,
         "seed": cfg.seed,
+        "max_sqp_iterations": cfg.sqp.max_iter,
         "horizon_steps": cfg.formulation.n,
         "dt_s": cfg.formulation.dt,
     })
