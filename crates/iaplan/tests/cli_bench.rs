@@ -65,22 +65,20 @@ fn bench_rejects_bad_arguments_with_a_message() {
 fn bench_out_file_is_written_whole() {
     let dir = std::env::temp_dir().join(format!("iaplan-bench-{}", std::process::id()));
     let path = dir.join("bench.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
-        .args([
-            "bench",
-            "--obstacles",
-            "2",
-            "--sequences",
-            "1",
-            "--cycles",
-            "2",
-            "--solver",
-            "sqp",
-            "--out",
-        ])
-        .arg(&path)
-        .output()
-        .expect("iaplan runs");
+    let p = path.to_str().expect("temp path is UTF-8");
+    let out = iaplan([
+        "bench",
+        "--obstacles",
+        "2",
+        "--sequences",
+        "1",
+        "--cycles",
+        "2",
+        "--solver",
+        "sqp",
+        "--out",
+        p,
+    ]);
     assert!(
         out.status.success(),
         "stderr: {}",

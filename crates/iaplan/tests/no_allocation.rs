@@ -77,6 +77,9 @@ fn a_repeated_solve_allocates_nothing() {
             iterations = r.iterations;
         });
         assert!(iterations >= 1);
-        assert_eq!(n, 0, "{n} allocations in a solve of {iterations} iterations");
+        assert_eq!(
+            n, 0,
+            "{n} allocations in a solve of {iterations} iterations"
+        );
     }
 }
