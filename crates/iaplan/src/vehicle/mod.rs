@@ -21,7 +21,8 @@
 //! the dynamic bicycle model) is not in SPEC §2's equations. Without it, weaving adds kinetic
 //! energy: on dense scenes IPOPT found plans that zig-zag at the rollover limit to gain
 //! 0.15–0.3 m/s for free and so beat any straight plan on the paper's cost. With it, lateral
-//! motion costs speed, as it does on a real car.
+//! motion costs speed, as it does on a real car (and the formulation's lateral-acceleration
+//! comfort term keeps the optimiser from using weaving as free braking instead).
 //!
 //! Sign conventions: right-handed world frame, θ measured counter-clockwise from the world x
 //! axis; body x forward, body y to the left; positive δ, r, vy, α and a_y all mean "to the
@@ -50,11 +51,11 @@
 //!
 //! | vx0 \[m/s\] | \|λ_max\| \[1/s\] | substeps | max position error \[m\] | smallest m that stays bounded |
 //! |----------:|---------------:|---------:|-----------------------:|------------------------------:|
-//! | 5         | 181            | 46       | 2.4e-7                 | 30 (error 2.5e-4)             |
-//! | 10        | 88             | 22       | 9.1e-7                 | 16 (5.5e-6)                   |
-//! | 20        | 37             | 10       | 4.8e-6                 | 8 (2.0e-5)                    |
-//! | 30        | 26             | 7        | 7.9e-6                 | 5 (7.0e-5)                    |
-//! | 40        | 21             | 6        | 6.8e-6                 | 4 (1.1e-4)                    |
+//! | 5         | 181            | 46       | 2.1e-7                 | 30 (error 70: not accurate)   |
+//! | 10        | 88             | 22       | 8.7e-7                 | 16 (5.3e-6)                   |
+//! | 20        | 37             | 10       | 4.7e-6                 | 8 (1.9e-5)                    |
+//! | 30        | 26             | 7        | 7.8e-6                 | 5 (7.0e-5)                    |
+//! | 40        | 21             | 6        | 6.7e-6                 | 4 (1.1e-4)                    |
 //!
 //! Accuracy is never the binding requirement (the 1 cm target is met by three orders of
 //! magnitude); the margin below the stability limit is kept for robustness (the speed may
