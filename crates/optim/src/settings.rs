@@ -8,8 +8,6 @@ pub struct SqpSettings {
     pub max_iter: usize,
     /// Maximum interior-point iterations per QP. Default 60.
     pub max_qp_iter: usize,
-    /// Stationarity tolerance (scaled KKT residual). Default 1e-6.
-    pub tol_stat: f64,
     /// Feasibility tolerance on dynamics, hard rows and boxes. Default 1e-6.
     pub tol_feas: f64,
     /// Largest hard violation of a point still reported as [`crate::SolveStatus::Approximate`]
@@ -58,7 +56,6 @@ impl Default for SqpSettings {
         Self {
             max_iter: 50,
             max_qp_iter: 60,
-            tol_stat: 1e-6,
             tol_feas: 1e-6,
             tol_feas_approx: 1e-4,
             max_time_s: f64::INFINITY,
@@ -95,7 +92,6 @@ impl SqpSettings {
         };
         pos("max_iter", self.max_iter as f64)?;
         pos("max_qp_iter", self.max_qp_iter as f64)?;
-        pos("tol_stat", self.tol_stat)?;
         pos("tol_feas", self.tol_feas)?;
         pos("tol_feas_approx", self.tol_feas_approx)?;
         pos("max_time_s", self.max_time_s)?;

@@ -2,8 +2,9 @@
 //! exact L1 merit function `φ(z) = f(z) + Σ ρⱼ·violⱼ(z) + ν·(‖defects‖₁ + Σ hard violations)`.
 //!
 //! Each iteration linearises the dynamics and rows, takes the Gauss–Newton Hessian `JᵣᵀJᵣ` of
-//! the least-squares cost (plus a small regularisation), and solves the QP with the
-//! interior-point method in [`crate::ipm`]. Box bounds are linear, so the iterate is projected
+//! the least-squares cost plus, per stage, a damped-BFGS estimate of the curvature the
+//! Gauss–Newton term misses (and Levenberg–Marquardt damping after shortened steps), and solves
+//! the QP with the interior-point method in [`crate::ipm`]. Box bounds are linear, so the iterate is projected
 //! into them once and every step keeps it there. The step is accepted when `φ` decreases by an
 //! Armijo fraction of its directional derivative estimate
 //! `D = qᵀp + Σ ρⱼ(sⱼ − violⱼ) − ν·L1(z)` (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
