@@ -1,0 +1,776 @@
+//! Station–time (X–T) speed heuristic for one lane (SPEC §4): the predicted obstacles are
+//! projected into the lane's X–T plane and a Hybrid A* searches for the fastest comfortable
+//! station profile `s(t)` that stays out of the occupied regions. The speeds of the found
+//! profile at `t_k = k·Δt` are the reference `v_pre`.
+//!
+//! # Occupancy
+//!
+//! The ego is described by its front-bumper station `s` (along +x) and its length `ℓ`
+//! ([`XtParams::ego_length`]). An obstacle occupies the lane at step `k` when its rectangle
+//! (heading-aware extents) overlaps the lane laterally by more than
+//! [`XtParams::min_lateral_overlap`]. Its longitudinal extent is widened on both sides by the
+//! uncertainty margin `κ·σx` with `σx = √cov[k][0]`, giving the edges `rear_k`, `front_k`.
+//! The ego front `s` at speed `v` is in collision with it when
+//!
+//! ```text
+//! rear − (g0 + T·v)  <  s  <  front + g_b + ℓ
+//! ```
+//!
+//! i.e. the ego must either stay behind it by the speed-dependent gap `g0 + T·v`
+//! ([`XtParams::standstill_gap`], [`XtParams::headway`]) or keep its rear bumper ahead of it by
+//! the constant gap `g_b` ([`XtParams::behind_gap`]). Thus an obstacle behind the ego is
+//! something the ego must stay ahead of, and `s(t)` must lie in a free interval at all times.
+//! The gap behind the ego does not grow with the follower's speed: the follower is expected to
+//! keep its own headway.
+//!
+//! Between the steps the edges are interpolated linearly; an obstacle counts as present over
+//! `[t_k, t_{k+1}]` if it is in the lane at either end (conservative for cut-ins and
+//! cut-outs). Collisions are checked at `t = 0` and at [`XtParams::substeps`] equally spaced
+//! times in each step (the last one is `t_{k+1}`). With the default 10 substeps (0.05 s) the
+//! occupied intervals (at least `L + ℓ + g0 + g_b` ≈ 17 m wide) cannot be jumped over between
+//! two checks at any road speed, so no explicit crossing test is needed.
+//!
+//! # Search
+//!
+//! Nodes carry a continuous `(s, v)` and the acceleration of the step that reached them; they
+//! are binned into cells `(k, ⌊(s − s0)/Δs⌋, ⌊v/Δv⌋)` ([`XtParams::cell_s`],
+//! [`XtParams::cell_v`]) and only the cheapest node per cell is kept and expanded (Hybrid A*).
+//! Actions are [`XtParams::n_actions`] accelerations evenly spaced in `[a_min, a_max]`, held
+//! over one `Δt`; an action that would take the speed below 0 or above `max(v, desired)` is
+//! shortened to the acceleration that reaches the bound exactly (so above the desired speed
+//! the ego can only hold or slow down), and the motion is constant-acceleration within a
+//! step. The cost is
+//!
+//! ```text
+//! J = Σ_k [ −w_s·min(s_{k+1} − s_k, v_des·Δt) + w_v·(v_{k+1} − v_des)² + w_a·a_k²
+//!           + w_j·(a_k − a_{k−1})² + w_c·Σ_checks penetration ]  +  w_t·Σ_tail penetration
+//! ```
+//!
+//! where `a_{−1}` is the acceleration applied before the cycle and the penetration is the
+//! depth (m) by which the ego is inside an occupied interval at a check. Progress beyond the
+//! desired speed earns nothing. The terminal tail ([`XtParams::tail_time`]) holds the final
+//! speed while the obstacles present at `t_n` keep their last velocity: without it the
+//! search would end every blocked profile faster than the leader (the gap runs out only after
+//! the horizon). Its weight is small, so it shapes the end of the profile but never trades
+//! against a collision inside the horizon, and it does not enter
+//! [`XtProfile::collision_free`]. Collisions are a
+//! soft, heavily weighted cost rather than a hard pruning, so the search always returns a
+//! profile — the least-bad one when the lane is blocked (e.g. the ego already starts inside a
+//! gap) — and [`XtProfile::collision_free`] says whether it touches no occupied region.
+//!
+//! The heuristic is admissible: the remaining progress is at most that of accelerating at
+//! `a_max` up to the cap (each step's progress also capped at `v_des·Δt`), and the speed term at each remaining step is at least the squared
+//! distance from `v_des` to the speeds reachable by then; the other terms are bounded by 0.
+//! The first node popped at depth `n` is therefore the cheapest profile over the pruned graph.
+//! The open list is a `BinaryHeap` ordered by `f` (total order) and then by insertion number,
+//! and the cell table is only looked up, never iterated, so the result is deterministic.
+//! If [`XtParams::max_expansions`] is reached first, the deepest expanded node (cheapest `f`
+//! among those) is completed greedily (one-step look-ahead on stage cost plus heuristic).
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
+
+use thiserror::Error;
+
+use crate::formulation::ObstaclePrediction;
+
+/// Parameters of the X–T search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XtParams {
+    /// Lowest acceleration \[m/s²\]. Default −2.
+    pub a_min: f64,
+    /// Highest acceleration \[m/s²\]. Default 2.
+    pub a_max: f64,
+    /// Number of accelerations evenly spaced in `[a_min, a_max]` (≥ 2). Default 5.
+    pub n_actions: usize,
+    /// Time headway `T` of the gap kept behind an obstacle \[s\]. Default 1.0.
+    pub headway: f64,
+    /// Standstill gap `g0` kept behind an obstacle \[m\]. Default 5.
+    pub standstill_gap: f64,
+    /// Gap `g_b` between the ego's rear bumper and an obstacle behind it \[m\]. Default 2.
+    pub behind_gap: f64,
+    /// Ego length `ℓ` (front bumper to rear bumper) \[m\]. Default 4.8.
+    pub ego_length: f64,
+    /// Uncertainty margin factor `κ` on `σx` (one-sided 95 %). Default 1.645.
+    pub kappa: f64,
+    /// Lateral overlap with the lane below which an obstacle does not occupy it \[m\].
+    /// Default 0.3 (as [`super::follow_lane`]).
+    pub min_lateral_overlap: f64,
+    /// Station cell size \[m\]. Default 1.
+    pub cell_s: f64,
+    /// Speed cell size \[m/s\]. Default 0.5.
+    pub cell_v: f64,
+    /// Collision checks per step (≥ 1, the last at the step's end). Default 10.
+    pub substeps: usize,
+    /// Length of the terminal tail \[s\] (see the module doc; 0 disables it). Default 10.
+    pub tail_time: f64,
+    /// Collision checks in the tail (≥ 1). Default 20.
+    pub tail_checks: usize,
+    /// Weight per metre of penetration per tail check. Default 10 (well below
+    /// [`Self::w_collision`], so a tail conflict never buys a collision inside the horizon).
+    pub w_tail_collision: f64,
+    /// Bound on node expansions. Default 20000.
+    pub max_expansions: usize,
+    /// Progress weight `w_s` per metre. Default 1.
+    pub w_progress: f64,
+    /// Speed-tracking weight `w_v` per (m/s)² per step. Default 1.
+    pub w_speed: f64,
+    /// Acceleration weight `w_a` per (m/s²)² per step. Default 0.5.
+    pub w_accel: f64,
+    /// Acceleration-change weight `w_j` per (m/s²)² per step. Default 0.5.
+    pub w_jerk: f64,
+    /// Collision weight `w_c` per metre of penetration per check. Default 1000.
+    pub w_collision: f64,
+}
+
+impl Default for XtParams {
+    fn default() -> Self {
+        Self {
+            a_min: -2.0,
+            a_max: 2.0,
+            n_actions: 5,
+            headway: 1.0,
+            standstill_gap: 5.0,
+            behind_gap: 2.0,
+            ego_length: 4.8,
+            kappa: 1.645,
+            min_lateral_overlap: 0.3,
+            cell_s: 1.0,
+            cell_v: 0.5,
+            substeps: 10,
+            tail_time: 10.0,
+            tail_checks: 20,
+            w_tail_collision: 10.0,
+            max_expansions: 20_000,
+            w_progress: 1.0,
+            w_speed: 1.0,
+            w_accel: 0.5,
+            w_jerk: 0.5,
+            w_collision: 1000.0,
+        }
+    }
+}
+
+/// The profile found for one lane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct XtProfile {
+    /// Front-bumper station at `t_k`, `k = 0..=n` \[m\].
+    pub s: Vec<f64>,
+    /// Speed at `t_k`, `k = 0..=n` (this is `v_pre`) \[m/s\].
+    pub v: Vec<f64>,
+    /// Acceleration held over `[t_k, t_{k+1}]`, `k = 0..n` \[m/s²\].
+    pub a: Vec<f64>,
+    /// No collision check of the profile is inside an occupied region.
+    pub collision_free: bool,
+    /// Total penetration over all checks \[m\] (0 when collision-free).
+    pub violation: f64,
+    /// Cost `J` of the profile (comparable between lanes with the same parameters).
+    pub cost: f64,
+    /// Nodes expanded.
+    pub expansions: usize,
+    /// The search stopped at [`XtParams::max_expansions`] and the profile was completed
+    /// greedily.
+    pub truncated: bool,
+}
+
+/// Invalid input to [`search_lane`].
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum XtError {
+    /// A value is NaN or infinite.
+    #[error("`{field}` must be finite, got {value}")]
+    NotFinite {
+        /// Offending field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A value must be strictly positive.
+    #[error("`{field}` must be positive, got {value}")]
+    NotPositive {
+        /// Offending field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A value must be non-negative.
+    #[error("`{field}` must be non-negative, got {value}")]
+    Negative {
+        /// Offending field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The acceleration limits do not bracket zero.
+    #[error("acceleration limits must satisfy a_min < 0 < a_max, got [{a_min}, {a_max}]")]
+    AccelLimits {
+        /// Lower limit.
+        a_min: f64,
+        /// Upper limit.
+        a_max: f64,
+    },
+    /// A count parameter is too small.
+    #[error("`{field}` must be at least {min}, got {value}")]
+    TooFew {
+        /// Offending field.
+        field: &'static str,
+        /// Smallest allowed.
+        min: usize,
+        /// Its value.
+        value: usize,
+    },
+    /// An obstacle's prediction is shorter than the horizon.
+    #[error("obstacle {index} has {poses} poses and {cov} covariances, need {needed}")]
+    ShortPrediction {
+        /// Index into the obstacle slice.
+        index: usize,
+        /// Poses given.
+        poses: usize,
+        /// Covariances given.
+        cov: usize,
+        /// `n + 1`.
+        needed: usize,
+    },
+}
+
+fn finite(field: &'static str, value: f64) -> Result<f64, XtError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(XtError::NotFinite { field, value })
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Result<f64, XtError> {
+    if finite(field, value)? > 0.0 {
+        Ok(value)
+    } else {
+        Err(XtError::NotPositive { field, value })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<f64, XtError> {
+    if finite(field, value)? >= 0.0 {
+        Ok(value)
+    } else {
+        Err(XtError::Negative { field, value })
+    }
+}
+
+fn validate(
+    s0: f64,
+    v0: f64,
+    a0: f64,
+    desired: f64,
+    lane_y: f64,
+    lane_w: f64,
+    obstacles: &[ObstaclePrediction],
+    n: usize,
+    dt: f64,
+    p: &XtParams,
+) -> Result<(), XtError> {
+    finite("s0", s0)?;
+    non_negative("v0", v0)?;
+    finite("a0", a0)?;
+    positive("desired", desired)?;
+    finite("lane_y", lane_y)?;
+    positive("lane_w", lane_w)?;
+    positive("dt", dt)?;
+    finite("a_min", p.a_min)?;
+    finite("a_max", p.a_max)?;
+    if !(p.a_min < 0.0 && p.a_max > 0.0) {
+        return Err(XtError::AccelLimits {
+            a_min: p.a_min,
+            a_max: p.a_max,
+        });
+    }
+    if p.n_actions < 2 {
+        return Err(XtError::TooFew {
+            field: "n_actions",
+            min: 2,
+            value: p.n_actions,
+        });
+    }
+    if p.substeps < 1 {
+        return Err(XtError::TooFew {
+            field: "substeps",
+            min: 1,
+            value: p.substeps,
+        });
+    }
+    non_negative("tail_time", p.tail_time)?;
+    non_negative("w_tail_collision", p.w_tail_collision)?;
+    if p.tail_checks < 1 {
+        return Err(XtError::TooFew {
+            field: "tail_checks",
+            min: 1,
+            value: p.tail_checks,
+        });
+    }
+    if p.max_expansions < 1 {
+        return Err(XtError::TooFew {
+            field: "max_expansions",
+            min: 1,
+            value: p.max_expansions,
+        });
+    }
+    non_negative("headway", p.headway)?;
+    non_negative("standstill_gap", p.standstill_gap)?;
+    non_negative("behind_gap", p.behind_gap)?;
+    non_negative("ego_length", p.ego_length)?;
+    non_negative("kappa", p.kappa)?;
+    finite("min_lateral_overlap", p.min_lateral_overlap)?;
+    positive("cell_s", p.cell_s)?;
+    positive("cell_v", p.cell_v)?;
+    non_negative("w_progress", p.w_progress)?;
+    non_negative("w_speed", p.w_speed)?;
+    non_negative("w_accel", p.w_accel)?;
+    non_negative("w_jerk", p.w_jerk)?;
+    non_negative("w_collision", p.w_collision)?;
+    for (index, o) in obstacles.iter().enumerate() {
+        if o.poses.len() < n + 1 || o.cov.len() < n + 1 {
+            return Err(XtError::ShortPrediction {
+                index,
+                poses: o.poses.len(),
+                cov: o.cov.len(),
+                needed: n + 1,
+            });
+        }
+        non_negative("obstacles[].length", o.length)?;
+        non_negative("obstacles[].width", o.width)?;
+        for k in 0..=n {
+            for &x in &o.poses[k] {
+                finite("obstacles[].poses", x)?;
+            }
+            finite("obstacles[].cov", o.cov[k][0])?;
+        }
+    }
+    Ok(())
+}
+
+/// Occupied intervals of the ego front station at every collision check, flattened.
+struct Occupancy {
+    /// `[rear − g0, front + g_b + ℓ]` per present obstacle per check.
+    edges: Vec<[f64; 2]>,
+    /// Check `q` owns `edges[start[q]..start[q + 1]]`.
+    start: Vec<usize>,
+    headway: f64,
+}
+
+impl Occupancy {
+    fn new(
+        lane_y: f64,
+        lane_w: f64,
+        obstacles: &[ObstaclePrediction],
+        n: usize,
+        dt: f64,
+        p: &XtParams,
+    ) -> Self {
+        // Per obstacle and step: present, lower bound base, upper bound.
+        let mut per: Vec<(bool, f64, f64)> = Vec::with_capacity(obstacles.len() * (n + 1));
+        let mut any = vec![false; obstacles.len()];
+        for (i, o) in obstacles.iter().enumerate() {
+            for k in 0..=n {
+                let [x, y, th] = o.poses[k];
+                let (c, s) = (th.cos().abs(), th.sin().abs());
+                let hl = 0.5 * (o.length * c + o.width * s);
+                let hw = 0.5 * (o.length * s + o.width * c);
+                let present = (y - lane_y).abs() < 0.5 * lane_w + hw - p.min_lateral_overlap;
+                let m = p.kappa * o.cov[k][0].max(0.0).sqrt();
+                per.push((
+                    present,
+                    x - hl - m - p.standstill_gap,
+                    x + hl + m + p.behind_gap + p.ego_length,
+                ));
+                any[i] |= present;
+            }
+        }
+        let m = p.substeps;
+        let mut edges = Vec::new();
+        let mut start = Vec::with_capacity(n * m + 2);
+        start.push(0);
+        for (i, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
+            let e = per[i * (n + 1)];
+            if e.0 {
+                edges.push([e.1, e.2]);
+            }
+        }
+        start.push(edges.len());
+        for k in 0..n {
+            for j in 1..=m {
+                let w = j as f64 / m as f64;
+                for (i, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
+                    let (a, b) = (per[i * (n + 1) + k], per[i * (n + 1) + k + 1]);
+                    if a.0 || b.0 {
+                        edges.push([a.1 + w * (b.1 - a.1), a.2 + w * (b.2 - a.2)]);
+                    }
+                }
+                start.push(edges.len());
+            }
+        }
+        // Terminal tail: the obstacles present at t_n continue at their last velocity.
+        if p.tail_time > 0.0 {
+            for i in 1..=p.tail_checks {
+                let tau = p.tail_time * i as f64 / p.tail_checks as f64;
+                for (o, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
+                    let e = per[o * (n + 1) + n];
+                    if e.0 {
+                        let vel = if n > 0 {
+                            (obstacles[o].poses[n][0] - obstacles[o].poses[n - 1][0]) / dt
+                        } else {
+                            0.0
+                        };
+                        edges.push([e.1 + vel * tau, e.2 + vel * tau]);
+                    }
+                }
+                start.push(edges.len());
+            }
+        }
+        Self {
+            edges,
+            start,
+            headway: p.headway,
+        }
+    }
+
+    /// Summed penetration depth of front station `s` at speed `v` at check `q`.
+    #[inline]
+    fn depth(&self, q: usize, s: f64, v: f64) -> f64 {
+        let mut d = 0.0;
+        for e in &self.edges[self.start[q]..self.start[q + 1]] {
+            let lo = e[0] - self.headway * v;
+            if s > lo && s < e[1] {
+                d += (s - lo).min(e[1] - s);
+            }
+        }
+        d
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    s: f64,
+    v: f64,
+    a: f64,
+    g: f64,
+    f: f64,
+    viol: f64,
+    k: u32,
+    parent: u32,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Open {
+    f: f64,
+    seq: u32,
+    idx: u32,
+}
+
+impl PartialEq for Open {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Open {}
+impl PartialOrd for Open {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Open {
+    /// Reversed so the max-heap pops the smallest `f`, then the earliest insertion.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.f.total_cmp(&self.f).then(o.seq.cmp(&self.seq))
+    }
+}
+
+/// Multiplicative hash for the integer cell keys (the table is never iterated).
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type CellKey = (u32, i64, i64);
+
+struct Search<'a> {
+    occ: &'a Occupancy,
+    p: &'a XtParams,
+    n: usize,
+    dt: f64,
+    v_des: f64,
+    s0: f64,
+}
+
+impl Search<'_> {
+    /// Applies `a` over step `k` from `(s, v)`; returns `(s', v', a_eff, penetration)`.
+    #[inline]
+    fn step(&self, k: usize, s: f64, v: f64, a: f64) -> (f64, f64, f64, f64) {
+        let dt = self.dt;
+        let mut a = a;
+        let v1 = v + a * dt;
+        let cap = v.max(self.v_des);
+        if v1 < 0.0 {
+            a = -v / dt;
+        } else if v1 > cap {
+            a = (cap - v) / dt;
+        }
+        let m = self.p.substeps;
+        let mut pen = 0.0;
+        for j in 1..=m {
+            let tau = dt * j as f64 / m as f64;
+            pen += self.occ.depth(
+                1 + k * m + (j - 1),
+                s + v * tau + 0.5 * a * tau * tau,
+                v + a * tau,
+            );
+        }
+        let v1 = (v + a * dt).clamp(0.0, cap);
+        (s + v * dt + 0.5 * a * dt * dt, v1, a, pen)
+    }
+
+    fn stage_cost(&self, s: f64, s1: f64, v1: f64, a: f64, a_prev: f64, pen: f64) -> f64 {
+        let p = self.p;
+        -p.w_progress * (s1 - s).min(self.v_des * self.dt)
+            + p.w_speed * (v1 - self.v_des).powi(2)
+            + p.w_accel * a * a
+            + p.w_jerk * (a - a_prev).powi(2)
+            + p.w_collision * pen
+    }
+
+    /// Admissible cost-to-go from speed `v` at step `k`.
+    fn heuristic(&self, k: usize, v: f64) -> f64 {
+        let (p, dt) = (self.p, self.dt);
+        let (mut prog, mut speed) = (0.0, 0.0);
+        let mut vh_prev = v;
+        for j in 1..=(self.n - k) {
+            let vh = (v + j as f64 * p.a_max * dt).min(v.max(self.v_des));
+            let vl = (v + j as f64 * p.a_min * dt).max(0.0);
+            prog += (0.5 * (vh_prev + vh)).min(self.v_des) * dt;
+            vh_prev = vh;
+            let d = if self.v_des > vh {
+                self.v_des - vh
+            } else if self.v_des < vl {
+                vl - self.v_des
+            } else {
+                0.0
+            };
+            speed += d * d;
+        }
+        -p.w_progress * prog + p.w_speed * speed
+    }
+
+    /// Terminal cost of ending at `(s, v)`: the tail of [`XtParams::tail_time`] at constant
+    /// speed, with its progress, speed tracking and collisions.
+    fn terminal(&self, s: f64, v: f64) -> f64 {
+        let p = self.p;
+        if p.tail_time <= 0.0 {
+            return 0.0;
+        }
+        let q0 = 1 + self.n * p.substeps;
+        let mut pen = 0.0;
+        for i in 1..=p.tail_checks {
+            let tau = p.tail_time * i as f64 / p.tail_checks as f64;
+            pen += self.occ.depth(q0 + i - 1, s + v * tau, v);
+        }
+        p.w_tail_collision * pen
+    }
+
+    fn cell(&self, k: usize, s: f64, v: f64) -> CellKey {
+        (
+            k as u32,
+            ((s - self.s0) / self.p.cell_s).floor() as i64,
+            (v / self.p.cell_v).floor() as i64,
+        )
+    }
+}
+
+/// Searches the X–T plane of the lane centred at `lane_y` (width `lane_w`) for the ego with
+/// front-bumper station `s0`, speed `v0` and previous acceleration `a0`, aiming at the
+/// `desired` speed, against the `obstacles` predicted at `t_k = k·dt`, `k = 0..=n`.
+///
+/// Inputs are validated, not clamped: NaN or infinite values, a negative `v0`, a non-positive
+/// `desired`, `lane_w` or `dt`, invalid parameters or predictions shorter than `n + 1` steps
+/// give an [`XtError`] naming the field. `n = 0` gives the one-point profile.
+pub fn search_lane(
+    s0: f64,
+    v0: f64,
+    a0: f64,
+    desired: f64,
+    lane_y: f64,
+    lane_w: f64,
+    obstacles: &[ObstaclePrediction],
+    n: usize,
+    dt: f64,
+    p: &XtParams,
+) -> Result<XtProfile, XtError> {
+    validate(s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, p)?;
+    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, p);
+    let sr = Search {
+        occ: &occ,
+        p,
+        n,
+        dt,
+        v_des: desired,
+        s0,
+    };
+    let actions: Vec<f64> = (0..p.n_actions)
+        .map(|i| p.a_min + (p.a_max - p.a_min) * i as f64 / (p.n_actions - 1) as f64)
+        .collect();
+
+    let pen0 = occ.depth(0, s0, v0);
+    let g0 = p.w_collision * pen0;
+    let root = Node {
+        s: s0,
+        v: v0,
+        a: a0,
+        g: g0,
+        f: g0 + sr.heuristic(0, v0),
+        viol: pen0,
+        k: 0,
+        parent: u32::MAX,
+    };
+    let mut nodes = vec![root];
+    let mut cells: HashMap<CellKey, (u32, bool), BuildHasherDefault<CellHasher>> =
+        HashMap::default();
+    cells.insert(sr.cell(0, s0, v0), (0, false));
+    let mut heap = BinaryHeap::new();
+    let mut seq = 0u32;
+    heap.push(Open {
+        f: root.f,
+        seq,
+        idx: 0,
+    });
+    let mut expansions = 0usize;
+    let mut leaf = None;
+    let mut deepest = 0u32;
+    while let Some(o) = heap.pop() {
+        let node = nodes[o.idx as usize];
+        let key = sr.cell(node.k as usize, node.s, node.v);
+        match cells.get_mut(&key) {
+            Some(e) if e.0 == o.idx && !e.1 => e.1 = true,
+            _ => continue,
+        }
+        if node.k as usize == n {
+            leaf = Some(o.idx);
+            break;
+        }
+        if expansions >= p.max_expansions {
+            break;
+        }
+        expansions += 1;
+        let d = nodes[deepest as usize];
+        if node.k > d.k || (node.k == d.k && node.f < d.f) {
+            deepest = o.idx;
+        }
+        let k = node.k as usize;
+        let mut last_a = f64::NAN;
+        for &a in &actions {
+            let (s1, v1, a_eff, pen) = sr.step(k, node.s, node.v, a);
+            if a_eff == last_a {
+                continue;
+            }
+            last_a = a_eff;
+            let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen);
+            if k + 1 == n {
+                g += sr.terminal(s1, v1);
+            }
+            let key = sr.cell(k + 1, s1, v1);
+            if let Some(&(idx, closed)) = cells.get(&key) {
+                if closed || nodes[idx as usize].g <= g {
+                    continue;
+                }
+            }
+            let f = g + sr.heuristic(k + 1, v1);
+            let idx = nodes.len() as u32;
+            nodes.push(Node {
+                s: s1,
+                v: v1,
+                a: a_eff,
+                g,
+                f,
+                viol: node.viol + pen,
+                k: k as u32 + 1,
+                parent: o.idx,
+            });
+            cells.insert(key, (idx, false));
+            seq += 1;
+            heap.push(Open { f, seq, idx });
+        }
+    }
+
+    let truncated = leaf.is_none();
+    let end = match leaf {
+        Some(l) => l,
+        None => {
+            // Complete the deepest node greedily.
+            let mut cur = deepest;
+            while (nodes[cur as usize].k as usize) < n {
+                let node = nodes[cur as usize];
+                let k = node.k as usize;
+                let mut best: Option<Node> = None;
+                for &a in &actions {
+                    let (s1, v1, a_eff, pen) = sr.step(k, node.s, node.v, a);
+                    let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen);
+                    if k + 1 == n {
+                        g += sr.terminal(s1, v1);
+                    }
+                    let f = g + sr.heuristic(k + 1, v1);
+                    if best.is_none_or(|b| f < b.f) {
+                        best = Some(Node {
+                            s: s1,
+                            v: v1,
+                            a: a_eff,
+                            g,
+                            f,
+                            viol: node.viol + pen,
+                            k: k as u32 + 1,
+                            parent: cur,
+                        });
+                    }
+                }
+                nodes.push(best.expect("at least two actions"));
+                cur = nodes.len() as u32 - 1;
+            }
+            cur
+        }
+    };
+
+    let mut s = vec![0.0; n + 1];
+    let mut v = vec![0.0; n + 1];
+    let mut acc = vec![0.0; n];
+    let mut cur = end;
+    loop {
+        let node = nodes[cur as usize];
+        let k = node.k as usize;
+        s[k] = node.s;
+        v[k] = node.v;
+        if k == 0 {
+            break;
+        }
+        acc[k - 1] = node.a;
+        cur = node.parent;
+    }
+    let last = nodes[end as usize];
+    Ok(XtProfile {
+        s,
+        v,
+        a: acc,
+        collision_free: last.viol == 0.0,
+        violation: last.viol,
+        cost: last.g,
+        expansions,
+        truncated,
+    })
+}
