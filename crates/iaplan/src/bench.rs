@@ -202,15 +202,7 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
     let road = scene.road.clone();
     let lane = road.nearest_lane(ego[vehicle::Y]);
     for _cycle in 0..cfg.cycles {
-        // Keep the traffic within −60 … +250 m of the ego.
-        for v in &mut scene.vehicles {
-            let rel = v.x - ego[vehicle::X];
-            if rel > 250.0 {
-                v.x -= 310.0;
-            } else if rel < -60.0 {
-                v.x += 310.0;
-            }
-        }
+        keep_in_window(&mut scene, ego[vehicle::X]);
         let mut plan_x1 = None;
         for (si, &solver) in cfg.solvers.iter().enumerate() {
             let start = Instant::now();
@@ -280,6 +272,19 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
             a_prev = a0;
         }
         advance_traffic(&mut scene, &desired, &ego, dt);
+    }
+}
+
+/// Keeps the traffic within −60 … +250 m of the ego at `ego_x`: a car that leaves the window
+/// re-enters at its other end, so the number of cars in perception range stays constant.
+pub fn keep_in_window(scene: &mut DenseScene, ego_x: f64) {
+    for v in &mut scene.vehicles {
+        let rel = v.x - ego_x;
+        if rel > 250.0 {
+            v.x -= 310.0;
+        } else if rel < -60.0 {
+            v.x += 310.0;
+        }
     }
 }
 

@@ -576,14 +576,7 @@ fn warm_started_sequences_stay_usable() {
         let mut previous: Option<Trajectory> = None;
         for cycle in 0..cycles {
             // keep the traffic within −60 … +250 m of the ego (as the benchmark does)
-            for v in &mut scene.vehicles {
-                let rel = v.x - ego[X];
-                if rel > 250.0 {
-                    v.x -= 310.0;
-                } else if rel < -60.0 {
-                    v.x += 310.0;
-                }
-            }
+            iaplan::bench::keep_in_window(&mut scene, ego[X]);
             let c = build_cycle(&scene, &ego, a_prev, lane, &params, &fs);
             let problem = &c.problem;
             let mut traj = match previous.take() {

@@ -257,6 +257,14 @@ fn non_negative(field: &'static str, value: f64) -> Result<f64, XtError> {
     }
 }
 
+fn at_least(field: &'static str, min: usize, value: usize) -> Result<usize, XtError> {
+    if value >= min {
+        Ok(value)
+    } else {
+        Err(XtError::TooFew { field, min, value })
+    }
+}
+
 fn validate(
     s0: f64,
     v0: f64,
@@ -284,36 +292,12 @@ fn validate(
             a_max: p.a_max,
         });
     }
-    if p.n_actions < 2 {
-        return Err(XtError::TooFew {
-            field: "n_actions",
-            min: 2,
-            value: p.n_actions,
-        });
-    }
-    if p.substeps < 1 {
-        return Err(XtError::TooFew {
-            field: "substeps",
-            min: 1,
-            value: p.substeps,
-        });
-    }
+    at_least("n_actions", 2, p.n_actions)?;
+    at_least("substeps", 1, p.substeps)?;
     non_negative("tail_time", p.tail_time)?;
     non_negative("w_tail_collision", p.w_tail_collision)?;
-    if p.tail_checks < 1 {
-        return Err(XtError::TooFew {
-            field: "tail_checks",
-            min: 1,
-            value: p.tail_checks,
-        });
-    }
-    if p.max_expansions < 1 {
-        return Err(XtError::TooFew {
-            field: "max_expansions",
-            min: 1,
-            value: p.max_expansions,
-        });
-    }
+    at_least("tail_checks", 1, p.tail_checks)?;
+    at_least("max_expansions", 1, p.max_expansions)?;
     non_negative("headway", p.headway)?;
     non_negative("standstill_gap", p.standstill_gap)?;
     non_negative("behind_gap", p.behind_gap)?;
