@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod formulation;
 pub mod heuristic;
+pub mod io;
 pub mod predict;
 pub mod scene;
 pub mod vehicle;

@@ -1,6 +1,5 @@
 //! The `iaplan` command line: definitions and glue only; the work lives in the library.
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
@@ -144,7 +143,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     let rows = bench::run(&cfg, &mut progress);
     let json = bench_json(&cfg, &rows);
     if let Some(path) = &a.out {
-        write_atomic(path, serde_json::to_string_pretty(&json)?.as_bytes())
+        iaplan::io::write_atomic(path, serde_json::to_string_pretty(&json)?.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if a.json {
@@ -224,24 +223,4 @@ fn print_table(rows: &[BenchRow]) {
             ratio
         );
     }
-}
-
-/// Writes `bytes` to a temporary file beside `path`, then renames it over `path`.
-fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
-        std::process::id()
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
 }
