@@ -18,6 +18,8 @@ use std::time::Instant;
 
 use iaplan_optim::{SqpSettings, SqpSolver, Trajectory};
 
+pub use crate::planner::{planner_settings, realtime_settings};
+
 use crate::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
 use crate::heuristic::{follow_lane, FollowParams};
 use crate::predict::{constant_velocity, CvNoise};
@@ -77,30 +79,6 @@ impl Default for BenchConfig {
             formulation: FormulationSettings::default(),
             sqp: realtime_settings(3),
         }
-    }
-}
-
-/// The solver settings of a planning cycle: the defaults, with the tolerances a plan needs
-/// (objective to 1e-6 relative, constraints to 1e-5) rather than the defaults' tighter ones.
-pub fn planner_settings() -> SqpSettings {
-    SqpSettings {
-        tol_obj: 1e-6,
-        tol_feas: 1e-5,
-        ..SqpSettings::default()
-    }
-}
-
-/// The real-time settings: at most `max_iter` SQP iterations per cycle (the next cycle goes on
-/// from the warm start, as in real-time iteration schemes), QPs solved to 1e-8 and started
-/// from the previous QP's iterate. A capped solve returns its inputs with the states
-/// simulated from them, reported `Approximate` when feasible within 1e-4.
-pub fn realtime_settings(max_iter: usize) -> SqpSettings {
-    SqpSettings {
-        max_iter,
-        max_qp_iter: 15,
-        tol_qp: 1e-8,
-        warm_qp: true,
-        ..planner_settings()
     }
 }
 

@@ -3,10 +3,13 @@
 
 pub mod bench;
 pub mod formulation;
+pub mod geometry;
 pub mod heuristic;
 pub mod io;
+pub mod planner;
 pub mod predict;
 pub mod scene;
+pub mod service;
 pub mod vehicle;
 
 /// The README's examples, compiled and run as doctests.

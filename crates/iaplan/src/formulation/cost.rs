@@ -6,7 +6,7 @@
 //! k < N:  r = [√(2w1)·a, √(2w2)·γ, √(2w_jerk)·(a − a_prev), √(2w3)·(vx − v_pre,k),
 //!              √(2w_lane)·(y − y_t), √(2w_lat)·a_y]
 //!         (the state terms are zero at k = 0, where the state is fixed)
-//! k = N:  r = [√(2w3)·(vx − v_pre,N), √(2w_tl)·(y − y_t), √(2w_th)·θ, √(2w_th)·δ]
+//! k = N:  r = [√(2(w3 + w_ts))·(vx − v_pre,N), √(2w_tl)·(y − y_t), √(2w_th)·θ, √(2w_th)·δ]
 //! ```
 
 use super::{IaProblem, A_PREV, NU, NX};
@@ -66,7 +66,11 @@ pub(super) fn residuals(
             }
         }
     } else {
-        let (wv, wl, wh) = (s(w.speed), s(w.terminal_lane), s(w.terminal_heading));
+        let (wv, wl, wh) = (
+            s(w.speed + w.terminal_speed),
+            s(w.terminal_lane),
+            s(w.terminal_heading),
+        );
         r[0] = wv * (x[VX] - p.v_pre[k]);
         r[1] = wl * (x[Y] - p.y_target);
         r[2] = wh * x[THETA];

@@ -117,6 +117,11 @@ pub struct Weights {
     /// Terminal heading and steering `θ_N² + δ_N²` (our extension: the plan ends settled
     /// along the road rather than mid-manoeuvre). Default 200.
     pub terminal_heading: f64,
+    /// Terminal speed `(vx_N − v_pre,N)²`, on top of the stage weight (our extension: the
+    /// X–T search looks past the horizon, so its end speed is the one that stays safe
+    /// behind a slower leader; without it the plan ends a few m/s too fast and leaves the
+    /// rest of the braking to later cycles). Default 100.
+    pub terminal_speed: f64,
 }
 
 impl Default for Weights {
@@ -130,6 +135,7 @@ impl Default for Weights {
             lateral_accel: 2.0,
             terminal_lane: 20.0,
             terminal_heading: 200.0,
+            terminal_speed: 100.0,
         }
     }
 }
@@ -272,6 +278,7 @@ impl FormulationSettings {
             ("weights.lateral_accel", w.lateral_accel),
             ("weights.terminal_lane", w.terminal_lane),
             ("weights.terminal_heading", w.terminal_heading),
+            ("weights.terminal_speed", w.terminal_speed),
             ("margin", self.margin),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
@@ -452,6 +459,48 @@ impl IaProblem {
         t
     }
 
+    /// Warm start from a previous solution planned `shift` steps ago (`shift = elapsed / Δt`,
+    /// any non-negative real; [`Self::warm_start`] is `shift = 1`). States are interpolated
+    /// linearly at `t_k + shift·Δt`, inputs taken from the interval containing that time;
+    /// the first state is this cycle's, and every state whose time lies beyond the previous
+    /// horizon is simulated from the one before with the repeated last input. A previous
+    /// solution with other dimensions, a negative or non-finite shift, or one past the
+    /// previous horizon gives [`Self::initial_guess`].
+    pub fn warm_start_shifted(&self, previous: &Trajectory, shift: f64) -> Trajectory {
+        let n = self.dims.n;
+        if !previous.matches(&self.dims) || !(shift >= 0.0) || shift >= n as f64 {
+            return self.initial_guess();
+        }
+        let mut t = previous.clone();
+        let last_u = n.saturating_sub(1);
+        for k in 0..=n {
+            let src = k as f64 + shift;
+            if k < n {
+                let i = (src.floor() as usize).min(last_u);
+                t.uk_mut(k).copy_from_slice(previous.uk(i));
+            }
+            if src <= n as f64 {
+                let i = (src.floor() as usize).min(n);
+                let j = (i + 1).min(n);
+                let w = src - i as f64;
+                let (a, b) = (previous.xk(i), previous.xk(j));
+                for (m, x) in t.xk_mut(k).iter_mut().enumerate() {
+                    *x = a[m] + w * (b[m] - a[m]);
+                }
+            } else if k > 0 {
+                let x: [f64; NX] = t.xk(k - 1).try_into().unwrap_or(self.x0);
+                let u = [t.uk(k - 1)[0], t.uk(k - 1)[1]];
+                let mut f = [0.0; NX];
+                dynamics::step(self, k - 1, &x, &u, &mut f, None);
+                t.xk_mut(k).copy_from_slice(&f);
+            }
+            if k == 0 {
+                t.xk_mut(0).copy_from_slice(&self.x0);
+            }
+        }
+        t
+    }
+
     /// A dynamically consistent initial guess: stay straight in the current lane and track
     /// `v_pre` with a saturated proportional speed controller.
     pub fn initial_guess(&self) -> Trajectory {
@@ -532,7 +581,17 @@ fn validate_request(
             format!("must be finite and above road.y_min = {}", r.road.y_min),
         ));
     }
-    for o in r.obstacles {
+    validate_obstacles(r.obstacles, n)
+}
+
+/// Checks obstacle predictions as [`IaProblem::new`] does: positive finite sizes below
+/// 100 m, `n + 1` finite poses and positive semi-definite covariances. Errors name the
+/// obstacle by id, the field and the value.
+pub fn validate_obstacles(
+    obstacles: &[ObstaclePrediction],
+    n: usize,
+) -> Result<(), FormulationError> {
+    for o in obstacles {
         let name = |f: &str| format!("obstacle {}.{f}", o.id);
         for (f, v) in [("length", o.length), ("width", o.width)] {
             if !(v > 0.0 && v.is_finite() && v < 100.0) {

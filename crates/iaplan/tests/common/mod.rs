@@ -2,6 +2,8 @@
 //! scene, exactly as the benchmark builds it, and a small seeded generator.
 #![allow(dead_code)]
 
+pub mod check;
+
 use iaplan::bench::cycle_inputs;
 use iaplan::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
 use iaplan::scene::generate::{dense_two_lane, DenseScene};

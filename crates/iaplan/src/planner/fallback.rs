@@ -1,0 +1,352 @@
+//! What the planner returns when the optimiser has no safe plan: the previous plan if it is
+//! still collision-free, else a lane-keeping emergency stop within the car's limits; and the
+//! independent check that decides it.
+
+use crate::formulation::{ObstaclePrediction, RoadEdges};
+use crate::geometry::Rect;
+use crate::vehicle::{self, Discretisation, Input, State, VehicleParams};
+
+/// How the emergency stop brakes and steers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FallbackSettings {
+    /// Deceleration of the emergency stop, a positive magnitude \[m/s²\]. Default 4 (firm,
+    /// well inside the default braking capability of 6 m/s²; must not exceed
+    /// [`VehicleParams::a_brake_max`]).
+    pub decel: f64,
+    /// Rate at which the deceleration builds up \[m/s³\]. Default 8.
+    pub jerk: f64,
+    /// Look-ahead time of the lane-keeping pure-pursuit law \[s\]. Default 1.5.
+    pub lookahead_s: f64,
+    /// Shortest look-ahead distance \[m\]. Default 8.
+    pub min_lookahead_m: f64,
+    /// The previous plan is reused only when the ego is within this distance of where that
+    /// plan put it now \[m\]. Default 1.
+    pub reuse_position_tol: f64,
+    /// … and within this speed of it \[m/s\]. Default 1.
+    pub reuse_speed_tol: f64,
+}
+
+impl Default for FallbackSettings {
+    fn default() -> Self {
+        Self {
+            decel: 4.0,
+            jerk: 8.0,
+            lookahead_s: 1.5,
+            min_lookahead_m: 8.0,
+            reuse_position_tol: 1.0,
+            reuse_speed_tol: 1.0,
+        }
+    }
+}
+
+/// The independent check of a plan against the predictions it was made for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanCheck {
+    /// Every state and input is finite.
+    pub finite: bool,
+    /// Smallest separating-axis gap between the ego's rectangle and any obstacle's rectangle
+    /// at its predicted mean pose, over steps 1..=n \[m\] (negative = overlap; +∞ without
+    /// obstacles).
+    pub min_gap: f64,
+    /// Smallest distance of any ego rectangle corner inside the road edges over steps 1..=n
+    /// \[m\] (negative = off the road).
+    pub road_margin: f64,
+    /// Largest slip angle over the limit's value, over all steps (≤ 1 = within the limit).
+    pub slip_ratio: f64,
+    /// Largest lateral acceleration over the rollover limit (≤ 1 = within the limit).
+    pub rollover_ratio: f64,
+}
+
+impl PlanCheck {
+    /// No rectangle overlap and every corner on the road.
+    pub fn collision_free(&self) -> bool {
+        self.finite && self.min_gap > 0.0 && self.road_margin >= 0.0
+    }
+}
+
+/// Checks `states` (CG states at `t_k`, `k = 0..=n`) against the obstacles' predicted mean
+/// rectangles at the same steps, the road edges, and the slip and rollover limits. Uses the
+/// rectangle geometry only, nothing of the optimiser.
+pub fn check_plan(
+    p: &VehicleParams,
+    states: &[State],
+    inputs: &[Input],
+    obstacles: &[ObstaclePrediction],
+    road: RoadEdges,
+) -> PlanCheck {
+    let finite = states
+        .iter()
+        .flatten()
+        .chain(inputs.iter().flatten())
+        .all(|v| v.is_finite());
+    let mut c = PlanCheck {
+        finite,
+        min_gap: f64::INFINITY,
+        road_margin: f64::INFINITY,
+        slip_ratio: 0.0,
+        rollover_ratio: 0.0,
+    };
+    if !finite {
+        c.min_gap = f64::NEG_INFINITY;
+        c.road_margin = f64::NEG_INFINITY;
+        return c;
+    }
+    for (k, x) in states.iter().enumerate() {
+        if x[vehicle::VX] >= p.vx_min {
+            let [af, ar] = vehicle::slip_angles(p, x);
+            c.slip_ratio = c
+                .slip_ratio
+                .max(af.abs() / p.alpha_f_max)
+                .max(ar.abs() / p.alpha_r_max);
+            c.rollover_ratio = c
+                .rollover_ratio
+                .max(vehicle::lateral_accel(p, x).abs() / p.rollover_limit());
+        }
+        if k == 0 {
+            continue;
+        }
+        let ego = Rect::ego(p, x);
+        let (lo, hi) = ego.y_extent();
+        c.road_margin = c.road_margin.min(lo - road.y_min).min(road.y_max - hi);
+        for o in obstacles {
+            if let Some(&[ox, oy, oh]) = o.poses.get(k) {
+                let r = Rect {
+                    cx: ox,
+                    cy: oy,
+                    heading: oh,
+                    length: o.length,
+                    width: o.width,
+                };
+                c.min_gap = c.min_gap.min(ego.gap(&r));
+            }
+        }
+    }
+    c
+}
+
+/// Whether the ego rectangle at `x` overlaps any obstacle at its current (k = 0) pose.
+pub fn in_collision(p: &VehicleParams, x: &State, obstacles: &[ObstaclePrediction]) -> bool {
+    let ego = Rect::ego(p, x);
+    obstacles.iter().any(|o| {
+        o.poses.first().is_some_and(|&[ox, oy, oh]| {
+            ego.overlaps(&Rect {
+                cx: ox,
+                cy: oy,
+                heading: oh,
+                length: o.length,
+                width: o.width,
+            })
+        })
+    })
+}
+
+/// A lane-keeping emergency stop from `x0`: the deceleration builds up from `a_prev` at
+/// [`FallbackSettings::jerk`] to [`FallbackSettings::decel`] and is held until standstill;
+/// the steering follows a pure-pursuit law towards the centre line `lane_y` (look-ahead
+/// `max(min_lookahead_m, lookahead_s·v)`), rate-limited by `γ_max` and bounded by `δ_max`.
+///
+/// Above `vx_min + 1` the dynamic model is integrated (with the substeps its speed needs);
+/// below it the model is not valid, and the car is continued kinematically straight along
+/// its heading with the steering, lateral velocity and yaw rate set to zero. Returns the
+/// `n + 1` states and `n` inputs; every value is finite for finite input.
+pub fn emergency_stop(
+    p: &VehicleParams,
+    x0: &State,
+    a_prev: f64,
+    lane_y: f64,
+    n: usize,
+    dt: f64,
+    s: &FallbackSettings,
+) -> (Vec<State>, Vec<Input>) {
+    let decel = s.decel.min(p.a_brake_max).max(0.0);
+    let mut states = Vec::with_capacity(n + 1);
+    let mut inputs = Vec::with_capacity(n);
+    let mut x = *x0;
+    let mut a = a_prev.clamp(-decel, p.a_max);
+    states.push(x);
+    for _ in 0..n {
+        let v = x[vehicle::VX].max(0.0);
+        a = (a - s.jerk * dt).max(-decel);
+        if v + a * dt < 0.0 {
+            a = -v / dt;
+        }
+        let dynamic = v > p.vx_min + 1.0 && v + a * dt >= p.vx_min;
+        let gamma = if dynamic {
+            let look = (s.lookahead_s * v).max(s.min_lookahead_m);
+            let (sn, cs) = x[vehicle::THETA].sin_cos();
+            let ly = -look * sn + (lane_y - x[vehicle::Y]) * cs;
+            let kappa = 2.0 * ly / (look * look);
+            let delta_d = (p.wheelbase() * kappa)
+                .atan()
+                .clamp(-p.delta_max, p.delta_max);
+            ((delta_d - x[vehicle::DELTA]) / dt).clamp(-p.gamma_max, p.gamma_max)
+        } else {
+            0.0
+        };
+        let u = [gamma, a];
+        x = if dynamic {
+            let d = Discretisation::for_speed(p, v + a * dt - 1.0, dt);
+            vehicle::step(p, &d, &x, &u)
+        } else {
+            let mut y = x;
+            let (sn, cs) = x[vehicle::THETA].sin_cos();
+            let ds = v * dt + 0.5 * a * dt * dt;
+            y[vehicle::X] += ds * cs;
+            y[vehicle::Y] += ds * sn;
+            y[vehicle::DELTA] = 0.0;
+            y[vehicle::VX] = (v + a * dt).max(0.0);
+            y[vehicle::VY] = 0.0;
+            y[vehicle::R] = 0.0;
+            y
+        };
+        states.push(x);
+        inputs.push(u);
+    }
+    (states, inputs)
+}
+
+/// The previous plan (`states`, `inputs` at steps of `dt`) seen `elapsed` seconds later:
+/// states interpolated linearly at `elapsed + k·dt`, inputs from the interval containing
+/// that time; beyond the previous horizon the car is simulated on with zero steering rate and
+/// no acceleration above zero. Returns `None` when `elapsed` is negative or not within the
+/// previous horizon.
+pub fn resample_plan(
+    p: &VehicleParams,
+    states: &[State],
+    inputs: &[Input],
+    dt: f64,
+    elapsed: f64,
+) -> Option<(Vec<State>, Vec<Input>)> {
+    let n = inputs.len();
+    if n == 0 || states.len() != n + 1 || !(elapsed >= 0.0) || elapsed >= n as f64 * dt {
+        return None;
+    }
+    let shift = elapsed / dt;
+    let mut xs: Vec<State> = Vec::with_capacity(n + 1);
+    let mut us: Vec<Input> = Vec::with_capacity(n);
+    for k in 0..=n {
+        let src = k as f64 + shift;
+        if src <= n as f64 {
+            let i = (src.floor() as usize).min(n);
+            let j = (i + 1).min(n);
+            let w = src - i as f64;
+            let mut x = states[i];
+            for (m, v) in x.iter_mut().enumerate() {
+                *v += w * (states[j][m] - states[i][m]);
+            }
+            xs.push(x);
+        } else {
+            let prev = xs[k - 1];
+            let u = us[k - 1];
+            let v = prev[vehicle::VX];
+            let d = Discretisation::for_speed(p, v + u[vehicle::ACCEL].min(0.0) * dt - 1.0, dt);
+            xs.push(vehicle::step(p, &d, &prev, &u));
+        }
+        if k < n {
+            let i = (src.floor() as usize).min(n - 1);
+            let mut u = inputs[i];
+            if src >= n as f64 {
+                u = [0.0, u[vehicle::ACCEL].min(0.0)];
+            }
+            us.push(u);
+        }
+    }
+    Some((xs, us))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ego(y: f64, v: f64) -> State {
+        let mut x = [0.0; vehicle::NX];
+        x[vehicle::Y] = y;
+        x[vehicle::VX] = v;
+        x
+    }
+
+    #[test]
+    fn the_emergency_stop_brakes_to_standstill_in_its_lane() {
+        let p = VehicleParams::default();
+        let s = FallbackSettings::default();
+        let mut x0 = ego(6.6, 30.0);
+        x0[vehicle::THETA] = 0.02;
+        let (xs, us) = emergency_stop(&p, &x0, 1.0, 6.0, 40, 0.5, &s);
+        assert_eq!((xs.len(), us.len()), (41, 40));
+        assert!(xs
+            .iter()
+            .flatten()
+            .chain(us.iter().flatten())
+            .all(|v| v.is_finite()));
+        let last = xs.last().unwrap();
+        assert!(
+            last[vehicle::VX].abs() < 1e-9,
+            "ends at {}",
+            last[vehicle::VX]
+        );
+        for w in us.windows(2) {
+            // Deceleration builds at the stated jerk and never exceeds the stated bound.
+            assert!((w[1][1] - w[0][1]).abs() <= s.jerk * 0.5 + 1e-9);
+            assert!(w[1][1] >= -s.decel - 1e-12);
+        }
+        for (k, x) in xs.iter().enumerate() {
+            assert!(
+                (x[vehicle::Y] - 6.0).abs() <= 1.1,
+                "step {k}: y {}",
+                x[vehicle::Y]
+            );
+        }
+        // It turns back within the lane and converges towards the centre line.
+        assert!((xs[12][vehicle::Y] - 6.0).abs() < 0.3);
+        let c = check_plan(&p, &xs, &us, &[], crate::scene::Road::two_lane().edges());
+        assert!(
+            c.collision_free() && c.slip_ratio <= 1.0 && c.rollover_ratio <= 1.0,
+            "{c:?}"
+        );
+    }
+
+    #[test]
+    fn a_resampled_plan_is_the_plan_at_whole_steps() {
+        let p = VehicleParams::default();
+        let (xs, us) = emergency_stop(
+            &p,
+            &ego(2.0, 30.0),
+            0.0,
+            2.0,
+            20,
+            0.5,
+            &FallbackSettings::default(),
+        );
+        let (rs, ru) = resample_plan(&p, &xs, &us, 0.5, 1.0).unwrap();
+        assert_eq!(rs[0], xs[2]);
+        assert_eq!(rs[18], xs[20]);
+        assert_eq!(ru[0], us[2]);
+        let (hs, _) = resample_plan(&p, &xs, &us, 0.5, 0.25).unwrap();
+        assert!((hs[0][vehicle::X] - 0.5 * (xs[0][0] + xs[1][0])).abs() < 1e-12);
+        assert!(resample_plan(&p, &xs, &us, 0.5, 10.0).is_none());
+        assert!(resample_plan(&p, &xs, &us, 0.5, -0.1).is_none());
+    }
+
+    #[test]
+    fn the_check_sees_an_overlap_and_a_road_departure() {
+        let p = VehicleParams::default();
+        let xs = vec![ego(2.0, 20.0), ego(2.0, 20.0)];
+        let us = vec![[0.0, 0.0]];
+        let obstacle = |x: f64, y: f64| ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: vec![[x, y, 0.0]; 2],
+            cov: vec![[0.0; 3]; 2],
+        };
+        let road = crate::scene::Road::two_lane().edges();
+        assert!(check_plan(&p, &xs, &us, &[obstacle(30.0, 2.0)], road).collision_free());
+        let hit = check_plan(&p, &xs, &us, &[obstacle(3.0, 2.5)], road);
+        assert!(hit.min_gap < 0.0 && !hit.collision_free());
+        let off = check_plan(&p, &[ego(0.5, 20.0), ego(0.5, 20.0)], &us, &[], road);
+        assert!(off.road_margin < 0.0 && !off.collision_free());
+        let nan = check_plan(&p, &[ego(2.0, f64::NAN); 2], &us, &[], road);
+        assert!(!nan.finite && !nan.collision_free());
+        assert!(in_collision(&p, &ego(2.0, 20.0), &[obstacle(1.0, 2.0)]));
+    }
+}

@@ -1,0 +1,697 @@
+//! The planner a user calls once per cycle (SPEC §1): heuristic speed and target lane, the
+//! NLP, the solve, and always a safe answer.
+//!
+//! ```text
+//! Scene ──► lane choice: X–T search per candidate lane (heuristic) ──► v_pre, target lane
+//!       ──► IaProblem (formulation) ──► SqpSolver (warm-started) ──► independent check
+//!       ──► Plan { states, inputs, target lane, status, timings }
+//!                └─ check failed: previous plan if still collision-free, else emergency stop
+//! ```
+//!
+//! [`Planner::plan`] keeps between calls: the previous solution (shifted by the elapsed time
+//! as the next warm start), the solver's workspace and constraint-curvature estimate, the
+//! previous plan (for the fallback) and the held target lane.
+//!
+//! # Statuses
+//!
+//! * [`PlanStatus::Optimal`]: the solver converged, no soft constraint is violated, and the
+//!   independent check ([`check_plan`]) finds no rectangle overlap with any predicted obstacle
+//!   and every corner on the road.
+//! * [`PlanStatus::Approximate`]: the check passes, but the solver stopped at its iteration
+//!   cap (real-time mode) or pays for a small soft violation (of the inflated circles, slip or
+//!   rollover limits by at most [`PlannerSettings::limit_tolerance`]).
+//! * [`PlanStatus::Fallback`]: anything else; [`Plan::fallback`] says what was returned and
+//!   why. The scene already in collision, or an ego slower than the model's `vx_min`, go
+//!   straight to the emergency stop.
+//!
+//! Invalid input (NaN, negative speeds, an empty road, predictions of the wrong length, …)
+//! is an error naming the field and value, not a plan.
+
+mod fallback;
+mod lane;
+
+use std::time::Instant;
+
+use iaplan_optim::{Ocp, SolveReport, SolveStatus, SqpSettings, SqpSolver, Trajectory};
+use thiserror::Error;
+
+pub use fallback::{
+    check_plan, emergency_stop, in_collision, resample_plan, FallbackSettings, PlanCheck,
+};
+pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
+
+use crate::formulation::{
+    validate_obstacles, FormulationError, FormulationSettings, IaProblem, ObstaclePrediction,
+    PlanRequest, A_PREV,
+};
+use crate::geometry::ego_centre_offset;
+use crate::heuristic::{XtError, XtParams};
+use crate::scene::Road;
+use crate::vehicle::{self, Input, State, VehicleError, VehicleParams};
+
+/// The solver settings of a planning cycle run to convergence: the defaults, with the
+/// tolerances a plan needs (objective to 1e-6 relative, constraints to 1e-5).
+pub fn planner_settings() -> SqpSettings {
+    SqpSettings {
+        tol_obj: 1e-6,
+        tol_feas: 1e-5,
+        ..SqpSettings::default()
+    }
+}
+
+/// The real-time settings: at most `max_iter` SQP iterations per cycle (the next cycle goes on
+/// from the warm start, as in real-time iteration schemes), QPs solved to 1e-8 and started
+/// from the previous QP's iterate. A capped solve returns its inputs with the states
+/// simulated from them, reported `Approximate` when feasible within 1e-4.
+pub fn realtime_settings(max_iter: usize) -> SqpSettings {
+    SqpSettings {
+        max_iter,
+        max_qp_iter: 15,
+        tol_qp: 1e-8,
+        warm_qp: true,
+        ..planner_settings()
+    }
+}
+
+/// Everything the planner can be tuned with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerSettings {
+    /// The NLP (horizon, weights, collision model).
+    pub formulation: FormulationSettings,
+    /// The solver. Default [`realtime_settings`]`(3)`.
+    pub solver: SqpSettings,
+    /// The X–T search. Its acceleration limits and ego length are taken from the vehicle.
+    pub xt: XtParams,
+    /// Lane scoring and hysteresis.
+    pub lanes: LaneChoiceSettings,
+    /// The emergency stop and the reuse of the previous plan.
+    pub fallback: FallbackSettings,
+    /// Slip and rollover may exceed their limits by this fraction in an accepted plan (the
+    /// soft rows' L1 penalty lets a capped solve end slightly outside). Default 0.05.
+    pub limit_tolerance: f64,
+    /// Soft violations up to this size still count as optimal. Default 1e-4.
+    pub soft_tolerance: f64,
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        Self {
+            formulation: FormulationSettings::default(),
+            solver: realtime_settings(3),
+            xt: XtParams::default(),
+            lanes: LaneChoiceSettings::default(),
+            fallback: FallbackSettings::default(),
+            limit_tolerance: 0.05,
+            soft_tolerance: 1e-4,
+        }
+    }
+}
+
+/// What one cycle plans from.
+#[derive(Debug, Clone, Copy)]
+pub struct Scene<'a> {
+    /// Time of the observation \[s\]; increasing within an episode. A time not after the
+    /// previous call's starts a new episode (no warm start).
+    pub t: f64,
+    /// The road.
+    pub road: &'a Road,
+    /// Ego state at its centre of gravity.
+    pub ego: State,
+    /// Acceleration applied just before this cycle \[m/s²\].
+    pub a_prev: f64,
+    /// Obstacles with `n + 1` predicted poses and covariances at `t + k·Δt`.
+    pub obstacles: &'a [ObstaclePrediction],
+    /// Desired speed \[m/s\].
+    pub desired_speed: f64,
+    /// A lane the route demands (index from the right), if any.
+    pub route_lane: Option<usize>,
+}
+
+/// The three statuses of SPEC §10.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PlanStatus {
+    /// Converged and checked.
+    Optimal,
+    /// Checked, but capped or with a small soft violation.
+    Approximate,
+    /// The optimiser gave no safe plan; see [`Plan::fallback`].
+    Fallback,
+}
+
+impl PlanStatus {
+    /// The name used on the wire (SPEC §10).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Optimal => "optimal",
+            Self::Approximate => "approximate",
+            Self::Fallback => "fallback",
+        }
+    }
+}
+
+/// Which fallback was returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FallbackKind {
+    /// The previous plan, shifted to now; still collision-free against this cycle's
+    /// predictions.
+    PreviousPlan,
+    /// A lane-keeping emergency stop ([`emergency_stop`]).
+    EmergencyStop,
+}
+
+/// Why the optimiser's plan was not used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FallbackReason {
+    /// The ego already overlaps an obstacle.
+    InCollision,
+    /// The ego is slower than the model's `vx_min`.
+    TooSlow,
+    /// The solver ended without a usable point.
+    Solver(SolveStatus),
+    /// The solver's plan failed the independent check.
+    Unsafe(PlanCheck),
+    /// The NLP could not be built (e.g. the ego's steering angle is beyond `δ_max`).
+    Formulation(String),
+}
+
+/// The fallback that was returned, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FallbackInfo {
+    /// What was returned.
+    pub kind: FallbackKind,
+    /// Why.
+    pub reason: FallbackReason,
+}
+
+/// Wall-clock time of each stage of the cycle \[ms\].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Timings {
+    /// X–T searches and lane choice.
+    pub heuristic_ms: f64,
+    /// Building the NLP and its warm start.
+    pub formulation_ms: f64,
+    /// The solve.
+    pub solve_ms: f64,
+    /// Checking and, if needed, the fallback.
+    pub check_ms: f64,
+    /// The whole call.
+    pub total_ms: f64,
+}
+
+/// One cycle's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Time of the scene it was planned for \[s\].
+    pub t: f64,
+    /// Step between the states \[s\].
+    pub dt: f64,
+    /// CG states at `t + k·Δt`, `k = 0..=n`.
+    pub states: Vec<State>,
+    /// Inputs held over `[t + k·Δt, t + (k+1)·Δt)`, `k = 0..n`.
+    pub inputs: Vec<Input>,
+    /// Target lane handed to the NLP (index from the right).
+    pub target_lane: usize,
+    /// The reference speeds `v_pre` of the target lane.
+    pub v_pre: Vec<f64>,
+    /// Every candidate lane with its profile and score.
+    pub lanes: Vec<LaneOption>,
+    /// How it ended.
+    pub status: PlanStatus,
+    /// What was returned instead of the optimiser's plan, if anything.
+    pub fallback: Option<FallbackInfo>,
+    /// The solver's report, when it ran.
+    pub solver: Option<SolveReport>,
+    /// The independent check of the returned plan.
+    pub check: PlanCheck,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+impl Plan {
+    /// Planned speed `vx` at each step \[m/s\].
+    pub fn speeds(&self) -> Vec<f64> {
+        self.states.iter().map(|x| x[vehicle::VX]).collect()
+    }
+
+    /// Planned acceleration per interval \[m/s²\].
+    pub fn accelerations(&self) -> Vec<f64> {
+        self.inputs.iter().map(|u| u[vehicle::ACCEL]).collect()
+    }
+}
+
+/// Input the planner refuses.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// A field is out of range.
+    #[error("invalid {field} = {value}: {requirement}")]
+    Invalid {
+        /// The field.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: String,
+    },
+    /// The road has no lanes or a lane is malformed.
+    #[error("invalid road: {0}")]
+    Road(String),
+    /// An obstacle prediction or formulation setting is invalid.
+    #[error(transparent)]
+    Formulation(#[from] FormulationError),
+    /// The X–T search refused its input.
+    #[error("heuristic: {0}")]
+    Heuristic(#[from] XtError),
+    /// The vehicle parameters are invalid.
+    #[error(transparent)]
+    Vehicle(#[from] VehicleError),
+    /// The solver settings are invalid.
+    #[error("solver settings: {0}")]
+    Settings(String),
+}
+
+fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
+    PlanError::Invalid {
+        field: field.into(),
+        value,
+        requirement: requirement.into(),
+    }
+}
+
+/// The previous cycle, kept for the warm start and the fallback.
+#[derive(Debug, Clone)]
+struct Memory {
+    /// Time of the previous call.
+    t: f64,
+    /// The previous NLP solution, when the solver ran, and when it was planned.
+    warm: Option<(f64, Trajectory)>,
+    /// The previous returned plan (any status) and when it was planned.
+    plan: Option<(f64, Vec<State>, Vec<Input>)>,
+}
+
+/// The IA planner: call [`Planner::plan`] once per cycle.
+#[derive(Debug)]
+pub struct Planner {
+    params: VehicleParams,
+    settings: PlannerSettings,
+    solver: Option<SqpSolver>,
+    memory: Option<Memory>,
+    lanes: LaneSelector,
+}
+
+impl Planner {
+    /// A planner for the vehicle `params`. Settings are validated here.
+    pub fn new(params: VehicleParams, settings: PlannerSettings) -> Result<Self, PlanError> {
+        params.validate()?;
+        settings.formulation.validate()?;
+        settings
+            .solver
+            .validate()
+            .map_err(|e| PlanError::Settings(e.to_string()))?;
+        let f = &settings.fallback;
+        if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
+            return Err(invalid(
+                "fallback.decel",
+                f.decel,
+                format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
+            ));
+        }
+        for (name, v) in [
+            ("fallback.jerk", f.jerk),
+            ("fallback.lookahead_s", f.lookahead_s),
+            ("fallback.min_lookahead_m", f.min_lookahead_m),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(name, v, "must be positive and finite"));
+            }
+        }
+        for (name, v) in [
+            ("limit_tolerance", settings.limit_tolerance),
+            ("soft_tolerance", settings.soft_tolerance),
+            ("lanes.min_hold_s", settings.lanes.min_hold_s),
+            ("lanes.switch_cost", settings.lanes.switch_cost),
+            ("lanes.merge_window_s", settings.lanes.merge_window_s),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(invalid(name, v, "must be non-negative and finite"));
+            }
+        }
+        Ok(Self {
+            params,
+            settings,
+            solver: None,
+            memory: None,
+            lanes: LaneSelector::default(),
+        })
+    }
+
+    /// The vehicle planned for.
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.settings
+    }
+
+    /// Drops everything kept between cycles (a new episode).
+    pub fn reset(&mut self) {
+        self.memory = None;
+        self.lanes.reset();
+        if let Some(s) = self.solver.as_mut() {
+            s.reset_curvature();
+        }
+    }
+
+    fn validate(&self, sc: &Scene<'_>) -> Result<(), PlanError> {
+        if !sc.t.is_finite() {
+            return Err(invalid("t", sc.t, "must be finite"));
+        }
+        if sc.road.lanes.is_empty() {
+            return Err(PlanError::Road("the road has no lanes".into()));
+        }
+        for (i, l) in sc.road.lanes.iter().enumerate() {
+            if !(l.center.is_finite() && l.width > 0.0 && l.width.is_finite()) {
+                return Err(PlanError::Road(format!(
+                    "lane {i} has centre {} and width {}; both must be finite, the width positive",
+                    l.center, l.width
+                )));
+            }
+        }
+        const NAMES: [&str; vehicle::NX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
+        for (i, &v) in sc.ego.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(invalid(&format!("ego.{}", NAMES[i]), v, "must be finite"));
+            }
+        }
+        let vx = sc.ego[vehicle::VX];
+        if !(0.0..=self.params.vx_max).contains(&vx) {
+            return Err(invalid(
+                "ego.vx",
+                vx,
+                format!("must lie in [0, vx_max = {}] m/s", self.params.vx_max),
+            ));
+        }
+        if !sc.a_prev.is_finite() {
+            return Err(invalid("a_prev", sc.a_prev, "must be finite"));
+        }
+        if !(sc.desired_speed > 0.0 && sc.desired_speed <= 100.0) {
+            return Err(invalid(
+                "desired_speed",
+                sc.desired_speed,
+                "must lie in (0, 100] m/s",
+            ));
+        }
+        if let Some(r) = sc.route_lane {
+            if r >= sc.road.lanes.len() {
+                return Err(invalid(
+                    "target_lane",
+                    r as f64,
+                    format!("must be a lane index below {}", sc.road.lanes.len()),
+                ));
+            }
+        }
+        validate_obstacles(sc.obstacles, self.settings.formulation.n)?;
+        Ok(())
+    }
+
+    /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan,
+    /// with finite values, whose status says whether it is the optimiser's.
+    pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        let start = Instant::now();
+        self.validate(sc)?;
+        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
+        let p = self.params;
+        // A new episode when time does not advance.
+        if self.memory.as_ref().is_some_and(|m| sc.t <= m.t) {
+            self.reset();
+        }
+        let road_edges = sc.road.edges();
+        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+        let mut timings = Timings::default();
+
+        let early = if in_collision(&p, &sc.ego, sc.obstacles) {
+            Some(FallbackReason::InCollision)
+        } else if sc.ego[vehicle::VX] < p.vx_min {
+            Some(FallbackReason::TooSlow)
+        } else {
+            None
+        };
+        if let Some(reason) = early {
+            let lane = self.lanes.held().unwrap_or(current);
+            let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), None, start);
+            return Ok(self.remember(sc.t, None, plan));
+        }
+
+        // Heuristic: X–T search per candidate lane, then the held choice.
+        let t0 = Instant::now();
+        let mut xt = self.settings.xt;
+        xt.a_min = p.a_min;
+        xt.a_max = p.a_max;
+        xt.ego_length = p.length;
+        let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
+        let off = ego_centre_offset(&p);
+        let station = lane::EgoStation {
+            s0: sc.ego[vehicle::X] + (off + 0.5 * p.length) * cs,
+            v0: sc.ego[vehicle::VX],
+            a0: sc.a_prev.clamp(p.a_min, p.a_max),
+            y: sc.ego[vehicle::Y] + off * sn,
+        };
+        let desired = sc.desired_speed.min(p.vx_max);
+        let options = lane::evaluate_lanes(
+            sc.road,
+            station,
+            desired,
+            sc.route_lane,
+            sc.obstacles,
+            n,
+            dt,
+            &xt,
+            &self.settings.lanes,
+        )?;
+        let chosen = self
+            .lanes
+            .choose(sc.t, current, &options, &self.settings.lanes);
+        let target_lane = options[chosen].lane;
+        let v_pre: Vec<f64> = options[chosen]
+            .profile
+            .v
+            .iter()
+            .map(|v| v.clamp(p.vx_min, p.vx_max))
+            .collect();
+        timings.heuristic_ms = ms(t0);
+
+        // Formulation and warm start.
+        let t1 = Instant::now();
+        let req = PlanRequest {
+            x0: sc.ego,
+            a_prev: sc.a_prev,
+            v_pre: &v_pre,
+            y_target: sc.road.lanes[target_lane].center,
+            road: road_edges,
+            obstacles: sc.obstacles,
+        };
+        let problem = match IaProblem::new(&p, &self.settings.formulation, &req) {
+            Ok(pr) => pr,
+            Err(e) => {
+                let reason = FallbackReason::Formulation(e.to_string());
+                let plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
+                return Ok(self.remember(sc.t, None, plan));
+            }
+        };
+        let mut shift_steps = 0.0;
+        let mut traj = match self.memory.as_ref().and_then(|m| m.warm.as_ref()) {
+            Some((tw, prev)) => {
+                shift_steps = (sc.t - tw) / dt;
+                problem.warm_start_shifted(prev, shift_steps)
+            }
+            None => problem.initial_guess(),
+        };
+        timings.formulation_ms = ms(t1);
+
+        // Solve.
+        let t2 = Instant::now();
+        let solver = match self.solver.as_mut() {
+            Some(s) => {
+                if shift_steps >= 0.5 {
+                    for _ in 0..(shift_steps.round() as usize).min(n) {
+                        s.shift_curvature();
+                    }
+                }
+                s
+            }
+            None => self.solver.insert(
+                SqpSolver::new(problem.dims(), self.settings.solver.clone())
+                    .map_err(|e| PlanError::Settings(e.to_string()))?,
+            ),
+        };
+        let report = solver.solve(&problem, &mut traj);
+        timings.solve_ms = ms(t2);
+
+        // Check.
+        let t3 = Instant::now();
+        let (states, inputs) = split(&traj, n);
+        let check = check_plan(&p, &states, &inputs, sc.obstacles, road_edges);
+        let lim = 1.0 + self.settings.limit_tolerance;
+        let verdict = match &report {
+            Ok(r) if !r.status.is_usable() => Err(FallbackReason::Solver(r.status)),
+            Err(_) => Err(FallbackReason::Solver(SolveStatus::Failed)),
+            Ok(r) => {
+                if check.collision_free() && check.slip_ratio <= lim && check.rollover_ratio <= lim
+                {
+                    Ok(*r)
+                } else {
+                    Err(FallbackReason::Unsafe(check))
+                }
+            }
+        };
+        match verdict {
+            Ok(r) => {
+                let status = if r.status == SolveStatus::Converged
+                    && r.max_soft_violation <= self.settings.soft_tolerance
+                {
+                    PlanStatus::Optimal
+                } else {
+                    PlanStatus::Approximate
+                };
+                timings.check_ms = ms(t3);
+                timings.total_ms = ms(start);
+                let plan = Plan {
+                    t: sc.t,
+                    dt,
+                    states,
+                    inputs,
+                    target_lane,
+                    v_pre,
+                    lanes: options,
+                    status,
+                    fallback: None,
+                    solver: Some(r),
+                    check,
+                    timings,
+                };
+                Ok(self.remember(sc.t, Some(traj), plan))
+            }
+            Err(reason) => {
+                let mut plan =
+                    self.fallback(sc, reason, target_lane, v_pre, options, report.ok(), start);
+                plan.timings.heuristic_ms = timings.heuristic_ms;
+                plan.timings.formulation_ms = timings.formulation_ms;
+                plan.timings.solve_ms = timings.solve_ms;
+                plan.timings.check_ms = ms(t3);
+                // A failed solve is not a warm start; a plan reused from before keeps its own.
+                let keep = match plan.fallback.as_ref().map(|f| f.kind) {
+                    Some(FallbackKind::PreviousPlan) => {
+                        self.memory.as_ref().and_then(|m| m.warm.clone())
+                    }
+                    _ => None,
+                };
+                let m = self.remember(sc.t, None, plan);
+                if let (Some(mem), Some(w)) = (self.memory.as_mut(), keep) {
+                    mem.warm = Some(w);
+                }
+                Ok(m)
+            }
+        }
+    }
+
+    /// The previous plan if it is still collision-free and the ego is where it said, else the
+    /// emergency stop.
+    #[allow(clippy::too_many_arguments)]
+    fn fallback(
+        &self,
+        sc: &Scene<'_>,
+        reason: FallbackReason,
+        target_lane: usize,
+        v_pre: Vec<f64>,
+        lanes: Vec<LaneOption>,
+        solver: Option<SolveReport>,
+        start: Instant,
+    ) -> Plan {
+        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
+        let p = &self.params;
+        let fs = &self.settings.fallback;
+        let road_edges = sc.road.edges();
+        let lim = 1.0 + self.settings.limit_tolerance;
+        let reusable = !matches!(
+            reason,
+            FallbackReason::InCollision | FallbackReason::TooSlow
+        );
+        let previous = self
+            .memory
+            .as_ref()
+            .and_then(|m| m.plan.as_ref())
+            .filter(|_| reusable)
+            .and_then(|(tp, xs, us)| resample_plan(p, xs, us, dt, sc.t - tp))
+            .filter(|(xs, _)| {
+                let (a, b) = (&xs[0], &sc.ego);
+                (a[vehicle::X] - b[vehicle::X]).hypot(a[vehicle::Y] - b[vehicle::Y])
+                    <= fs.reuse_position_tol
+                    && (a[vehicle::VX] - b[vehicle::VX]).abs() <= fs.reuse_speed_tol
+            })
+            .map(|(mut xs, us)| {
+                xs[0] = sc.ego;
+                let c = check_plan(p, &xs, &us, sc.obstacles, road_edges);
+                (xs, us, c)
+            })
+            .filter(|(_, _, c)| {
+                c.collision_free() && c.slip_ratio <= lim && c.rollover_ratio <= lim
+            });
+        let (kind, states, inputs, check) = match previous {
+            Some((xs, us, c)) => (FallbackKind::PreviousPlan, xs, us, c),
+            None => {
+                let lane = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+                let lane_y = sc.road.lanes[lane].center;
+                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
+                let c = check_plan(p, &xs, &us, sc.obstacles, road_edges);
+                (FallbackKind::EmergencyStop, xs, us, c)
+            }
+        };
+        Plan {
+            t: sc.t,
+            dt,
+            states,
+            inputs,
+            target_lane,
+            v_pre,
+            lanes,
+            status: PlanStatus::Fallback,
+            fallback: Some(FallbackInfo { kind, reason }),
+            solver,
+            check,
+            timings: Timings {
+                total_ms: ms(start),
+                ..Timings::default()
+            },
+        }
+    }
+
+    fn remember(&mut self, t: f64, warm: Option<Trajectory>, plan: Plan) -> Plan {
+        self.memory = Some(Memory {
+            t,
+            warm: warm.map(|w| (t, w)),
+            plan: Some((t, plan.states.clone(), plan.inputs.clone())),
+        });
+        plan
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// The vehicle states and inputs of an NLP trajectory (dropping the augmented entry).
+fn split(traj: &Trajectory, n: usize) -> (Vec<State>, Vec<Input>) {
+    let states = (0..=n)
+        .map(|k| {
+            let mut x = [0.0; vehicle::NX];
+            x.copy_from_slice(&traj.xk(k)[..A_PREV]);
+            x
+        })
+        .collect();
+    let inputs = (0..n)
+        .map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]])
+        .collect();
+    (states, inputs)
+}

@@ -1,0 +1,553 @@
+//! The planning service's messages (SPEC §10, a public interface): a request is one scene,
+//! a response one plan. [`Service`] keeps what lives between requests of an episode (the
+//! planner's warm start and held lane) and answers [`Service::handle_line`] with exactly one
+//! JSON line, an `{"error": "…"}` for input it cannot use.
+//!
+//! Conventions of the wire format: SI units and radians; the road is straight along +x with
+//! lanes listed from the right; `x`, `y` are rectangle centres for every vehicle, the ego
+//! included (the planner converts to its centre of gravity); trajectory times are relative to
+//! the request's `t`; `speed` is the speed along the body axis (`vx`), `accel` the planned
+//! acceleration held from that point, `steer` the front steering angle.
+//!
+//! Fields beyond the minimum of SPEC §10 are allowed in both directions. A request field the
+//! service does not know is ignored and named in the response's `warnings`. The response adds
+//! `fallback` (what was returned instead of the optimiser's plan, and why), `timings` (per
+//! stage, ms) and `lanes` (each candidate lane's score). `solve_ms` is the time of the whole
+//! planning call (heuristic, formulation, solve and check).
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::formulation::ObstaclePrediction;
+use crate::geometry::ego_centre_offset;
+use crate::planner::{FallbackKind, FallbackReason, Plan, PlanError, Planner, Scene};
+use crate::predict::{constant_velocity, CvNoise};
+use crate::scene::{Lane, ObservedVehicle, Road};
+use crate::vehicle::{self, State, VehicleParams};
+
+/// One lane of the request's road.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LaneMsg {
+    /// Lateral position of the centre line \[m\].
+    pub center: f64,
+    /// Width \[m\].
+    pub width: f64,
+}
+
+/// The request's road.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoadMsg {
+    /// Lanes from the right.
+    pub lanes: Vec<LaneMsg>,
+}
+
+/// The ego as the request gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EgoMsg {
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Heading \[rad\].
+    pub heading: f64,
+    /// Body-frame longitudinal speed \[m/s\].
+    pub vx: f64,
+    /// Body-frame lateral speed \[m/s\].
+    pub vy: f64,
+    /// Yaw rate \[rad/s\].
+    pub yaw_rate: f64,
+    /// Front steering angle \[rad\].
+    pub steer: f64,
+    /// Current longitudinal acceleration \[m/s²\].
+    pub accel: f64,
+    /// Length \[m\]; defaults to the planner's vehicle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length: Option<f64>,
+    /// Width \[m\]; defaults to the planner's vehicle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<f64>,
+}
+
+/// Another vehicle as the request gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VehicleMsg {
+    /// Identifier, stable within an episode.
+    pub id: u64,
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Heading \[rad\].
+    pub heading: f64,
+    /// Speed along the heading \[m/s\].
+    pub speed: f64,
+    /// Length \[m\].
+    pub length: f64,
+    /// Width \[m\].
+    pub width: f64,
+}
+
+/// A planning request (SPEC §10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Request {
+    /// Time \[s\], increasing within an episode.
+    pub t: f64,
+    /// Start a new episode (drop all state).
+    #[serde(default)]
+    pub reset: bool,
+    /// The road.
+    pub road: RoadMsg,
+    /// The ego.
+    pub ego: EgoMsg,
+    /// The other vehicles.
+    #[serde(default)]
+    pub vehicles: Vec<VehicleMsg>,
+    /// Desired speed \[m/s\].
+    pub desired_speed: f64,
+    /// A lane the route demands, or null.
+    #[serde(default)]
+    pub target_lane: Option<usize>,
+    /// Anything else (ignored, named in the response's warnings).
+    #[serde(flatten, skip_serializing)]
+    pub extra: Map<String, Value>,
+}
+
+/// One point of the planned trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryPoint {
+    /// Time relative to the request's `t` \[s\].
+    pub t: f64,
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Heading \[rad\].
+    pub heading: f64,
+    /// Body-frame longitudinal speed \[m/s\].
+    pub speed: f64,
+    /// Acceleration held from this point \[m/s²\] (the last point repeats the last input).
+    pub accel: f64,
+    /// Front steering angle \[rad\].
+    pub steer: f64,
+}
+
+/// What was returned instead of the optimiser's plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FallbackMsg {
+    /// `previous_plan` or `emergency_stop`.
+    pub kind: String,
+    /// Why, in words.
+    pub reason: String,
+}
+
+/// Per-stage times \[ms\].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TimingsMsg {
+    /// X–T searches and lane choice.
+    pub heuristic_ms: f64,
+    /// Building the NLP.
+    pub formulation_ms: f64,
+    /// The solve.
+    pub solve_ms: f64,
+    /// The independent check and fallback.
+    pub check_ms: f64,
+}
+
+/// One candidate lane's evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LaneMsgOut {
+    /// Lane index.
+    pub lane: usize,
+    /// Score (lower is better).
+    pub score: f64,
+    /// The lane's speed profile keeps clear of every predicted obstacle.
+    pub collision_free: bool,
+    /// Speed the lane's profile reaches at the horizon \[m/s\].
+    pub end_speed: f64,
+}
+
+/// A planning response (SPEC §10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Response {
+    /// `optimal`, `approximate` or `fallback`.
+    pub status: String,
+    /// The lane the plan drives to.
+    pub target_lane: usize,
+    /// `n + 1` points at steps of Δt from the request's time.
+    pub trajectory: Vec<TrajectoryPoint>,
+    /// Time of the whole planning call \[ms\].
+    pub solve_ms: f64,
+    /// Set when `status` is `fallback`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<FallbackMsg>,
+    /// Per-stage times.
+    pub timings: TimingsMsg,
+    /// The candidate lanes.
+    pub lanes: Vec<LaneMsgOut>,
+    /// Ignored request fields and other remarks.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+/// Why a request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    /// Not JSON, or not the request's shape.
+    #[error("malformed request: {0}")]
+    Malformed(String),
+    /// A field has an invalid value.
+    #[error("invalid {field} = {value}: {requirement}")]
+    Invalid {
+        /// The field, as a path into the request.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: String,
+    },
+    /// The planner refused the scene.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+}
+
+fn invalid(field: String, value: f64, requirement: &str) -> RequestError {
+    RequestError::Invalid {
+        field,
+        value,
+        requirement: requirement.into(),
+    }
+}
+
+fn check_finite(field: &str, v: f64) -> Result<(), RequestError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field.into(), v, "must be finite"))
+    }
+}
+
+impl Request {
+    /// Parses one JSON line.
+    pub fn parse(line: &str) -> Result<Self, RequestError> {
+        serde_json::from_str(line).map_err(|e| RequestError::Malformed(e.to_string()))
+    }
+
+    /// Checks what the planner does not: sizes and speeds of the vehicles.
+    pub fn validate(&self) -> Result<(), RequestError> {
+        check_finite("t", self.t)?;
+        if self.road.lanes.is_empty() {
+            return Err(RequestError::Malformed(
+                "road.lanes is empty: a road needs at least one lane".into(),
+            ));
+        }
+        for (i, l) in self.road.lanes.iter().enumerate() {
+            check_finite(&format!("road.lanes[{i}].center"), l.center)?;
+            if !(l.width > 0.0 && l.width < 20.0) {
+                return Err(invalid(
+                    format!("road.lanes[{i}].width"),
+                    l.width,
+                    "must lie in (0, 20) m",
+                ));
+            }
+        }
+        let e = &self.ego;
+        for (name, v) in [
+            ("x", e.x),
+            ("y", e.y),
+            ("heading", e.heading),
+            ("vx", e.vx),
+            ("vy", e.vy),
+            ("yaw_rate", e.yaw_rate),
+            ("steer", e.steer),
+            ("accel", e.accel),
+        ] {
+            check_finite(&format!("ego.{name}"), v)?;
+        }
+        for (name, v) in [("length", e.length), ("width", e.width)] {
+            if let Some(v) = v {
+                if !(v > 0.5 && v < 30.0) {
+                    return Err(invalid(format!("ego.{name}"), v, "must lie in (0.5, 30) m"));
+                }
+            }
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            for (name, x) in [("x", v.x), ("y", v.y), ("heading", v.heading)] {
+                check_finite(&format!("vehicles[{i}].{name}"), x)?;
+            }
+            if !(v.speed >= 0.0 && v.speed < 100.0) {
+                return Err(invalid(
+                    format!("vehicles[{i}].speed"),
+                    v.speed,
+                    "must lie in [0, 100) m/s",
+                ));
+            }
+            for (name, x) in [("length", v.length), ("width", v.width)] {
+                if !(x > 0.0 && x < 30.0) {
+                    return Err(invalid(
+                        format!("vehicles[{i}].{name}"),
+                        x,
+                        "must lie in (0, 30) m",
+                    ));
+                }
+            }
+        }
+        check_finite("desired_speed", self.desired_speed)?;
+        Ok(())
+    }
+
+    /// The road.
+    pub fn road(&self) -> Road {
+        Road {
+            lanes: self
+                .road
+                .lanes
+                .iter()
+                .map(|l| Lane {
+                    center: l.center,
+                    width: l.width,
+                })
+                .collect(),
+        }
+    }
+
+    /// The other vehicles as observed.
+    pub fn observed(&self) -> Vec<ObservedVehicle> {
+        self.vehicles
+            .iter()
+            .map(|v| ObservedVehicle {
+                id: v.id,
+                x: v.x,
+                y: v.y,
+                heading: v.heading,
+                speed: v.speed,
+                length: v.length,
+                width: v.width,
+            })
+            .collect()
+    }
+
+    /// The ego's CG state for vehicle `p` (whose size the request may override).
+    pub fn ego_state(&self, p: &VehicleParams) -> State {
+        let e = &self.ego;
+        let off = ego_centre_offset(p);
+        let (s, c) = e.heading.sin_cos();
+        let mut x = [0.0; vehicle::NX];
+        x[vehicle::X] = e.x - off * c;
+        x[vehicle::Y] = e.y - off * s;
+        x[vehicle::THETA] = e.heading;
+        x[vehicle::DELTA] = e.steer;
+        x[vehicle::VX] = e.vx;
+        x[vehicle::VY] = e.vy;
+        x[vehicle::R] = e.yaw_rate;
+        x
+    }
+
+    /// A request for a snapshot of a scene (e.g. [`crate::scene::scenarios::s1`]).
+    pub fn from_snapshot(s: &crate::scene::scenarios::Snapshot, p: &VehicleParams) -> Self {
+        let off = ego_centre_offset(p);
+        let (sn, cs) = s.ego[vehicle::THETA].sin_cos();
+        Self {
+            t: 0.0,
+            reset: true,
+            road: RoadMsg {
+                lanes: s
+                    .road
+                    .lanes
+                    .iter()
+                    .map(|l| LaneMsg {
+                        center: l.center,
+                        width: l.width,
+                    })
+                    .collect(),
+            },
+            ego: EgoMsg {
+                x: s.ego[vehicle::X] + off * cs,
+                y: s.ego[vehicle::Y] + off * sn,
+                heading: s.ego[vehicle::THETA],
+                vx: s.ego[vehicle::VX],
+                vy: s.ego[vehicle::VY],
+                yaw_rate: s.ego[vehicle::R],
+                steer: s.ego[vehicle::DELTA],
+                accel: s.a_prev,
+                length: Some(p.length),
+                width: Some(p.width),
+            },
+            vehicles: s
+                .vehicles
+                .iter()
+                .map(|v| VehicleMsg {
+                    id: v.id,
+                    x: v.x,
+                    y: v.y,
+                    heading: v.heading,
+                    speed: v.speed,
+                    length: v.length,
+                    width: v.width,
+                })
+                .collect(),
+            desired_speed: s.desired_speed,
+            target_lane: s.route_lane,
+            extra: Map::new(),
+        }
+    }
+}
+
+impl Response {
+    /// The wire form of `plan` for vehicle `p`.
+    pub fn from_plan(plan: &Plan, p: &VehicleParams, warnings: Vec<String>) -> Self {
+        let off = ego_centre_offset(p);
+        let trajectory = plan
+            .states
+            .iter()
+            .enumerate()
+            .map(|(k, x)| {
+                let (s, c) = x[vehicle::THETA].sin_cos();
+                let u = plan.inputs.get(k).or(plan.inputs.last());
+                TrajectoryPoint {
+                    t: k as f64 * plan.dt,
+                    x: x[vehicle::X] + off * c,
+                    y: x[vehicle::Y] + off * s,
+                    heading: x[vehicle::THETA],
+                    speed: x[vehicle::VX],
+                    accel: u.map_or(0.0, |u| u[vehicle::ACCEL]),
+                    steer: x[vehicle::DELTA],
+                }
+            })
+            .collect();
+        let fallback = plan.fallback.as_ref().map(|f| FallbackMsg {
+            kind: match f.kind {
+                FallbackKind::PreviousPlan => "previous_plan",
+                FallbackKind::EmergencyStop => "emergency_stop",
+            }
+            .into(),
+            reason: describe(&f.reason),
+        });
+        let t = &plan.timings;
+        Self {
+            status: plan.status.as_str().into(),
+            target_lane: plan.target_lane,
+            trajectory,
+            solve_ms: t.total_ms,
+            fallback,
+            timings: TimingsMsg {
+                heuristic_ms: t.heuristic_ms,
+                formulation_ms: t.formulation_ms,
+                solve_ms: t.solve_ms,
+                check_ms: t.check_ms,
+            },
+            lanes: plan
+                .lanes
+                .iter()
+                .map(|o| LaneMsgOut {
+                    lane: o.lane,
+                    score: o.score,
+                    collision_free: o.profile.collision_free,
+                    end_speed: o.profile.v.last().copied().unwrap_or(0.0),
+                })
+                .collect(),
+            warnings,
+        }
+    }
+}
+
+/// A fallback reason in words.
+pub fn describe(r: &FallbackReason) -> String {
+    match r {
+        FallbackReason::InCollision => "the ego already overlaps another vehicle".into(),
+        FallbackReason::TooSlow => "the ego is slower than the planner's lowest speed".into(),
+        FallbackReason::Solver(s) => format!("the solver ended {s}"),
+        FallbackReason::Unsafe(c) => format!(
+            "the optimised plan failed the check (gap {:.2} m, road margin {:.2} m, slip {:.2}, rollover {:.2} of the limits)",
+            c.min_gap, c.road_margin, c.slip_ratio, c.rollover_ratio
+        ),
+        FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
+    }
+}
+
+/// Predictions of the observed vehicles over the planner's horizon.
+pub fn predict(vehicles: &[ObservedVehicle], n: usize, dt: f64) -> Vec<ObstaclePrediction> {
+    vehicles
+        .iter()
+        .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
+        .collect()
+}
+
+/// The planning service: one planner kept across the requests of an episode.
+#[derive(Debug)]
+pub struct Service {
+    base: VehicleParams,
+    settings: crate::planner::PlannerSettings,
+    planner: Planner,
+}
+
+impl Service {
+    /// A service planning for vehicle `params` with `settings`.
+    pub fn new(
+        params: VehicleParams,
+        settings: crate::planner::PlannerSettings,
+    ) -> Result<Self, PlanError> {
+        let planner = Planner::new(params, settings.clone())?;
+        Ok(Self {
+            base: params,
+            settings,
+            planner,
+        })
+    }
+
+    /// Answers one request.
+    pub fn handle(&mut self, req: &Request) -> Result<Response, RequestError> {
+        self.handle_with_plan(req).map(|(r, _)| r)
+    }
+
+    /// Answers one request, also returning the plan behind the response.
+    pub fn handle_with_plan(&mut self, req: &Request) -> Result<(Response, Plan), RequestError> {
+        req.validate()?;
+        let mut p = self.base;
+        if let Some(l) = req.ego.length {
+            p.length = l;
+        }
+        if let Some(w) = req.ego.width {
+            p.width = w;
+        }
+        if p != *self.planner.params() {
+            self.planner = Planner::new(p, self.settings.clone())?;
+        } else if req.reset {
+            self.planner.reset();
+        }
+        let road = req.road();
+        let fs = &self.settings.formulation;
+        let preds = predict(&req.observed(), fs.n, fs.dt);
+        let scene = Scene {
+            t: req.t,
+            road: &road,
+            ego: req.ego_state(&p),
+            a_prev: req.ego.accel,
+            obstacles: &preds,
+            desired_speed: req.desired_speed,
+            route_lane: req.target_lane,
+        };
+        let plan = self.planner.plan(&scene)?;
+        let warnings = req
+            .extra
+            .keys()
+            .map(|k| format!("unknown field `{k}` ignored"))
+            .collect();
+        Ok((Response::from_plan(&plan, &p, warnings), plan))
+    }
+
+    /// Answers one line of the protocol with one line (no trailing newline): the response,
+    /// or `{"error": "..."}`.
+    pub fn handle_line(&mut self, line: &str) -> String {
+        let answer = Request::parse(line).and_then(|r| self.handle(&r));
+        match answer {
+            Ok(r) => serde_json::to_string(&r)
+                .unwrap_or_else(|e| error_line(&format!("cannot encode the response: {e}"))),
+            Err(e) => error_line(&e.to_string()),
+        }
+    }
+}
+
+/// `{"error": msg}` as one line.
+pub fn error_line(msg: &str) -> String {
+    serde_json::json!({ "error": msg }).to_string()
+}
