@@ -5,6 +5,7 @@ pub mod bench;
 pub mod formulation;
 pub mod heuristic;
 pub mod io;
+pub mod plot;
 pub mod predict;
 pub mod scene;
 pub mod vehicle;

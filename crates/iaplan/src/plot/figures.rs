@@ -1,0 +1,659 @@
+//! Drawing the three figures on any plotters backend. The input has been validated: every value
+//! is finite, the ego has at least one pose and the series have matching lengths.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::{PlanFigure, VehicleTrack, FONT_FAMILY};
+
+type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+const EGO: RGBColor = RGBColor(31, 119, 180);
+/// Obstacle colours (a categorical palette without the ego's blue).
+const CARS: [RGBColor; 9] = [
+    RGBColor(230, 110, 0),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+const LIMIT: RGBColor = RGBColor(200, 30, 30);
+const ROAD: RGBColor = RGBColor(236, 236, 236);
+const MARKING: RGBColor = RGBColor(110, 110, 110);
+const ZERO: RGBColor = RGBColor(150, 150, 150);
+
+const TITLE_SIZE: u32 = 30;
+const AXIS_DESC_SIZE: u32 = 21;
+const TICK_SIZE: u32 = 17;
+const LEGEND_SIZE: u32 = 18;
+const NOTE_SIZE: u32 = 16;
+const LEGEND_WIDTH: i32 = 270;
+/// Most rectangles drawn per vehicle in the top view.
+const MAX_RECTS: usize = 30;
+
+fn car_colour(i: usize) -> RGBColor {
+    CARS[i % CARS.len()]
+}
+
+fn label_of(track: &VehicleTrack) -> String {
+    if track.label.is_empty() {
+        format!("id {}", track.id)
+    } else {
+        track.label.clone()
+    }
+}
+
+fn text_style(size: u32, pos: Pos) -> TextStyle<'static> {
+    TextStyle::from((FONT_FAMILY, size).into_font())
+        .color(&BLACK)
+        .pos(pos)
+}
+
+/// `[lo, hi]` widened by `frac` of its span on each side, and to at least `min_span`.
+fn padded(lo: f64, hi: f64, frac: f64, min_span: f64) -> (f64, f64) {
+    let span = (hi - lo).max(min_span);
+    let mid = 0.5 * (lo + hi);
+    (
+        mid - 0.5 * span - frac * span,
+        mid + 0.5 * span + frac * span,
+    )
+}
+
+fn min_max(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values
+        .into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        })
+}
+
+/// Corners of the rectangle centred at `pose` (closed: the first corner is repeated).
+fn corners(pose: &[f64; 3], length: f64, width: f64) -> Vec<(f64, f64)> {
+    let (s, c) = pose[2].sin_cos();
+    let (hl, hw) = (0.5 * length, 0.5 * width);
+    let corner = |a: f64, b: f64| (pose[0] + a * c - b * s, pose[1] + a * s + b * c);
+    vec![
+        corner(hl, hw),
+        corner(-hl, hw),
+        corner(-hl, -hw),
+        corner(hl, -hw),
+        corner(hl, hw),
+    ]
+}
+
+/// The pose indices drawn in the top view: every k, or every m-th k for long horizons, and
+/// always the last.
+fn drawn_steps(n_poses: usize) -> Vec<usize> {
+    let stride = n_poses.div_ceil(MAX_RECTS).max(1);
+    let mut steps: Vec<usize> = (0..n_poses).step_by(stride).collect();
+    if steps.last() != Some(&(n_poses - 1)) {
+        steps.push(n_poses - 1);
+    }
+    steps
+}
+
+/// Tick label: no decimals for whole numbers, otherwise at most three.
+fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{:.0}", v.round() + 0.0)
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').to_string()
+    }
+}
+
+fn seconds(t: f64) -> String {
+    if (t - t.round()).abs() < 1e-9 {
+        format!("{t:.0} s")
+    } else {
+        format!("{t:.1} s")
+    }
+}
+
+/// A swatch in a legend.
+#[derive(Clone, Copy)]
+enum Swatch {
+    /// Outlined, lightly filled rectangle with a line through it (a vehicle track).
+    Vehicle(RGBColor),
+    Line(RGBColor),
+    Dashed(RGBColor),
+    /// Line (solid, or dashed with the given dash and gap lengths in pixels) with a marker.
+    LineMarker(RGBColor, Marker, Option<(i32, i32)>),
+}
+
+/// Marker shapes that tell overlapping lines apart.
+#[derive(Clone, Copy)]
+enum Marker {
+    Circle,
+    Triangle,
+    Square,
+    Cross,
+}
+
+/// Dash pattern of car i's distance lines: the first solid, the others dashed with different
+/// lengths, so that cars at the same distance (e.g. in one lane) still show every colour.
+fn dash(i: usize) -> Option<(i32, i32)> {
+    const DASHES: [(i32, i32); 3] = [(14, 7), (7, 7), (22, 6)];
+    (i > 0).then(|| DASHES[(i - 1) % DASHES.len()])
+}
+
+const MARKERS: [Marker; 4] = [
+    Marker::Circle,
+    Marker::Triangle,
+    Marker::Square,
+    Marker::Cross,
+];
+
+/// Draws the legend in its own area to the right of a chart: a column of swatches with labels,
+/// then optional notes in smaller grey text.
+fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    top: i32,
+    entries: &[(Swatch, String)],
+    notes: &[String],
+) -> DrawResult<DB> {
+    let x0 = 10;
+    let x1 = 46;
+    let row = 30;
+    let mut y = top;
+    for (swatch, label) in entries {
+        match *swatch {
+            Swatch::Vehicle(c) => {
+                area.draw(&Rectangle::new(
+                    [(x0 + 8, y - 8), (x1 - 8, y + 8)],
+                    c.mix(0.3).filled(),
+                ))?;
+                area.draw(&Rectangle::new(
+                    [(x0 + 8, y - 8), (x1 - 8, y + 8)],
+                    c.stroke_width(2),
+                ))?;
+                area.draw(&PathElement::new(vec![(x0, y), (x1, y)], c.stroke_width(2)))?;
+            }
+            Swatch::Line(c) => {
+                area.draw(&PathElement::new(vec![(x0, y), (x1, y)], c.stroke_width(3)))?;
+            }
+            Swatch::Dashed(c) => {
+                for x in [x0, x0 + 14, x0 + 28] {
+                    area.draw(&PathElement::new(
+                        vec![(x, y), (x + 8, y)],
+                        c.stroke_width(2),
+                    ))?;
+                }
+            }
+            Swatch::LineMarker(c, m, dashes) => {
+                match dashes {
+                    None => {
+                        area.draw(&PathElement::new(vec![(x0, y), (x1, y)], c.stroke_width(3)))?;
+                    }
+                    Some((size, gap)) => {
+                        let mut x = x0;
+                        while x < x1 {
+                            let end = (x + size).min(x1);
+                            area.draw(&PathElement::new(
+                                vec![(x, y), (end, y)],
+                                c.stroke_width(3),
+                            ))?;
+                            x = end + gap;
+                        }
+                    }
+                }
+                draw_marker_px(area, (x0 + x1) / 2, y, c, m)?;
+            }
+        }
+        area.draw(&Text::new(
+            label.clone(),
+            (x1 + 10, y),
+            text_style(LEGEND_SIZE, Pos::new(HPos::Left, VPos::Center)),
+        ))?;
+        y += row;
+    }
+    y += 6;
+    for note in notes {
+        area.draw(&Text::new(
+            note.clone(),
+            (x0, y),
+            text_style(NOTE_SIZE, Pos::new(HPos::Left, VPos::Center)).color(&RGBColor(90, 90, 90)),
+        ))?;
+        y += 22;
+    }
+    Ok(())
+}
+
+fn draw_marker_px<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    x: i32,
+    y: i32,
+    c: RGBColor,
+    m: Marker,
+) -> DrawResult<DB> {
+    match m {
+        Marker::Circle => area.draw(&Circle::new((x, y), 5, c.filled())),
+        Marker::Triangle => area.draw(&TriangleMarker::new((x, y), 7, c.filled())),
+        Marker::Square => area.draw(&Rectangle::new(
+            [(x - 5, y - 5), (x + 5, y + 5)],
+            c.filled(),
+        )),
+        Marker::Cross => area.draw(&Cross::new((x, y), 6, c.stroke_width(3))),
+    }
+}
+
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+fn draw_markers<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    points: &[(f64, f64)],
+    c: RGBColor,
+    m: Marker,
+) -> DrawResult<DB> {
+    let at = |p: &(f64, f64)| EmptyElement::at(*p);
+    match m {
+        Marker::Circle => {
+            chart.draw_series(
+                points
+                    .iter()
+                    .map(|p| at(p) + Circle::new((0, 0), 4, c.filled())),
+            )?;
+        }
+        Marker::Triangle => {
+            chart.draw_series(
+                points
+                    .iter()
+                    .map(|p| at(p) + TriangleMarker::new((0, 0), 6, c.filled())),
+            )?;
+        }
+        Marker::Square => {
+            chart.draw_series(
+                points
+                    .iter()
+                    .map(|p| at(p) + Rectangle::new([(-4, -4), (4, 4)], c.filled())),
+            )?;
+        }
+        Marker::Cross => {
+            chart.draw_series(
+                points
+                    .iter()
+                    .map(|p| at(p) + Cross::new((0, 0), 5, c.stroke_width(2))),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// A chart with the common axis styling; `x_desc`/`y_desc` carry the units.
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: (f64, f64),
+    y: (f64, f64),
+    x_desc: &str,
+    y_desc: &str,
+    y_label_area: u32,
+    grid: bool,
+) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(12)
+        .margin_right(16)
+        .margin_left(8)
+        .margin_bottom(6)
+        .x_label_area_size(56)
+        .y_label_area_size(y_label_area)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .axis_desc_style((FONT_FAMILY, AXIS_DESC_SIZE))
+        .label_style((FONT_FAMILY, TICK_SIZE))
+        .x_labels(12)
+        .y_labels(8)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .bold_line_style(RGBColor(215, 215, 215))
+        .light_line_style(RGBColor(240, 240, 240));
+    if !grid {
+        mesh.disable_mesh();
+    }
+    mesh.draw()?;
+    Ok(chart)
+}
+
+/// Fig. 9: top view of the road, the planned ego rectangles and the predicted obstacles.
+pub(super) fn top_view<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &PlanFigure,
+) -> DrawResult<DB> {
+    let body = root.titled(
+        &format!("{} — top view: planned path and predicted cars", fig.title),
+        (FONT_FAMILY, TITLE_SIZE),
+    )?;
+    let (w, _) = body.dim_in_pixel();
+    let (plot_area, legend_area) = body.split_horizontally(w as i32 - LEGEND_WIDTH);
+
+    let tracks = std::iter::once(&fig.ego).chain(&fig.obstacles);
+    let all_corners: Vec<(f64, f64)> = tracks
+        .flat_map(|t| t.poses.iter().flat_map(|p| corners(p, t.length, t.width)))
+        .collect();
+    let (x_lo, x_hi) = min_max(all_corners.iter().map(|c| c.0));
+    let (y_lo, y_hi) = min_max(
+        all_corners
+            .iter()
+            .map(|c| c.1)
+            .chain([fig.road_y.0, fig.road_y.1]),
+    );
+    let x = padded(x_lo, x_hi, 0.015, 20.0);
+    let y = (y_lo - 0.8, y_hi + 0.8);
+    let mut chart = chart(&plot_area, x, y, "x [m]", "y [m]", 64, false)?;
+
+    // Road surface, edges and the dashed lines between lanes.
+    let (road_lo, road_hi) = fig.road_y;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x.0, road_lo), (x.1, road_hi)],
+        ROAD.filled(),
+    )))?;
+    for edge in [road_lo, road_hi] {
+        chart.draw_series(LineSeries::new(
+            [(x.0, edge), (x.1, edge)],
+            BLACK.stroke_width(2),
+        ))?;
+    }
+    let mut centres = fig.lane_centres.clone();
+    centres.sort_by(f64::total_cmp);
+    for pair in centres.windows(2) {
+        let line = 0.5 * (pair[0] + pair[1]);
+        chart.draw_series(DashedLineSeries::new(
+            [(x.0, line), (x.1, line)],
+            14,
+            10,
+            MARKING.stroke_width(2),
+        ))?;
+    }
+
+    // Later rectangles fainter; drawn last-first so the earlier, stronger ones stay on top.
+    let n_poses = fig.ego.poses.len();
+    let horizon = (n_poses - 1).max(1) as f64;
+    // The ego is drawn stronger than the obstacles: (fill, outline) opacity at t_0 and t_n.
+    let draw_track = |chart: &mut Chart<'_, DB>,
+                      track: &VehicleTrack,
+                      c: RGBColor,
+                      (fill, line): ((f64, f64), (f64, f64))|
+     -> DrawResult<DB> {
+        let steps = drawn_steps(track.poses.len());
+        for &k in steps.iter().rev() {
+            let s = (k as f64 / horizon).min(1.0);
+            let outline = corners(&track.poses[k], track.length, track.width);
+            chart.draw_series(std::iter::once(Polygon::new(
+                outline.clone(),
+                c.mix(fill.0 + (fill.1 - fill.0) * s).filled(),
+            )))?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                outline,
+                c.mix(line.0 + (line.1 - line.0) * s).stroke_width(2),
+            )))?;
+        }
+        chart.draw_series(LineSeries::new(
+            track.poses.iter().map(|p| (p[0], p[1])),
+            c.stroke_width(2),
+        ))?;
+        Ok(())
+    };
+    for (i, obstacle) in fig.obstacles.iter().enumerate() {
+        draw_track(
+            &mut chart,
+            obstacle,
+            car_colour(i),
+            ((0.32, 0.06), (0.9, 0.3)),
+        )?;
+    }
+    draw_track(&mut chart, &fig.ego, EGO, ((0.5, 0.12), (1.0, 0.45)))?;
+
+    // Names at each vehicle's first rectangle, above it.
+    let name_style = text_style(LEGEND_SIZE, Pos::new(HPos::Center, VPos::Bottom));
+    for (i, obstacle) in fig.obstacles.iter().enumerate() {
+        let p = obstacle.poses[0];
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((p[0], p[1] + 0.5 * obstacle.width))
+                + Text::new(
+                    label_of(obstacle),
+                    (0, -4),
+                    name_style.color(&car_colour(i)),
+                ),
+        ))?;
+    }
+    let p = fig.ego.poses[0];
+    chart.draw_series(std::iter::once(
+        EmptyElement::at((p[0], p[1] + 0.5 * fig.ego.width))
+            + Text::new(label_of(&fig.ego), (0, -4), name_style.color(&EGO)),
+    ))?;
+
+    // Times below the ego rectangles, skipping any that would crowd the previous one.
+    let time_style = text_style(NOTE_SIZE, Pos::new(HPos::Center, VPos::Top)).color(&EGO);
+    let mut last_px: Option<i32> = None;
+    for k in drawn_steps(n_poses) {
+        let p = fig.ego.poses[k];
+        let anchor = (p[0], p[1] - 0.5 * fig.ego.width);
+        let px = chart.backend_coord(&anchor).0;
+        if last_px.is_some_and(|last| (px - last).abs() < 56) {
+            continue;
+        }
+        last_px = Some(px);
+        chart.draw_series(std::iter::once(
+            EmptyElement::at(anchor)
+                + Text::new(seconds(k as f64 * fig.dt), (0, 4), time_style.clone()),
+        ))?;
+    }
+
+    let mut entries = vec![(
+        Swatch::Vehicle(EGO),
+        format!("{} (planned)", label_of(&fig.ego)),
+    )];
+    for (i, obstacle) in fig.obstacles.iter().enumerate() {
+        entries.push((
+            Swatch::Vehicle(car_colour(i)),
+            format!("{} (predicted)", label_of(obstacle)),
+        ));
+    }
+    let stride = fig.ego.poses.len().div_ceil(MAX_RECTS).max(1);
+    let notes = vec![
+        format!("rectangles every {}", seconds(stride as f64 * fig.dt)),
+        "fainter = later".to_string(),
+        "blue labels: time t_k".to_string(),
+    ];
+    legend(&legend_area, 40, &entries, &notes)
+}
+
+/// Time of each ego pose.
+fn times(fig: &PlanFigure) -> Vec<f64> {
+    (0..fig.ego.poses.len())
+        .map(|k| k as f64 * fig.dt)
+        .collect()
+}
+
+fn time_range(fig: &PlanFigure) -> (f64, f64) {
+    let t_end = (fig.ego.poses.len() - 1) as f64 * fig.dt;
+    (0.0, t_end.max(fig.dt))
+}
+
+/// Fig. 10: ego speed and acceleration over the horizon.
+pub(super) fn speed_accel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &PlanFigure,
+) -> DrawResult<DB> {
+    let body = root.titled(
+        &format!("{} — speed and acceleration", fig.title),
+        (FONT_FAMILY, TITLE_SIZE),
+    )?;
+    let panels = body.split_evenly((2, 1));
+    let t = times(fig);
+    let t_range = time_range(fig);
+
+    // Speed.
+    let (w, _) = panels[0].dim_in_pixel();
+    let (plot_area, legend_area) = panels[0].split_horizontally(w as i32 - LEGEND_WIDTH);
+    let (v_lo, v_hi) = min_max(fig.ego_speed.iter().copied());
+    let mut c = chart(
+        &plot_area,
+        t_range,
+        padded(v_lo, v_hi, 0.12, 2.0),
+        "t [s]",
+        "speed [m/s]",
+        72,
+        true,
+    )?;
+    let speed: Vec<(f64, f64)> = t
+        .iter()
+        .copied()
+        .zip(fig.ego_speed.iter().copied())
+        .collect();
+    c.draw_series(LineSeries::new(speed.iter().copied(), EGO.stroke_width(3)))?;
+    draw_markers(&mut c, &speed, EGO, Marker::Circle)?;
+    legend(
+        &legend_area,
+        40,
+        &[(
+            Swatch::LineMarker(EGO, Marker::Circle, None),
+            "speed v_k".to_string(),
+        )],
+        &[],
+    )?;
+
+    // Acceleration, held over each interval, with the limits dashed.
+    let (w, _) = panels[1].dim_in_pixel();
+    let (plot_area, legend_area) = panels[1].split_horizontally(w as i32 - LEGEND_WIDTH);
+    let (a_min, a_max) = fig.accel_limits;
+    let (lo, hi) = min_max(fig.ego_accel.iter().copied().chain([a_min, a_max]));
+    let mut c = chart(
+        &plot_area,
+        t_range,
+        padded(lo, hi, 0.12, 1.0),
+        "t [s]",
+        "acceleration [m/s²]",
+        72,
+        true,
+    )?;
+    c.draw_series(LineSeries::new(
+        [(t_range.0, 0.0), (t_range.1, 0.0)],
+        ZERO.stroke_width(1),
+    ))?;
+    for limit in [a_min, a_max] {
+        c.draw_series(DashedLineSeries::new(
+            [(t_range.0, limit), (t_range.1, limit)],
+            12,
+            8,
+            LIMIT.stroke_width(2),
+        ))?;
+    }
+    let steps: Vec<(f64, f64)> = fig
+        .ego_accel
+        .iter()
+        .enumerate()
+        .flat_map(|(k, &a)| [(t[k], a), (t[k + 1], a)])
+        .collect();
+    c.draw_series(LineSeries::new(steps, EGO.stroke_width(3)))?;
+    legend(
+        &legend_area,
+        40,
+        &[
+            (Swatch::Line(EGO), "acceleration a_k".to_string()),
+            (Swatch::Dashed(LIMIT), "limits".to_string()),
+        ],
+        &[
+            "a_k held over [t_k, t_k+1]".to_string(),
+            format!("limits: {a_min} and {a_max} m/s²"),
+        ],
+    )
+}
+
+/// Fig. 11: lateral and longitudinal centre distance from the ego to each car.
+pub(super) fn distances<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &PlanFigure,
+) -> DrawResult<DB> {
+    let body = root.titled(
+        &format!("{} — centre distances to each car", fig.title),
+        (FONT_FAMILY, TITLE_SIZE),
+    )?;
+    let panels = body.split_evenly((2, 1));
+    let t = times(fig);
+    let t_range = time_range(fig);
+
+    // Per car, the distances over the poses both tracks have.
+    let series = |axis: usize| -> Vec<Vec<(f64, f64)>> {
+        fig.obstacles
+            .iter()
+            .map(|o| {
+                o.poses
+                    .iter()
+                    .zip(&fig.ego.poses)
+                    .zip(&t)
+                    .map(|((po, pe), &tk)| (tk, po[axis] - pe[axis]))
+                    .collect()
+            })
+            .collect()
+    };
+    let entries: Vec<(Swatch, String)> = fig
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            (
+                Swatch::LineMarker(car_colour(i), MARKERS[i % MARKERS.len()], dash(i)),
+                label_of(o),
+            )
+        })
+        .collect();
+
+    let panel_specs = [
+        (1, "lateral y_obs − y_ego [m]", 0.1, 1.0),
+        (0, "longitudinal x_obs − x_ego [m]", 0.08, 10.0),
+    ];
+    for (panel, (axis, y_desc, pad, min_span)) in panels.iter().zip(panel_specs) {
+        let (w, _) = panel.dim_in_pixel();
+        let (plot_area, legend_area) = panel.split_horizontally(w as i32 - LEGEND_WIDTH);
+        let data = series(axis);
+        let (lo, hi) = min_max(data.iter().flatten().map(|p| p.1).chain([0.0]));
+        let mut c = chart(
+            &plot_area,
+            t_range,
+            padded(lo, hi, pad, min_span),
+            "t [s]",
+            y_desc,
+            80,
+            true,
+        )?;
+        c.draw_series(DashedLineSeries::new(
+            [(t_range.0, 0.0), (t_range.1, 0.0)],
+            10,
+            8,
+            ZERO.stroke_width(2),
+        ))?;
+        for (i, points) in data.iter().enumerate() {
+            let colour = car_colour(i);
+            match dash(i) {
+                None => {
+                    c.draw_series(LineSeries::new(
+                        points.iter().copied(),
+                        colour.stroke_width(3),
+                    ))?;
+                }
+                Some((size, gap)) => {
+                    c.draw_series(DashedLineSeries::new(
+                        points.iter().copied(),
+                        size,
+                        gap,
+                        colour.stroke_width(3),
+                    ))?;
+                }
+            }
+            draw_markers(&mut c, points, colour, MARKERS[i % MARKERS.len()])?;
+        }
+        legend(&legend_area, 40, &entries, &[])?;
+    }
+    Ok(())
+}
