@@ -35,6 +35,8 @@ const NOTE_SIZE: u32 = 16;
 const LEGEND_WIDTH: i32 = 270;
 /// Most rectangles drawn per vehicle in the top view.
 const MAX_RECTS: usize = 30;
+/// Most markers drawn on one line of Fig. 10 or 11.
+const MAX_MARKERS: usize = 25;
 
 fn car_colour(i: usize) -> RGBColor {
     CARS[i % CARS.len()]
@@ -103,7 +105,7 @@ fn tick(v: &f64) -> String {
         format!("{:.0}", v.round() + 0.0)
     } else {
         let s = format!("{v:.3}");
-        s.trim_end_matches('0').to_string()
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     }
 }
 
@@ -159,7 +161,10 @@ fn legend<DB: DrawingBackend>(
 ) -> DrawResult<DB> {
     let x0 = 10;
     let x1 = 46;
-    let row = 30;
+    // Rows shrink (down to the text height) when many entries would overflow the area.
+    let (_, h) = area.dim_in_pixel();
+    let room = h as i32 - top - 10 - 22 * notes.len() as i32;
+    let row = (room / entries.len().max(1) as i32).clamp(LEGEND_SIZE as i32, 30);
     let mut y = top;
     for (swatch, label) in entries {
         match *swatch {
@@ -254,6 +259,10 @@ fn draw_markers<DB: DrawingBackend>(
     c: RGBColor,
     m: Marker,
 ) -> DrawResult<DB> {
+    // At most about MAX_MARKERS markers per line, so long horizons stay legible.
+    let stride = points.len().div_ceil(MAX_MARKERS).max(1);
+    let points: Vec<(f64, f64)> = points.iter().copied().step_by(stride).collect();
+    let points = points.as_slice();
     let at = |p: &(f64, f64)| EmptyElement::at(*p);
     match m {
         Marker::Circle => {
@@ -549,13 +558,10 @@ pub(super) fn speed_accel<DB: DrawingBackend>(
             LIMIT.stroke_width(2),
         ))?;
     }
-    let steps: Vec<(f64, f64)> = fig
-        .ego_accel
-        .iter()
-        .enumerate()
-        .flat_map(|(k, &a)| [(t[k], a), (t[k + 1], a)])
-        .collect();
-    c.draw_series(LineSeries::new(steps, EGO.stroke_width(3)))?;
+    c.draw_series(LineSeries::new(
+        held_steps(&t, &fig.ego_accel),
+        EGO.stroke_width(3),
+    ))?;
     legend(
         &legend_area,
         40,
@@ -568,6 +574,25 @@ pub(super) fn speed_accel<DB: DrawingBackend>(
             format!("limits: {a_min} and {a_max} m/s²"),
         ],
     )
+}
+
+/// The corners of the step line of `values[k]` held over `[t[k], t[k+1]]`. Repeated points are
+/// left out: the bitmap backend joins thick lines badly at zero-length segments.
+fn held_steps(t: &[f64], values: &[f64]) -> Vec<(f64, f64)> {
+    let Some((&first, rest)) = values.split_first() else {
+        return Vec::new();
+    };
+    let mut points = vec![(t[0], first)];
+    let mut prev = first;
+    for (k, &v) in rest.iter().enumerate() {
+        if v != prev {
+            points.push((t[k + 1], prev));
+            points.push((t[k + 1], v));
+            prev = v;
+        }
+    }
+    points.push((t[values.len()], prev));
+    points
 }
 
 /// Fig. 11: lateral and longitudinal centre distance from the ego to each car.
@@ -656,4 +681,40 @@ pub(super) fn distances<DB: DrawingBackend>(
         legend(&legend_area, 40, &entries, &[])?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_steps_keep_only_the_corners() {
+        let t = [0.0, 0.5, 1.0, 1.5, 2.0];
+        assert_eq!(
+            held_steps(&t, &[-1.5, -1.5, 0.0, 0.0]),
+            [(0.0, -1.5), (1.0, -1.5), (1.0, 0.0), (2.0, 0.0)]
+        );
+        assert_eq!(held_steps(&t[..2], &[1.0]), [(0.0, 1.0), (0.5, 1.0)]);
+        assert!(held_steps(&t[..1], &[]).is_empty());
+    }
+
+    #[test]
+    fn ticks_drop_needless_decimals() {
+        assert_eq!(tick(&2.0), "2");
+        assert_eq!(tick(&-0.0), "0");
+        assert_eq!(tick(&0.5), "0.5");
+        assert_eq!(tick(&-1.25), "-1.25");
+        assert_eq!(tick(&0.0001), "0");
+    }
+
+    #[test]
+    fn rectangle_corners_follow_the_heading() {
+        let c = corners(&[10.0, 2.0, std::f64::consts::FRAC_PI_2], 4.0, 2.0);
+        assert_eq!(c.len(), 5);
+        assert!(
+            (c[0].0 - 9.0).abs() < 1e-12 && (c[0].1 - 4.0).abs() < 1e-12,
+            "{c:?}"
+        );
+        assert_eq!(c[0], c[4]);
+    }
 }
