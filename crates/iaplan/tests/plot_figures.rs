@@ -208,3 +208,39 @@ fn a_single_pose_plan_still_draws() {
     assert_eq!(write_plan_figures(&dir, &fig).unwrap().len(), 6);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Sixty steps of 0.1 s and a dozen cars: fewer rectangles per track, a tighter legend, and no
+/// failure.
+#[test]
+fn a_long_horizon_with_many_cars_still_draws() {
+    let n = 60;
+    let dt = 0.1;
+    let track = |id: u64, x0: f64, y: f64, v: f64| VehicleTrack {
+        id,
+        label: format!("car{id}"),
+        length: 4.8,
+        width: 1.9,
+        poses: (0..=n).map(|k| [x0 + v * dt * k as f64, y, 0.0]).collect(),
+    };
+    let mut fig = merge();
+    fig.dt = dt;
+    fig.ego = track(0, 0.0, 6.0, 20.0);
+    fig.ego.label = "ego".into();
+    fig.ego_speed = vec![20.0; n + 1];
+    fig.ego_accel = vec![0.0; n];
+    fig.obstacles = (1..=12)
+        .map(|i| {
+            track(
+                i,
+                -60.0 + 12.0 * i as f64,
+                if i % 2 == 0 { 2.0 } else { 6.0 },
+                18.0,
+            )
+        })
+        .collect();
+    let dir = temp_dir("many");
+    assert_eq!(write_plan_figures(&dir, &fig).unwrap().len(), 6);
+    if std::env::var_os("IAPLAN_KEEP_PLOTS").is_none() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
