@@ -7,6 +7,7 @@ pub mod geometry;
 pub mod heuristic;
 pub mod io;
 pub mod planner;
+pub mod plot;
 pub mod predict;
 pub mod scene;
 pub mod service;
