@@ -2,6 +2,7 @@
 //! traffic. See `ARCHITECTURE.md` for the pipeline and where each stage lives.
 
 pub mod bench;
+pub mod demo;
 pub mod formulation;
 pub mod geometry;
 pub mod heuristic;

@@ -46,6 +46,7 @@ use crate::formulation::{
 };
 use crate::geometry::ego_centre_offset;
 use crate::heuristic::{XtError, XtParams};
+use crate::predict::interaction::{is_follower, yield_to_leader};
 use crate::scene::Road;
 use crate::vehicle::{self, Input, State, VehicleError, VehicleParams};
 
@@ -91,6 +92,10 @@ pub struct PlannerSettings {
     pub limit_tolerance: f64,
     /// Soft violations up to this size still count as optimal. Default 1e-4.
     pub soft_tolerance: f64,
+    /// Cars behind the ego in its lane follow it ([`crate::predict::interaction`]): they are
+    /// left out of the X–T searches and predicted no faster than the ego's reference speed
+    /// (for the NLP) or the fallback's speed (for its check). Default true.
+    pub followers_yield: bool,
 }
 
 impl Default for PlannerSettings {
@@ -103,6 +108,7 @@ impl Default for PlannerSettings {
             fallback: FallbackSettings::default(),
             limit_tolerance: 0.05,
             soft_tolerance: 1e-4,
+            followers_yield: true,
         }
     }
 }
@@ -223,6 +229,9 @@ pub struct Plan {
     pub solver: Option<SolveReport>,
     /// The independent check of the returned plan.
     pub check: PlanCheck,
+    /// The predictions the plan was made and checked against: the scene's, with the
+    /// followers' adjusted when [`PlannerSettings::followers_yield`] is set.
+    pub predictions: Vec<ObstaclePrediction>,
     /// Stage timings.
     pub timings: Timings,
 }
@@ -443,6 +452,14 @@ impl Planner {
             let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), None, start);
             return Ok(self.remember(sc.t, None, plan));
         }
+        let followers = self.followers(sc, current);
+        let xt_obstacles: Vec<ObstaclePrediction> = sc
+            .obstacles
+            .iter()
+            .zip(&followers)
+            .filter(|(_, &f)| !f)
+            .map(|(o, _)| o.clone())
+            .collect();
 
         // Heuristic: X–T search per candidate lane, then the held choice.
         let t0 = Instant::now();
@@ -464,7 +481,7 @@ impl Planner {
             station,
             desired,
             sc.route_lane,
-            sc.obstacles,
+            &xt_obstacles,
             n,
             dt,
             &xt,
@@ -480,6 +497,7 @@ impl Planner {
             .iter()
             .map(|v| v.clamp(p.vx_min, p.vx_max))
             .collect();
+        let predictions = with_followers(sc.obstacles, &followers, &v_pre, dt);
         timings.heuristic_ms = ms(t0);
 
         // Formulation and warm start.
@@ -490,7 +508,7 @@ impl Planner {
             v_pre: &v_pre,
             y_target: sc.road.lanes[target_lane].center,
             road: road_edges,
-            obstacles: sc.obstacles,
+            obstacles: &predictions,
         };
         let problem = match IaProblem::new(&p, &self.settings.formulation, &req) {
             Ok(pr) => pr,
@@ -532,7 +550,7 @@ impl Planner {
         // Check.
         let t3 = Instant::now();
         let (states, inputs) = split(&traj, n);
-        let check = check_plan(&p, &states, &inputs, sc.obstacles, road_edges);
+        let check = check_plan(&p, &states, &inputs, &predictions, road_edges);
         let lim = 1.0 + self.settings.limit_tolerance;
         let verdict = match &report {
             Ok(r) if !r.status.is_usable() => Err(FallbackReason::Solver(r.status)),
@@ -569,6 +587,7 @@ impl Planner {
                     fallback: None,
                     solver: Some(r),
                     check,
+                    predictions,
                     timings,
                 };
                 Ok(self.remember(sc.t, Some(traj), plan))
@@ -614,6 +633,12 @@ impl Planner {
         let fs = &self.settings.fallback;
         let road_edges = sc.road.edges();
         let lim = 1.0 + self.settings.limit_tolerance;
+        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+        let followers = self.followers(sc, current);
+        let against = |xs: &[State]| {
+            let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
+            with_followers(sc.obstacles, &followers, &v, dt)
+        };
         let reusable = !matches!(
             reason,
             FallbackReason::InCollision | FallbackReason::TooSlow
@@ -632,20 +657,21 @@ impl Planner {
             })
             .map(|(mut xs, us)| {
                 xs[0] = sc.ego;
-                let c = check_plan(p, &xs, &us, sc.obstacles, road_edges);
-                (xs, us, c)
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges);
+                (xs, us, c, preds)
             })
-            .filter(|(_, _, c)| {
+            .filter(|(_, _, c, _)| {
                 c.collision_free() && c.slip_ratio <= lim && c.rollover_ratio <= lim
             });
-        let (kind, states, inputs, check) = match previous {
-            Some((xs, us, c)) => (FallbackKind::PreviousPlan, xs, us, c),
+        let (kind, states, inputs, check, predictions) = match previous {
+            Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
             None => {
-                let lane = sc.road.nearest_lane(sc.ego[vehicle::Y]);
-                let lane_y = sc.road.lanes[lane].center;
+                let lane_y = sc.road.lanes[current].center;
                 let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
-                let c = check_plan(p, &xs, &us, sc.obstacles, road_edges);
-                (FallbackKind::EmergencyStop, xs, us, c)
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges);
+                (FallbackKind::EmergencyStop, xs, us, c, preds)
             }
         };
         Plan {
@@ -660,11 +686,22 @@ impl Planner {
             fallback: Some(FallbackInfo { kind, reason }),
             solver,
             check,
+            predictions,
             timings: Timings {
                 total_ms: ms(start),
                 ..Timings::default()
             },
         }
+    }
+
+    /// Which obstacles follow the ego (all false unless followers yield).
+    fn followers(&self, sc: &Scene<'_>, lane: usize) -> Vec<bool> {
+        let p = &self.params;
+        let ego_x = crate::geometry::Rect::ego(p, &sc.ego).cx;
+        sc.obstacles
+            .iter()
+            .map(|o| self.settings.followers_yield && is_follower(o, sc.road.lanes[lane], ego_x))
+            .collect()
     }
 
     fn remember(&mut self, t: f64, warm: Option<Trajectory>, plan: Plan) -> Plan {
@@ -675,6 +712,26 @@ impl Planner {
         });
         plan
     }
+}
+
+/// The obstacles with the followers' predictions capped at the ego's `speeds`.
+fn with_followers(
+    obstacles: &[ObstaclePrediction],
+    followers: &[bool],
+    speeds: &[f64],
+    dt: f64,
+) -> Vec<ObstaclePrediction> {
+    obstacles
+        .iter()
+        .zip(followers)
+        .map(|(o, &f)| {
+            let mut o = o.clone();
+            if f {
+                yield_to_leader(&mut o, speeds, dt);
+            }
+            o
+        })
+        .collect()
 }
 
 fn ms(t: Instant) -> f64 {

@@ -1,5 +1,6 @@
 //! Prediction: each obstacle's mean pose and position covariance over the horizon.
 
 mod constant_velocity;
+pub mod interaction;
 
 pub use constant_velocity::{constant_velocity, CvNoise};

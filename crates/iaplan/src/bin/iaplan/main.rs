@@ -11,7 +11,7 @@ use iaplan::bench::{self, BenchConfig, BenchRow, BenchSolver};
     name = "iaplan",
     version,
     about = "IA Planner: motion planning by instantaneous analysis for automated cars in dense highway traffic",
-    after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --obstacles 0,10,20 --sequences 10 --json"
+    after_help = "Examples:\n  iaplan demo\n  iaplan plan request.json\n  iaplan bench --quick\n  iaplan bench --obstacles 0,10,20 --sequences 10 --json"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -20,6 +20,14 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The paper's S1: plan the merge, write the request, the answer and Fig. 9-11.
+    #[command(after_help = "Examples:\n  iaplan demo\n  iaplan demo --out my-folder --json")]
+    Demo(DemoArgs),
+    /// Answer one planning request (SPEC §10's JSON) with one response line.
+    #[command(
+        after_help = "Examples:\n  iaplan plan request.json\n  iaplan plan - < request.json\n  iaplan plan --s1 > s1_request.json\n\nThe request is one JSON object: t, road.lanes[{center, width}], ego{x, y, heading, vx, vy,\nyaw_rate, steer, accel}, vehicles[{id, x, y, heading, speed, length, width}],\ndesired_speed, target_lane (null or a lane index). x, y are rectangle centres."
+    )]
+    Plan(PlanArgs),
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
     #[command(
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
@@ -81,15 +89,113 @@ struct BenchArgs {
     out: Option<PathBuf>,
 }
 
+#[derive(clap::Args, Debug)]
+struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// Print one JSON object on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct PlanArgs {
+    /// The request file, or `-` for standard input.
+    #[arg(required_unless_present = "s1")]
+    request: Option<PathBuf>,
+    /// Print S1's request instead of answering one.
+    #[arg(long, conflicts_with = "request")]
+    s1: bool,
+    /// Also write the response to this file (written atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(a) => cmd_demo(a),
+        Command::Plan(a) => cmd_plan(a),
         Command::Bench(a) => cmd_bench(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
+}
+
+fn cmd_demo(a: DemoArgs) -> Result<()> {
+    let report = iaplan::demo::run_s1(&a.out)?;
+    let plan = &report.plan;
+    let last = plan.states.last().context("empty plan")?;
+    let centre = iaplan::geometry::Rect::ego(&iaplan::vehicle::VehicleParams::default(), last);
+    let files: Vec<String> = report
+        .files
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect();
+    if a.json {
+        let json = serde_json::json!({
+            "scenario": "s1",
+            "status": plan.status.as_str(),
+            "target_lane": plan.target_lane,
+            "y_end_m": centre.cy,
+            "speed_end_mps": last[iaplan::vehicle::VX],
+            "min_gap_m": plan.check.min_gap,
+            "plan_ms": plan.timings.total_ms,
+            "files": files,
+        });
+        println!("{json}");
+        return Ok(());
+    }
+    println!("S1 (merge right between car1 and car2 for the exit):");
+    println!(
+        "  status {}, target lane {} (0 = right), planned in {:.2} ms",
+        plan.status.as_str(),
+        plan.target_lane,
+        plan.timings.total_ms
+    );
+    println!(
+        "  at t = 10 s: y = {:.2} m, speed {:.2} m/s; smallest gap to any car {:.2} m",
+        centre.cy,
+        last[iaplan::vehicle::VX],
+        plan.check.min_gap
+    );
+    println!("  wrote:");
+    for f in files {
+        println!("    {f}");
+    }
+    Ok(())
+}
+
+fn cmd_plan(a: PlanArgs) -> Result<()> {
+    let params = iaplan::vehicle::VehicleParams::default();
+    if a.s1 {
+        let req = iaplan::service::Request::from_snapshot(
+            &iaplan::scene::scenarios::s1(&params),
+            &params,
+        );
+        println!("{}", serde_json::to_string_pretty(&req)?);
+        return Ok(());
+    }
+    let path = a.request.context("a request file or `-` is needed")?;
+    let text = if path.as_os_str() == "-" {
+        std::io::read_to_string(std::io::stdin()).context("reading the request from stdin")?
+    } else {
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?
+    };
+    let mut service =
+        iaplan::service::Service::new(params, iaplan::planner::PlannerSettings::default())?;
+    let request = iaplan::service::Request::parse(&text)?;
+    let response = service.handle(&request)?;
+    let line = serde_json::to_string(&response)?;
+    if let Some(out) = &a.out {
+        iaplan::io::write_atomic(out, format!("{line}\n").as_bytes())
+            .with_context(|| format!("writing {}", out.display()))?;
+    }
+    println!("{line}");
+    Ok(())
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {

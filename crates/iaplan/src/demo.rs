@@ -1,0 +1,126 @@
+//! The README's main job (`iaplan demo`): the paper's S1 answered through the planning
+//! service's own code path, with the plan and its pictures written to an output folder.
+
+use std::path::{Path, PathBuf};
+
+use crate::planner::{Plan, PlannerSettings};
+use crate::scene::scenarios::{s1, Snapshot};
+use crate::service::{predict, Request, Response, Service};
+use crate::vehicle::{self, VehicleParams};
+
+/// What the S1 demo found and wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct S1Report {
+    /// The service's answer.
+    pub response: Response,
+    /// The plan behind it.
+    pub plan: Plan,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+/// Why the demo stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The planner refused the scenario (a bug: S1 is valid).
+    #[error("planning S1: {0}")]
+    Plan(String),
+    /// An output could not be written.
+    #[error("writing {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error("drawing the figures: {0}")]
+    Plot(String),
+}
+
+fn write(path: PathBuf, bytes: &[u8], files: &mut Vec<PathBuf>) -> Result<(), DemoError> {
+    crate::io::write_atomic(&path, bytes).map_err(|source| DemoError::Write {
+        path: path.clone(),
+        source,
+    })?;
+    files.push(path);
+    Ok(())
+}
+
+/// Plans S1 once and writes `s1_request.json`, `s1_response.json` and the figures into `out`.
+pub fn run_s1(out: &Path) -> Result<S1Report, DemoError> {
+    let params = VehicleParams::default();
+    let snap = s1(&params);
+    let request = Request::from_snapshot(&snap, &params);
+    let settings = PlannerSettings::default();
+    let mut service =
+        Service::new(params, settings.clone()).map_err(|e| DemoError::Plan(e.to_string()))?;
+    let (response, plan) = service
+        .handle_with_plan(&request)
+        .map_err(|e| DemoError::Plan(e.to_string()))?;
+    let mut files = Vec::new();
+    write(out.join("s1_request.json"), &pretty(&request), &mut files)?;
+    write(out.join("s1_response.json"), &pretty(&response), &mut files)?;
+    let fig = figure(&snap, &plan, &params, &settings);
+    files.extend(
+        crate::plot::write_plan_figures(out, &fig).map_err(|e| DemoError::Plot(e.to_string()))?,
+    );
+    Ok(S1Report {
+        response,
+        plan,
+        files,
+    })
+}
+
+fn pretty<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
+    s.push('\n');
+    s.into_bytes()
+}
+
+/// The data of the Fig. 9–11 pictures for a plan made on a snapshot.
+pub fn figure(
+    snap: &Snapshot,
+    plan: &Plan,
+    params: &VehicleParams,
+    settings: &PlannerSettings,
+) -> crate::plot::PlanFigure {
+    use crate::plot::{PlanFigure, VehicleTrack};
+    let fs = &settings.formulation;
+    let preds = predict(&snap.vehicles, fs.n, fs.dt);
+    let edges = snap.road.edges();
+    let ego_poses = plan
+        .states
+        .iter()
+        .map(|x| {
+            let r = crate::geometry::Rect::ego(params, x);
+            [r.cx, r.cy, r.heading]
+        })
+        .collect();
+    PlanFigure {
+        title: snap.description.to_string(),
+        dt: plan.dt,
+        lane_centres: snap.road.lanes.iter().map(|l| l.center).collect(),
+        road_y: (edges.y_min, edges.y_max),
+        ego: VehicleTrack {
+            id: 0,
+            label: "ego".into(),
+            length: params.length,
+            width: params.width,
+            poses: ego_poses,
+        },
+        ego_speed: plan.states.iter().map(|x| x[vehicle::VX]).collect(),
+        ego_accel: plan.accelerations(),
+        accel_limits: (params.a_min, params.a_max),
+        obstacles: preds
+            .iter()
+            .map(|o| VehicleTrack {
+                id: o.id,
+                label: format!("car{}", o.id),
+                length: o.length,
+                width: o.width,
+                poses: o.poses.clone(),
+            })
+            .collect(),
+    }
+}
