@@ -332,13 +332,30 @@ fn validate(
     Ok(())
 }
 
-/// Occupied intervals of the ego front station at every collision check, flattened.
+/// Slack of the per-step candidate test in [`Occupancy::step_depth`] \[m\]: far above the
+/// rounding of the check positions, far below any distance that matters.
+const BOUND_SLACK: f64 = 1e-6;
+
+/// Occupied intervals of the ego front station at every collision check.
+///
+/// The checks inside step `k` are grouped per obstacle present in that step ("spans"): each
+/// span stores its `m` check intervals and their hull over the step, so that a node whose
+/// swept station range misses the hull skips the span without evaluating a check.
 struct Occupancy {
-    /// `[rear − g0, front + g_b + ℓ]` per present obstacle per check.
-    edges: Vec<[f64; 2]>,
-    /// Check `q` owns `edges[start[q]..start[q + 1]]`.
-    start: Vec<usize>,
+    /// Checks per step.
+    m: usize,
     headway: f64,
+    /// `[rear − g0, front + g_b + ℓ]` of the obstacles present at `t = 0`.
+    init: Vec<[f64; 2]>,
+    /// Step `k` owns spans `step[k]..step[k + 1]`.
+    step: Vec<usize>,
+    /// Per span: smallest lower base and largest upper edge over its checks.
+    hull: Vec<[f64; 2]>,
+    /// Per span, its `m` check intervals: span `i` owns `edges[i·m..(i + 1)·m]`.
+    edges: Vec<[f64; 2]>,
+    /// Tail check `q` owns `tail[tail_start[q]..tail_start[q + 1]]`.
+    tail: Vec<[f64; 2]>,
+    tail_start: Vec<usize>,
 }
 
 impl Occupancy {
@@ -352,8 +369,7 @@ impl Occupancy {
     ) -> Self {
         // Per obstacle and step: present, lower bound base, upper bound.
         let mut per: Vec<(bool, f64, f64)> = Vec::with_capacity(obstacles.len() * (n + 1));
-        let mut any = vec![false; obstacles.len()];
-        for (i, o) in obstacles.iter().enumerate() {
+        for o in obstacles {
             for k in 0..=n {
                 let [x, y, th] = o.poses[k];
                 let (c, s) = (th.cos().abs(), th.sin().abs());
@@ -366,68 +382,139 @@ impl Occupancy {
                     x - hl - m - p.standstill_gap,
                     x + hl + m + p.behind_gap + p.ego_length,
                 ));
-                any[i] |= present;
             }
         }
+        let at = |i: usize, k: usize| per[i * (n + 1) + k];
         let m = p.substeps;
+        let init = (0..obstacles.len())
+            .map(|i| at(i, 0))
+            .filter(|e| e.0)
+            .map(|e| [e.1, e.2])
+            .collect();
+        let mut step = Vec::with_capacity(n + 1);
+        let mut hull = Vec::new();
         let mut edges = Vec::new();
-        let mut start = Vec::with_capacity(n * m + 2);
-        start.push(0);
-        for (i, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
-            let e = per[i * (n + 1)];
-            if e.0 {
-                edges.push([e.1, e.2]);
-            }
-        }
-        start.push(edges.len());
+        step.push(0);
         for k in 0..n {
-            for j in 1..=m {
-                let w = j as f64 / m as f64;
-                for (i, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
-                    let (a, b) = (per[i * (n + 1) + k], per[i * (n + 1) + k + 1]);
-                    if a.0 || b.0 {
-                        edges.push([a.1 + w * (b.1 - a.1), a.2 + w * (b.2 - a.2)]);
-                    }
+            for i in 0..obstacles.len() {
+                let (a, b) = (at(i, k), at(i, k + 1));
+                if !(a.0 || b.0) {
+                    continue;
                 }
-                start.push(edges.len());
+                let mut h = [f64::INFINITY, f64::NEG_INFINITY];
+                for j in 1..=m {
+                    let w = j as f64 / m as f64;
+                    let e = [a.1 + w * (b.1 - a.1), a.2 + w * (b.2 - a.2)];
+                    h = [h[0].min(e[0]), h[1].max(e[1])];
+                    edges.push(e);
+                }
+                hull.push(h);
             }
+            step.push(hull.len());
         }
         // Terminal tail: the obstacles present at t_n continue at their last velocity.
+        let mut tail = Vec::new();
+        let mut tail_start = vec![0];
         if p.tail_time > 0.0 {
-            for i in 1..=p.tail_checks {
-                let tau = p.tail_time * i as f64 / p.tail_checks as f64;
-                for (o, _) in obstacles.iter().enumerate().filter(|(i, _)| any[*i]) {
-                    let e = per[o * (n + 1) + n];
+            for q in 1..=p.tail_checks {
+                let tau = p.tail_time * q as f64 / p.tail_checks as f64;
+                for (i, o) in obstacles.iter().enumerate() {
+                    let e = at(i, n);
                     if e.0 {
                         let vel = if n > 0 {
-                            (obstacles[o].poses[n][0] - obstacles[o].poses[n - 1][0]) / dt
+                            (o.poses[n][0] - o.poses[n - 1][0]) / dt
                         } else {
                             0.0
                         };
-                        edges.push([e.1 + vel * tau, e.2 + vel * tau]);
+                        tail.push([e.1 + vel * tau, e.2 + vel * tau]);
                     }
                 }
-                start.push(edges.len());
+                tail_start.push(tail.len());
             }
         }
         Self {
-            edges,
-            start,
+            m,
             headway: p.headway,
+            init,
+            step,
+            hull,
+            edges,
+            tail,
+            tail_start,
         }
     }
 
-    /// Summed penetration depth of front station `s` at speed `v` at check `q`.
+    /// Summed penetration depth of front station `s` at speed `v` into `intervals`.
     #[inline]
-    fn depth(&self, q: usize, s: f64, v: f64) -> f64 {
+    fn depth(&self, intervals: &[[f64; 2]], s: f64, v: f64) -> f64 {
         let mut d = 0.0;
-        for e in &self.edges[self.start[q]..self.start[q + 1]] {
+        for e in intervals {
             let lo = e[0] - self.headway * v;
             if s > lo && s < e[1] {
                 d += (s - lo).min(e[1] - s);
             }
         }
         d
+    }
+
+    /// Penetration at `t = 0`.
+    fn initial_depth(&self, s: f64, v: f64) -> f64 {
+        self.depth(&self.init, s, v)
+    }
+
+    /// Penetration at tail check `q` (from 0).
+    fn tail_depth(&self, q: usize, s: f64, v: f64) -> f64 {
+        self.depth(&self.tail[self.tail_start[q]..self.tail_start[q + 1]], s, v)
+    }
+
+    /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
+    /// acceleration `a`, which ends at `(s1, v1)`.
+    #[inline]
+    fn step_depth(&self, k: usize, dt: f64, s: f64, v: f64, a: f64, s1: f64, v1: f64) -> f64 {
+        // The station only grows within a step (v ≥ 0), so it stays in [s, s1]; the lower
+        // edges are lowest at the highest speed.
+        const MAX_CAND: usize = 16;
+        let reach = s1 + BOUND_SLACK;
+        let back = s - BOUND_SLACK;
+        let hv = self.headway * v.max(v1);
+        let mut cand = [0u32; MAX_CAND];
+        let mut nc = 0;
+        let (first, last) = (self.step[k], self.step[k + 1]);
+        for (i, h) in self.hull[first..last].iter().enumerate() {
+            if reach > h[0] - hv && back < h[1] {
+                if nc == MAX_CAND {
+                    nc = usize::MAX;
+                    break;
+                }
+                cand[nc] = (first + i) as u32;
+                nc += 1;
+            }
+        }
+        if nc == 0 {
+            return 0.0;
+        }
+        let m = self.m;
+        let mut pen = 0.0;
+        for j in 1..=m {
+            let tau = dt * j as f64 / m as f64;
+            let sj = s + v * tau + 0.5 * a * tau * tau;
+            let vj = v + a * tau;
+            let mut d = 0.0;
+            let mut add = |i: usize| {
+                let e = self.edges[i * m + j - 1];
+                let lo = e[0] - self.headway * vj;
+                if sj > lo && sj < e[1] {
+                    d += (sj - lo).min(e[1] - sj);
+                }
+            };
+            if nc == usize::MAX {
+                (first..last).for_each(&mut add);
+            } else {
+                cand[..nc].iter().for_each(|&i| add(i as usize));
+            }
+            pen += d;
+        }
+        pen
     }
 }
 
@@ -488,6 +575,102 @@ impl Hasher for CellHasher {
 
 type CellKey = (u32, i64, i64);
 
+/// Cell entry: node index, with [`CLOSED`] set once expanded; [`EMPTY`] if none.
+const EMPTY: u32 = u32::MAX;
+const CLOSED: u32 = 1 << 31;
+
+/// Largest dense cell table (entries); beyond it every cell goes to the hash map.
+const MAX_DENSE: usize = 1 << 21;
+
+/// The cell table: dense over the bins reachable at each step (bounded by braking and
+/// accelerating flat out from `(s0, v0)`), with a hash map for anything outside (only if the
+/// table would be too large, or by rounding at the edges).
+struct Cells {
+    /// Per step: first station bin, number of station bins, first speed bin, number of speed
+    /// bins, offset into `dense`.
+    layout: Vec<(i64, i64, i64, i64, usize)>,
+    dense: Vec<u32>,
+    sparse: HashMap<CellKey, u32, BuildHasherDefault<CellHasher>>,
+}
+
+impl Cells {
+    fn new(v0: f64, v_des: f64, n: usize, dt: f64, p: &XtParams) -> Self {
+        let cap = v0.max(v_des);
+        let mut layout = Vec::with_capacity(n + 1);
+        let mut size = 0usize;
+        for k in 0..=n {
+            let t = k as f64 * dt;
+            let t_stop = v0 / -p.a_min;
+            let s_lo = if t >= t_stop {
+                0.5 * v0 * t_stop
+            } else {
+                v0 * t + 0.5 * p.a_min * t * t
+            };
+            let s_hi = (v0 * t + 0.5 * p.a_max * t * t).min(cap * t);
+            let v_lo = (v0 + p.a_min * t).max(0.0);
+            let v_hi = (v0 + p.a_max * t).min(cap);
+            let sb0 = (s_lo / p.cell_s).floor() as i64 - 1;
+            let sb1 = (s_hi / p.cell_s).floor() as i64 + 1;
+            let vb0 = (v_lo / p.cell_v).floor() as i64 - 1;
+            let vb1 = (v_hi / p.cell_v).floor() as i64 + 1;
+            let (ns, nv) = (sb1 - sb0 + 1, vb1 - vb0 + 1);
+            layout.push((sb0, ns, vb0, nv, size));
+            size = size.saturating_add((ns as usize).saturating_mul(nv as usize));
+        }
+        let dense = if size <= MAX_DENSE {
+            vec![EMPTY; size]
+        } else {
+            layout.iter_mut().for_each(|l| (l.1, l.3) = (0, 0));
+            Vec::new()
+        };
+        Self {
+            layout,
+            dense,
+            sparse: HashMap::default(),
+        }
+    }
+
+    #[inline]
+    fn slot(&self, key: CellKey) -> Option<usize> {
+        let (sb0, ns, vb0, nv, off) = self.layout[key.0 as usize];
+        let (i, j) = (key.1 - sb0, key.2 - vb0);
+        if i >= 0 && i < ns && j >= 0 && j < nv {
+            Some(off + (i * nv + j) as usize)
+        } else {
+            None
+        }
+    }
+
+    #[inline]
+    fn get(&self, key: CellKey) -> u32 {
+        match self.slot(key) {
+            Some(i) => self.dense[i],
+            None => self.sparse.get(&key).copied().unwrap_or(EMPTY),
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, key: CellKey, e: u32) {
+        match self.slot(key) {
+            Some(i) => self.dense[i] = e,
+            None => {
+                self.sparse.insert(key, e);
+            }
+        }
+    }
+}
+
+/// `⌊x⌋` as an integer (`f64::floor` is a library call on the baseline target).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
 struct Search<'a> {
     occ: &'a Occupancy,
     p: &'a XtParams,
@@ -510,18 +693,10 @@ impl Search<'_> {
         } else if v1 > cap {
             a = (cap - v) / dt;
         }
-        let m = self.p.substeps;
-        let mut pen = 0.0;
-        for j in 1..=m {
-            let tau = dt * j as f64 / m as f64;
-            pen += self.occ.depth(
-                1 + k * m + (j - 1),
-                s + v * tau + 0.5 * a * tau * tau,
-                v + a * tau,
-            );
-        }
         let v1 = (v + a * dt).clamp(0.0, cap);
-        (s + v * dt + 0.5 * a * dt * dt, v1, a, pen)
+        let s1 = s + v * dt + 0.5 * a * dt * dt;
+        let pen = self.occ.step_depth(k, dt, s, v, a, s1, v1);
+        (s1, v1, a, pen)
     }
 
     fn stage_cost(&self, s: f64, s1: f64, v1: f64, a: f64, a_prev: f64, pen: f64) -> f64 {
@@ -533,25 +708,43 @@ impl Search<'_> {
             + p.w_collision * pen
     }
 
-    /// Admissible cost-to-go from speed `v` at step `k`.
-    fn heuristic(&self, k: usize, v: f64) -> f64 {
-        let (p, dt) = (self.p, self.dt);
-        let (mut prog, mut speed) = (0.0, 0.0);
-        let mut vh_prev = v;
-        for j in 1..=(self.n - k) {
-            let vh = (v + j as f64 * p.a_max * dt).min(v.max(self.v_des));
-            let vl = (v + j as f64 * p.a_min * dt).max(0.0);
-            prog += (0.5 * (vh_prev + vh)).min(self.v_des) * dt;
-            vh_prev = vh;
-            let d = if self.v_des > vh {
-                self.v_des - vh
-            } else if self.v_des < vl {
-                vl - self.v_des
-            } else {
-                0.0
-            };
-            speed += d * d;
+    /// Bounds over the `m` remaining steps from speed `v`, ignoring the obstacles: the
+    /// largest capped progress (accelerating at `a_max` up to `max(v, v_des)`) and the
+    /// smallest `Σ (v_j − v_des)²` (each `v_j` as close to `v_des` as `a_min`, `a_max`
+    /// allow). Closed forms of the per-step sums.
+    fn free_bounds(&self, m: usize, v: f64) -> (f64, f64) {
+        let (p, dt, vd) = (self.p, self.dt, self.v_des);
+        let m = m as f64;
+        // Σ_{j=1}^{J} (r − j)² and Σ_{j=1}^{J} (r − j) with J = min(jmax, ⌊r⌋).
+        let sums = |r: f64, jmax: f64| {
+            let j = r.floor().clamp(0.0, jmax.max(0.0));
+            let sq = j * r * r - r * j * (j + 1.0) + j * (j + 1.0) * (2.0 * j + 1.0) / 6.0;
+            let lin = j * r - 0.5 * j * (j + 1.0);
+            (sq, lin)
+        };
+        if v > vd {
+            // Held at v (capped at v_des per step); the speed can only come down at a_min.
+            let b = -p.a_min * dt;
+            let (sq, _) = sums((v - vd) / b, m);
+            (m * vd * dt, b * b * sq)
+        } else {
+            // v_j = min(v + j·A, v_des), A = a_max·Δt, i.e. v_des − A·max(0, r − j).
+            let a = p.a_max * dt;
+            let r = (vd - v) / a;
+            let (sq, _) = sums(r, m);
+            let (_, lin) = sums(r, m - 1.0);
+            let deficit = 0.5 * r + lin + 0.5 * (r - m).max(0.0);
+            ((m * vd - a * deficit) * dt, a * a * sq)
         }
+    }
+
+    /// Cost-to-go bound from `(s, v)` at step `k` (see the module doc).
+    fn heuristic(&self, k: usize, _s: f64, v: f64) -> f64 {
+        let p = self.p;
+        if k == self.n {
+            return 0.0;
+        }
+        let (prog, speed) = self.free_bounds(self.n - k, v);
         -p.w_progress * prog + p.w_speed * speed
     }
 
@@ -562,20 +755,20 @@ impl Search<'_> {
         if p.tail_time <= 0.0 {
             return 0.0;
         }
-        let q0 = 1 + self.n * p.substeps;
         let mut pen = 0.0;
         for i in 1..=p.tail_checks {
             let tau = p.tail_time * i as f64 / p.tail_checks as f64;
-            pen += self.occ.depth(q0 + i - 1, s + v * tau, v);
+            pen += self.occ.tail_depth(i - 1, s + v * tau, v);
         }
         p.w_tail_collision * pen
     }
 
+    #[inline]
     fn cell(&self, k: usize, s: f64, v: f64) -> CellKey {
         (
             k as u32,
-            ((s - self.s0) / self.p.cell_s).floor() as i64,
-            (v / self.p.cell_v).floor() as i64,
+            floor_i64((s - self.s0) / self.p.cell_s),
+            floor_i64(v / self.p.cell_v),
         )
     }
 }
@@ -613,23 +806,23 @@ pub fn search_lane(
         .map(|i| p.a_min + (p.a_max - p.a_min) * i as f64 / (p.n_actions - 1) as f64)
         .collect();
 
-    let pen0 = occ.depth(0, s0, v0);
+    let pen0 = occ.initial_depth(s0, v0);
     let g0 = p.w_collision * pen0;
     let root = Node {
         s: s0,
         v: v0,
         a: a0,
         g: g0,
-        f: g0 + sr.heuristic(0, v0),
+        f: g0 + sr.heuristic(0, s0, v0),
         viol: pen0,
         k: 0,
         parent: u32::MAX,
     };
-    let mut nodes = vec![root];
-    let mut cells: HashMap<CellKey, (u32, bool), BuildHasherDefault<CellHasher>> =
-        HashMap::default();
-    cells.insert(sr.cell(0, s0, v0), (0, false));
-    let mut heap = BinaryHeap::new();
+    let mut nodes = Vec::with_capacity(4096);
+    nodes.push(root);
+    let mut cells = Cells::new(v0, desired, n, dt, p);
+    cells.set(sr.cell(0, s0, v0), 0);
+    let mut heap = BinaryHeap::with_capacity(1024);
     let mut seq = 0u32;
     heap.push(Open {
         f: root.f,
@@ -642,10 +835,10 @@ pub fn search_lane(
     while let Some(o) = heap.pop() {
         let node = nodes[o.idx as usize];
         let key = sr.cell(node.k as usize, node.s, node.v);
-        match cells.get_mut(&key) {
-            Some(e) if e.0 == o.idx && !e.1 => e.1 = true,
-            _ => continue,
+        if cells.get(key) != o.idx {
+            continue;
         }
+        cells.set(key, o.idx | CLOSED);
         if node.k as usize == n {
             leaf = Some(o.idx);
             break;
@@ -671,12 +864,11 @@ pub fn search_lane(
                 g += sr.terminal(s1, v1);
             }
             let key = sr.cell(k + 1, s1, v1);
-            if let Some(&(idx, closed)) = cells.get(&key) {
-                if closed || nodes[idx as usize].g <= g {
-                    continue;
-                }
+            let e = cells.get(key);
+            if e != EMPTY && (e & CLOSED != 0 || nodes[e as usize].g <= g) {
+                continue;
             }
-            let f = g + sr.heuristic(k + 1, v1);
+            let f = g + sr.heuristic(k + 1, s1, v1);
             let idx = nodes.len() as u32;
             nodes.push(Node {
                 s: s1,
@@ -688,7 +880,7 @@ pub fn search_lane(
                 k: k as u32 + 1,
                 parent: o.idx,
             });
-            cells.insert(key, (idx, false));
+            cells.set(key, idx);
             seq += 1;
             heap.push(Open { f, seq, idx });
         }
@@ -710,7 +902,7 @@ pub fn search_lane(
                     if k + 1 == n {
                         g += sr.terminal(s1, v1);
                     }
-                    let f = g + sr.heuristic(k + 1, v1);
+                    let f = g + sr.heuristic(k + 1, s1, v1);
                     if best.is_none_or(|b| f < b.f) {
                         best = Some(Node {
                             s: s1,
