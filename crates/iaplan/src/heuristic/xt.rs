@@ -28,7 +28,11 @@
 //! cut-outs). Collisions are checked at `t = 0` and at [`XtParams::substeps`] equally spaced
 //! times in each step (the last one is `t_{k+1}`). With the default 10 substeps (0.05 s) the
 //! occupied intervals (at least `L + ℓ + g0 + g_b` ≈ 17 m wide) cannot be jumped over between
-//! two checks at any road speed, so no explicit crossing test is needed.
+//! two checks at any road speed, so no explicit crossing test is needed. Within a step the
+//! edges are linear in `t` and the ego station quadratic, so the distance to an edge exceeds
+//! the larger of its two end values by at most `|a|·Δt²/8`; an obstacle whose bound stays
+//! outside over the whole step is skipped without evaluating its checks (this only saves
+//! time: the penetration is the same as checking it).
 //!
 //! # Search
 //!
@@ -59,11 +63,21 @@
 //! gap) — and [`XtProfile::collision_free`] says whether it touches no occupied region.
 //!
 //! The heuristic is admissible: the remaining progress is at most that of accelerating at
-//! `a_max` up to the cap (each step's progress also capped at `v_des·Δt`), and the speed term at each remaining step is at least the squared
-//! distance from `v_des` to the speeds reachable by then; the other terms are bounded by 0.
+//! `a_max` up to the cap (each step's progress also capped at `v_des·Δt`), and the speed term
+//! at each remaining step is at least the squared distance from `v_des` to the speeds
+//! reachable by then; the other terms are bounded by 0. Both sums are evaluated in closed
+//! form. It ignores the obstacles, so behind a leader the search still expands the
+//! near-optimal band of `(s, v)` cells until the leader's cost shows; the coarse default cells
+//! (2 m × 1 m/s) keep that band small.
 //! The first node popped at depth `n` is therefore the cheapest profile over the pruned graph.
 //! The open list is a `BinaryHeap` ordered by `f` (total order) and then by insertion number,
-//! and the cell table is only looked up, never iterated, so the result is deterministic.
+//! and the cell table (dense over the bins reachable from `(s0, v0)` at each step, a hash map
+//! beyond) is only looked up, never iterated, so the result is deterministic.
+//!
+//! The default weights (`w_v = 0.5`, `w_a = 1`, `w_j = 2`) make braking towards a slower
+//! leader one smooth, monotone deceleration: with a heavier speed term the search preferred
+//! to brake early, speed up again and brake once more (each speed-up buys speed-tracking
+//! cost back at the price of the later braking).
 //! If [`XtParams::max_expansions`] is reached first, the deepest expanded node (cheapest `f`
 //! among those) is completed greedily (one-step look-ahead on stage cost plus heuristic).
 
@@ -97,9 +111,9 @@ pub struct XtParams {
     /// Lateral overlap with the lane below which an obstacle does not occupy it \[m\].
     /// Default 0.3 (as [`super::follow_lane`]).
     pub min_lateral_overlap: f64,
-    /// Station cell size \[m\]. Default 1.
+    /// Station cell size \[m\]. Default 2.
     pub cell_s: f64,
-    /// Speed cell size \[m/s\]. Default 0.5.
+    /// Speed cell size \[m/s\]. Default 1.
     pub cell_v: f64,
     /// Collision checks per step (≥ 1, the last at the step's end). Default 10.
     pub substeps: usize,
@@ -114,11 +128,11 @@ pub struct XtParams {
     pub max_expansions: usize,
     /// Progress weight `w_s` per metre. Default 1.
     pub w_progress: f64,
-    /// Speed-tracking weight `w_v` per (m/s)² per step. Default 1.
+    /// Speed-tracking weight `w_v` per (m/s)² per step. Default 0.5.
     pub w_speed: f64,
-    /// Acceleration weight `w_a` per (m/s²)² per step. Default 0.5.
+    /// Acceleration weight `w_a` per (m/s²)² per step. Default 1.
     pub w_accel: f64,
-    /// Acceleration-change weight `w_j` per (m/s²)² per step. Default 0.5.
+    /// Acceleration-change weight `w_j` per (m/s²)² per step. Default 2.
     pub w_jerk: f64,
     /// Collision weight `w_c` per metre of penetration per check. Default 1000.
     pub w_collision: f64,
@@ -136,17 +150,17 @@ impl Default for XtParams {
             ego_length: 4.8,
             kappa: 1.645,
             min_lateral_overlap: 0.3,
-            cell_s: 1.0,
-            cell_v: 0.5,
+            cell_s: 2.0,
+            cell_v: 1.0,
             substeps: 10,
             tail_time: 10.0,
             tail_checks: 20,
             w_tail_collision: 10.0,
             max_expansions: 20_000,
             w_progress: 1.0,
-            w_speed: 1.0,
-            w_accel: 0.5,
-            w_jerk: 0.5,
+            w_speed: 0.5,
+            w_accel: 1.0,
+            w_jerk: 2.0,
             w_collision: 1000.0,
         }
     }
@@ -339,8 +353,9 @@ const BOUND_SLACK: f64 = 1e-6;
 /// Occupied intervals of the ego front station at every collision check.
 ///
 /// The checks inside step `k` are grouped per obstacle present in that step ("spans"): each
-/// span stores its `m` check intervals and their hull over the step, so that a node whose
-/// swept station range misses the hull skips the span without evaluating a check.
+/// span stores its `m` check intervals and its edges at both ends of the step, so that a
+/// motion that provably stays outside the span over the whole step skips it without
+/// evaluating a check (see [`Occupancy::step_depth`]).
 struct Occupancy {
     /// Checks per step.
     m: usize,
@@ -349,8 +364,8 @@ struct Occupancy {
     init: Vec<[f64; 2]>,
     /// Step `k` owns spans `step[k]..step[k + 1]`.
     step: Vec<usize>,
-    /// Per span: smallest lower base and largest upper edge over its checks.
-    hull: Vec<[f64; 2]>,
+    /// Per span: lower base and upper edge at `t_k` and at `t_{k+1}`.
+    ends: Vec<[f64; 4]>,
     /// Per span, its `m` check intervals: span `i` owns `edges[i·m..(i + 1)·m]`.
     edges: Vec<[f64; 2]>,
     /// Tail check `q` owns `tail[tail_start[q]..tail_start[q + 1]]`.
@@ -392,7 +407,7 @@ impl Occupancy {
             .map(|e| [e.1, e.2])
             .collect();
         let mut step = Vec::with_capacity(n + 1);
-        let mut hull = Vec::new();
+        let mut ends = Vec::new();
         let mut edges = Vec::new();
         step.push(0);
         for k in 0..n {
@@ -401,16 +416,13 @@ impl Occupancy {
                 if !(a.0 || b.0) {
                     continue;
                 }
-                let mut h = [f64::INFINITY, f64::NEG_INFINITY];
                 for j in 1..=m {
                     let w = j as f64 / m as f64;
-                    let e = [a.1 + w * (b.1 - a.1), a.2 + w * (b.2 - a.2)];
-                    h = [h[0].min(e[0]), h[1].max(e[1])];
-                    edges.push(e);
+                    edges.push([a.1 + w * (b.1 - a.1), a.2 + w * (b.2 - a.2)]);
                 }
-                hull.push(h);
+                ends.push([a.1, b.1, a.2, b.2]);
             }
-            step.push(hull.len());
+            step.push(ends.len());
         }
         // Terminal tail: the obstacles present at t_n continue at their last velocity.
         let mut tail = Vec::new();
@@ -437,7 +449,7 @@ impl Occupancy {
             headway: p.headway,
             init,
             step,
-            hull,
+            ends,
             edges,
             tail,
             tail_start,
@@ -469,19 +481,24 @@ impl Occupancy {
 
     /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
     /// acceleration `a`, which ends at `(s1, v1)`.
+    ///
+    /// Within the step the lower edge `base(t) − T·v(t)` and the upper edge are linear in
+    /// `t` and `s(t)` is quadratic with `s'' = a`, so the signed distances to the edges are
+    /// quadratics whose maximum over the step exceeds the larger end value by at most
+    /// `max(0, ∓a)·Δt²/8`. A span whose distance bound stays below zero contributes nothing.
     #[inline]
     fn step_depth(&self, k: usize, dt: f64, s: f64, v: f64, a: f64, s1: f64, v1: f64) -> f64 {
-        // The station only grows within a step (v ≥ 0), so it stays in [s, s1]; the lower
-        // edges are lowest at the highest speed.
         const MAX_CAND: usize = 16;
-        let reach = s1 + BOUND_SLACK;
-        let back = s - BOUND_SLACK;
-        let hv = self.headway * v.max(v1);
+        let bulge = 0.125 * dt * dt;
+        let (t, pa, na) = (self.headway, a.max(0.0) * bulge, (-a).max(0.0) * bulge);
         let mut cand = [0u32; MAX_CAND];
         let mut nc = 0;
         let (first, last) = (self.step[k], self.step[k + 1]);
-        for (i, h) in self.hull[first..last].iter().enumerate() {
-            if reach > h[0] - hv && back < h[1] {
+        for (i, e) in self.ends[first..last].iter().enumerate() {
+            // Into the span from behind: s − (base − T·v); from ahead: upper − s.
+            let behind = (s - e[0] + t * v).max(s1 - e[1] + t * v1) + na;
+            let ahead = (e[2] - s).max(e[3] - s1) + pa;
+            if behind > -BOUND_SLACK && ahead > -BOUND_SLACK {
                 if nc == MAX_CAND {
                     nc = usize::MAX;
                     break;
