@@ -127,6 +127,42 @@ fn slower_leader_brings_speed_to_its_speed_and_the_gap_is_kept() {
 }
 
 #[test]
+fn slower_leader_is_approached_by_one_monotone_deceleration() {
+    let p = XtParams::default();
+    let n = 20;
+    // Ego at 30 m/s, leader's rear bumper 60 m ahead at 24 m/s, in the lane.
+    let obs = vec![car(1, 62.4, 0.0, 24.0, n)];
+    let prof = search(0.0, 30.0, 33.0, &obs, n, &p);
+    assert!(prof.collision_free && !prof.truncated, "{prof:?}");
+    assert!(max_penetration(&prof, &obs, &p, 10) <= 1e-6);
+    for (k, w) in prof.v.windows(2).enumerate() {
+        assert!(w[1] <= w[0] + 0.05, "speeds up at step {k}: {:?}", prof.v);
+    }
+    assert!((prof.v[n] - 24.0).abs() <= 0.3, "v_N = {}", prof.v[n]);
+}
+
+#[test]
+fn follower_behind_at_the_same_speed_changes_nothing() {
+    let p = XtParams::default();
+    let n = 20;
+    // Its front bumper 40 m behind the ego's rear bumper, at the ego's speed.
+    let obs = vec![car(1, -p.ego_length - 40.0 - 2.4, 0.0, 27.0, n)];
+    let prof = search(0.0, 27.0, 27.0, &obs, n, &p);
+    assert!(prof.collision_free && !prof.truncated, "{prof:?}");
+    assert!(
+        prof.v.iter().all(|&v| (v - 27.0).abs() <= 0.05),
+        "{:?}",
+        prof.v
+    );
+    // With a higher desired speed it accelerates as in a free lane, never brakes.
+    let free = search(0.0, 27.0, 33.0, &[], n, &p);
+    let prof = search(0.0, 27.0, 33.0, &obs, n, &p);
+    assert!(prof.collision_free && max_penetration(&prof, &obs, &p, 10) <= 1e-6);
+    assert_eq!(prof.v, free.v);
+    assert!(prof.v.iter().all(|&v| v >= 27.0) && (prof.v[n] - 33.0).abs() < 0.5);
+}
+
+#[test]
 fn free_lane_reaches_the_desired_speed_within_the_acceleration_limit() {
     let p = XtParams::default();
     let n = 20;
@@ -347,23 +383,42 @@ fn scene20(n: usize) -> Vec<ObstaclePrediction> {
         .collect()
 }
 
-/// Timing is measured, not asserted (the machine is shared): run with
-/// `cargo test --release -p iaplan --test heuristic_xt -- --ignored --nocapture`.
-#[test]
-#[ignore = "measurement: prints the median search time"]
-fn twenty_obstacle_search_time() {
-    let p = XtParams::default();
+/// Median and 95th percentile \[µs\] and the expansions of `runs` searches of `scene20`.
+fn time_searches(p: &XtParams, runs: usize) -> (f64, f64, usize) {
     let obs = scene20(20);
     let mut times = Vec::new();
     let mut exp = 0;
-    for _ in 0..101 {
+    for _ in 0..runs {
         let t = std::time::Instant::now();
-        let prof = search(0.0, 27.0, 33.0, &obs, 20, &p);
+        let prof = search(0.0, 27.0, 33.0, &obs, 20, p);
         times.push(t.elapsed().as_secs_f64() * 1e6);
         exp = prof.expansions;
         assert!(prof.collision_free);
     }
     times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
-    eprintln!("20 obstacles: median {median:.1} µs per search, {exp} expansions");
+    (times[runs / 2], times[runs * 95 / 100], exp)
+}
+
+/// Timing is measured, not asserted (the machine is shared): run with
+/// `cargo test --release -p iaplan --test heuristic_xt -- --ignored --nocapture`.
+/// The earlier defaults (1 m × 0.5 m/s cells, `w_v` 1, `w_a` 0.5, `w_j` 0.5) are timed in the
+/// same run for reference.
+#[test]
+#[ignore = "measurement: prints the median search time"]
+fn twenty_obstacle_search_time() {
+    let earlier = XtParams {
+        cell_s: 1.0,
+        cell_v: 0.5,
+        w_speed: 1.0,
+        w_accel: 0.5,
+        w_jerk: 0.5,
+        ..XtParams::default()
+    };
+    for (name, p) in [
+        ("defaults", XtParams::default()),
+        ("earlier defaults", earlier),
+    ] {
+        let (median, p95, exp) = time_searches(&p, 201);
+        eprintln!("20 obstacles, {name}: median {median:.1} µs, p95 {p95:.1} µs, {exp} expansions");
+    }
 }
