@@ -196,6 +196,12 @@ pub struct FormulationSettings {
     /// Drop (obstacle, step) pairs that the ego cannot reach within its acceleration limits.
     /// Default true.
     pub filter_unreachable: bool,
+    /// Bound the final speed by the reference's, `vx_N ≤ v_pre,N` (a hard box; our
+    /// extension). The heuristic's final speed is the one it found safe to hold beyond the
+    /// horizon (its terminal tail keeps the time gap to a slower leader), so a plan that ends
+    /// faster leaves a conflict the next cycles may no longer resolve comfortably. Always
+    /// feasible: the reference is reachable within the acceleration bounds. Default true.
+    pub terminal_speed_cap: bool,
 }
 
 impl Default for FormulationSettings {
@@ -212,6 +218,7 @@ impl Default for FormulationSettings {
             collision_mode: CollisionMode::Instantaneous,
             jerk_max: 4.0,
             filter_unreachable: true,
+            terminal_speed_cap: true,
         }
     }
 }
@@ -468,7 +475,7 @@ impl IaProblem {
     /// previous horizon gives [`Self::initial_guess`].
     pub fn warm_start_shifted(&self, previous: &Trajectory, shift: f64) -> Trajectory {
         let n = self.dims.n;
-        if !previous.matches(&self.dims) || !(shift >= 0.0) || shift >= n as f64 {
+        if !previous.matches(&self.dims) || !(0.0..(n as f64)).contains(&shift) {
             return self.initial_guess();
         }
         let mut t = previous.clone();
@@ -667,6 +674,9 @@ impl iaplan_optim::Ocp for IaProblem {
         hi[vehicle::DELTA] = self.params.delta_max;
         lo[vehicle::VX] = self.vx_low[k];
         hi[vehicle::VX] = self.params.vx_max;
+        if k == self.dims.n && self.settings.terminal_speed_cap {
+            hi[vehicle::VX] = self.v_pre[k].clamp(self.vx_low[k], self.params.vx_max);
+        }
     }
 
     fn input_bounds(&self, _k: usize, lo: &mut [f64], hi: &mut [f64]) {

@@ -218,7 +218,7 @@ pub fn resample_plan(
     elapsed: f64,
 ) -> Option<(Vec<State>, Vec<Input>)> {
     let n = inputs.len();
-    if n == 0 || states.len() != n + 1 || !(elapsed >= 0.0) || elapsed >= n as f64 * dt {
+    if n == 0 || states.len() != n + 1 || !(0.0..n as f64 * dt).contains(&elapsed) {
         return None;
     }
     let shift = elapsed / dt;

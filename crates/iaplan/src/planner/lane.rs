@@ -190,9 +190,9 @@ impl LaneSelector {
                 None => best,
                 Some(h) => {
                     let (ho, bo) = (&options[h], &options[best]);
-                    if !ho.profile.collision_free && bo.profile.collision_free {
-                        best
-                    } else if t - since >= s.min_hold_s && bo.score < ho.score - s.switch_cost {
+                    let unsafe_held = !ho.profile.collision_free && bo.profile.collision_free;
+                    let held_long = t - since >= s.min_hold_s;
+                    if unsafe_held || (held_long && bo.score < ho.score - s.switch_cost) {
                         best
                     } else {
                         h
