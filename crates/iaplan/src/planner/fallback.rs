@@ -51,9 +51,10 @@ pub struct PlanCheck {
     /// Smallest distance of any ego rectangle corner inside the road edges over steps 1..=n
     /// \[m\] (negative = off the road).
     pub road_margin: f64,
-    /// Largest slip angle over the limit's value, over all steps (≤ 1 = within the limit).
+    /// Largest slip angle over the limit's value, over steps 1..=n (≤ 1 = within the limit).
     pub slip_ratio: f64,
-    /// Largest lateral acceleration over the rollover limit (≤ 1 = within the limit).
+    /// Largest lateral acceleration over the rollover limit, over steps 1..=n (≤ 1 = within
+    /// the limit).
     pub rollover_ratio: f64,
 }
 
@@ -91,7 +92,8 @@ pub fn check_plan(
         c.road_margin = f64::NEG_INFINITY;
         return c;
     }
-    for (k, x) in states.iter().enumerate() {
+    // Step 0 is the measured state, not planned: only the steps after it are judged.
+    for (k, x) in states.iter().enumerate().skip(1) {
         if x[vehicle::VX] >= p.vx_min {
             let [af, ar] = vehicle::slip_angles(p, x);
             c.slip_ratio = c
@@ -102,9 +104,7 @@ pub fn check_plan(
                 .rollover_ratio
                 .max(vehicle::lateral_accel(p, x).abs() / p.rollover_limit());
         }
-        if k == 0 {
-            continue;
-        }
+        let _ = k;
         let ego = Rect::ego(p, x);
         let (lo, hi) = ego.y_extent();
         c.road_margin = c.road_margin.min(lo - road.y_min).min(road.y_max - hi);
