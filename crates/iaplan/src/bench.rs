@@ -13,6 +13,11 @@
 //!
 //! With the `ipopt` feature the same problems are also solved by IPOPT, warm-started from its
 //! own previous solution, in the same run.
+//!
+//! The `iaplan-planner` rows time the whole planning cycle of [`Planner::plan`] on the same
+//! scenes: X–T searches for the candidate lanes and the lane choice, the NLP, the solve and
+//! the independent check. The planner chooses its own lanes, so the ego's path (and with it
+//! the traffic) differs from the solver-only rows after the first cycle.
 
 use std::time::Instant;
 
@@ -22,6 +27,7 @@ pub use crate::planner::{planner_settings, realtime_settings};
 
 use crate::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
 use crate::heuristic::{follow_lane, FollowParams};
+use crate::planner::{PlanStatus, Planner, PlannerSettings, Scene};
 use crate::predict::{constant_velocity, CvNoise};
 use crate::scene::generate::{dense_two_lane, DenseScene};
 use crate::vehicle::{self, VehicleParams};
@@ -33,6 +39,8 @@ pub enum BenchSolver {
     Sqp,
     /// IPOPT on the identical NLP (feature `ipopt`).
     Ipopt,
+    /// The whole planning cycle ([`Planner::plan`]): heuristic, lane choice, NLP, check.
+    Planner,
 }
 
 impl BenchSolver {
@@ -41,6 +49,7 @@ impl BenchSolver {
         match self {
             Self::Sqp => "iaplan-sqp",
             Self::Ipopt => "ipopt",
+            Self::Planner => "iaplan-planner",
         }
     }
 }
@@ -66,7 +75,7 @@ pub struct BenchConfig {
 
 impl Default for BenchConfig {
     fn default() -> Self {
-        let mut solvers = vec![BenchSolver::Sqp];
+        let mut solvers = vec![BenchSolver::Sqp, BenchSolver::Planner];
         if cfg!(feature = "ipopt") {
             solvers.push(BenchSolver::Ipopt);
         }
@@ -108,6 +117,8 @@ pub struct BenchRow {
     pub soft_violations: usize,
     /// Cycles that ended converged (the rest hit the iteration cap or stopped early).
     pub converged: usize,
+    /// Median time of the X–T searches and lane choice \[ms\] (planner rows only).
+    pub heuristic_p50_ms: Option<f64>,
 }
 
 /// Percentile `q ∈ [0, 1]` of sorted data (nearest rank).
@@ -122,6 +133,7 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 #[derive(Default)]
 struct Samples {
     ms: Vec<f64>,
+    heuristic_ms: Vec<f64>,
     iterations: usize,
     failures: usize,
     soft_violations: usize,
@@ -144,6 +156,10 @@ impl Samples {
             failures: self.failures,
             soft_violations: self.soft_violations,
             converged: self.converged,
+            heuristic_p50_ms: (!self.heuristic_ms.is_empty()).then(|| {
+                self.heuristic_ms.sort_by(f64::total_cmp);
+                percentile(&self.heuristic_ms, 0.5)
+            }),
         }
     }
 }
@@ -157,6 +173,9 @@ pub fn run(cfg: &BenchConfig, progress: &mut dyn FnMut(usize, usize)) -> Vec<Ben
         let mut per: Vec<Samples> = cfg.solvers.iter().map(|_| Samples::default()).collect();
         for seq in 0..cfg.sequences {
             run_sequence(cfg, cfg.seed + seq as u64, count, &mut per);
+            if let Some(i) = cfg.solvers.iter().position(|s| *s == BenchSolver::Planner) {
+                run_planner_sequence(cfg, cfg.seed + seq as u64, count, &mut per[i]);
+            }
             done += 1;
             progress(done, total);
         }
@@ -183,6 +202,9 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
         keep_in_window(&mut scene, ego[vehicle::X]);
         let mut plan_x1 = None;
         for (si, &solver) in cfg.solvers.iter().enumerate() {
+            if solver == BenchSolver::Planner {
+                continue;
+            }
             let start = Instant::now();
             let (preds, v_pre) = cycle_inputs(&scene, &ego, lane, fs, &params);
             let lane_c = road.lanes[lane];
@@ -215,7 +237,7 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
                     };
                     s.solve(&problem, &mut traj)
                 }
-                BenchSolver::Ipopt => solve_ipopt(&problem, &mut traj),
+                BenchSolver::Ipopt | BenchSolver::Planner => solve_ipopt(&problem, &mut traj),
             };
             let ms = start.elapsed().as_secs_f64() * 1e3;
             let samples = &mut per[si];
@@ -249,6 +271,65 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
             ego[vehicle::VX] = ego[vehicle::VX].clamp(params.vx_min, params.vx_max);
             a_prev = a0;
         }
+        advance_traffic(&mut scene, &desired, &ego, dt);
+    }
+}
+
+/// One sequence driven by the planner: every cycle predicts the traffic at constant velocity
+/// and calls [`Planner::plan`]; the ego moves to the plan's next state.
+fn run_planner_sequence(cfg: &BenchConfig, seed: u64, count: usize, samples: &mut Samples) {
+    let params = VehicleParams::default();
+    let settings = PlannerSettings {
+        formulation: cfg.formulation.clone(),
+        solver: cfg.sqp.clone(),
+        ..PlannerSettings::default()
+    };
+    let Ok(mut planner) = Planner::new(params, settings) else {
+        samples.failures += cfg.cycles;
+        return;
+    };
+    let (n, dt) = (cfg.formulation.n, cfg.formulation.dt);
+    let mut scene = dense_two_lane(seed, count);
+    let desired: Vec<f64> = scene.vehicles.iter().map(|v| v.speed).collect();
+    let mut ego = scene.ego;
+    let mut a_prev = 0.0;
+    for cycle in 0..cfg.cycles {
+        keep_in_window(&mut scene, ego[vehicle::X]);
+        let start = Instant::now();
+        let preds: Vec<_> = scene
+            .vehicles
+            .iter()
+            .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
+            .collect();
+        let plan = planner.plan(&Scene {
+            t: cycle as f64 * dt,
+            road: &scene.road,
+            ego,
+            a_prev,
+            obstacles: &preds,
+            desired_speed: scene.desired_speed,
+            route_lane: None,
+        });
+        samples.ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let Ok(plan) = plan else {
+            samples.failures += 1;
+            continue;
+        };
+        samples.heuristic_ms.push(plan.timings.heuristic_ms);
+        if let Some(r) = plan.solver {
+            samples.iterations += r.iterations;
+            if r.max_soft_violation > 1e-4 {
+                samples.soft_violations += 1;
+            }
+        }
+        match plan.status {
+            PlanStatus::Optimal => samples.converged += 1,
+            PlanStatus::Fallback => samples.failures += 1,
+            PlanStatus::Approximate => {}
+        }
+        ego = plan.states[1];
+        ego[vehicle::VX] = ego[vehicle::VX].clamp(params.vx_min, params.vx_max);
+        a_prev = plan.inputs[0][vehicle::ACCEL];
         advance_traffic(&mut scene, &desired, &ego, dt);
     }
 }

@@ -91,3 +91,36 @@ fn bench_out_file_is_written_whole() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("p99 ms"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bench_times_the_whole_planning_cycle() {
+    let out = iaplan([
+        "bench",
+        "--obstacles",
+        "6",
+        "--sequences",
+        "1",
+        "--cycles",
+        "4",
+        "--solver",
+        "planner",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let row = &v["rows"][0];
+    assert_eq!(row["solver"], "iaplan-planner");
+    assert_eq!(row["samples"], 4);
+    let (h, p50) = (
+        row["heuristic_p50_ms"].as_f64().unwrap(),
+        row["p50_ms"].as_f64().unwrap(),
+    );
+    assert!(
+        h > 0.0 && h < p50,
+        "the heuristic is part of the cycle: {h} of {p50}"
+    );
+}

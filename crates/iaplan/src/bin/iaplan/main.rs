@@ -41,6 +41,8 @@ enum SolverArg {
     Sqp,
     /// IPOPT (needs a build with `--features ipopt`).
     Ipopt,
+    /// The whole planning cycle: X-T searches, lane choice, NLP, solve and check.
+    Planner,
     /// Every solver this build has.
     All,
 }
@@ -232,6 +234,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             bail!("--solver ipopt: this build has no IPOPT; rebuild with `--features ipopt`")
         }
         SolverArg::Ipopt => vec![BenchSolver::Ipopt],
+        SolverArg::Planner => vec![BenchSolver::Planner],
         SolverArg::All => cfg.solvers,
     };
     let mut progress = |done: usize, total: usize| {
@@ -276,6 +279,7 @@ fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
                 "failures": r.failures,
                 "converged": r.converged,
                 "soft_violations": r.soft_violations,
+                "heuristic_p50_ms": r.heuristic_p50_ms,
             })
         })
         .collect();
@@ -292,7 +296,7 @@ fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
 
 fn print_table(rows: &[BenchRow]) {
     println!(
-        "{:<11} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9}",
+        "{:<14} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9}",
         "solver",
         "obstacles",
         "cycles",
@@ -300,11 +304,12 @@ fn print_table(rows: &[BenchRow]) {
         "p95 ms",
         "p99 ms",
         "max ms",
+        "heur p50",
         "iters",
         "conv",
         "soft",
         "fail",
-        "p99/ours"
+        "p99/sqp"
     );
     for r in rows {
         let ours = rows
@@ -313,8 +318,11 @@ fn print_table(rows: &[BenchRow]) {
         let ratio = ours.map_or(String::from("-"), |o| {
             format!("{:.1}x", r.p99_ms / o.p99_ms)
         });
+        let heur = r
+            .heuristic_p50_ms
+            .map_or(String::from("-"), |h| format!("{h:.3}"));
         println!(
-            "{:<11} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>5} {:>5} {:>5} {:>9}",
+            "{:<14} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>6.2} {:>5} {:>5} {:>5} {:>9}",
             r.solver,
             r.obstacles,
             r.samples,
@@ -322,6 +330,7 @@ fn print_table(rows: &[BenchRow]) {
             r.p95_ms,
             r.p99_ms,
             r.max_ms,
+            heur,
             r.mean_iterations,
             r.converged,
             r.soft_violations,
@@ -329,4 +338,7 @@ fn print_table(rows: &[BenchRow]) {
             ratio
         );
     }
+    println!(
+        "conv: cycles converged (planner: optimal); soft: cycles paying a soft violation; fail: unusable solves (planner: fallbacks)"
+    );
 }
