@@ -179,6 +179,15 @@ impl SqpSolver {
         &self.settings
     }
 
+    /// Replaces the settings for the next solves, keeping the workspace and the learned
+    /// curvature (e.g. a solve without a warm start may run to convergence, the real-time
+    /// cycles after it are capped). Invalid settings are refused and the old ones kept.
+    pub fn set_settings(&mut self, settings: SqpSettings) -> Result<(), OptimError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// Shifts the learned curvature by one stage, as [`Trajectory::shift`] does the guess, so
     /// that a receding-horizon solve starts with the previous solve's curvature estimate.
     pub fn shift_curvature(&mut self) {

@@ -81,6 +81,10 @@ pub struct PlannerSettings {
     pub formulation: FormulationSettings,
     /// The solver. Default [`realtime_settings`]`(3)`.
     pub solver: SqpSettings,
+    /// The solver of a cycle without a warm start (the first call of an episode, or after an
+    /// emergency stop). Default [`planner_settings`] with at most 10 iterations: a cold start
+    /// is far from the solution, and no earlier cycle has refined it.
+    pub cold_solver: SqpSettings,
     /// The X–T search. Its acceleration limits and ego length are taken from the vehicle.
     pub xt: XtParams,
     /// Lane scoring and hysteresis.
@@ -103,6 +107,10 @@ impl Default for PlannerSettings {
         Self {
             formulation: FormulationSettings::default(),
             solver: realtime_settings(3),
+            cold_solver: SqpSettings {
+                max_iter: 10,
+                ..planner_settings()
+            },
             xt: XtParams::default(),
             lanes: LaneChoiceSettings::default(),
             fallback: FallbackSettings::default(),
@@ -313,10 +321,10 @@ impl Planner {
     pub fn new(params: VehicleParams, settings: PlannerSettings) -> Result<Self, PlanError> {
         params.validate()?;
         settings.formulation.validate()?;
-        settings
-            .solver
-            .validate()
-            .map_err(|e| PlanError::Settings(e.to_string()))?;
+        for s in [&settings.solver, &settings.cold_solver] {
+            s.validate()
+                .map_err(|e| PlanError::Settings(e.to_string()))?;
+        }
         let f = &settings.fallback;
         if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
             return Err(invalid(
@@ -519,7 +527,9 @@ impl Planner {
             }
         };
         let mut shift_steps = 0.0;
-        let mut traj = match self.memory.as_ref().and_then(|m| m.warm.as_ref()) {
+        let warm = self.memory.as_ref().and_then(|m| m.warm.as_ref());
+        let cold = warm.is_none();
+        let mut traj = match warm {
             Some((tw, prev)) => {
                 shift_steps = (sc.t - tw) / dt;
                 problem.warm_start_shifted(prev, shift_steps)
@@ -544,6 +554,16 @@ impl Planner {
                     .map_err(|e| PlanError::Settings(e.to_string()))?,
             ),
         };
+        let wanted = if cold {
+            &self.settings.cold_solver
+        } else {
+            &self.settings.solver
+        };
+        if solver.settings() != wanted {
+            solver
+                .set_settings(wanted.clone())
+                .map_err(|e| PlanError::Settings(e.to_string()))?;
+        }
         let report = solver.solve(&problem, &mut traj);
         timings.solve_ms = ms(t2);
 
