@@ -94,17 +94,10 @@ fn two_hundred_dense_scenes_give_collision_free_plans() {
                 gap = gap.min(rect_gap(&ego, &r));
             }
         }
-        if std::env::var("SUITE_DEBUG").is_ok()
-            && (gap <= 0.0 || plan.status == PlanStatus::Fallback)
-        {
+        if let Some(f) = &plan.fallback {
             eprintln!(
-                "seed {seed} count {count} gap {gap:.2} on_road {on_road} {:?} lanes {:?} v {:?}",
-                plan.fallback,
-                plan.lanes
-                    .iter()
-                    .map(|o| (o.lane, o.score.round(), o.profile.collision_free))
-                    .collect::<Vec<_>>(),
-                plan.solver.map(|r| (r.status, r.max_soft_violation))
+                "seed {seed} ({count} cars): {:?} because {:?}",
+                f.kind, f.reason
             );
         }
         if gap > 0.0 && on_road {
