@@ -1,0 +1,5 @@
+//! The closed loop (SPEC §5): scenario files, traffic, the ego's plant, perception, the
+//! planner and tracking at their rates, ground-truth metrics and the trace.
+
+pub mod scenario;
+pub mod traffic;

@@ -1,0 +1,769 @@
+//! Scenario files: everything one closed-loop run is made of, in TOML (or JSON, the same
+//! fields). Every field is documented on its struct; an example with every field:
+//!
+//! ```toml
+//! name = "s1"                 # free text, used in reports
+//! seed = 0                    # seeds anything random in the run (none of the built-in parts are)
+//! duration_s = 20.0           # simulated time limit [s]
+//! desired_speed = 30.0        # the ego's desired speed [m/s]
+//! route_lane = 0              # optional: the lane the route demands (index from the right)
+//! end_x = 3000.0              # optional: the run ends when the ego's centre passes this x [m]
+//!
+//! [road]                      # straight, along +x
+//! length = 3000.0             # [m]; vehicles beyond it leave the simulation
+//! lanes = [{ center = 2.0, width = 4.0 }, { center = 6.0, width = 4.0 }]   # from the right
+//!
+//! [ego]                       # rectangle centre, speed along the heading
+//! x = 20.0
+//! y = 6.0
+//! speed = 30.0
+//! heading = 0.0               # optional, default 0
+//!
+//! [[vehicles]]                # one table per traffic vehicle
+//! id = 1                      # unique, not 0 (the ego's)
+//! x = 5.0                     # rectangle centre [m]
+//! y = 2.0
+//! speed = 23.0                # initial speed [m/s]
+//! desired_speed = 23.0        # optional, default: the initial speed
+//! length = 4.8                # optional, default 4.8 m
+//! width = 1.9                 # optional, default 1.9 m
+//! behaviour = "cruise"        # optional: "cruise" (default) or "idm", see `Behaviour`
+//!
+//! [traffic]                   # optional, defaults shown
+//! following_range_m = 50.0    # cruising cars follow (IDM) when closer than this to their leader
+//! mobil = false               # MOBIL lane changes for traffic
+//! idm = { time_headway_s = 1.5, min_gap_m = 2.0, max_accel = 1.0, comfort_decel = 2.0, exponent = 4.0 }
+//! mobil_params = { politeness = 0.3, threshold = 0.2, safe_decel = 3.0, min_interval_s = 5.0 }
+//!
+//! [sim]                       # optional, defaults shown
+//! step_s = 0.1                # simulation step: traffic, perception and the trace [s]
+//! control_step_s = 0.01       # the ego's tracking controller and plant integration step [s]
+//! replan_period_s = 0.1       # planning period (a multiple of step_s) [s]
+//! perception_ahead_m = 300.0  # vehicles this far ahead of the ego are observed [m]
+//! perception_behind_m = 100.0 # and this far behind [m]
+//! tyre = "linear"             # the plant's tyres: "linear" (the planner's model) or "fiala"
+//! mu = 1.0                    # friction coefficient of the "fiala" tyre
+//! ```
+//!
+//! Unknown keys are errors naming the key. [`Scenario::validate`] names the field and value of
+//! anything else that is wrong: a negative speed, a car off the road, two cars overlapping,
+//! a repeated id.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Rect;
+use crate::scene::generate::SplitMix64;
+use crate::scene::{Lane, Road};
+
+/// One lane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaneSpec {
+    /// Centre line y \[m\].
+    pub center: f64,
+    /// Width \[m\].
+    pub width: f64,
+}
+
+/// The road: straight along +x.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadSpec {
+    /// Length \[m\].
+    pub length: f64,
+    /// Lanes from the right.
+    pub lanes: Vec<LaneSpec>,
+}
+
+/// The ego's initial state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoSpec {
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Speed along the heading \[m/s\].
+    pub speed: f64,
+    /// Heading \[rad\].
+    #[serde(default)]
+    pub heading: f64,
+}
+
+/// How a traffic vehicle drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Behaviour {
+    /// Constant speed at its desired speed; the IDM when closer than
+    /// [`TrafficSpec::following_range_m`] behind the vehicle ahead in its lane, the ego
+    /// included (SPEC §7).
+    #[default]
+    Cruise,
+    /// The IDM at all times.
+    Idm,
+}
+
+/// One traffic vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSpec {
+    /// Identifier (unique, not 0).
+    pub id: u64,
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Initial speed \[m/s\].
+    pub speed: f64,
+    /// Desired speed \[m/s\]; the initial speed when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub desired_speed: Option<f64>,
+    /// Length \[m\].
+    #[serde(default = "default_length")]
+    pub length: f64,
+    /// Width \[m\].
+    #[serde(default = "default_width")]
+    pub width: f64,
+    /// Behaviour.
+    #[serde(default)]
+    pub behaviour: Behaviour,
+}
+
+fn default_length() -> f64 {
+    4.8
+}
+fn default_width() -> f64 {
+    1.9
+}
+
+/// Intelligent Driver Model parameters (Treiber, Hennecke, Helbing 2000). Defaults are the
+/// textbook highway values: desired time gap 1.5 s, jam distance 2 m, maximum acceleration
+/// 1 m/s², comfortable deceleration 2 m/s², exponent 4.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IdmParams {
+    /// Desired time gap T \[s\].
+    pub time_headway_s: f64,
+    /// Jam distance s0 \[m\].
+    pub min_gap_m: f64,
+    /// Maximum acceleration a \[m/s²\].
+    pub max_accel: f64,
+    /// Comfortable deceleration b \[m/s²\].
+    pub comfort_decel: f64,
+    /// Free-road exponent δ.
+    pub exponent: f64,
+}
+
+impl Default for IdmParams {
+    fn default() -> Self {
+        Self {
+            time_headway_s: 1.5,
+            min_gap_m: 2.0,
+            max_accel: 1.0,
+            comfort_decel: 2.0,
+            exponent: 4.0,
+        }
+    }
+}
+
+/// MOBIL lane-change parameters (Kesting, Treiber, Helbing 2007). Defaults: politeness 0.3,
+/// threshold 0.2 m/s², safe deceleration 3 m/s² for the new follower, at most one change
+/// per car per 5 s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MobilParams {
+    /// Politeness factor p.
+    pub politeness: f64,
+    /// Advantage threshold Δa_th \[m/s²\].
+    pub threshold: f64,
+    /// Largest deceleration imposed on the new follower, b_safe \[m/s²\].
+    pub safe_decel: f64,
+    /// Shortest time between two changes of one car \[s\].
+    pub min_interval_s: f64,
+}
+
+impl Default for MobilParams {
+    fn default() -> Self {
+        Self {
+            politeness: 0.3,
+            threshold: 0.2,
+            safe_decel: 3.0,
+            min_interval_s: 5.0,
+        }
+    }
+}
+
+/// Traffic behaviour.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrafficSpec {
+    /// A cruising car follows its leader when the gap is below this \[m\]. Default 50 (SPEC §7).
+    pub following_range_m: f64,
+    /// MOBIL lane changes. Default false (off in E2).
+    pub mobil: bool,
+    /// Car following.
+    pub idm: IdmParams,
+    /// Lane changing.
+    pub mobil_params: MobilParams,
+}
+
+impl Default for TrafficSpec {
+    fn default() -> Self {
+        Self {
+            following_range_m: 50.0,
+            mobil: false,
+            idm: IdmParams::default(),
+            mobil_params: MobilParams::default(),
+        }
+    }
+}
+
+/// The plant's tyre model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TyreSpec {
+    /// Linear tyres: the planner's own model.
+    #[default]
+    Linear,
+    /// Fiala's saturating tyre with friction coefficient `mu` (model mismatch).
+    Fiala,
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSpec {
+    /// Simulation step: traffic, perception and the trace \[s\]. Default 0.1.
+    pub step_s: f64,
+    /// The ego's controller and plant step \[s\]. Default 0.01.
+    pub control_step_s: f64,
+    /// Planning period \[s\], a multiple of `step_s`. Default 0.1 (10 Hz).
+    pub replan_period_s: f64,
+    /// Perception range ahead of the ego \[m\]. Default 300.
+    pub perception_ahead_m: f64,
+    /// Perception range behind the ego \[m\]. Default 100.
+    pub perception_behind_m: f64,
+    /// Tyre model of the plant. Default linear.
+    pub tyre: TyreSpec,
+    /// Friction coefficient of the Fiala tyre. Default 1.0.
+    pub mu: f64,
+}
+
+impl Default for SimSpec {
+    fn default() -> Self {
+        Self {
+            step_s: 0.1,
+            control_step_s: 0.01,
+            replan_period_s: 0.1,
+            perception_ahead_m: 300.0,
+            perception_behind_m: 100.0,
+            tyre: TyreSpec::Linear,
+            mu: 1.0,
+        }
+    }
+}
+
+/// A closed-loop scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Seed of anything random in the run.
+    #[serde(default)]
+    pub seed: u64,
+    /// Simulated time limit \[s\].
+    pub duration_s: f64,
+    /// The ego's desired speed \[m/s\].
+    pub desired_speed: f64,
+    /// The lane the route demands.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route_lane: Option<usize>,
+    /// The run ends when the ego passes this x \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_x: Option<f64>,
+    /// The road.
+    pub road: RoadSpec,
+    /// The ego.
+    pub ego: EgoSpec,
+    /// Traffic vehicles.
+    #[serde(default)]
+    pub vehicles: Vec<VehicleSpec>,
+    /// Traffic behaviour.
+    #[serde(default)]
+    pub traffic: TrafficSpec,
+    /// Simulation settings.
+    #[serde(default)]
+    pub sim: SimSpec,
+}
+
+/// A scenario that cannot be run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    /// Not TOML/JSON, or an unknown or missing key.
+    #[error("{0}")]
+    Parse(String),
+    /// A field is out of range.
+    #[error("invalid {field} = {value}: {requirement}")]
+    Invalid {
+        /// The field.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: String,
+    },
+    /// Two vehicles overlap at the start.
+    #[error("{a} overlaps {b} at the start")]
+    Overlap {
+        /// One.
+        a: String,
+        /// The other.
+        b: String,
+    },
+    /// An id is used twice (or is the ego's 0).
+    #[error("vehicles[{index}].id = {id} is already used (ids are unique and 0 is the ego)")]
+    DuplicateId {
+        /// Position in `vehicles`.
+        index: usize,
+        /// The id.
+        id: u64,
+    },
+    /// The file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+fn invalid(field: impl Into<String>, value: f64, requirement: &str) -> ScenarioError {
+    ScenarioError::Invalid {
+        field: field.into(),
+        value,
+        requirement: requirement.into(),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be positive and finite"))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be finite"))
+    }
+}
+
+fn speed(field: &str, v: f64) -> Result<(), ScenarioError> {
+    if (0.0..100.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must lie in [0, 100) m/s"))
+    }
+}
+
+impl Scenario {
+    /// Parses TOML and validates.
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let s: Self = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Parses JSON and validates.
+    pub fn from_json(text: &str) -> Result<Self, ScenarioError> {
+        let s: Self =
+            serde_json::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads a `.toml` or `.json` file.
+    pub fn load(path: &std::path::Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let parsed = if path.extension().is_some_and(|e| e == "json") {
+            Self::from_json(&text)
+        } else {
+            Self::from_toml(&text)
+        };
+        parsed.map_err(|e| match e {
+            ScenarioError::Parse(m) => ScenarioError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The TOML text of this scenario (loads back to an equal scenario).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Writes the scenario atomically as TOML (or JSON for a `.json` path).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), ScenarioError> {
+        let text = if path.extension().is_some_and(|e| e == "json") {
+            serde_json::to_string_pretty(self).unwrap_or_default()
+        } else {
+            self.to_toml()
+        };
+        crate::io::write_atomic(path, text.as_bytes()).map_err(|e| ScenarioError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The road as the planner sees it.
+    pub fn road(&self) -> Road {
+        Road {
+            lanes: self
+                .road
+                .lanes
+                .iter()
+                .map(|l| Lane {
+                    center: l.center,
+                    width: l.width,
+                })
+                .collect(),
+        }
+    }
+
+    /// Checks every field; errors name the field and value.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        positive("duration_s", self.duration_s)?;
+        if self.duration_s > 3600.0 {
+            return Err(invalid(
+                "duration_s",
+                self.duration_s,
+                "must be at most 3600 s",
+            ));
+        }
+        if !(self.desired_speed > 0.0 && self.desired_speed <= 60.0) {
+            return Err(invalid(
+                "desired_speed",
+                self.desired_speed,
+                "must lie in (0, 60] m/s",
+            ));
+        }
+        positive("road.length", self.road.length)?;
+        if self.road.lanes.is_empty() {
+            return Err(invalid("road.lanes", 0.0, "needs at least one lane"));
+        }
+        for (i, l) in self.road.lanes.iter().enumerate() {
+            finite(&format!("road.lanes[{i}].center"), l.center)?;
+            if !(l.width > 1.0 && l.width < 10.0) {
+                return Err(invalid(
+                    format!("road.lanes[{i}].width"),
+                    l.width,
+                    "must lie in (1, 10) m",
+                ));
+            }
+        }
+        if let Some(r) = self.route_lane {
+            if r >= self.road.lanes.len() {
+                return Err(invalid(
+                    "route_lane",
+                    r as f64,
+                    &format!("must be a lane index below {}", self.road.lanes.len()),
+                ));
+            }
+        }
+        if let Some(x) = self.end_x {
+            finite("end_x", x)?;
+            if x <= self.ego.x {
+                return Err(invalid("end_x", x, "must lie ahead of the ego"));
+            }
+        }
+        let e = &self.ego;
+        finite("ego.x", e.x)?;
+        finite("ego.y", e.y)?;
+        finite("ego.heading", e.heading)?;
+        if e.heading.abs() > 0.5 {
+            return Err(invalid(
+                "ego.heading",
+                e.heading,
+                "must lie within ±0.5 rad of the road",
+            ));
+        }
+        speed("ego.speed", e.speed)?;
+        let t = &self.traffic;
+        positive("traffic.following_range_m", t.following_range_m)?;
+        positive("traffic.idm.time_headway_s", t.idm.time_headway_s)?;
+        positive("traffic.idm.min_gap_m", t.idm.min_gap_m)?;
+        positive("traffic.idm.max_accel", t.idm.max_accel)?;
+        positive("traffic.idm.comfort_decel", t.idm.comfort_decel)?;
+        positive("traffic.idm.exponent", t.idm.exponent)?;
+        positive("traffic.mobil_params.safe_decel", t.mobil_params.safe_decel)?;
+        finite("traffic.mobil_params.politeness", t.mobil_params.politeness)?;
+        finite("traffic.mobil_params.threshold", t.mobil_params.threshold)?;
+        finite(
+            "traffic.mobil_params.min_interval_s",
+            t.mobil_params.min_interval_s,
+        )?;
+        let s = &self.sim;
+        positive("sim.step_s", s.step_s)?;
+        positive("sim.control_step_s", s.control_step_s)?;
+        positive("sim.replan_period_s", s.replan_period_s)?;
+        if s.step_s > 1.0 {
+            return Err(invalid("sim.step_s", s.step_s, "must be at most 1 s"));
+        }
+        let ratio = s.step_s / s.control_step_s;
+        if s.control_step_s > s.step_s || (ratio - ratio.round()).abs() > 1e-9 {
+            return Err(invalid(
+                "sim.control_step_s",
+                s.control_step_s,
+                "must divide sim.step_s into whole steps",
+            ));
+        }
+        let ratio = s.replan_period_s / s.step_s;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 {
+            return Err(invalid(
+                "sim.replan_period_s",
+                s.replan_period_s,
+                "must be a whole multiple of sim.step_s",
+            ));
+        }
+        positive("sim.perception_ahead_m", s.perception_ahead_m)?;
+        positive("sim.perception_behind_m", s.perception_behind_m)?;
+        positive("sim.mu", s.mu)?;
+
+        let road = self.road();
+        let edges = road.edges();
+        let ego_size = crate::vehicle::VehicleParams::default();
+        let ego_rect = Rect {
+            cx: e.x,
+            cy: e.y,
+            heading: e.heading,
+            length: ego_size.length,
+            width: ego_size.width,
+        };
+        let (lo, hi) = ego_rect.y_extent();
+        if lo < edges.y_min || hi > edges.y_max {
+            return Err(invalid("ego.y", e.y, "puts the ego off the road"));
+        }
+        let mut rects = vec![("the ego".to_string(), ego_rect)];
+        let mut ids = std::collections::BTreeSet::new();
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let name = |f: &str| format!("vehicles[{i}].{f}");
+            if v.id == 0 || !ids.insert(v.id) {
+                return Err(ScenarioError::DuplicateId { index: i, id: v.id });
+            }
+            finite(&name("x"), v.x)?;
+            finite(&name("y"), v.y)?;
+            speed(&name("speed"), v.speed)?;
+            if let Some(d) = v.desired_speed {
+                speed(&name("desired_speed"), d)?;
+            }
+            for (f, x) in [("length", v.length), ("width", v.width)] {
+                if !(x > 0.5 && x < 30.0) {
+                    return Err(invalid(name(f), x, "must lie in (0.5, 30) m"));
+                }
+            }
+            let r = Rect {
+                cx: v.x,
+                cy: v.y,
+                heading: 0.0,
+                length: v.length,
+                width: v.width,
+            };
+            let (lo, hi) = r.y_extent();
+            if lo < edges.y_min || hi > edges.y_max {
+                return Err(invalid(name("y"), v.y, "puts the vehicle off the road"));
+            }
+            rects.push((format!("vehicles[{i}] (id {})", v.id), r));
+        }
+        for i in 0..rects.len() {
+            for j in i + 1..rects.len() {
+                if rects[i].1.overlaps(&rects[j].1) {
+                    return Err(ScenarioError::Overlap {
+                        a: rects[j].0.clone(),
+                        b: rects[i].0.clone(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The paper's S1 in closed loop (SPEC §7): the scene of
+    /// [`crate::scene::scenarios::s1`], 20 s, traffic cruising (and following under 50 m).
+    pub fn s1() -> Self {
+        let car = |id: u64, x: f64, y: f64, speed: f64| VehicleSpec {
+            id,
+            x,
+            y,
+            speed,
+            desired_speed: None,
+            length: 4.8,
+            width: 1.9,
+            behaviour: Behaviour::Cruise,
+        };
+        Self {
+            name: "s1".into(),
+            seed: 0,
+            duration_s: 20.0,
+            desired_speed: 30.0,
+            route_lane: Some(0),
+            end_x: None,
+            road: two_lane(1000.0),
+            ego: EgoSpec {
+                x: 20.0,
+                y: 6.0,
+                speed: 30.0,
+                heading: 0.0,
+            },
+            vehicles: vec![
+                car(1, 5.0, 2.0, 23.0),
+                car(2, 100.0, 2.0, 25.0),
+                car(3, 70.0, 6.0, 30.0),
+            ],
+            traffic: TrafficSpec::default(),
+            sim: SimSpec::default(),
+        }
+    }
+
+    /// The paper's E2 (SPEC §7): a 3000 m two-lane road, 20 cars per lane with spacings
+    /// uniform in 50–150 m (bumper to bumper) starting ahead of the ego, left-lane speeds
+    /// uniform in 70–100 km/h, right-lane 90–120 km/h, cruising with following under 50 m and
+    /// no lane changes; the ego at x = 0 in the right lane at 25 m/s, desired speed 120 km/h,
+    /// until it passes x = 3000 m (at most 400 s).
+    pub fn e2(seed: u64) -> Self {
+        let mut rng = SplitMix64(seed ^ 0xE2E2_0000);
+        let road = two_lane(3000.0);
+        let mut vehicles = Vec::with_capacity(40);
+        let kmh = 1.0 / 3.6;
+        for (lane, (lo, hi)) in [(0usize, (90.0, 120.0)), (1, (70.0, 100.0))] {
+            let y = road.lanes[lane].center;
+            // The first car's rear bumper is a spacing ahead of the ego's front bumper.
+            let mut front = 2.4;
+            for _ in 0..20 {
+                // Millimetres and mm/s: short decimals, so the TOML text loads back exactly.
+                let gap = rng.uniform(50.0, 150.0);
+                let x = ((front + gap + 2.4) * 1e3).round() / 1e3;
+                front = x + 2.4;
+                let speed = (rng.uniform(lo, hi) * kmh * 1e3).round() / 1e3;
+                vehicles.push(VehicleSpec {
+                    id: vehicles.len() as u64 + 1,
+                    x,
+                    y,
+                    speed,
+                    desired_speed: None,
+                    length: 4.8,
+                    width: 1.9,
+                    behaviour: Behaviour::Cruise,
+                });
+            }
+        }
+        Self {
+            name: format!("e2-seed{seed}"),
+            seed,
+            duration_s: 400.0,
+            desired_speed: 120.0 * kmh,
+            route_lane: None,
+            end_x: Some(3000.0),
+            road,
+            ego: EgoSpec {
+                x: 0.0,
+                y: 2.0,
+                speed: 25.0,
+                heading: 0.0,
+            },
+            vehicles,
+            traffic: TrafficSpec::default(),
+            sim: SimSpec::default(),
+        }
+    }
+}
+
+fn two_lane(length: f64) -> RoadSpec {
+    RoadSpec {
+        length,
+        lanes: vec![
+            LaneSpec {
+                center: 2.0,
+                width: 4.0,
+            },
+            LaneSpec {
+                center: 6.0,
+                width: 4.0,
+            },
+        ],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_scenarios_are_valid_and_round_trip() {
+        for s in [Scenario::s1(), Scenario::e2(0), Scenario::e2(17)] {
+            s.validate().unwrap();
+            let back = Scenario::from_toml(&s.to_toml()).unwrap();
+            assert_eq!(back, s);
+            let json = serde_json::to_string(&s).unwrap();
+            assert_eq!(Scenario::from_json(&json).unwrap(), s);
+        }
+        let e2 = Scenario::e2(3);
+        assert_eq!(e2.vehicles.len(), 40);
+        assert!(e2.vehicles.iter().all(|v| v.x > e2.ego.x));
+        assert_ne!(Scenario::e2(3), Scenario::e2(4));
+    }
+
+    #[test]
+    fn the_module_doc_example_loads() {
+        let doc = include_str!("scenario.rs");
+        let start = doc.find("//! ```toml\n").unwrap() + 12;
+        let end = start + doc[start..].find("//! ```").unwrap();
+        let text: String = doc[start..end]
+            .lines()
+            .map(|l| {
+                l.strip_prefix("//! ")
+                    .or(l.strip_prefix("//!"))
+                    .unwrap_or(l)
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        let s = Scenario::from_toml(&text).unwrap();
+        assert_eq!(s.vehicles.len(), 1);
+        assert_eq!(s.end_x, Some(3000.0));
+    }
+
+    #[test]
+    fn errors_name_the_field_and_value() {
+        let base = Scenario::s1().to_toml();
+        let cases = [
+            (
+                base.replace("speed = 30.0\nheading", "speed = -3.0\nheading"),
+                "ego.speed = -3",
+            ),
+            (
+                base.replacen("y = 2.0", "y = 7.5", 1),
+                "vehicles[0].y = 7.5",
+            ),
+            (base.replacen("x = 100.0", "x = 7.0", 1), "overlaps"),
+            (base.replacen("id = 2", "id = 1", 1), "vehicles[1].id = 1"),
+            (
+                base.replace("duration_s = 20.0", "duration_s = 20.0\nbogus = 1"),
+                "bogus",
+            ),
+            (
+                base.replace("duration_s = 20.0", "duration_s = 0.0"),
+                "duration_s = 0",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = Scenario::from_toml(&text).expect_err(want).to_string();
+            assert!(e.contains(want), "want {want:?} in {e:?}");
+        }
+    }
+}

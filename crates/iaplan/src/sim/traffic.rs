@@ -1,0 +1,445 @@
+//! Traffic (SPEC §5, §7): cruising cars that follow their leader with the Intelligent Driver
+//! Model when closer than the following range, the ego included; optional MOBIL lane changes.
+//!
+//! A vehicle is *in* a lane when its rectangle overlaps the lane laterally by more than
+//! [`LANE_OVERLAP`]; so a car changing lanes (the ego or traffic) is in both lanes while it
+//! crosses, and the followers in both react to it. The leader of a car is the nearest vehicle
+//! ahead that is in one of the lanes the car is in; the gap is bumper to bumper.
+//!
+//! The IDM acceleration is `a·[1 − (v/v0)^δ − (s*/s)²]` with
+//! `s* = s0 + max(0, v·T + v·Δv/(2√(a·b)))`. A cruising car drops the interaction term while
+//! its gap is at least the following range (SPEC §7: constant speed, following mode under
+//! 50 m); so the term switches on at 50 m. Accelerations are bounded below by −9 m/s² (a
+//! car's physical limit) and speeds never go negative. Integration: exact for constant
+//! acceleration over each step (`x += v·dt + a·dt²/2`, stopping at zero speed).
+//!
+//! MOBIL (optional): every step, a car whose last change is at least `min_interval_s` ago
+//! considers each neighbouring lane; it changes when its own acceleration gain plus
+//! `politeness` times the change for its old and new followers exceeds `threshold`, its own
+//! gain is positive (a car does not leave its lane only to make room), and the new follower
+//! would not have to brake harder than `safe_decel`. The change is a lateral move
+//! at constant lateral speed over [`LANE_CHANGE_S`] seconds.
+
+use super::scenario::{Behaviour, Scenario, TrafficSpec};
+use crate::geometry::Rect;
+use crate::scene::{ObservedVehicle, Road};
+
+/// Lateral overlap with a lane beyond which a vehicle is in it \[m\].
+pub const LANE_OVERLAP: f64 = 0.3;
+/// Duration of a traffic lane change \[s\].
+pub const LANE_CHANGE_S: f64 = 4.0;
+/// Hardest braking of a traffic car \[m/s²\].
+pub const MAX_DECEL: f64 = 9.0;
+
+/// One traffic vehicle's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Car {
+    /// Identifier.
+    pub id: u64,
+    /// Rectangle centre x \[m\].
+    pub x: f64,
+    /// Rectangle centre y \[m\].
+    pub y: f64,
+    /// Speed \[m/s\].
+    pub speed: f64,
+    /// Acceleration over the last step \[m/s²\].
+    pub accel: f64,
+    /// Desired speed \[m/s\].
+    pub desired: f64,
+    /// Length \[m\].
+    pub length: f64,
+    /// Width \[m\].
+    pub width: f64,
+    /// Behaviour.
+    pub behaviour: Behaviour,
+    /// Lane it drives in or changes to.
+    pub lane: usize,
+    /// Lateral speed during a lane change \[m/s\] (0 otherwise).
+    pub lateral_speed: f64,
+    /// Time of the last lane change \[s\].
+    pub last_change: f64,
+}
+
+impl Car {
+    /// Heading from the lateral motion \[rad\].
+    pub fn heading(&self) -> f64 {
+        if self.speed > 0.1 {
+            (self.lateral_speed / self.speed).atan()
+        } else {
+            0.0
+        }
+    }
+
+    /// Its rectangle.
+    pub fn rect(&self) -> Rect {
+        Rect {
+            cx: self.x,
+            cy: self.y,
+            heading: self.heading(),
+            length: self.length,
+            width: self.width,
+        }
+    }
+
+    /// As perception reports it.
+    pub fn observed(&self) -> ObservedVehicle {
+        ObservedVehicle {
+            id: self.id,
+            x: self.x,
+            y: self.y,
+            heading: self.heading(),
+            speed: self.speed,
+            length: self.length,
+            width: self.width,
+        }
+    }
+}
+
+/// What traffic needs to know of the ego.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EgoBody {
+    /// Its rectangle.
+    pub rect: Rect,
+    /// Speed along the road \[m/s\].
+    pub speed: f64,
+}
+
+/// Whether a rectangle with lateral extent `(lo, hi)` is in `lane`.
+fn in_lane(lo: f64, hi: f64, lane: crate::scene::Lane) -> bool {
+    let (a, b) = (
+        lane.center - 0.5 * lane.width,
+        lane.center + 0.5 * lane.width,
+    );
+    hi.min(b) - lo.max(a) > LANE_OVERLAP
+}
+
+/// All traffic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Traffic {
+    /// The cars still on the road.
+    pub cars: Vec<Car>,
+    road: Road,
+    length: f64,
+    spec: TrafficSpec,
+}
+
+/// A body ahead or behind: (bumper gap, its speed).
+type Neighbour = Option<(f64, f64)>;
+
+impl Traffic {
+    /// The scenario's traffic at t = 0.
+    pub fn new(s: &Scenario) -> Self {
+        let road = s.road();
+        let cars = s
+            .vehicles
+            .iter()
+            .map(|v| Car {
+                id: v.id,
+                x: v.x,
+                y: v.y,
+                speed: v.speed,
+                accel: 0.0,
+                desired: v.desired_speed.unwrap_or(v.speed),
+                length: v.length,
+                width: v.width,
+                behaviour: v.behaviour,
+                lane: road.nearest_lane(v.y),
+                lateral_speed: 0.0,
+                last_change: f64::NEG_INFINITY,
+            })
+            .collect();
+        Self {
+            cars,
+            road,
+            length: s.road.length,
+            spec: s.traffic,
+        }
+    }
+
+    /// IDM acceleration of a car at speed `v` (desired `v0`) behind `leader`.
+    fn idm(&self, v: f64, v0: f64, behaviour: Behaviour, leader: Neighbour) -> f64 {
+        let p = &self.spec.idm;
+        let free = p.max_accel * (1.0 - (v / v0.max(0.1)).powf(p.exponent));
+        let inter = match leader {
+            Some((gap, vl)) if behaviour == Behaviour::Idm || gap < self.spec.following_range_m => {
+                let s_star = p.min_gap_m
+                    + (v * p.time_headway_s
+                        + v * (v - vl) / (2.0 * (p.max_accel * p.comfort_decel).sqrt()))
+                    .max(0.0);
+                let gap = gap.max(0.1);
+                p.max_accel * (s_star / gap).powi(2)
+            }
+            _ => 0.0,
+        };
+        (free - inter).max(-MAX_DECEL)
+    }
+
+    /// Nearest body ahead of (`x`, half length `hl`) in lane `lane`, among the cars (except
+    /// `skip`) and the ego.
+    fn ahead(&self, lane: usize, x: f64, hl: f64, skip: Option<usize>, ego: &EgoBody) -> Neighbour {
+        let l = self.road.lanes[lane];
+        let mut best: Neighbour = None;
+        let mut consider = |cx: f64, chl: f64, lo: f64, hi: f64, speed: f64| {
+            if cx > x && in_lane(lo, hi, l) {
+                let gap = (cx - chl) - (x + hl);
+                if best.is_none_or(|b| gap < b.0) {
+                    best = Some((gap, speed));
+                }
+            }
+        };
+        for (j, c) in self.cars.iter().enumerate() {
+            if Some(j) != skip {
+                let (lo, hi) = c.rect().y_extent();
+                consider(c.x, 0.5 * c.length, lo, hi, c.speed);
+            }
+        }
+        let (lo, hi) = ego.rect.y_extent();
+        consider(ego.rect.cx, 0.5 * ego.rect.length, lo, hi, ego.speed);
+        best
+    }
+
+    /// Nearest car behind (`x`, half length `hl`) in lane `lane`: (gap, index).
+    fn behind(&self, lane: usize, x: f64, hl: f64, skip: Option<usize>) -> Option<(f64, usize)> {
+        let l = self.road.lanes[lane];
+        let mut best: Option<(f64, usize)> = None;
+        for (j, c) in self.cars.iter().enumerate() {
+            let (lo, hi) = c.rect().y_extent();
+            if Some(j) != skip && c.x < x && in_lane(lo, hi, l) {
+                let gap = (x - hl) - (c.x + 0.5 * c.length);
+                if best.is_none_or(|b| gap < b.0) {
+                    best = Some((gap, j));
+                }
+            }
+        }
+        best
+    }
+
+    /// Lanes a car is in now.
+    fn lanes_of(&self, c: &Car) -> impl Iterator<Item = usize> + '_ {
+        let (lo, hi) = c.rect().y_extent();
+        self.road
+            .lanes
+            .iter()
+            .enumerate()
+            .filter(move |(_, l)| in_lane(lo, hi, **l))
+            .map(|(i, _)| i)
+    }
+
+    /// Advances by `dt` at time `t` (the step's start) with the ego as given.
+    pub fn step(&mut self, t: f64, dt: f64, ego: &EgoBody) {
+        let n = self.cars.len();
+        let mut acc = Vec::with_capacity(n);
+        for (i, c) in self.cars.iter().enumerate() {
+            let hl = 0.5 * c.length;
+            let mut lanes: Vec<usize> = self.lanes_of(c).collect();
+            if !lanes.contains(&c.lane) {
+                lanes.push(c.lane);
+            }
+            let leader = lanes
+                .iter()
+                .filter_map(|&l| self.ahead(l, c.x, hl, Some(i), ego))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            acc.push(self.idm(c.speed, c.desired, c.behaviour, leader));
+        }
+        if self.spec.mobil {
+            self.mobil(t, ego, &acc);
+        }
+        for (c, a) in self.cars.iter_mut().zip(acc) {
+            let v1 = c.speed + a * dt;
+            if v1 < 0.0 {
+                c.x += c.speed * c.speed / (2.0 * -a);
+                c.speed = 0.0;
+            } else {
+                c.x += c.speed * dt + 0.5 * a * dt * dt;
+                c.speed = v1;
+            }
+            c.accel = a;
+            if c.lateral_speed != 0.0 {
+                let target = self.road.lanes[c.lane].center;
+                let dy = c.lateral_speed * dt;
+                if (target - c.y).abs() <= dy.abs() {
+                    c.y = target;
+                    c.lateral_speed = 0.0;
+                } else {
+                    c.y += dy;
+                }
+            }
+        }
+        let end = self.length;
+        self.cars.retain(|c| c.x - 0.5 * c.length <= end);
+    }
+
+    /// MOBIL decisions (at most one car starts a change per step, the first by index).
+    fn mobil(&mut self, t: f64, ego: &EgoBody, acc: &[f64]) {
+        let mp = self.spec.mobil_params;
+        for i in 0..self.cars.len() {
+            let c = self.cars[i];
+            if c.lateral_speed != 0.0 || t - c.last_change < mp.min_interval_s {
+                continue;
+            }
+            let hl = 0.5 * c.length;
+            let mut best: Option<(f64, usize)> = None;
+            for lane in [c.lane.wrapping_sub(1), c.lane + 1] {
+                if lane >= self.road.lanes.len() {
+                    continue;
+                }
+                let lead_new = self.ahead(lane, c.x, hl, Some(i), ego);
+                let a_self_new = self.idm(c.speed, c.desired, c.behaviour, lead_new);
+                // The new follower: its acceleration behind us, and behind its old leader.
+                let (mut d_new, mut safe) = (0.0, true);
+                if let Some((gap, j)) = self.behind(lane, c.x, hl, Some(i)) {
+                    if gap < 0.0 {
+                        continue;
+                    }
+                    let f = self.cars[j];
+                    let with = self.idm(f.speed, f.desired, f.behaviour, Some((gap, c.speed)));
+                    safe = with >= -mp.safe_decel;
+                    d_new = with - acc[j];
+                }
+                if !safe {
+                    continue;
+                }
+                // The old follower gains our leader.
+                let mut d_old = 0.0;
+                if let Some((gap, j)) = self.behind(c.lane, c.x, hl, Some(i)) {
+                    let f = self.cars[j];
+                    let lead = self.ahead(c.lane, f.x, 0.5 * f.length, Some(j), ego);
+                    let lead = lead.filter(|l| l.0 > gap);
+                    d_old = self.idm(f.speed, f.desired, f.behaviour, lead) - acc[j];
+                }
+                let own = a_self_new - acc[i];
+                let gain = own + mp.politeness * (d_new + d_old);
+                if own > 0.0 && gain > mp.threshold && best.is_none_or(|b| gain > b.0) {
+                    best = Some((gain, lane));
+                }
+            }
+            if let Some((_, lane)) = best {
+                let target = self.road.lanes[lane].center;
+                let c = &mut self.cars[i];
+                c.lateral_speed = (target - c.y) / LANE_CHANGE_S;
+                c.lane = lane;
+                c.last_change = t;
+                return;
+            }
+        }
+    }
+
+    /// The cars within `[x − behind, x + ahead]` as perception reports them, in id order.
+    pub fn observe(&self, x: f64, ahead: f64, behind: f64) -> Vec<ObservedVehicle> {
+        let mut v: Vec<ObservedVehicle> = self
+            .cars
+            .iter()
+            .filter(|c| c.x >= x - behind && c.x <= x + ahead)
+            .map(Car::observed)
+            .collect();
+        v.sort_by_key(|o| o.id);
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scenario::{Scenario, VehicleSpec};
+
+    fn spec(id: u64, x: f64, y: f64, speed: f64) -> VehicleSpec {
+        VehicleSpec {
+            id,
+            x,
+            y,
+            speed,
+            desired_speed: None,
+            length: 4.8,
+            width: 1.9,
+            behaviour: Behaviour::Cruise,
+        }
+    }
+
+    fn far_ego() -> EgoBody {
+        EgoBody {
+            rect: Rect {
+                cx: -1e4,
+                cy: 2.0,
+                heading: 0.0,
+                length: 4.8,
+                width: 1.875,
+            },
+            speed: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_lone_cruiser_keeps_its_speed_and_a_follower_settles_behind_a_slower_leader() {
+        let mut s = Scenario::s1();
+        s.road.length = 1e5;
+        s.vehicles = vec![spec(1, 0.0, 2.0, 30.0), spec(2, 60.0, 2.0, 20.0)];
+        let mut tr = Traffic::new(&s);
+        let ego = far_ego();
+        for i in 0..1200 {
+            tr.step(i as f64 * 0.1, 0.1, &ego);
+        }
+        let (f, l) = (tr.cars[0], tr.cars[1]);
+        assert!((l.speed - 20.0).abs() < 1e-9, "the leader cruises");
+        assert!(
+            (f.speed - 20.0).abs() < 0.05,
+            "the follower matches: {}",
+            f.speed
+        );
+        let gap = (l.x - 2.4) - (f.x + 2.4);
+        // IDM equilibrium at Δv = 0: s = s0 + v·T / sqrt(1 − (v/v0)^δ) with v0 = 30.
+        let eq = (2.0 + 20.0 * 1.5) / (1.0 - (20.0f64 / 30.0).powi(4)).sqrt();
+        assert!((gap - eq).abs() < 1.0, "gap {gap} vs {eq}");
+    }
+
+    #[test]
+    fn traffic_brakes_for_the_ego_in_its_lane_and_ignores_it_elsewhere() {
+        let mut s = Scenario::s1();
+        s.vehicles = vec![spec(1, 0.0, 2.0, 30.0), spec(2, 0.0, 6.0, 30.0)];
+        let mut tr = Traffic::new(&s);
+        let ego = EgoBody {
+            rect: Rect {
+                cx: 35.0,
+                cy: 2.0,
+                heading: 0.0,
+                length: 4.8,
+                width: 1.875,
+            },
+            speed: 20.0,
+        };
+        tr.step(0.0, 0.1, &ego);
+        assert!(tr.cars[0].accel < -1.0, "{}", tr.cars[0].accel);
+        assert_eq!(tr.cars[1].accel, 0.0);
+        // An ego straddling both lanes is in both.
+        let mid = EgoBody {
+            rect: Rect {
+                cy: 4.0,
+                ..ego.rect
+            },
+            ..ego
+        };
+        let mut tr = Traffic::new(&s);
+        tr.step(0.0, 0.1, &mid);
+        assert!(tr.cars[0].accel < -1.0 && tr.cars[1].accel < -1.0);
+    }
+
+    #[test]
+    fn mobil_overtakes_a_slow_leader_when_enabled() {
+        let mut s = Scenario::s1();
+        s.road.length = 1e5;
+        s.vehicles = vec![spec(1, 0.0, 2.0, 30.0), spec(2, 40.0, 2.0, 20.0)];
+        s.traffic.mobil = true;
+        let mut tr = Traffic::new(&s);
+        for i in 0..200 {
+            tr.step(i as f64 * 0.1, 0.1, &far_ego());
+        }
+        assert_eq!(tr.cars[0].lane, 1);
+        assert!((tr.cars[0].y - 6.0).abs() < 1e-9);
+        assert!(tr.cars[0].x > tr.cars[1].x, "it passed");
+        s.traffic.mobil = false;
+        let mut tr = Traffic::new(&s);
+        for i in 0..200 {
+            tr.step(i as f64 * 0.1, 0.1, &far_ego());
+        }
+        assert_eq!(tr.cars[0].lane, 0);
+    }
+}
