@@ -1,5 +1,7 @@
 //! The closed loop (SPEC §5): scenario files, traffic, the ego's plant, perception, the
 //! planner and tracking at their rates, ground-truth metrics and the trace.
 
+pub mod metrics;
 pub mod scenario;
+pub mod trace;
 pub mod traffic;
