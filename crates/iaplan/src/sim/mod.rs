@@ -1,7 +1,9 @@
 //! The closed loop (SPEC §5): scenario files, traffic, the ego's plant, perception, the
 //! planner and tracking at their rates, ground-truth metrics and the trace.
 
+pub mod batch;
 pub mod metrics;
 pub mod scenario;
+pub mod run;
 pub mod trace;
 pub mod traffic;

@@ -28,6 +28,16 @@ enum Command {
         after_help = "Examples:\n  iaplan plan request.json\n  iaplan plan - < request.json\n  iaplan plan --s1 > s1_request.json\n\nThe request is one JSON object: t, road.lanes[{center, width}], ego{x, y, heading, vx, vy,\nyaw_rate, steer, accel}, vehicles[{id, x, y, heading, speed, length, width}],\ndesired_speed, target_lane (null or a lane index). x, y are rectangle centres."
     )]
     Plan(PlanArgs),
+    /// Run one closed-loop scenario (a scenario file, or the built-in s1 / e2).
+    #[command(
+        after_help = "Examples:\n  iaplan sim --builtin s1\n  iaplan sim --builtin e2 --seed 3 --out out/e2-3\n  iaplan sim my_scenario.toml --json\n  iaplan sim --builtin e2 --seed 3 --write-scenario e2-3.toml   # then: iaplan sim e2-3.toml\n\nWrites trace.csv (SPEC §9), summary.json (SPEC §8 metrics) and scenario.toml into --out."
+    )]
+    Sim(SimArgs),
+    /// The paper's E2 over a seed range, in parallel, with an aggregated table.
+    #[command(
+        after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json"
+    )]
+    E2(E2Args),
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
     #[command(
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
@@ -114,11 +124,70 @@ struct PlanArgs {
     out: Option<PathBuf>,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BuiltinArg {
+    /// The paper's S1 in closed loop (20 s).
+    S1,
+    /// The paper's E2 dense traffic (3000 m), seeded by --seed.
+    E2,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TyreArg {
+    /// The planner's own linear tyres.
+    Linear,
+    /// Fiala's saturating tyres (model mismatch).
+    Fiala,
+}
+
+#[derive(clap::Args, Debug)]
+struct SimArgs {
+    /// A scenario file (.toml or .json).
+    #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
+    scenario: Option<PathBuf>,
+    /// A built-in scenario instead of a file.
+    #[arg(long, value_enum)]
+    builtin: Option<BuiltinArg>,
+    /// Seed of the built-in E2.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Override the plant's tyre model.
+    #[arg(long, value_enum)]
+    tyre: Option<TyreArg>,
+    /// Output folder.
+    #[arg(long, default_value = "out/sim")]
+    out: PathBuf,
+    /// Write the scenario (e.g. the generated E2) to this file and stop.
+    #[arg(long)]
+    write_scenario: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct E2Args {
+    /// Seeds, half-open: 0..20 is twenty seeds.
+    #[arg(long, default_value = "0..20")]
+    seeds: String,
+    /// Parallel runs (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Output folder for e2_per_seed.csv and e2_summary.json.
+    #[arg(long, default_value = "out/e2")]
+    out: PathBuf,
+    /// Print the aggregate as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => cmd_demo(a),
         Command::Plan(a) => cmd_plan(a),
+        Command::Sim(a) => cmd_sim(a),
+        Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
     };
     if let Err(e) = result {
@@ -198,6 +267,133 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     }
     println!("{line}");
     Ok(())
+}
+
+fn cmd_sim(a: SimArgs) -> Result<()> {
+    use iaplan::sim::scenario::{Scenario, TyreSpec};
+    let mut scenario = match (&a.scenario, a.builtin) {
+        (Some(path), _) => Scenario::load(path)?,
+        (None, Some(BuiltinArg::S1)) => Scenario::s1(),
+        (None, Some(BuiltinArg::E2)) => Scenario::e2(a.seed),
+        (None, None) => bail!("give a scenario file or --builtin s1|e2"),
+    };
+    if let Some(t) = a.tyre {
+        scenario.sim.tyre = match t {
+            TyreArg::Linear => TyreSpec::Linear,
+            TyreArg::Fiala => TyreSpec::Fiala,
+        };
+    }
+    if let Some(path) = &a.write_scenario {
+        scenario.save(path)?;
+        eprintln!("wrote {}", path.display());
+        return Ok(());
+    }
+    let opts = iaplan::sim::run::RunOptions::default();
+    let duration = scenario.duration_s;
+    let mut progress = |t: f64| {
+        if !a.json {
+            eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
+        }
+    };
+    let result = iaplan::sim::run::run(&scenario, &opts, &mut progress)?;
+    if !a.json {
+        eprintln!();
+    }
+    let m = &result.metrics;
+    let summary = serde_json::to_string_pretty(m)?;
+    iaplan::io::write_atomic(&a.out.join("summary.json"), format!("{summary}\n").as_bytes())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    scenario.save(&a.out.join("scenario.toml"))?;
+    if let Some(tr) = &result.trace {
+        tr.write(&a.out.join("trace.csv"))
+            .with_context(|| format!("writing {}", a.out.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(m)?);
+        return Ok(());
+    }
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    println!("{} (seed {}): {:.1} s simulated, {:.0} m driven", m.scenario, m.seed, m.duration_s, m.distance_m);
+    println!("  travel time {} s, mean speed {:.2} m/s (std {:.2})", opt(m.travel_time_s), m.mean_speed, m.speed_std);
+    println!("  collisions {}, off-road {:.2} s, smallest gap {} m, smallest TTC {} s", m.collisions, m.offroad_s, opt(m.min_gap_m), opt(m.min_ttc_s));
+    println!("  lane changes {}, decision switches {}, RMS jerk {:.2} m/s³, max |a_y| {:.2} m/s²", m.lane_changes, m.decision_switches, m.rms_jerk, m.max_abs_lat_accel);
+    println!("  plans {}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; fallbacks {}", m.plans, m.plan_p50_ms, m.plan_p99_ms, m.plan_max_ms, m.fallbacks);
+    println!("  wrote {}/{{trace.csv, summary.json, scenario.toml}}", a.out.display());
+    Ok(())
+}
+
+fn cmd_e2(a: E2Args) -> Result<()> {
+    use iaplan::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds};
+    let seeds = parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
+    let opts = iaplan::sim::run::RunOptions::default();
+    let quiet = a.json;
+    let progress = |done: usize, total: usize| {
+        if !quiet {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!("\r[{}{}] {done}/{total} seeds", "#".repeat(filled), " ".repeat(width - filled));
+            if done == total {
+                eprintln!();
+            }
+        }
+    };
+    let metrics = run_seeds(seeds, &iaplan::sim::scenario::Scenario::e2, &opts, a.jobs, &progress)?;
+    let agg = aggregate("iaplan", &metrics);
+    iaplan::io::write_atomic(&a.out.join("e2_per_seed.csv"), per_seed_csv("iaplan", &metrics).as_bytes())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    let json = serde_json::json!({ "planners": [agg] });
+    iaplan::io::write_atomic(&a.out.join("e2_summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    if a.json {
+        println!("{json}");
+        return Ok(());
+    }
+    print_e2_table(&agg, &metrics);
+    println!("wrote {}/{{e2_per_seed.csv, e2_summary.json}}", a.out.display());
+    Ok(())
+}
+
+fn print_e2_table(agg: &iaplan::sim::batch::Aggregate, m: &[iaplan::sim::metrics::Metrics]) {
+    let rows: [(&str, &iaplan::sim::batch::Stat, &str); 12] = [
+        ("travel time [s]", &agg.travel_time_s, "max"),
+        ("mean speed [m/s]", &agg.mean_speed, "min"),
+        ("speed std [m/s]", &agg.speed_std, "max"),
+        ("lane changes", &agg.lane_changes, "max"),
+        ("decision switches", &agg.decision_switches, "max"),
+        ("RMS jerk [m/s³]", &agg.rms_jerk, "max"),
+        ("max |a_y| [m/s²]", &agg.max_abs_lat_accel, "max"),
+        ("min gap [m]", &agg.min_gap_m, "min"),
+        ("min TTC [s]", &agg.min_ttc_s, "min"),
+        ("plan p50 [ms]", &agg.plan_p50_ms, "max"),
+        ("plan p99 [ms]", &agg.plan_p99_ms, "max"),
+        ("fallbacks", &agg.fallbacks, "max"),
+    ];
+    println!(
+        "E2, {} seeds: {} collisions, {} of {} reached x = 3000 m, off-road worst {:.2} s",
+        m.len(),
+        agg.collisions,
+        agg.reached_end,
+        m.len(),
+        agg.offroad_s.worst
+    );
+    println!("{:<20} {:>10} {:>10}", "metric", "mean", "worst");
+    for (name, st, _) in rows {
+        println!("{name:<20} {:>10.2} {:>10.2}", st.mean, st.worst);
+    }
+    println!("{:>5} {:>8} {:>8} {:>6} {:>6} {:>8} {:>8} {:>9}", "seed", "travel", "speed", "lanes", "coll", "gap", "p99 ms", "fallback");
+    for x in m {
+        println!(
+            "{:>5} {:>8} {:>8.2} {:>6} {:>6} {:>8} {:>8.2} {:>9}",
+            x.seed,
+            x.travel_time_s.map_or("-".into(), |v| format!("{v:.1}")),
+            x.mean_speed,
+            x.lane_changes,
+            x.collisions,
+            x.min_gap_m.map_or("-".into(), |v| format!("{v:.1}")),
+            x.plan_p99_ms,
+            x.fallbacks
+        );
+    }
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {

@@ -1,0 +1,281 @@
+//! One closed-loop run (SPEC §5): every simulation step the traffic moves, every planning
+//! period the ego perceives the cars in range, predicts them and plans, and every control step
+//! the tracking controller follows the latest plan on the plant.
+//!
+//! ```text
+//! each step (0.1 s):   [plan?]  perception (300 m ahead, 100 m behind) -> prediction (GP)
+//!                               -> Planner::plan (warm-started)                 every replan period
+//!                      control  Tracker::command -> Plant::step                  every control step (10 ms)
+//!                      traffic  IDM (+ MOBIL), with the ego as a leader at the step's start
+//!                      record   trace rows, metrics on the true states
+//! ```
+//!
+//! Perception is exact (the true rectangles of the cars in range); the ego's state estimate
+//! is its true state. The run ends at the scenario's duration or when the ego passes `end_x`.
+
+use crate::geometry::{ego_centre_offset, Rect};
+use crate::planner::{Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
+use crate::predict::gp::{GpParams, Predictor};
+use crate::sim::metrics::{Metrics, MetricsRecorder};
+use crate::sim::plant::{Plant, PlantSettings, TyreModel};
+use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
+use crate::sim::trace::{Row, Trace};
+use crate::sim::traffic::{EgoBody, Traffic};
+use crate::tracking::{Reference, Tracker, TrackerSettings};
+use crate::vehicle::{self, State, VehicleParams};
+
+/// What to run with.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The planner's settings.
+    pub planner: PlannerSettings,
+    /// The vehicle (planner and plant).
+    pub vehicle: VehicleParams,
+    /// The prediction's settings.
+    pub prediction: GpParams,
+    /// The tracking controller's settings.
+    pub tracking: TrackerSettings,
+    /// Keep the trace.
+    pub trace: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            planner: PlannerSettings::default(),
+            vehicle: VehicleParams::default(),
+            prediction: GpParams::default(),
+            tracking: TrackerSettings::default(),
+            trace: true,
+        }
+    }
+}
+
+/// The ego at one simulation step (for plots and checks).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EgoSample {
+    /// Time \[s\].
+    pub t: f64,
+    /// CG state.
+    pub state: State,
+    /// Commanded acceleration \[m/s²\].
+    pub accel: f64,
+    /// The latest plan's target lane.
+    pub target_lane: usize,
+    /// The latest plan's status.
+    pub status: PlanStatus,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The summary.
+    pub metrics: Metrics,
+    /// The trace, when kept.
+    pub trace: Option<Trace>,
+    /// The ego at every step.
+    pub ego: Vec<EgoSample>,
+    /// The first plan of the run (for pictures).
+    pub first_plan: Option<Plan>,
+}
+
+/// Why a run could not be done.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The planner refused its input (a bug, or settings out of range).
+    #[error("planning at t = {t} s: {source}")]
+    Plan {
+        /// When.
+        t: f64,
+        /// Why.
+        source: PlanError,
+    },
+    /// A component could not be set up.
+    #[error("setting up the {what}: {message}")]
+    Setup {
+        /// Which component.
+        what: &'static str,
+        /// Why.
+        message: String,
+    },
+}
+
+/// The ego's CG state for the scenario's rectangle-centre start.
+pub fn initial_state(s: &Scenario, p: &VehicleParams) -> State {
+    let off = ego_centre_offset(p);
+    let (sn, cs) = s.ego.heading.sin_cos();
+    let mut x = [0.0; vehicle::NX];
+    x[vehicle::X] = s.ego.x - off * cs;
+    x[vehicle::Y] = s.ego.y - off * sn;
+    x[vehicle::THETA] = s.ego.heading;
+    x[vehicle::VX] = s.ego.speed;
+    x
+}
+
+/// Runs the scenario; `progress(t)` is called every simulated second.
+pub fn run(
+    s: &Scenario,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunResult, SimError> {
+    s.validate()?;
+    let p = opts.vehicle;
+    let road = s.road();
+    let setup = |what: &'static str| move |e: String| SimError::Setup { what, message: e };
+    let mut planner = Planner::new(p, opts.planner.clone()).map_err(|e| SimError::Setup {
+        what: "planner",
+        message: e.to_string(),
+    })?;
+    let tyre = match s.sim.tyre {
+        TyreSpec::Linear => TyreModel::Linear,
+        TyreSpec::Fiala => TyreModel::Fiala { mu: s.sim.mu },
+    };
+    let plant = Plant::new(
+        p,
+        PlantSettings {
+            tyre,
+            step_s: s.sim.control_step_s,
+            ..PlantSettings::default()
+        },
+    )
+    .map_err(|e| setup("plant")(e.to_string()))?;
+    let mut tracker =
+        Tracker::new(&p, opts.tracking.clone()).map_err(|e| setup("tracker")(e.to_string()))?;
+    let mut predictor = Predictor::new(opts.prediction.clone());
+    let mut traffic = Traffic::new(s);
+    let mut metrics = MetricsRecorder::default();
+    let mut trace = opts.trace.then(Trace::new);
+    let (n, dt_plan) = (opts.planner.formulation.n, opts.planner.formulation.dt);
+
+    let step = s.sim.step_s;
+    let substeps = (step / s.sim.control_step_s).round() as usize;
+    let h = step / substeps as f64;
+    let replan_every = (s.sim.replan_period_s / step).round() as usize;
+    let total_steps = (s.duration_s / step).round() as usize;
+
+    let mut x = initial_state(s, &p);
+    let mut a_cmd = 0.0;
+    let mut plan: Option<Plan> = None;
+    let mut first_plan = None;
+    let mut ego_log = Vec::with_capacity(total_steps + 1);
+    let mut next_progress = 1.0;
+    for i in 0..=total_steps {
+        let t = i as f64 * step;
+        let rect = Rect::ego(&p, &x);
+        if i % replan_every == 0 && i < total_steps {
+            let observed = traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
+            predictor.observe(t, &observed);
+            let preds = predictor.predict(n, dt_plan);
+            let new = planner
+                .plan(&Scene {
+                    t,
+                    road: &road,
+                    ego: x,
+                    a_prev: a_cmd,
+                    obstacles: &preds,
+                    desired_speed: s.desired_speed,
+                    route_lane: s.route_lane,
+                })
+                .map_err(|source| SimError::Plan { t, source })?;
+            let failed = new.solver.is_some_and(|r| !r.status.is_usable());
+            metrics.plan(
+                new.timings.total_ms,
+                new.target_lane,
+                new.status == PlanStatus::Fallback,
+                failed,
+            );
+            if first_plan.is_none() {
+                first_plan = Some(new.clone());
+            }
+            plan = Some(new);
+        }
+        let current = plan.as_ref().expect("planned at step 0");
+        if let Some(tr) = trace.as_mut() {
+            tr.push(&Row {
+                t,
+                id: 0,
+                x: rect.cx,
+                y: rect.cy,
+                heading: x[vehicle::THETA],
+                speed: x[vehicle::VX],
+                length: p.length,
+                width: p.width,
+                accel: a_cmd,
+                target_lane: Some(current.target_lane),
+                status: Some(current.status.as_str()),
+            });
+            for c in &traffic.cars {
+                tr.push(&Row {
+                    t,
+                    id: c.id,
+                    x: c.x,
+                    y: c.y,
+                    heading: c.heading(),
+                    speed: c.speed,
+                    length: c.length,
+                    width: c.width,
+                    accel: c.accel,
+                    target_lane: None,
+                    status: None,
+                });
+            }
+        }
+        ego_log.push(EgoSample {
+            t,
+            state: x,
+            accel: a_cmd,
+            target_lane: current.target_lane,
+            status: current.status,
+        });
+        let ended = s.end_x.is_some_and(|e| rect.cx >= e);
+        if i == total_steps || ended {
+            break;
+        }
+        // The ego follows the latest plan for one step.
+        let ego_body = EgoBody {
+            rect,
+            speed: x[vehicle::VX],
+        };
+        let reference = Reference {
+            t0: current.t,
+            dt: current.dt,
+            states: &current.states,
+            inputs: &current.inputs,
+        };
+        for j in 0..substeps {
+            let u = tracker.command(t + j as f64 * h, &x, &reference);
+            x = plant.step(&x, &u, h);
+            a_cmd = u[vehicle::ACCEL];
+            let ay = if x[vehicle::VX] > p.vx_min {
+                vehicle::lateral_accel(&p, &x)
+            } else {
+                0.0
+            };
+            metrics.control(a_cmd, ay, h);
+        }
+        traffic.step(t, step, &ego_body);
+        let t1 = t + step;
+        metrics.step(
+            t1,
+            step,
+            &Rect::ego(&p, &x),
+            x[vehicle::VX],
+            &traffic.cars,
+            &road,
+            s.end_x,
+        );
+        if t1 >= next_progress {
+            progress(t1);
+            next_progress += 1.0;
+        }
+    }
+    Ok(RunResult {
+        metrics: metrics.finish(&s.name, s.seed),
+        trace,
+        ego: ego_log,
+        first_plan,
+    })
+}
