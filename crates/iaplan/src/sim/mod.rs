@@ -1,0 +1,3 @@
+//! Simulation of the controlled car: the "true" ego plant the tracking controller drives.
+
+pub mod plant;
