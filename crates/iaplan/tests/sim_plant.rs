@@ -57,7 +57,10 @@ fn linear_plant_agrees_with_the_planner_step() {
             for i in 2..NX {
                 let tol = 1e-3 * (1.0 + reference[i].abs());
                 assert!((s[i] - reference[i]).abs() < tol, "vx {vx}, state {i}");
-                assert!((s[i] - fine[i]).abs() < 1e-6 * (1.0 + fine[i].abs()), "vx {vx}, {i}");
+                assert!(
+                    (s[i] - fine[i]).abs() < 1e-6 * (1.0 + fine[i].abs()),
+                    "vx {vx}, {i}"
+                );
             }
             assert!(pos_err(&s, &fine) < 1e-6, "vx {vx}");
         }
@@ -153,7 +156,10 @@ fn braking_to_standstill_stops_and_stays() {
         let k = stopped_at.expect("must stop");
         assert!((160..=175).contains(&k), "{k}");
         let held = pl2.step(&s, &[0.0, -6.0], 2.0);
-        assert_eq!((held[X], held[Y], held[VX], held[VY], held[R]), (s[X], s[Y], 0.0, 0.0, 0.0));
+        assert_eq!(
+            (held[X], held[Y], held[VX], held[VY], held[R]),
+            (s[X], s[Y], 0.0, 0.0, 0.0)
+        );
         // Drives off again with a positive command.
         let go = pl2.step(&s, &[0.0, 1.0], 1.0);
         assert!((go[VX] - 1.0).abs() < 1e-6, "{}", go[VX]);
@@ -168,7 +174,10 @@ fn actuator_limits_are_enforced() {
     let p = VehicleParams::default();
     let pl = plant(TyreModel::Linear);
     assert_eq!(pl.clamp_input(&[10.0, 10.0]), [p.gamma_max, p.a_max]);
-    assert_eq!(pl.clamp_input(&[-10.0, -10.0]), [-p.gamma_max, -p.a_brake_max]);
+    assert_eq!(
+        pl.clamp_input(&[-10.0, -10.0]),
+        [-p.gamma_max, -p.a_brake_max]
+    );
     assert_eq!(pl.clamp_input(&[f64::NAN, f64::NAN]), [0.0, 0.0]);
     let x = state(20.0, 0.0);
     // Acceleration: a_max at most.
@@ -221,7 +230,11 @@ fn stable_at_every_speed_down_to_standstill() {
         let rr = p.wheelbase() / d.tan();
         let rc = rr.hypot(p.l2);
         let diameter = max_y - min_y;
-        assert!((diameter - 2.0 * rc).abs() < 0.01, "{diameter} vs {}", 2.0 * rc);
+        assert!(
+            (diameter - 2.0 * rc).abs() < 0.01,
+            "{diameter} vs {}",
+            2.0 * rc
+        );
         assert!(s[THETA].is_finite());
     }
 }
@@ -237,7 +250,13 @@ fn rejects_bad_settings() {
         },
     )
     .unwrap_err();
-    assert!(matches!(e, PlantError::InvalidSetting { field: "step_s", .. }));
+    assert!(matches!(
+        e,
+        PlantError::InvalidSetting {
+            field: "step_s",
+            ..
+        }
+    ));
     let e = Plant::new(
         p,
         PlantSettings {
@@ -247,10 +266,7 @@ fn rejects_bad_settings() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("mu"), "{e}");
-    let bad = VehicleParams {
-        mass: 0.0,
-        ..p
-    };
+    let bad = VehicleParams { mass: 0.0, ..p };
     assert!(matches!(
         Plant::new(bad, PlantSettings::default()),
         Err(PlantError::Vehicle(_))

@@ -35,8 +35,8 @@
 //! slope never exceeds the linear stiffness, so the same bound holds for it.
 
 use crate::vehicle::{
-    self, Input, State, VehicleError, VehicleParams, ACCEL, DELTA, GAMMA, NX, R, THETA, VX, VY,
-    X, Y,
+    self, Input, State, VehicleError, VehicleParams, ACCEL, DELTA, GAMMA, NX, R, THETA, VX, VY, X,
+    Y,
 };
 
 /// Time constant with which the kinematic model pulls vy and r onto the kinematic values
@@ -164,7 +164,11 @@ impl Plant {
             return bad("v_kinematic", s.v_kinematic, "must be positive and finite");
         }
         if !(s.v_dynamic.is_finite() && s.v_dynamic > s.v_kinematic) {
-            return bad("v_dynamic", s.v_dynamic, "must be finite and above v_kinematic");
+            return bad(
+                "v_dynamic",
+                s.v_dynamic,
+                "must be finite and above v_kinematic",
+            );
         }
         if let TyreModel::Fiala { mu } = s.tyre {
             if !(mu.is_finite() && mu > 0.0) {
@@ -332,8 +336,7 @@ impl Plant {
         let (vy, r, d) = (x[VY], x[R], x[DELTA]);
         let (sin_t, cos_t) = x[THETA].sin_cos();
         // The steering stops at its limit.
-        let gamma = if (d >= p.delta_max && u.gamma > 0.0) || (d <= -p.delta_max && u.gamma < 0.0)
-        {
+        let gamma = if (d >= p.delta_max && u.gamma > 0.0) || (d <= -p.delta_max && u.gamma < 0.0) {
             0.0
         } else {
             u.gamma
