@@ -12,6 +12,8 @@ pub mod plot;
 pub mod predict;
 pub mod scene;
 pub mod service;
+pub mod sim;
+pub mod tracking;
 pub mod vehicle;
 
 /// The README's examples, compiled and run as doctests.
