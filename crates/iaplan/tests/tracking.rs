@@ -10,7 +10,7 @@ use iaplan::scene::scenarios::s1;
 use iaplan::service::predict;
 use iaplan::sim::plant::{Plant, PlantSettings, TyreModel};
 use iaplan::tracking::{path, Reference, Tracker, TrackerSettings};
-use iaplan::vehicle::{integrate_fine, Input, State, VehicleParams, GAMMA, NX, VX, X, Y};
+use iaplan::vehicle::{integrate_fine, Input, State, VehicleParams, GAMMA, NX, THETA, VX, X, Y};
 use std::time::Instant;
 
 const CONTROL_DT: f64 = 0.01;
@@ -76,10 +76,17 @@ impl Truth {
         (s, self.inputs[i])
     }
 
-    /// Distance of (x, y) to the path polyline.
+    /// Distance of (x, y) to the path polyline, continued straight for 20 m past its end
+    /// along the last heading (so a car slightly ahead of the plan at 10 s is not measured
+    /// against the end point).
     fn distance(&self, x: f64, y: f64) -> f64 {
         let mut best = f64::INFINITY;
-        for w in self.states.windows(2) {
+        let last = self.states[self.states.len() - 1];
+        let mut ext = last;
+        ext[X] += 20.0 * last[THETA].cos();
+        ext[Y] += 20.0 * last[THETA].sin();
+        let tail = [last, ext];
+        for w in self.states.windows(2).chain(std::iter::once(&tail[..])) {
             let (ax, ay, bx, by) = (w[0][X], w[0][Y], w[1][X], w[1][Y]);
             let (dx, dy) = (bx - ax, by - ay);
             let l2 = dx * dx + dy * dy;
@@ -256,8 +263,8 @@ fn converges_from_an_initial_offset() {
             );
             assert!(r.max_ey < 0.5 + 0.15, "{name}: {}", r.max_ey);
             assert!(r.max_ev < 1.0 + 0.3, "{name}: {}", r.max_ev);
-            assert!(r.tail_ey < 0.1, "{name}: {}", r.tail_ey);
-            assert!(r.tail_ev < 0.15, "{name}: {}", r.tail_ev);
+            assert!(r.tail_ey < 0.02, "{name}: {}", r.tail_ey);
+            assert!(r.tail_ev < 0.05, "{name}: {}", r.tail_ev);
         }
     }
 }

@@ -5,7 +5,7 @@
 //! A [`Reference`] is a plan: CG states at `t0 + k·dt` and the inputs held over each interval.
 //! Between knots it is interpolated by cubic Hermite polynomials in time on the whole state,
 //! with the model's derivatives at the knots as slopes (so δ is reproduced exactly and the
-//! position is C¹; the interpolation error on the S1 plan is ≈ 0.1 mm, `tests/tracking.rs`).
+//! position is C¹; the interpolation error on the S1 plan is 0.5 mm in position, `tests/tracking.rs`).
 //! Before the plan the reference stands at its first state; after it, it coasts on straight
 //! at the last velocity.
 //!
@@ -106,12 +106,12 @@ pub struct TrackerSettings {
     /// Speed spacing of the gain table \[m/s\]. Default 0.5.
     pub gain_table_step_mps: f64,
     /// Outer (station) loop: station error \[m\] → speed correction \[m/s\].
-    /// Default kp 0.5 s⁻¹, ki 0.05 s⁻², kd 0, integral term within ±1 m/s.
+    /// Default kp 0.5 s⁻¹, ki 0.02 s⁻², kd 0, integral term within ±1 m/s.
     pub station: PidGains,
     /// Bound on the outer loop's speed correction \[m/s\]. Default 3.
     pub max_speed_correction: f64,
     /// Inner (speed) loop: speed error \[m/s\] → acceleration correction \[m/s²\].
-    /// Default kp 1.5 s⁻¹, ki 0.3 s⁻², kd 0, integral term within ±1 m/s².
+    /// Default kp 2.0 s⁻¹, ki 0.2 s⁻², kd 0, integral term within ±1 m/s².
     pub speed: PidGains,
     /// Longest gap between two calls that still integrates \[s\]; a longer gap, or time not
     /// moving forward, skips the integration for that call. Default 0.2.
@@ -127,14 +127,14 @@ impl Default for TrackerSettings {
             gain_table_step_mps: 0.5,
             station: PidGains {
                 kp: 0.5,
-                ki: 0.05,
+                ki: 0.02,
                 kd: 0.0,
                 i_limit: 1.0,
             },
             max_speed_correction: 3.0,
             speed: PidGains {
-                kp: 1.5,
-                ki: 0.3,
+                kp: 2.0,
+                ki: 0.2,
                 kd: 0.0,
                 i_limit: 1.0,
             },
