@@ -13,6 +13,7 @@ pub mod predict;
 pub mod scene;
 pub mod service;
 pub mod sim;
+pub mod tracking;
 pub mod vehicle;
 
 /// The README's examples, compiled and run as doctests.

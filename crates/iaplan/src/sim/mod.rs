@@ -3,7 +3,8 @@
 
 pub mod batch;
 pub mod metrics;
-pub mod scenario;
+pub mod plant;
 pub mod run;
+pub mod scenario;
 pub mod trace;
 pub mod traffic;
