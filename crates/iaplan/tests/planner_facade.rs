@@ -282,7 +282,7 @@ fn warm_started_sequences_stay_safe_at_the_planning_step_and_at_10_hz() {
                         .lanes
                         .iter()
                         .find(|o| o.lane == w[0].target_lane)
-                        .is_some_and(|o| o.profile.collision_free);
+                        .is_some_and(|o| o.safe);
                     if let Some((t, from)) = last_switch {
                         assert!(
                             !held_safe || w[1].target_lane != from || w[1].t - t >= 3.0 - 1e-9,

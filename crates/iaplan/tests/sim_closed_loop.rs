@@ -55,21 +55,51 @@ fn s1_in_closed_loop_meets_the_open_loop_checks() {
         let rows = trace::parse(r.trace.as_ref().unwrap().as_str()).unwrap();
         let mut min_gap = f64::INFINITY;
         for e in rows.iter().filter(|r| r.id == 0) {
-            let er = Rect { cx: e.x, cy: e.y, th: e.heading, hl: EGO_LENGTH / 2.0, hw: EGO_WIDTH / 2.0 };
+            let er = Rect {
+                cx: e.x,
+                cy: e.y,
+                th: e.heading,
+                hl: EGO_LENGTH / 2.0,
+                hw: EGO_WIDTH / 2.0,
+            };
             for c in rows.iter().filter(|c| c.id != 0 && c.t == e.t) {
-                let cr = Rect { cx: c.x, cy: c.y, th: c.heading, hl: c.length / 2.0, hw: c.width / 2.0 };
+                let cr = Rect {
+                    cx: c.x,
+                    cy: c.y,
+                    th: c.heading,
+                    hl: c.length / 2.0,
+                    hw: c.width / 2.0,
+                };
                 min_gap = min_gap.min(rect_gap(&er, &cr));
             }
         }
         assert!(min_gap > 0.0, "{tyre:?}: overlap {min_gap}");
         let mut a_prev = 0.0;
         for e in &r.ego {
-            assert!(e.accel.abs() <= A_MAX + 0.1, "{tyre:?}: a = {} at {}", e.accel, e.t);
+            assert!(
+                e.accel.abs() <= A_MAX + 0.1,
+                "{tyre:?}: a = {} at {}",
+                e.accel,
+                e.t
+            );
             let (af, ar) = slip(&p, &e.state);
-            assert!(af.abs() <= SLIP_MAX * 1.1 && ar.abs() <= SLIP_MAX * 1.1, "{tyre:?}: slip at {}", e.t);
-            assert!(lateral_accel(&p, &e.state).abs() <= rollover_limit(), "{tyre:?}: a_y at {}", e.t);
+            assert!(
+                af.abs() <= SLIP_MAX * 1.1 && ar.abs() <= SLIP_MAX * 1.1,
+                "{tyre:?}: slip at {}",
+                e.t
+            );
+            assert!(
+                lateral_accel(&p, &e.state).abs() <= rollover_limit(),
+                "{tyre:?}: a_y at {}",
+                e.t
+            );
             // Acceleration continuous: within the planned jerk bound 4 m/s³ per 0.1 s sample.
-            assert!((e.accel - a_prev).abs() <= 0.4 + 0.1, "{tyre:?}: jerk at {}: {a_prev} -> {}", e.t, e.accel);
+            assert!(
+                (e.accel - a_prev).abs() <= 0.4 + 0.1,
+                "{tyre:?}: jerk at {}: {a_prev} -> {}",
+                e.t,
+                e.accel
+            );
             a_prev = e.accel;
         }
         eprintln!(

@@ -56,6 +56,9 @@ pub struct PlanCheck {
     /// Largest lateral acceleration over the rollover limit, over steps 1..=n (≤ 1 = within
     /// the limit).
     pub rollover_ratio: f64,
+    /// The larger of the slip and rollover ratios over the near steps 1..=`near_steps` (the
+    /// part of the plan the car will follow before the next few plans replace it).
+    pub near_limit_ratio: f64,
 }
 
 impl PlanCheck {
@@ -66,14 +69,16 @@ impl PlanCheck {
 }
 
 /// Checks `states` (CG states at `t_k`, `k = 0..=n`) against the obstacles' predicted mean
-/// rectangles at the same steps, the road edges, and the slip and rollover limits. Uses the
-/// rectangle geometry only, nothing of the optimiser.
+/// rectangles at the same steps, the road edges, and the slip and rollover limits (over the
+/// whole plan and over its first `near_steps` steps). Uses the rectangle geometry only,
+/// nothing of the optimiser.
 pub fn check_plan(
     p: &VehicleParams,
     states: &[State],
     inputs: &[Input],
     obstacles: &[ObstaclePrediction],
     road: RoadEdges,
+    near_steps: usize,
 ) -> PlanCheck {
     let finite = states
         .iter()
@@ -86,10 +91,12 @@ pub fn check_plan(
         road_margin: f64::INFINITY,
         slip_ratio: 0.0,
         rollover_ratio: 0.0,
+        near_limit_ratio: 0.0,
     };
     if !finite {
         c.min_gap = f64::NEG_INFINITY;
         c.road_margin = f64::NEG_INFINITY;
+        c.near_limit_ratio = f64::INFINITY;
         return c;
     }
     // Step 0 is the measured state, not planned: only the steps after it are judged.
@@ -100,9 +107,12 @@ pub fn check_plan(
                 .slip_ratio
                 .max(af.abs() / p.alpha_f_max)
                 .max(ar.abs() / p.alpha_r_max);
-            c.rollover_ratio = c
-                .rollover_ratio
-                .max(vehicle::lateral_accel(p, x).abs() / p.rollover_limit());
+            let roll = vehicle::lateral_accel(p, x).abs() / p.rollover_limit();
+            let slip = (af.abs() / p.alpha_f_max).max(ar.abs() / p.alpha_r_max);
+            c.rollover_ratio = c.rollover_ratio.max(roll);
+            if k <= near_steps {
+                c.near_limit_ratio = c.near_limit_ratio.max(roll).max(slip);
+            }
         }
         let _ = k;
         let ego = Rect::ego(p, x);
@@ -298,7 +308,14 @@ mod tests {
         }
         // It turns back within the lane and converges towards the centre line.
         assert!((xs[12][vehicle::Y] - 6.0).abs() < 0.3);
-        let c = check_plan(&p, &xs, &us, &[], crate::scene::Road::two_lane().edges());
+        let c = check_plan(
+            &p,
+            &xs,
+            &us,
+            &[],
+            crate::scene::Road::two_lane().edges(),
+            40,
+        );
         assert!(
             c.collision_free() && c.slip_ratio <= 1.0 && c.rollover_ratio <= 1.0,
             "{c:?}"
@@ -340,10 +357,10 @@ mod tests {
             cov: vec![[0.0; 3]; 2],
         };
         let road = crate::scene::Road::two_lane().edges();
-        assert!(check_plan(&p, &xs, &us, &[obstacle(30.0, 2.0)], road).collision_free());
-        let hit = check_plan(&p, &xs, &us, &[obstacle(3.0, 2.5)], road);
+        assert!(check_plan(&p, &xs, &us, &[obstacle(30.0, 2.0)], road, 1).collision_free());
+        let hit = check_plan(&p, &xs, &us, &[obstacle(3.0, 2.5)], road, 1);
         assert!(hit.min_gap < 0.0 && !hit.collision_free());
-        let off = check_plan(&p, &[ego(0.5, 20.0), ego(0.5, 20.0)], &us, &[], road);
+        let off = check_plan(&p, &[ego(0.5, 20.0), ego(0.5, 20.0)], &us, &[], road, 1);
         assert!(off.road_margin < 0.0 && !off.collision_free());
         let nan = check_plan(&p, &[ego(2.0, f64::NAN); 2], &us, &[], road);
         assert!(!nan.finite && !nan.collision_free());

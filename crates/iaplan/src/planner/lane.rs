@@ -8,8 +8,13 @@
 //! score = J_xt                                   (progress, speed, comfort, collision depth)
 //!       + lane_change_cost · |lane − current|    (each lane change is a manoeuvre)
 //!       + route_cost · |lane − route|            (the route's demand, when it has one)
-//!       + risk_cost · [profile not collision-free]
+//!       + risk_cost · [profile not safe]
 //! ```
+//!
+//! A profile is *safe* when its total penetration into the occupied regions is at most
+//! [`LaneChoiceSettings::violation_tolerance`]: the search's optimum often grazes the edge
+//! of a leader's time gap by millimetres (collisions are a steep soft cost there), and such a
+//! profile must not count as a collision risk.
 //!
 //! `J_xt` is the search's own cost ([`XtProfile::cost`]), comparable between lanes because
 //! every lane is searched with the same parameters from the same ego state.
@@ -42,8 +47,11 @@ pub struct LaneChoiceSettings {
     /// Cost of each lane of distance from the route's lane, when the route demands one.
     /// Default 3000: it outweighs any speed gain, but not a collision.
     pub route_cost: f64,
-    /// Cost added to a lane whose profile is not collision-free. Default 1e6.
+    /// Cost added to a lane whose profile is not safe. Default 1e6.
     pub risk_cost: f64,
+    /// Total penetration (summed over the collision checks) up to which a profile is safe
+    /// \[m\]. Default 0.1 (the occupied regions include a time gap of `T·v` ≈ 30 m).
+    pub violation_tolerance: f64,
     /// A held lane is given up only for a score lower by more than this. Default 100.
     pub switch_cost: f64,
     /// A chosen lane is held at least this long unless it becomes unsafe \[s\]. Default 3.
@@ -59,6 +67,7 @@ impl Default for LaneChoiceSettings {
             lane_change_cost: 30.0,
             route_cost: 3000.0,
             risk_cost: 1e6,
+            violation_tolerance: 0.1,
             switch_cost: 100.0,
             min_hold_s: 3.0,
             merge_window_s: 4.0,
@@ -75,6 +84,8 @@ pub struct LaneOption {
     pub profile: XtProfile,
     /// Its score (lower is better; see the module doc).
     pub score: f64,
+    /// Its profile keeps out of the occupied regions (within the tolerance).
+    pub safe: bool,
 }
 
 /// What the lane search needs of the ego.
@@ -139,13 +150,15 @@ pub(crate) fn evaluate_lanes(
         if let Some(r) = route_lane {
             score += s.route_cost * lane.abs_diff(r) as f64;
         }
-        if !profile.collision_free {
+        let safe = profile.violation <= s.violation_tolerance;
+        if !safe {
             score += s.risk_cost;
         }
         out.push(LaneOption {
             lane,
             profile,
             score,
+            safe,
         });
     }
     Ok(out)
@@ -190,7 +203,7 @@ impl LaneSelector {
                 None => best,
                 Some(h) => {
                     let (ho, bo) = (&options[h], &options[best]);
-                    let unsafe_held = !ho.profile.collision_free && bo.profile.collision_free;
+                    let unsafe_held = !ho.safe && bo.safe;
                     let held_long = t - since >= s.min_hold_s;
                     if unsafe_held || (held_long && bo.score < ho.score - s.switch_cost) {
                         best
@@ -227,6 +240,7 @@ mod tests {
                 truncated: false,
             },
             score,
+            safe: free,
         }
     }
 

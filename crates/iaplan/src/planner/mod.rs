@@ -18,8 +18,10 @@
 //!   independent check ([`check_plan`]) finds no rectangle overlap with any predicted obstacle
 //!   and every corner on the road.
 //! * [`PlanStatus::Approximate`]: the check passes, but the solver stopped at its iteration
-//!   cap (real-time mode) or pays for a small soft violation (of the inflated circles, slip or
-//!   rollover limits by at most [`PlannerSettings::limit_tolerance`]).
+//!   cap (real-time mode) or pays for a soft violation: of the inflated circles (the
+//!   rectangles still clear), or of the slip and rollover limits — by at most
+//!   [`PlannerSettings::limit_tolerance`] within [`PlannerSettings::near_horizon_s`], by any
+//!   amount beyond it (later cycles refine the far part of the plan).
 //! * [`PlanStatus::Fallback`]: anything else; [`Plan::fallback`] says what was returned and
 //!   why. The scene already in collision, or an ego slower than the model's `vx_min`, go
 //!   straight to the emergency stop.
@@ -94,11 +96,16 @@ pub struct PlannerSettings {
     /// Slip and rollover may exceed their limits by this fraction in an accepted plan (the
     /// soft rows' L1 penalty lets a capped solve end slightly outside). Default 0.05.
     pub limit_tolerance: f64,
+    /// Slip and rollover are required within their limits over this first part of the plan
+    /// \[s\]; beyond it a violation makes the plan `approximate`, not unsafe: the car follows
+    /// only the plan's start before the next plans refine the rest. Collisions and the road
+    /// are checked over the whole horizon. Default 2.
+    pub near_horizon_s: f64,
     /// Soft violations up to this size still count as optimal. Default 1e-4.
     pub soft_tolerance: f64,
     /// Cars behind the ego in its lane follow it ([`crate::predict::interaction`]): they are
-    /// left out of the X–T searches and predicted no faster than the ego's reference speed
-    /// (for the NLP) or the fallback's speed (for its check). Default true.
+    /// left out of the X–T searches and of the NLP's collision rows, and the independent check
+    /// predicts them no faster than the checked plan's own speed. Default true.
     pub followers_yield: bool,
 }
 
@@ -115,6 +122,7 @@ impl Default for PlannerSettings {
             lanes: LaneChoiceSettings::default(),
             fallback: FallbackSettings::default(),
             limit_tolerance: 0.05,
+            near_horizon_s: 2.0,
             soft_tolerance: 1e-4,
             followers_yield: true,
         }
@@ -237,8 +245,8 @@ pub struct Plan {
     pub solver: Option<SolveReport>,
     /// The independent check of the returned plan.
     pub check: PlanCheck,
-    /// The predictions the plan was made and checked against: the scene's, with the
-    /// followers' adjusted when [`PlannerSettings::followers_yield`] is set.
+    /// The predictions the plan was checked against: the scene's, with the followers'
+    /// capped at the plan's speed when [`PlannerSettings::followers_yield`] is set.
     pub predictions: Vec<ObstaclePrediction>,
     /// Stage timings.
     pub timings: Timings,
@@ -344,6 +352,7 @@ impl Planner {
         }
         for (name, v) in [
             ("limit_tolerance", settings.limit_tolerance),
+            ("near_horizon_s", settings.near_horizon_s),
             ("soft_tolerance", settings.soft_tolerance),
             ("lanes.min_hold_s", settings.lanes.min_hold_s),
             ("lanes.switch_cost", settings.lanes.switch_cost),
@@ -505,7 +514,6 @@ impl Planner {
             .iter()
             .map(|v| v.clamp(p.vx_min, p.vx_max))
             .collect();
-        let predictions = with_followers(sc.obstacles, &followers, &v_pre, dt);
         timings.heuristic_ms = ms(t0);
 
         // Formulation and warm start.
@@ -516,7 +524,7 @@ impl Planner {
             v_pre: &v_pre,
             y_target: sc.road.lanes[target_lane].center,
             road: road_edges,
-            obstacles: &predictions,
+            obstacles: &xt_obstacles,
         };
         let problem = match IaProblem::new(&p, &self.settings.formulation, &req) {
             Ok(pr) => pr,
@@ -527,7 +535,18 @@ impl Planner {
             }
         };
         let mut shift_steps = 0.0;
-        let warm = self.memory.as_ref().and_then(|m| m.warm.as_ref());
+        // A previous solution that ends in another lane than the target (the target has just
+        // changed) is a poor start for a capped solve: it would keep the old manoeuvre for
+        // several cycles. Start cold instead.
+        let lane_w = sc.road.lanes[target_lane].width;
+        let y_target = sc.road.lanes[target_lane].center;
+        let warm = self
+            .memory
+            .as_ref()
+            .and_then(|m| m.warm.as_ref())
+            .filter(|(_, prev)| {
+                prev.n() == n && (prev.xk(n)[vehicle::Y] - y_target).abs() < 0.5 * lane_w
+            });
         let cold = warm.is_none();
         let mut traj = match warm {
             Some((tw, prev)) => {
@@ -570,14 +589,16 @@ impl Planner {
         // Check.
         let t3 = Instant::now();
         let (states, inputs) = split(&traj, n);
-        let check = check_plan(&p, &states, &inputs, &predictions, road_edges);
+        let speeds: Vec<f64> = states.iter().map(|x| x[vehicle::VX]).collect();
+        let predictions = with_followers(sc.obstacles, &followers, &speeds, dt);
         let lim = 1.0 + self.settings.limit_tolerance;
+        let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
+        let check = check_plan(&p, &states, &inputs, &predictions, road_edges, near);
         let verdict = match &report {
             Ok(r) if !r.status.is_usable() => Err(FallbackReason::Solver(r.status)),
             Err(_) => Err(FallbackReason::Solver(SolveStatus::Failed)),
             Ok(r) => {
-                if check.collision_free() && check.slip_ratio <= lim && check.rollover_ratio <= lim
-                {
+                if check.collision_free() && check.near_limit_ratio <= lim {
                     Ok(*r)
                 } else {
                     Err(FallbackReason::Unsafe(check))
@@ -653,6 +674,7 @@ impl Planner {
         let fs = &self.settings.fallback;
         let road_edges = sc.road.edges();
         let lim = 1.0 + self.settings.limit_tolerance;
+        let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
         let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
         let followers = self.followers(sc, current);
         let against = |xs: &[State]| {
@@ -678,19 +700,17 @@ impl Planner {
             .map(|(mut xs, us)| {
                 xs[0] = sc.ego;
                 let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
                 (xs, us, c, preds)
             })
-            .filter(|(_, _, c, _)| {
-                c.collision_free() && c.slip_ratio <= lim && c.rollover_ratio <= lim
-            });
+            .filter(|(_, _, c, _)| c.collision_free() && c.near_limit_ratio <= lim);
         let (kind, states, inputs, check, predictions) = match previous {
             Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
             None => {
                 let lane_y = sc.road.lanes[current].center;
                 let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
                 let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
                 (FallbackKind::EmergencyStop, xs, us, c, preds)
             }
         };

@@ -1,11 +1,12 @@
 //! The one interaction the planner assumes: traffic follows whatever leads it in its lane,
-//! the ego included (SPEC §7). A car behind the ego in the ego's lane is predicted to drive
-//! no faster than the ego's reference speed, instead of driving into it at constant speed.
+//! the ego included (SPEC §7). A car behind the ego in the ego's lane keeps its distance, as
+//! the rear car's responsibility: the planner leaves it out of the heuristic and the NLP, and
+//! checks a plan against it predicted no faster than the plan itself.
 //!
 //! Without this, every scene with a slower leader ahead and a follower behind would be
 //! infeasible for any planner under constant-velocity prediction: braking for the leader
-//! means being run into by the follower. The ego still keeps its distance to the follower
-//! (the follower keeps its own speed whenever that is lower), and cars in other lanes, which
+//! means being run into by the follower. The check still sees the follower (at its own speed
+//! whenever that is lower than the plan's), and cars in other lanes, which
 //! the ego cuts in front of, keep their prediction: the ego may only merge ahead of a car
 //! with room to spare under the prediction as given.
 

@@ -160,7 +160,8 @@ pub struct LaneMsgOut {
     pub lane: usize,
     /// Score (lower is better).
     pub score: f64,
-    /// The lane's speed profile keeps clear of every predicted obstacle.
+    /// The lane's speed profile keeps clear of every predicted obstacle (within the lane
+    /// choice's tolerance of 0.1 m of summed penetration).
     pub collision_free: bool,
     /// Speed the lane's profile reaches at the horizon \[m/s\].
     pub end_speed: f64,
@@ -441,7 +442,7 @@ impl Response {
                 .map(|o| LaneMsgOut {
                     lane: o.lane,
                     score: o.score,
-                    collision_free: o.profile.collision_free,
+                    collision_free: o.safe,
                     end_speed: o.profile.v.last().copied().unwrap_or(0.0),
                 })
                 .collect(),

@@ -26,7 +26,9 @@ pub fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
         }
     };
     if range.is_empty() {
-        return Err(format!("seed range {text:?} is empty (the end is excluded)"));
+        return Err(format!(
+            "seed range {text:?} is empty (the end is excluded)"
+        ));
     }
     if range.end - range.start > 10_000 {
         return Err(format!("seed range {text:?}: at most 10000 seeds"));

@@ -15,7 +15,7 @@
 
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
-use crate::predict::gp::{GpParams, Predictor};
+use crate::predict::{constant_velocity, CvNoise};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
 use crate::sim::plant::{Plant, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
@@ -31,12 +31,14 @@ pub struct RunOptions {
     pub planner: PlannerSettings,
     /// The vehicle (planner and plant).
     pub vehicle: VehicleParams,
-    /// The prediction's settings.
-    pub prediction: GpParams,
+    /// How traffic is predicted.
+    pub prediction: Prediction,
     /// The tracking controller's settings.
     pub tracking: TrackerSettings,
     /// Keep the trace.
     pub trace: bool,
+    /// Keep every plan (for replays and diagnosis).
+    pub keep_plans: bool,
 }
 
 impl Default for RunOptions {
@@ -44,10 +46,24 @@ impl Default for RunOptions {
         Self {
             planner: PlannerSettings::default(),
             vehicle: VehicleParams::default(),
-            prediction: GpParams::default(),
+            prediction: Prediction::default(),
             tracking: TrackerSettings::default(),
             trace: true,
+            keep_plans: false,
         }
+    }
+}
+
+/// How the ego predicts the traffic it perceives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Prediction {
+    /// Constant velocity with growing uncertainty.
+    ConstantVelocity(CvNoise),
+}
+
+impl Default for Prediction {
+    fn default() -> Self {
+        Self::ConstantVelocity(CvNoise::default())
     }
 }
 
@@ -77,6 +93,10 @@ pub struct RunResult {
     pub ego: Vec<EgoSample>,
     /// The first plan of the run (for pictures).
     pub first_plan: Option<Plan>,
+    /// Every plan, when [`RunOptions::keep_plans`] is set.
+    pub plans: Vec<Plan>,
+    /// Every fallback: when, what and why.
+    pub fallbacks: Vec<(f64, crate::planner::FallbackInfo)>,
 }
 
 /// Why a run could not be done.
@@ -124,7 +144,7 @@ pub fn run(
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
-    let setup = |what: &'static str| move |e: String| SimError::Setup { what, message: e };
+    let setup = |what: &'static str, e: String| SimError::Setup { what, message: e };
     let mut planner = Planner::new(p, opts.planner.clone()).map_err(|e| SimError::Setup {
         what: "planner",
         message: e.to_string(),
@@ -141,10 +161,9 @@ pub fn run(
             ..PlantSettings::default()
         },
     )
-    .map_err(|e| setup("plant")(e.to_string()))?;
+    .map_err(|e| setup("plant", e.to_string()))?;
     let mut tracker =
-        Tracker::new(&p, opts.tracking.clone()).map_err(|e| setup("tracker")(e.to_string()))?;
-    let mut predictor = Predictor::new(opts.prediction.clone());
+        Tracker::new(&p, opts.tracking.clone()).map_err(|e| setup("tracker", e.to_string()))?;
     let mut traffic = Traffic::new(s);
     let mut metrics = MetricsRecorder::default();
     let mut trace = opts.trace.then(Trace::new);
@@ -160,15 +179,22 @@ pub fn run(
     let mut a_cmd = 0.0;
     let mut plan: Option<Plan> = None;
     let mut first_plan = None;
+    let mut fallbacks = Vec::new();
+    let mut plans = Vec::new();
     let mut ego_log = Vec::with_capacity(total_steps + 1);
     let mut next_progress = 1.0;
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
         if i % replan_every == 0 && i < total_steps {
-            let observed = traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
-            predictor.observe(t, &observed);
-            let preds = predictor.predict(n, dt_plan);
+            let observed =
+                traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
+            let preds: Vec<_> = match &opts.prediction {
+                Prediction::ConstantVelocity(noise) => observed
+                    .iter()
+                    .map(|v| constant_velocity(v, n, dt_plan, *noise))
+                    .collect(),
+            };
             let new = planner
                 .plan(&Scene {
                     t,
@@ -187,8 +213,14 @@ pub fn run(
                 new.status == PlanStatus::Fallback,
                 failed,
             );
+            if let Some(f) = &new.fallback {
+                fallbacks.push((t, f.clone()));
+            }
             if first_plan.is_none() {
                 first_plan = Some(new.clone());
+            }
+            if opts.keep_plans {
+                plans.push(new.clone());
             }
             plan = Some(new);
         }
@@ -277,5 +309,7 @@ pub fn run(
         trace,
         ego: ego_log,
         first_plan,
+        plans,
+        fallbacks,
     })
 }

@@ -301,8 +301,11 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
     }
     let m = &result.metrics;
     let summary = serde_json::to_string_pretty(m)?;
-    iaplan::io::write_atomic(&a.out.join("summary.json"), format!("{summary}\n").as_bytes())
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    iaplan::io::write_atomic(
+        &a.out.join("summary.json"),
+        format!("{summary}\n").as_bytes(),
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
     scenario.save(&a.out.join("scenario.toml"))?;
     if let Some(tr) = &result.trace {
         tr.write(&a.out.join("trace.csv"))
@@ -313,12 +316,35 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
         return Ok(());
     }
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
-    println!("{} (seed {}): {:.1} s simulated, {:.0} m driven", m.scenario, m.seed, m.duration_s, m.distance_m);
-    println!("  travel time {} s, mean speed {:.2} m/s (std {:.2})", opt(m.travel_time_s), m.mean_speed, m.speed_std);
-    println!("  collisions {}, off-road {:.2} s, smallest gap {} m, smallest TTC {} s", m.collisions, m.offroad_s, opt(m.min_gap_m), opt(m.min_ttc_s));
-    println!("  lane changes {}, decision switches {}, RMS jerk {:.2} m/s³, max |a_y| {:.2} m/s²", m.lane_changes, m.decision_switches, m.rms_jerk, m.max_abs_lat_accel);
-    println!("  plans {}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; fallbacks {}", m.plans, m.plan_p50_ms, m.plan_p99_ms, m.plan_max_ms, m.fallbacks);
-    println!("  wrote {}/{{trace.csv, summary.json, scenario.toml}}", a.out.display());
+    println!(
+        "{} (seed {}): {:.1} s simulated, {:.0} m driven",
+        m.scenario, m.seed, m.duration_s, m.distance_m
+    );
+    println!(
+        "  travel time {} s, mean speed {:.2} m/s (std {:.2})",
+        opt(m.travel_time_s),
+        m.mean_speed,
+        m.speed_std
+    );
+    println!(
+        "  collisions {}, off-road {:.2} s, smallest gap {} m, smallest TTC {} s",
+        m.collisions,
+        m.offroad_s,
+        opt(m.min_gap_m),
+        opt(m.min_ttc_s)
+    );
+    println!(
+        "  lane changes {}, decision switches {}, RMS jerk {:.2} m/s³, max |a_y| {:.2} m/s²",
+        m.lane_changes, m.decision_switches, m.rms_jerk, m.max_abs_lat_accel
+    );
+    println!(
+        "  plans {}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; fallbacks {}",
+        m.plans, m.plan_p50_ms, m.plan_p99_ms, m.plan_max_ms, m.fallbacks
+    );
+    println!(
+        "  wrote {}/{{trace.csv, summary.json, scenario.toml}}",
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -331,25 +357,44 @@ fn cmd_e2(a: E2Args) -> Result<()> {
         if !quiet {
             let width = 30;
             let filled = done * width / total.max(1);
-            eprint!("\r[{}{}] {done}/{total} seeds", "#".repeat(filled), " ".repeat(width - filled));
+            eprint!(
+                "\r[{}{}] {done}/{total} seeds",
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
             if done == total {
                 eprintln!();
             }
         }
     };
-    let metrics = run_seeds(seeds, &iaplan::sim::scenario::Scenario::e2, &opts, a.jobs, &progress)?;
+    let metrics = run_seeds(
+        seeds,
+        &iaplan::sim::scenario::Scenario::e2,
+        &opts,
+        a.jobs,
+        &progress,
+    )?;
     let agg = aggregate("iaplan", &metrics);
-    iaplan::io::write_atomic(&a.out.join("e2_per_seed.csv"), per_seed_csv("iaplan", &metrics).as_bytes())
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    iaplan::io::write_atomic(
+        &a.out.join("e2_per_seed.csv"),
+        per_seed_csv("iaplan", &metrics).as_bytes(),
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
     let json = serde_json::json!({ "planners": [agg] });
-    iaplan::io::write_atomic(&a.out.join("e2_summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    iaplan::io::write_atomic(
+        &a.out.join("e2_summary.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
     if a.json {
         println!("{json}");
         return Ok(());
     }
     print_e2_table(&agg, &metrics);
-    println!("wrote {}/{{e2_per_seed.csv, e2_summary.json}}", a.out.display());
+    println!(
+        "wrote {}/{{e2_per_seed.csv, e2_summary.json}}",
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -380,7 +425,10 @@ fn print_e2_table(agg: &iaplan::sim::batch::Aggregate, m: &[iaplan::sim::metrics
     for (name, st, _) in rows {
         println!("{name:<20} {:>10.2} {:>10.2}", st.mean, st.worst);
     }
-    println!("{:>5} {:>8} {:>8} {:>6} {:>6} {:>8} {:>8} {:>9}", "seed", "travel", "speed", "lanes", "coll", "gap", "p99 ms", "fallback");
+    println!(
+        "{:>5} {:>8} {:>8} {:>6} {:>6} {:>8} {:>8} {:>9}",
+        "seed", "travel", "speed", "lanes", "coll", "gap", "p99 ms", "fallback"
+    );
     for x in m {
         println!(
             "{:>5} {:>8} {:>8.2} {:>6} {:>6} {:>8} {:>8.2} {:>9}",
