@@ -8,11 +8,14 @@
 //! `speed·(cos θ, sin θ)` (noise σ_v, σ_w), which the perception gives every sample.
 //!
 //! * **Longitudinal, x(t):** a constant-velocity mean with unknown (flat-prior) offset and slope
-//!   plus the twice-integrated Ornstein–Uhlenbeck acceleration (the Singer model):
-//!   `ẍ = a`, `cov(a(t), a(t')) = σ_a² exp(−|t − t'|/τ_a)`. An acceleration observed in the
-//!   history is extrapolated and decays with τ_a; its future changes make σ_x grow like
-//!   `σ_a t²/2` for `t ≪ τ_a` and like `t^{3/2}` beyond (a car that brakes keeps the lost
-//!   distance), never saturating as a stationary kernel on position would.
+//!   plus the twice-integrated acceleration, itself a Matérn-3/2 GP:
+//!   `ẍ = a`, `cov(a(t), a(t')) = σ_a² (1 + √3|t−t'|/ℓ_a) exp(−√3|t−t'|/ℓ_a)`. Matérn-3/2
+//!   because driven accelerations are continuous with bounded jerk (IDM's acceleration is a
+//!   smooth function of gap and speeds), which an OU acceleration (the Singer model, white
+//!   jerk) is not. An acceleration seen in the history is carried on and fades over ℓ_a; the
+//!   unknown future changes make σ_x grow like `t²`–`t³` over the first seconds and like
+//!   `t^{3/2}` beyond ℓ_a (a car that brakes keeps the distance lost), never saturating as a
+//!   stationary kernel on position would.
 //! * **Lateral, y(t):** a flat-prior offset plus the integrated OU lateral velocity:
 //!   `ẏ = w`, `cov(w(t), w(t')) = σ_w² exp(−|t − t'|/τ_w)`. Lateral velocity reverts to zero
 //!   within τ_w, so the mean of a lane keeper stays in its lane and an ongoing lane change is
@@ -24,7 +27,8 @@
 //! exact discretisation of the kernel gives the same posterior at the last sample as the
 //! batch solve `K⁻¹y` with a Cholesky factor, in O(N) instead of O(N³), using every sample
 //! and both position and velocity observations (a unit test checks the two against each
-//! other). Predicting is the GP's predictive distribution at `t_last + k·dt`.
+//! other). The kernels' discretisation is in [`super::kernel`]. Predicting is the GP's
+//! predictive distribution at `t_last + k·dt`.
 //!
 //! # Hyperparameters
 //!
@@ -33,7 +37,23 @@
 //! information about how accelerations change over 10 s, and would collapse σ_a to zero for
 //! cruising traffic exactly when a leader's braking is about to matter. Each default is
 //! documented on its field. With the defaults, on seeded mixed traffic (see
-//! `tests/predict_gp.rs`) 95 % ellipses hold the truth 96–97 % of the time at 1, 3 and 5 s.
+//! `tests/predict_gp.rs`) 95 % ellipses hold the truth 95–96 % of the time at 1, 3, 5 and
+//! 10 s, with mean σ_x ≈ 0.13, 1.0, 3.1, 12.6 m and σ_y ≈ 0.12, 0.38, 0.60, 0.97 m there.
+//!
+//! The price of calibration: under a prior in which cars do accelerate, 3 s of noisy
+//! observations cannot tell a cruiser from a car accelerating at a few cm/s², so with
+//! perception noise (3 cm, 5 cm/s) a cruiser's mean is off by about 0.5 m at 5 s (exact
+//! observations: 0). An unannounced lane change is outside any unimodal prediction; one in
+//! progress is carried on for about `w·τ_w`.
+//!
+//! # Cost
+//!
+//! [`Predictor::predict`] runs the filter over each window (≤ [`GpParams::max_points`]
+//! samples, 4 + 2 states) and `n` prediction steps: about 50 µs for 20 vehicles with 3 s
+//! histories at 10 Hz and `n = 20` (`tests/predict_gp.rs`, ignored timing test). A step's
+//! discretisation is reused while the sampling interval stays the same; irregular sampling
+//! costs a few hundred flops more per sample. Memory is bounded per id (see
+//! [`super::history`]).
 //!
 //! # Outputs and bad input
 //!
@@ -46,7 +66,10 @@
 //! no usable sample at all is left out of [`Predictor::predict`]'s output. Histories of fewer
 //! than [`GpParams::min_points`] samples are predicted by [`constant_velocity`].
 
+use std::collections::VecDeque;
+
 use super::history::{History, Sample};
+use super::kernel::{self, congruence, Disc, Kernel};
 use super::{constant_velocity, CvNoise};
 use crate::formulation::ObstaclePrediction;
 use crate::scene::ObservedVehicle;
@@ -54,21 +77,28 @@ use crate::scene::ObservedVehicle;
 /// Settings of the GP predictor. [`Default`] gives the values documented on each field.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpParams {
-    /// Stationary σ_a of the longitudinal acceleration \[m/s²\]. Default 0.5: the RMS of the
+    /// Stationary σ_a of the longitudinal acceleration \[m/s²\]. Default 0.4: the RMS of the
     /// acceleration of IDM traffic that mostly cruises and now and then brakes or speeds up at
-    /// up to 2 m/s² (4σ_a).
+    /// up to 2 m/s² (5σ_a); 0.5 gives 97–99 % coverage of the 95 % ellipses (too timid), 0.35
+    /// drops below 95 %.
     pub accel_sigma: f64,
-    /// Correlation time τ_a of the longitudinal acceleration \[s\]. Default 2.5: an IDM
-    /// manoeuvre (closing in on a leader, following its speed change) lasts a few seconds,
-    /// about the time headway plus the leader's own manoeuvre; a shorter τ_a would forget an
-    /// observed braking too soon, a longer one would extrapolate it for the whole horizon.
-    pub accel_tau: f64,
-    /// Stationary σ_w of the lateral velocity \[m/s\]. Default 0.25: lane keepers weave at a
-    /// few cm/s, and a lane change (4 m in 4–6 s, peak ≈ 1 m/s) is a 4σ_w event.
+    /// Length scale ℓ_a of the longitudinal acceleration's Matérn-3/2 kernel \[s\]. Default
+    /// 3.0: an IDM manoeuvre (closing in on a leader, following its speed change) lasts a few
+    /// seconds, about twice the time headway plus the leader's own manoeuvre, and the RMS jerk
+    /// it implies, `√3·σ_a/ℓ_a ≈ 0.23 m/s³`, is that of comfortable driving. A shorter ℓ_a would
+    /// forget an observed braking too soon and chase noise, a longer one would extrapolate it
+    /// over the whole horizon.
+    pub accel_length_scale: f64,
+    /// Stationary σ_w of the lateral velocity \[m/s\]. Default 0.2: lane keepers weave at a
+    /// few cm/s, and a lane change (4 m in 4–6 s, peak 1–1.5 m/s) is a 5–7σ_w event. Larger
+    /// values buy little coverage of lane changes (a bimodal outcome no Gaussian covers) and
+    /// make the planner shy of cars in adjacent lanes: at 10 s, κσ_y ≈ 1.6 m of the 2.1 m
+    /// between two cars centred in neighbouring lanes.
     pub lat_speed_sigma: f64,
-    /// Correlation time τ_w of the lateral velocity \[s\]. Default 1.0: lateral motion on a
+    /// Correlation time τ_w of the lateral velocity \[s\]. Default 1.5: lateral motion on a
     /// highway is a lane change or a correction, both over within a few seconds, so the mean
-    /// stays within about `w·τ_w` of where the car is.
+    /// stays within about `w·τ_w` of where the car is; halfway through a 4 m, 5 s lane change
+    /// (2 m left at 1.26 m/s) the remainder is `w·1.6 s`.
     pub lat_speed_tau: f64,
     /// Position observation noise σ_p \[m\]. Default 0.05 (perception of a rectangle centre;
     /// also keeps the posterior well conditioned when the simulator's positions are exact).
@@ -78,7 +108,7 @@ pub struct GpParams {
     /// Noise σ of the observed lateral velocity `speed·sin θ` \[m/s\]. Default 0.1 (a heading
     /// error of 3 mrad at 33 m/s).
     pub lat_speed_noise: f64,
-    /// Length of the sliding window \[s\]. Default 3.0: longer than τ_w and comparable to τ_a,
+    /// Length of the sliding window \[s\]. Default 3.0: twice τ_w and one ℓ_a,
     /// beyond which old samples barely change the posterior of the current state.
     pub window: f64,
     /// Most samples kept per vehicle. Default 40 (the 3 s window at 10 Hz, with margin). The
@@ -97,10 +127,10 @@ pub struct GpParams {
 impl Default for GpParams {
     fn default() -> Self {
         Self {
-            accel_sigma: 0.5,
-            accel_tau: 2.5,
-            lat_speed_sigma: 0.25,
-            lat_speed_tau: 1.0,
+            accel_sigma: 0.4,
+            accel_length_scale: 3.0,
+            lat_speed_sigma: 0.2,
+            lat_speed_tau: 1.5,
             pos_noise: 0.05,
             speed_noise: 0.1,
             lat_speed_noise: 0.1,
@@ -148,7 +178,7 @@ impl GpParams {
     pub fn validate(&self) -> Result<(), GpParamsError> {
         let positive = [
             ("accel_sigma", self.accel_sigma),
-            ("accel_tau", self.accel_tau),
+            ("accel_length_scale", self.accel_length_scale),
             ("lat_speed_sigma", self.lat_speed_sigma),
             ("lat_speed_tau", self.lat_speed_tau),
             ("pos_noise", self.pos_noise),
@@ -205,6 +235,7 @@ impl GpParams {
 #[derive(Debug, Clone)]
 pub struct Predictor {
     params: GpParams,
+    models: Models,
     history: History,
 }
 
@@ -219,6 +250,7 @@ impl Predictor {
         }
         Self {
             history: History::new(params.window, params.max_points, params.forget_time),
+            models: Models::new(&params),
             params,
         }
     }
@@ -267,13 +299,13 @@ impl Predictor {
             return Vec::new();
         };
         let p = &self.params;
-        let models = Models::new(p);
+        let models = &self.models;
         let mut caches = Caches {
-            x: DiscCache::new(models.x),
-            y: DiscCache::new(models.y),
+            x: DiscCache::new(&models.x),
+            y: DiscCache::new(&models.y),
         };
-        let step_x = Disc::<3>::new(dt, models.x);
-        let step_y = Disc::<2>::new(dt, models.y);
+        let step_x = models.x.disc(dt);
+        let step_y = models.y.disc(dt);
         let mut out = Vec::with_capacity(self.history.last_ids().len());
         for &id in self.history.last_ids() {
             let Some(track) = self.history.track(id) else {
@@ -289,7 +321,7 @@ impl Predictor {
                     samples,
                     t_last,
                     n,
-                    &models,
+                    models,
                     &mut caches,
                     (&step_x, &step_y),
                 )
@@ -318,193 +350,53 @@ fn cv_from(
     constant_velocity(&v, n, dt, noise)
 }
 
-/// One axis's kernel: `τ` of its OU component, the white-noise spectral density `q = 2σ²/τ`
-/// driving it, its stationary variance `σ²`, and the observation variances.
-#[derive(Debug, Clone, Copy)]
-struct AxisModel {
-    tau: f64,
-    q: f64,
-    stationary: f64,
-    r_pos: f64,
-    r_vel: f64,
-}
-
-#[derive(Debug, Clone, Copy)]
+/// The two axes' kernels and observation variances, built once from [`GpParams`].
+#[derive(Debug, Clone)]
 struct Models {
-    x: AxisModel,
-    y: AxisModel,
+    x: Kernel<4>,
+    y: Kernel<2>,
+    /// Stationary variances of `[a, ȧ]`.
+    x_prior: [f64; 2],
+    /// Stationary variance of the lateral velocity.
+    y_prior: f64,
+    r_pos: f64,
+    r_vx: f64,
+    r_vy: f64,
 }
 
 impl Models {
     fn new(p: &GpParams) -> Self {
-        let axis = |sigma: f64, tau: f64, r_vel: f64| AxisModel {
-            tau,
-            q: 2.0 * sigma * sigma / tau,
-            stationary: sigma * sigma,
-            r_pos: p.pos_noise * p.pos_noise,
-            r_vel: r_vel * r_vel,
-        };
         Self {
-            x: axis(p.accel_sigma, p.accel_tau, p.speed_noise),
-            y: axis(p.lat_speed_sigma, p.lat_speed_tau, p.lat_speed_noise),
+            x: kernel::matern32_acceleration(p.accel_sigma, p.accel_length_scale),
+            y: kernel::ou_velocity(p.lat_speed_sigma, p.lat_speed_tau),
+            x_prior: kernel::matern32_stationary(p.accel_sigma, p.accel_length_scale),
+            y_prior: p.lat_speed_sigma * p.lat_speed_sigma,
+            r_pos: p.pos_noise * p.pos_noise,
+            r_vx: p.speed_noise * p.speed_noise,
+            r_vy: p.lat_speed_noise * p.lat_speed_noise,
         }
-    }
-}
-
-/// Horner evaluation of `Σ c_i x^i`.
-fn poly(c: &[f64; 8], x: f64) -> f64 {
-    c.iter().rev().fold(0.0, |acc, &ci| acc * x + ci)
-}
-
-/// Exact discretisation over `h` of the Singer model `[p, v, a]`, `ṗ = v`, `v̇ = a`,
-/// `ȧ = −a/τ + ξ` with unit white-noise density: `(Φ(h), Q(h))`,
-/// `Q = ∫₀ʰ g(s) g(s)ᵀ ds`, `g = Φ(s)·e₃`. With `x = h/τ`, each entry is `h^p·f(x)`; the
-/// closed forms lose digits to cancellation for small `x`, where their Taylor series
-/// (exact to ~1e-12 for `x < 0.25`) is used instead.
-fn singer(h: f64, tau: f64) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
-    let x = h / tau;
-    let e1 = (-x).exp();
-    let em1 = -(-x).exp_m1(); // 1 − e^{−x}
-    let em2 = -(-2.0 * x).exp_m1(); // 1 − e^{−2x}
-    let p12 = if x > 0.0 { em1 / x } else { 1.0 };
-    let s22 = if x > 0.0 { em2 / (2.0 * x) } else { 1.0 };
-    let (p02, s00, s01, s02, s11, s12);
-    if x < 0.25 {
-        const P02: [f64; 8] = [
-            1.0 / 2.0,
-            -1.0 / 6.0,
-            1.0 / 24.0,
-            -1.0 / 120.0,
-            1.0 / 720.0,
-            -1.0 / 5040.0,
-            1.0 / 40320.0,
-            -1.0 / 362880.0,
-        ];
-        const S00: [f64; 8] = [
-            1.0 / 20.0,
-            -1.0 / 36.0,
-            5.0 / 504.0,
-            -1.0 / 360.0,
-            17.0 / 25920.0,
-            -41.0 / 302400.0,
-            167.0 / 6652800.0,
-            -23.0 / 5443200.0,
-        ];
-        const S01: [f64; 8] = [
-            1.0 / 8.0,
-            -1.0 / 12.0,
-            5.0 / 144.0,
-            -1.0 / 90.0,
-            17.0 / 5760.0,
-            -41.0 / 60480.0,
-            167.0 / 1209600.0,
-            -23.0 / 907200.0,
-        ];
-        const S02: [f64; 8] = [
-            1.0 / 6.0,
-            -1.0 / 6.0,
-            11.0 / 120.0,
-            -13.0 / 360.0,
-            19.0 / 1680.0,
-            -1.0 / 336.0,
-            247.0 / 362880.0,
-            -251.0 / 1814400.0,
-        ];
-        const S11: [f64; 8] = [
-            1.0 / 3.0,
-            -1.0 / 4.0,
-            7.0 / 60.0,
-            -1.0 / 24.0,
-            31.0 / 2520.0,
-            -1.0 / 320.0,
-            127.0 / 181440.0,
-            -17.0 / 120960.0,
-        ];
-        const S12: [f64; 8] = [
-            1.0 / 2.0,
-            -1.0 / 2.0,
-            7.0 / 24.0,
-            -1.0 / 8.0,
-            31.0 / 720.0,
-            -1.0 / 80.0,
-            127.0 / 40320.0,
-            -17.0 / 24192.0,
-        ];
-        p02 = poly(&P02, x);
-        s00 = poly(&S00, x);
-        s01 = poly(&S01, x);
-        s02 = poly(&S02, x);
-        s11 = poly(&S11, x);
-        s12 = poly(&S12, x);
-    } else {
-        let e2 = e1 * e1;
-        let (x2, x3) = (x * x, x * x * x);
-        p02 = (x - em1) / x2;
-        s00 = (x3 / 3.0 - x2 + x - 2.0 * x * e1 + 0.5 * em2) / (x3 * x2);
-        s01 = (0.5 * x2 - x + x * e1 + 0.5 - e1 + 0.5 * e2) / (x2 * x2);
-        s02 = (em2 - 2.0 * x * e1) / (2.0 * x3);
-        s11 = (x - 1.5 + 2.0 * e1 - 0.5 * e2) / x3;
-        s12 = em1 * em1 / (2.0 * x2);
-    }
-    let (h2, h3) = (h * h, h * h * h);
-    let phi = [[1.0, h, h2 * p02], [0.0, 1.0, h * p12], [0.0, 0.0, e1]];
-    let q00 = h3 * h2 * s00;
-    let q01 = h2 * h2 * s01;
-    let q02 = h3 * s02;
-    let q11 = h3 * s11;
-    let q12 = h2 * s12;
-    let q22 = h * s22;
-    let q = [[q00, q01, q02], [q01, q11, q12], [q02, q12, q22]];
-    (phi, q)
-}
-
-/// Transition and process noise over one step of an axis with `N` states: the Singer model
-/// for `N = 3` (`[x, vx, ax]`), its lower-right block for `N = 2` (`[y, w]`, OU velocity).
-#[derive(Debug, Clone, Copy)]
-struct Disc<const N: usize> {
-    phi: [[f64; N]; N],
-    q: [[f64; N]; N],
-}
-
-impl<const N: usize> Disc<N> {
-    fn new(h: f64, m: AxisModel) -> Self {
-        let (phi3, q3) = singer(h, m.tau);
-        let o = 3 - N;
-        let mut d = Self {
-            phi: [[0.0; N]; N],
-            q: [[0.0; N]; N],
-        };
-        for i in 0..N {
-            for j in 0..N {
-                d.phi[i][j] = phi3[i + o][j + o];
-                d.q[i][j] = m.q * q3[i + o][j + o];
-            }
-        }
-        d
     }
 }
 
 /// The discretisation of the last step length (samples come at a steady rate).
 #[derive(Debug, Clone, Copy)]
 struct DiscCache<const N: usize> {
-    model: AxisModel,
     h: f64,
     d: Disc<N>,
 }
 
 impl<const N: usize> DiscCache<N> {
-    fn new(model: AxisModel) -> Self {
+    fn new(k: &Kernel<N>) -> Self {
         Self {
-            model,
             h: 0.0,
-            d: Disc::new(0.0, model),
+            d: k.disc(0.0),
         }
     }
 
-    fn get(&mut self, h: f64) -> &Disc<N> {
+    fn get(&mut self, k: &Kernel<N>, h: f64) -> &Disc<N> {
         if (h - self.h).abs() > 1e-9 {
             self.h = h;
-            self.d = Disc::new(h, self.model);
+            self.d = k.disc(h);
         }
         &self.d
     }
@@ -512,7 +404,7 @@ impl<const N: usize> DiscCache<N> {
 
 #[derive(Debug, Clone, Copy)]
 struct Caches {
-    x: DiscCache<3>,
+    x: DiscCache<4>,
     y: DiscCache<2>,
 }
 
@@ -524,29 +416,16 @@ struct Axis<const N: usize> {
 }
 
 impl<const N: usize> Axis<N> {
-    /// `m ← Φ m`, `P ← Φ P Φᵀ + Q` (kept exactly symmetric).
+    /// `m ← Φ m`, `P ← Φ P Φᵀ + Q`.
     fn step(&mut self, d: &Disc<N>) {
         let mut m = [0.0; N];
-        let mut fp = [[0.0; N]; N];
         for i in 0..N {
             for k in 0..N {
                 m[i] += d.phi[i][k] * self.m[k];
-                for j in 0..N {
-                    fp[i][j] += d.phi[i][k] * self.p[k][j];
-                }
-            }
-        }
-        for i in 0..N {
-            for j in i..N {
-                let mut s = d.q[i][j];
-                for k in 0..N {
-                    s += fp[i][k] * d.phi[j][k];
-                }
-                self.p[i][j] = s;
-                self.p[j][i] = s;
             }
         }
         self.m = m;
+        self.p = congruence(&d.phi, &self.p, &d.q);
     }
 
     /// Conditions on an observation `z` of state `i` with noise variance `r > 0`.
@@ -570,46 +449,44 @@ impl<const N: usize> Axis<N> {
 }
 
 /// The GP posterior of both axes at the last sample, positions relative to it.
-fn filter(
-    samples: &std::collections::VecDeque<Sample>,
-    models: &Models,
-    caches: &mut Caches,
-) -> (Axis<3>, Axis<2>) {
+fn filter(samples: &VecDeque<Sample>, models: &Models, caches: &mut Caches) -> (Axis<4>, Axis<2>) {
     let last = samples.back().expect("non-empty history");
     let (x0, y0) = (last.x, last.y);
     let obs = |s: &Sample| {
         let (sn, cs) = s.heading.sin_cos();
         (s.x - x0, s.speed * cs, s.y - y0, s.speed * sn)
     };
-    let (mx, my) = (models.x, models.y);
+    let m = models;
     let first = &samples[0];
     let (zx, zvx, zy, zvy) = obs(first);
-    // Flat prior on position and longitudinal speed (the CV mean's unknown coefficients):
-    // the first observation fixes them to within its noise. Stationary prior on the OU states.
+    // Flat prior on position and longitudinal speed (the constant-velocity mean's unknown
+    // coefficients): the first observation fixes them to within its noise. Stationary prior
+    // on the rest.
     let mut ax = Axis {
-        m: [zx, zvx, 0.0],
+        m: [zx, zvx, 0.0, 0.0],
         p: [
-            [mx.r_pos, 0.0, 0.0],
-            [0.0, mx.r_vel, 0.0],
-            [0.0, 0.0, mx.stationary],
+            [m.r_pos, 0.0, 0.0, 0.0],
+            [0.0, m.r_vx, 0.0, 0.0],
+            [0.0, 0.0, m.x_prior[0], 0.0],
+            [0.0, 0.0, 0.0, m.x_prior[1]],
         ],
     };
     let mut ay = Axis {
         m: [zy, 0.0],
-        p: [[my.r_pos, 0.0], [0.0, my.stationary]],
+        p: [[m.r_pos, 0.0], [0.0, m.y_prior]],
     };
-    ay.update(1, zvy, my.r_vel);
+    ay.update(1, zvy, m.r_vy);
     let mut prev_t = first.t;
     for s in samples.iter().skip(1) {
         let h = s.t - prev_t;
         prev_t = s.t;
-        ax.step(caches.x.get(h));
-        ay.step(caches.y.get(h));
+        ax.step(caches.x.get(&m.x, h));
+        ay.step(caches.y.get(&m.y, h));
         let (zx, zvx, zy, zvy) = obs(s);
-        ax.update(0, zx, mx.r_pos);
-        ax.update(1, zvx, mx.r_vel);
-        ay.update(0, zy, my.r_pos);
-        ay.update(1, zvy, my.r_vel);
+        ax.update(0, zx, m.r_pos);
+        ax.update(1, zvx, m.r_vx);
+        ay.update(0, zy, m.r_pos);
+        ay.update(1, zvy, m.r_vy);
     }
     (ax, ay)
 }
@@ -620,19 +497,19 @@ const HEADING_MIN_SPEED: f64 = 1.0;
 /// The GP prediction of one vehicle, or `None` if anything came out non-finite.
 fn gp_prediction(
     id: u64,
-    samples: &std::collections::VecDeque<Sample>,
+    samples: &VecDeque<Sample>,
     t_last: f64,
     n: usize,
     models: &Models,
     caches: &mut Caches,
-    (step_x, step_y): (&Disc<3>, &Disc<2>),
+    (step_x, step_y): (&Disc<4>, &Disc<2>),
 ) -> Option<ObstaclePrediction> {
     let last = samples.back()?;
     let (mut ax, mut ay) = filter(samples, models, caches);
     let lag = t_last - last.t;
     if lag > 0.0 {
-        ax.step(&Disc::new(lag, models.x));
-        ay.step(&Disc::new(lag, models.y));
+        ax.step(&models.x.disc(lag));
+        ay.step(&models.y.disc(lag));
     }
     // Direction of travel along x (the mean never runs back past a stop).
     let fwd = if ax.m[1] >= 0.0 { 1.0 } else { -1.0 };
@@ -697,81 +574,6 @@ fn wrap(a: f64) -> f64 {
 mod tests {
     use super::*;
 
-    /// `Φ` and `Q` agree with the midpoint-rule integral of their definitions, on both sides
-    /// of the series/closed-form switch.
-    #[test]
-    fn singer_discretisation_matches_quadrature() {
-        for &(h, tau) in &[(0.1, 2.5), (0.5, 2.5), (0.6, 2.5), (3.0, 1.0), (0.1, 1e9)] {
-            let (phi, q) = singer(h, tau);
-            let b = 1.0 / tau;
-            let g = |s: f64| {
-                let e = (-b * s).exp();
-                [(b * s - 1.0 + e) / (b * b), (1.0 - e) / b, e]
-            };
-            let m = 20_000;
-            let mut qn = [[0.0; 3]; 3];
-            for i in 0..m {
-                let s = (i as f64 + 0.5) * h / m as f64;
-                let gs = if tau > 1e6 {
-                    [s * s / 2.0, s, 1.0]
-                } else {
-                    g(s)
-                };
-                for a in 0..3 {
-                    for c in 0..3 {
-                        qn[a][c] += gs[a] * gs[c] * h / m as f64;
-                    }
-                }
-            }
-            for a in 0..3 {
-                for c in 0..3 {
-                    let tol = 1e-6 * qn[a][c].abs().max(1e-300);
-                    assert!(
-                        (q[a][c] - qn[a][c]).abs() <= tol,
-                        "h={h} tau={tau} Q[{a}][{c}] {} vs {}",
-                        q[a][c],
-                        qn[a][c]
-                    );
-                }
-            }
-            let gh = if tau > 1e6 {
-                [h * h / 2.0, h, 1.0]
-            } else {
-                g(h)
-            };
-            for a in 0..3 {
-                assert!(
-                    (phi[a][2] - gh[a]).abs() <= 1e-9 * gh[a].abs().max(1.0),
-                    "h={h} tau={tau} phi[{a}][2] {} vs {}",
-                    phi[a][2],
-                    gh[a]
-                );
-            }
-        }
-    }
-
-    /// Kernel of the state `[p, v, a]` between times `s ≤ t` under the prior the filter
-    /// starts from at `t0`: `cov(z(s), z(t)) = P(s) Φ(t − s)ᵀ`.
-    fn prior_cov(t0: f64, s: f64, t: f64, p0: &[[f64; 3]; 3], m: AxisModel) -> [[f64; 3]; 3] {
-        let mut a = Axis {
-            m: [0.0; 3],
-            p: *p0,
-        };
-        if s > t0 {
-            a.step(&Disc::new(s - t0, m));
-        }
-        let d = Disc::<3>::new(t - s, m);
-        let mut c = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                for k in 0..3 {
-                    c[i][j] += a.p[i][k] * d.phi[j][k];
-                }
-            }
-        }
-        c
-    }
-
     fn cholesky_solve(a: &mut [Vec<f64>], b: &mut [f64]) {
         let n = b.len();
         for j in 0..n {
@@ -805,18 +607,16 @@ mod tests {
         }
     }
 
-    /// The filter's posterior of x and ẋ at the last sample equals the batch GP solve with
-    /// the kernel written out as a matrix and a Cholesky factor (flat priors made large but
-    /// finite in the batch form).
+    /// The filter's posterior mean of x and ẋ at the last sample equals the batch GP solve
+    /// `k*ᵀ (K + R)⁻¹ z` with the kernel written out as a matrix and a Cholesky factor (the
+    /// flat priors made large but finite in the batch form).
     #[test]
     fn state_space_posterior_equals_batch_gp() {
-        let p = GpParams::default();
-        let models = Models::new(&p);
-        let m = models.x;
+        let models = Models::new(&GpParams::default());
         let ts: Vec<f64> = (0..12)
             .map(|i| 0.1 * i as f64 + 0.013 * (i % 3) as f64)
             .collect();
-        let samples: std::collections::VecDeque<Sample> = ts
+        let samples: VecDeque<Sample> = ts
             .iter()
             .map(|&t| Sample {
                 t,
@@ -829,30 +629,49 @@ mod tests {
             })
             .collect();
         let mut caches = Caches {
-            x: DiscCache::new(models.x),
-            y: DiscCache::new(models.y),
+            x: DiscCache::new(&models.x),
+            y: DiscCache::new(&models.y),
         };
         let (ax, _) = filter(&samples, &models, &mut caches);
-        // Batch: prior at t0 with huge variance on p and v (the flat prior), stationary a.
+        // The kernel of the state between s ≤ t: cov(z(s), z(t)) = P(s) Φ(t − s)ᵀ, from the
+        // prior at the first sample.
         let big = 1e6;
-        let p0 = [[big, 0.0, 0.0], [0.0, big, 0.0], [0.0, 0.0, m.stationary]];
+        let mut p0 = [[0.0; 4]; 4];
+        p0[0][0] = big;
+        p0[1][1] = big;
+        p0[2][2] = models.x_prior[0];
+        p0[3][3] = models.x_prior[1];
         let t0 = ts[0];
-        let x0 = samples.back().unwrap().x;
-        // Observations: (time index, state index, value, noise variance).
-        let mut obs = Vec::new();
-        for (i, s) in samples.iter().enumerate() {
-            obs.push((i, 0usize, s.x - x0, m.r_pos));
-            obs.push((i, 1usize, s.speed, m.r_vel));
-        }
+        let cov = |s: f64, t: f64| {
+            let mut a = Axis { m: [0.0; 4], p: p0 };
+            a.step(&models.x.disc(s - t0));
+            let d = models.x.disc(t - s);
+            let mut c = [[0.0; 4]; 4];
+            for i in 0..4 {
+                for j in 0..4 {
+                    for k in 0..4 {
+                        c[i][j] += a.p[i][k] * d.phi[j][k];
+                    }
+                }
+            }
+            c
+        };
         let kern = |i: usize, a: usize, j: usize, b: usize| {
             if ts[i] <= ts[j] {
-                prior_cov(t0, ts[i], ts[j], &p0, m)[a][b]
+                cov(ts[i], ts[j])[a][b]
             } else {
-                prior_cov(t0, ts[j], ts[i], &p0, m)[b][a]
+                cov(ts[j], ts[i])[b][a]
             }
         };
-        let nobs = obs.len();
-        let mut k = vec![vec![0.0; nobs]; nobs];
+        let x0 = samples.back().unwrap().x;
+        // Observations: (sample, state, value, noise variance).
+        let mut obs = Vec::new();
+        for (i, s) in samples.iter().enumerate() {
+            obs.push((i, 0usize, s.x - x0, models.r_pos));
+            obs.push((i, 1usize, s.speed, models.r_vx));
+        }
+        let n = obs.len();
+        let mut k = vec![vec![0.0; n]; n];
         for (r, &(i, a, _, noise)) in obs.iter().enumerate() {
             for (c, &(j, b, _, _)) in obs.iter().enumerate() {
                 k[r][c] = kern(i, a, j, b) + if r == c { noise } else { 0.0 };
@@ -861,7 +680,7 @@ mod tests {
         let mut alpha: Vec<f64> = obs.iter().map(|o| o.2).collect();
         cholesky_solve(&mut k, &mut alpha);
         let last = ts.len() - 1;
-        for a in 0..2 {
+        for a in 0..3 {
             let mean: f64 = obs
                 .iter()
                 .zip(&alpha)
@@ -877,10 +696,32 @@ mod tests {
 
     #[test]
     fn wrap_is_in_range() {
-        for a in [-7.0, -3.2, 0.0, 3.2, 7.0, std::f64::consts::PI] {
+        use std::f64::consts::PI;
+        for a in [-7.0, -3.2, 0.0, 3.2, 7.0, PI] {
             let w = wrap(a);
-            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI + 1e-12);
+            assert!(w > -PI - 1e-12 && w <= PI + 1e-12);
             assert!((w.cos() - a.cos()).abs() < 1e-12 && (w.sin() - a.sin()).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn invalid_params_are_reported() {
+        assert!(GpParams::default().validate().is_ok());
+        let p = GpParams {
+            accel_sigma: f64::NAN,
+            ..GpParams::default()
+        };
+        assert!(matches!(
+            p.validate(),
+            Err(GpParamsError::NotPositive {
+                name: "accel_sigma",
+                ..
+            })
+        ));
+        let p = GpParams {
+            min_points: 50,
+            ..GpParams::default()
+        };
+        assert!(matches!(p.validate(), Err(GpParamsError::Points { .. })));
     }
 }
