@@ -107,8 +107,8 @@ fn search(
 #[test]
 fn slower_leader_brings_speed_to_its_speed_and_the_gap_is_kept() {
     let p = XtParams::default();
-    let n = 20;
-    // Leader's rear bumper 60 m ahead of the ego's front bumper, a car in the next lane.
+    let n = 30; // 15 s: from 8 m/s faster and inside the comfortable gap, time to settle
+                // Leader's rear bumper 60 m ahead of the ego's front bumper, a car in the next lane.
     let obs = vec![car(1, 62.4, 0.2, 20.0, n), car(2, 10.0, 3.5, 25.0, n)];
     let prof = search(0.0, 28.0, 33.0, &obs, n, &p);
     assert!(prof.collision_free && !prof.truncated, "{prof:?}");
@@ -128,10 +128,15 @@ fn slower_leader_brings_speed_to_its_speed_and_the_gap_is_kept() {
 
 #[test]
 fn slower_leader_is_approached_by_one_monotone_deceleration() {
-    let p = XtParams::default();
-    let n = 20;
-    // Ego at 30 m/s, leader's rear bumper 60 m ahead at 24 m/s, in the lane.
-    let obs = vec![car(1, 62.4, 0.0, 24.0, n)];
+    // Without the comfort band: one monotone deceleration.
+    let p = XtParams {
+        w_comfort: 0.0,
+        ..XtParams::default()
+    };
+    let n = 30; // 15 s: time to settle from the far start
+                // Ego at 30 m/s, leader's rear bumper 100 m ahead at 24 m/s, in the lane: farther than
+                // the comfortable gap g0 + T_c·v (80 m at 30 m/s), so no speed dip below the leader's.
+    let obs = vec![car(1, 102.4, 0.0, 24.0, n)];
     let prof = search(0.0, 30.0, 33.0, &obs, n, &p);
     assert!(prof.collision_free && !prof.truncated, "{prof:?}");
     assert!(max_penetration(&prof, &obs, &p, 10) <= 1e-6);
@@ -139,6 +144,16 @@ fn slower_leader_is_approached_by_one_monotone_deceleration() {
         assert!(w[1] <= w[0] + 0.05, "speeds up at step {k}: {:?}", prof.v);
     }
     assert!((prof.v[n] - 24.0).abs() <= 0.3, "v_N = {}", prof.v[n]);
+    // The comfort band (on by default) brakes earlier; the approach may then undershoot and
+    // recover, but it never exceeds the start speed, keeps clear, and ends near the leader.
+    let d = search(0.0, 30.0, 33.0, &obs, n, &XtParams::default());
+    assert!(d.collision_free && max_penetration(&d, &obs, &p, 10) <= 1e-6);
+    assert!(
+        d.v.iter().all(|&v| (20.0..=30.0 + 1e-9).contains(&v)),
+        "{:?}",
+        d.v
+    );
+    assert!((d.v[n] - 24.0).abs() <= 2.0, "v_N = {}", d.v[n]);
 }
 
 #[test]
@@ -282,6 +297,7 @@ fn random_maps_agree_with_exhaustive_search_over_acceleration_sequences() {
         w_speed: 0.0,
         w_accel: 0.0,
         w_jerk: 0.0,
+        w_comfort: 0.0,
         tail_time: 0.0,
         ..XtParams::default()
     };

@@ -1,6 +1,9 @@
 //! A statistical suite over seeded dense two-lane scenes (OMPL-style): one planning call per
 //! scene, rates asserted over the whole set. Every returned plan — optimised or fallback —
 //! is checked independently against the rectangles of the predicted obstacles and the road.
+//! The predictions it is checked against are the planner's own (`Plan::predictions`), which
+//! are checked here to differ from the scene's only as documented: capped covariances, and
+//! cars behind the ego in its lane slowed, never sped up.
 
 mod common;
 
@@ -51,7 +54,13 @@ fn two_hundred_dense_scenes_give_collision_free_plans() {
         let ego_lane_y = scene.road.lanes[scene.road.nearest_lane(scene.ego[Y])].center;
         for (a, b) in plan.predictions.iter().zip(&preds) {
             let follower = (b.poses[0][1] - ego_lane_y).abs() < 2.0 && b.poses[0][0] < scene.ego[X];
-            assert_eq!(a.cov, b.cov);
+            // Covariances are only ever capped (σx ≤ 3 m, σy ≤ 0.3 m by default).
+            let (cx, cy) = (settings.max_position_sigma, settings.max_lateral_sigma);
+            for (ca, cb) in a.cov.iter().zip(&b.cov) {
+                assert_eq!(ca[0], cb[0].min(cx * cx));
+                assert_eq!(ca[2], cb[2].min(cy * cy));
+                assert!(ca[1].abs() <= cb[1].abs());
+            }
             for (k, (pa, pb)) in a.poses.iter().zip(&b.poses).enumerate() {
                 assert_eq!((pa[1], pa[2]), (pb[1], pb[2]));
                 if follower {

@@ -98,8 +98,20 @@ pub struct XtParams {
     pub a_max: f64,
     /// Number of accelerations evenly spaced in `[a_min, a_max]` (≥ 2). Default 5.
     pub n_actions: usize,
-    /// Time headway `T` of the gap kept behind an obstacle \[s\]. Default 1.0.
+    /// Time headway `T` of the gap kept behind an obstacle \[s\]. Default 1.5 (the traffic's
+    /// own IDM time gap).
     pub headway: f64,
+    /// Comfortable time headway `T_c ≥ T` \[s\]: between `T_c·v` and `T·v` behind an obstacle
+    /// the profile pays [`Self::w_comfort`]`·d²/w` per check at depth `d` into the band of
+    /// width `w = (T_c − T)·v` (it is not a collision). Default 2.5. It makes the search approach a slower
+    /// leader early and settle at a comfortable gap, instead of holding its speed until the
+    /// hard gap forces full braking — which, replanned every cycle, never settles.
+    pub comfort_headway: f64,
+    /// Weight of the comfort band per check (per metre at full depth). Default 1.0. Without
+    /// the band the search holds its speed until the hard gap forces braking, and replanned
+    /// every 0.1 s that approach never settles: S1 in closed loop was still at 26.9 m/s behind
+    /// a 25 m/s leader at 10 s; with the band (and the tail paying for it too) 24.5 m/s.
+    pub w_comfort: f64,
     /// Standstill gap `g0` kept behind an obstacle \[m\]. Default 5.
     pub standstill_gap: f64,
     /// Gap `g_b` between the ego's rear bumper and an obstacle behind it \[m\]. Default 2.
@@ -144,7 +156,9 @@ impl Default for XtParams {
             a_min: -2.0,
             a_max: 2.0,
             n_actions: 5,
-            headway: 1.0,
+            headway: 1.5,
+            comfort_headway: 2.5,
+            w_comfort: 1.0,
             standstill_gap: 5.0,
             behind_gap: 2.0,
             ego_length: 4.8,
@@ -313,6 +327,13 @@ fn validate(
     at_least("tail_checks", 1, p.tail_checks)?;
     at_least("max_expansions", 1, p.max_expansions)?;
     non_negative("headway", p.headway)?;
+    non_negative("w_comfort", p.w_comfort)?;
+    if !(p.comfort_headway.is_finite() && p.comfort_headway >= p.headway) {
+        return Err(XtError::NotFinite {
+            field: "comfort_headway (must be finite and at least headway)",
+            value: p.comfort_headway,
+        });
+    }
     non_negative("standstill_gap", p.standstill_gap)?;
     non_negative("behind_gap", p.behind_gap)?;
     non_negative("ego_length", p.ego_length)?;
@@ -360,6 +381,7 @@ struct Occupancy {
     /// Checks per step.
     m: usize,
     headway: f64,
+    comfort_headway: f64,
     /// `[rear − g0, front + g_b + ℓ]` of the obstacles present at `t = 0`.
     init: Vec<[f64; 2]>,
     /// Step `k` owns spans `step[k]..step[k + 1]`.
@@ -447,6 +469,7 @@ impl Occupancy {
         Self {
             m,
             headway: p.headway,
+            comfort_headway: p.comfort_headway,
             init,
             step,
             ends,
@@ -479,6 +502,20 @@ impl Occupancy {
         self.depth(&self.tail[self.tail_start[q]..self.tail_start[q + 1]], s, v)
     }
 
+    /// Comfort-band depth cost `d²/w` at tail check `q` (see [`XtParams::comfort_headway`]).
+    fn tail_comfort(&self, q: usize, s: f64, v: f64) -> f64 {
+        let w = ((self.comfort_headway - self.headway) * v).max(1.0);
+        let mut c = 0.0;
+        for e in &self.tail[self.tail_start[q]..self.tail_start[q + 1]] {
+            let lo_c = e[0] - self.comfort_headway * v;
+            if s > lo_c && s < e[1] {
+                let d = (s - lo_c).min(w);
+                c += d * d / w;
+            }
+        }
+        c
+    }
+
     /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
     /// acceleration `a`, which ends at `(s1, v1)`.
     ///
@@ -486,11 +523,26 @@ impl Occupancy {
     /// `t` and `s(t)` is quadratic with `s'' = a`, so the signed distances to the edges are
     /// quadratics whose maximum over the step exceeds the larger end value by at most
     /// `max(0, ∓a)·Δt²/8`. A span whose distance bound stays below zero contributes nothing.
+    /// The bound uses the comfort headway, so the comfort band is skipped the same way.
+    /// Returns the collision penetration and the comfort-band depth.
     #[inline]
-    fn step_depth(&self, k: usize, dt: f64, s: f64, v: f64, a: f64, s1: f64, v1: f64) -> f64 {
+    fn step_depth(
+        &self,
+        k: usize,
+        dt: f64,
+        s: f64,
+        v: f64,
+        a: f64,
+        s1: f64,
+        v1: f64,
+    ) -> (f64, f64) {
         const MAX_CAND: usize = 16;
         let bulge = 0.125 * dt * dt;
-        let (t, pa, na) = (self.headway, a.max(0.0) * bulge, (-a).max(0.0) * bulge);
+        let (t, pa, na) = (
+            self.comfort_headway,
+            a.max(0.0) * bulge,
+            (-a).max(0.0) * bulge,
+        );
         let mut cand = [0u32; MAX_CAND];
         let mut nc = 0;
         let (first, last) = (self.step[k], self.step[k + 1]);
@@ -508,20 +560,29 @@ impl Occupancy {
             }
         }
         if nc == 0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
         let m = self.m;
-        let mut pen = 0.0;
+        let band = self.comfort_headway - self.headway;
+        let (mut pen, mut soft) = (0.0, 0.0);
         for j in 1..=m {
             let tau = dt * j as f64 / m as f64;
             let sj = s + v * tau + 0.5 * a * tau * tau;
             let vj = v + a * tau;
-            let mut d = 0.0;
+            let (mut d, mut c) = (0.0, 0.0);
             let mut add = |i: usize| {
                 let e = self.edges[i * m + j - 1];
                 let lo = e[0] - self.headway * vj;
                 if sj > lo && sj < e[1] {
                     d += (sj - lo).min(e[1] - sj);
+                }
+                let lo_c = e[0] - self.comfort_headway * vj;
+                if sj > lo_c && sj < e[1] {
+                    // Quadratic in the depth (a spring towards the comfortable gap), so the
+                    // approach is one smooth deceleration rather than brake, recover, brake.
+                    let w = (band * vj).max(1.0);
+                    let d = (sj - lo_c).min(w);
+                    c += d * d / w;
                 }
             };
             if nc == usize::MAX {
@@ -530,8 +591,9 @@ impl Occupancy {
                 cand[..nc].iter().for_each(|&i| add(i as usize));
             }
             pen += d;
+            soft += c;
         }
-        pen
+        (pen, soft)
     }
 }
 
@@ -698,9 +760,10 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
-    /// Applies `a` over step `k` from `(s, v)`; returns `(s', v', a_eff, penetration)`.
+    /// Applies `a` over step `k` from `(s, v)`; returns `(s', v', a_eff, penetration,
+    /// comfort-band depth)`.
     #[inline]
-    fn step(&self, k: usize, s: f64, v: f64, a: f64) -> (f64, f64, f64, f64) {
+    fn step(&self, k: usize, s: f64, v: f64, a: f64) -> (f64, f64, f64, f64, f64) {
         let dt = self.dt;
         let mut a = a;
         let v1 = v + a * dt;
@@ -712,13 +775,22 @@ impl Search<'_> {
         }
         let v1 = (v + a * dt).clamp(0.0, cap);
         let s1 = s + v * dt + 0.5 * a * dt * dt;
-        let pen = self.occ.step_depth(k, dt, s, v, a, s1, v1);
-        (s1, v1, a, pen)
+        let (pen, soft) = self.occ.step_depth(k, dt, s, v, a, s1, v1);
+        (s1, v1, a, pen, soft)
     }
 
-    fn stage_cost(&self, s: f64, s1: f64, v1: f64, a: f64, a_prev: f64, pen: f64) -> f64 {
+    fn stage_cost(
+        &self,
+        s: f64,
+        s1: f64,
+        v1: f64,
+        a: f64,
+        a_prev: f64,
+        pen: f64,
+        soft: f64,
+    ) -> f64 {
         let p = self.p;
-        -p.w_progress * (s1 - s).min(self.v_des * self.dt)
+        p.w_comfort * soft - p.w_progress * (s1 - s).min(self.v_des * self.dt)
             + p.w_speed * (v1 - self.v_des).powi(2)
             + p.w_accel * a * a
             + p.w_jerk * (a - a_prev).powi(2)
@@ -766,18 +838,21 @@ impl Search<'_> {
     }
 
     /// Terminal cost of ending at `(s, v)`: the tail of [`XtParams::tail_time`] at constant
-    /// speed, with its progress, speed tracking and collisions.
+    /// speed, with its collisions and comfort band.
     fn terminal(&self, s: f64, v: f64) -> f64 {
         let p = self.p;
         if p.tail_time <= 0.0 {
             return 0.0;
         }
-        let mut pen = 0.0;
+        let (mut pen, mut soft) = (0.0, 0.0);
         for i in 1..=p.tail_checks {
             let tau = p.tail_time * i as f64 / p.tail_checks as f64;
             pen += self.occ.tail_depth(i - 1, s + v * tau, v);
+            soft += self.occ.tail_comfort(i - 1, s + v * tau, v);
         }
-        p.w_tail_collision * pen
+        // The comfort band costs the same per second in the tail as inside the horizon.
+        let per_second = (p.tail_time / p.tail_checks as f64) / (self.dt / p.substeps as f64);
+        p.w_tail_collision * pen + p.w_comfort * per_second * soft
     }
 
     #[inline]
@@ -871,12 +946,12 @@ pub fn search_lane(
         let k = node.k as usize;
         let mut last_a = f64::NAN;
         for &a in &actions {
-            let (s1, v1, a_eff, pen) = sr.step(k, node.s, node.v, a);
+            let (s1, v1, a_eff, pen, soft) = sr.step(k, node.s, node.v, a);
             if a_eff == last_a {
                 continue;
             }
             last_a = a_eff;
-            let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen);
+            let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen, soft);
             if k + 1 == n {
                 g += sr.terminal(s1, v1);
             }
@@ -914,8 +989,8 @@ pub fn search_lane(
                 let k = node.k as usize;
                 let mut best: Option<Node> = None;
                 for &a in &actions {
-                    let (s1, v1, a_eff, pen) = sr.step(k, node.s, node.v, a);
-                    let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen);
+                    let (s1, v1, a_eff, pen, soft) = sr.step(k, node.s, node.v, a);
+                    let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen, soft);
                     if k + 1 == n {
                         g += sr.terminal(s1, v1);
                     }

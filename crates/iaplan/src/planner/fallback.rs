@@ -362,7 +362,7 @@ mod tests {
         assert!(hit.min_gap < 0.0 && !hit.collision_free());
         let off = check_plan(&p, &[ego(0.5, 20.0), ego(0.5, 20.0)], &us, &[], road, 1);
         assert!(off.road_margin < 0.0 && !off.collision_free());
-        let nan = check_plan(&p, &[ego(2.0, f64::NAN); 2], &us, &[], road);
+        let nan = check_plan(&p, &[ego(2.0, f64::NAN); 2], &us, &[], road, 1);
         assert!(!nan.finite && !nan.collision_free());
         assert!(in_collision(&p, &ego(2.0, 20.0), &[obstacle(1.0, 2.0)]));
     }

@@ -103,6 +103,21 @@ pub struct PlannerSettings {
     pub near_horizon_s: f64,
     /// Soft violations up to this size still count as optimal. Default 1e-4.
     pub soft_tolerance: f64,
+    /// The largest standard deviation along the road (x) the planner takes from a
+    /// prediction \[m\]; larger ones are scaled down to it (correlation kept). Default 3. A
+    /// calibrated predictor says that a car 10 s ahead may be anywhere within ±20 m (σ ≈ 12 m
+    /// in following traffic); taken at face value, such spreads block every lane change and
+    /// most of the road, although the plan's far end is replanned dozens of times before the
+    /// car gets there. The near-term uncertainty, which is what the car is committed to, stays
+    /// below the cap.
+    pub max_position_sigma: f64,
+    /// The largest standard deviation across the road (y) the planner takes \[m\]. Default
+    /// 0.3. The circles that cover the rectangles leave only 0.76 m between a car centred in
+    /// the next lane and the ego centred in its own (4 m lanes, 1.9 m cars); with a GP's
+    /// lateral σ of 0.6 m at 5 s the back-off κσ alone exceeds that, and driving beside any
+    /// car in the next lane — overtaking, or being overtaken — would count as a collision.
+    /// Lane changes of traffic are seen within a few cycles and the lateral mean follows them.
+    pub max_lateral_sigma: f64,
     /// Cars behind the ego in its lane follow it ([`crate::predict::interaction`]): they are
     /// left out of the X–T searches and of the NLP's collision rows, and the independent check
     /// predicts them no faster than the checked plan's own speed. Default true.
@@ -125,6 +140,8 @@ impl Default for PlannerSettings {
             near_horizon_s: 2.0,
             soft_tolerance: 1e-4,
             followers_yield: true,
+            max_position_sigma: 3.0,
+            max_lateral_sigma: 0.3,
         }
     }
 }
@@ -322,6 +339,8 @@ pub struct Planner {
     solver: Option<SqpSolver>,
     memory: Option<Memory>,
     lanes: LaneSelector,
+    /// Stages the trajectory has moved since the curvature estimate was last shifted.
+    curvature_lag: f64,
 }
 
 impl Planner {
@@ -353,6 +372,8 @@ impl Planner {
         for (name, v) in [
             ("limit_tolerance", settings.limit_tolerance),
             ("near_horizon_s", settings.near_horizon_s),
+            ("max_position_sigma", settings.max_position_sigma),
+            ("max_lateral_sigma", settings.max_lateral_sigma),
             ("soft_tolerance", settings.soft_tolerance),
             ("lanes.min_hold_s", settings.lanes.min_hold_s),
             ("lanes.switch_cost", settings.lanes.switch_cost),
@@ -368,6 +389,7 @@ impl Planner {
             solver: None,
             memory: None,
             lanes: LaneSelector::default(),
+            curvature_lag: 0.0,
         })
     }
 
@@ -385,6 +407,7 @@ impl Planner {
     pub fn reset(&mut self) {
         self.memory = None;
         self.lanes.reset();
+        self.curvature_lag = 0.0;
         if let Some(s) = self.solver.as_mut() {
             s.reset_curvature();
         }
@@ -447,6 +470,15 @@ impl Planner {
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
         self.validate(sc)?;
+        let capped = cap_uncertainty(
+            sc.obstacles,
+            self.settings.max_position_sigma,
+            self.settings.max_lateral_sigma,
+        );
+        let sc = &Scene {
+            obstacles: &capped,
+            ..*sc
+        };
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let p = self.params;
         // A new episode when time does not advance.
@@ -559,12 +591,19 @@ impl Planner {
 
         // Solve.
         let t2 = Instant::now();
+        // The curvature estimate moves by whole stages: the fractional shifts of fast
+        // replanning accumulate until they make one.
+        self.curvature_lag += shift_steps;
         let solver = match self.solver.as_mut() {
             Some(s) => {
-                if shift_steps >= 0.5 {
-                    for _ in 0..(shift_steps.round() as usize).min(n) {
-                        s.shift_curvature();
-                    }
+                let mut moved = 0;
+                while self.curvature_lag >= 0.5 && moved < n {
+                    s.shift_curvature();
+                    self.curvature_lag -= 1.0;
+                    moved += 1;
+                }
+                if moved == n {
+                    self.curvature_lag = 0.0;
                 }
                 s
             }
@@ -573,6 +612,11 @@ impl Planner {
                     .map_err(|e| PlanError::Settings(e.to_string()))?,
             ),
         };
+        if cold {
+            // A cold start's trajectory has nothing to do with the learned curvature.
+            solver.reset_curvature();
+            self.curvature_lag = 0.0;
+        }
         let wanted = if cold {
             &self.settings.cold_solver
         } else {
@@ -752,6 +796,32 @@ impl Planner {
         });
         plan
     }
+}
+
+/// The obstacles with each position covariance scaled down so that σx ≤ `cap_x` and
+/// σy ≤ `cap_y` (σxy scaled with them, so it stays positive semi-definite).
+fn cap_uncertainty(
+    obstacles: &[ObstaclePrediction],
+    cap_x: f64,
+    cap_y: f64,
+) -> Vec<ObstaclePrediction> {
+    let (cx2, cy2) = (cap_x * cap_x, cap_y * cap_y);
+    obstacles
+        .iter()
+        .map(|o| {
+            let mut o = o.clone();
+            for c in &mut o.cov {
+                let (sx, sy) = (c[0].min(cx2), c[2].min(cy2));
+                let scale = if c[0] > 0.0 && c[2] > 0.0 {
+                    ((sx * sy) / (c[0] * c[2])).sqrt()
+                } else {
+                    1.0
+                };
+                *c = [sx, c[1] * scale, sy];
+            }
+            o
+        })
+        .collect()
 }
 
 /// The obstacles with the followers' predictions capped at the ego's `speeds`.

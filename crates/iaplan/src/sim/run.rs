@@ -15,7 +15,7 @@
 
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
-use crate::predict::{constant_velocity, CvNoise};
+use crate::predict::{constant_velocity, CvNoise, GpParams, Predictor};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
 use crate::sim::plant::{Plant, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
@@ -57,13 +57,15 @@ impl Default for RunOptions {
 /// How the ego predicts the traffic it perceives.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Prediction {
+    /// A Gaussian process over each car's observed history (the default, SPEC §5).
+    GaussianProcess(GpParams),
     /// Constant velocity with growing uncertainty.
     ConstantVelocity(CvNoise),
 }
 
 impl Default for Prediction {
     fn default() -> Self {
-        Self::ConstantVelocity(CvNoise::default())
+        Self::GaussianProcess(GpParams::default())
     }
 }
 
@@ -163,7 +165,15 @@ pub fn run(
     )
     .map_err(|e| setup("plant", e.to_string()))?;
     let mut tracker =
-        Tracker::new(&p, opts.tracking.clone()).map_err(|e| setup("tracker", e.to_string()))?;
+        Tracker::new(&p, opts.tracking).map_err(|e| setup("tracker", e.to_string()))?;
+    let mut gp = match &opts.prediction {
+        Prediction::GaussianProcess(g) => {
+            g.validate()
+                .map_err(|e| setup("prediction", e.to_string()))?;
+            Some(Predictor::new(*g))
+        }
+        Prediction::ConstantVelocity(_) => None,
+    };
     let mut traffic = Traffic::new(s);
     let mut metrics = MetricsRecorder::default();
     let mut trace = opts.trace.then(Trace::new);
@@ -189,11 +199,16 @@ pub fn run(
         if i % replan_every == 0 && i < total_steps {
             let observed =
                 traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
-            let preds: Vec<_> = match &opts.prediction {
-                Prediction::ConstantVelocity(noise) => observed
+            let preds: Vec<_> = match (&opts.prediction, gp.as_mut()) {
+                (_, Some(gp)) => {
+                    gp.observe(t, &observed);
+                    gp.predict(n, dt_plan)
+                }
+                (Prediction::ConstantVelocity(noise), None) => observed
                     .iter()
                     .map(|v| constant_velocity(v, n, dt_plan, *noise))
                     .collect(),
+                (Prediction::GaussianProcess(_), None) => unreachable!("set up above"),
             };
             let new = planner
                 .plan(&Scene {
