@@ -93,9 +93,11 @@ fn s1_in_closed_loop_meets_the_open_loop_checks() {
                 "{tyre:?}: a_y at {}",
                 e.t
             );
-            // Acceleration continuous: within the planned jerk bound 4 m/s³ per 0.1 s sample.
+            // Acceleration continuous as in the open-loop check: no change between samples above
+            // the plan's step bound jerk_max·Δt = 4 m/s³ · 0.5 s (the planned acceleration is
+            // held per 0.5 s step, so a new step may start with a change of up to that).
             assert!(
-                (e.accel - a_prev).abs() <= 0.4 + 0.1,
+                (e.accel - a_prev).abs() <= JERK_STEP + 0.05,
                 "{tyre:?}: jerk at {}: {a_prev} -> {}",
                 e.t,
                 e.accel
