@@ -14,6 +14,10 @@
 //! `fallback` (what was returned instead of the optimiser's plan, and why), `timings` (per
 //! stage, ms) and `lanes` (each candidate lane's score). `solve_ms` is the time of the whole
 //! planning call (heuristic, formulation, solve and check).
+//!
+//! State between requests: the planner's warm start and held lane, and each vehicle's
+//! observed history (by `id`) for the Gaussian-process prediction. `reset: true`, a request
+//! whose `t` does not increase, or a different ego size start a new episode.
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -473,12 +477,16 @@ pub fn predict(vehicles: &[ObservedVehicle], n: usize, dt: f64) -> Vec<ObstacleP
         .collect()
 }
 
-/// The planning service: one planner kept across the requests of an episode.
+/// The planning service: one planner and one predictor kept across the requests of an
+/// episode. Vehicles are predicted by the Gaussian-process predictor over the histories the
+/// requests build up (constant velocity until a vehicle has a few observations).
 #[derive(Debug)]
 pub struct Service {
     base: VehicleParams,
     settings: crate::planner::PlannerSettings,
     planner: Planner,
+    predictor: crate::predict::Predictor,
+    last_t: Option<f64>,
 }
 
 impl Service {
@@ -492,6 +500,8 @@ impl Service {
             base: params,
             settings,
             planner,
+            predictor: crate::predict::Predictor::new(crate::predict::GpParams::default()),
+            last_t: None,
         })
     }
 
@@ -512,12 +522,28 @@ impl Service {
         }
         if p != *self.planner.params() {
             self.planner = Planner::new(p, self.settings.clone())?;
-        } else if req.reset {
+            self.predictor.reset();
+        } else if req.reset || self.last_t.is_some_and(|t| req.t <= t) {
             self.planner.reset();
+            self.predictor.reset();
         }
+        self.last_t = Some(req.t);
         let road = req.road();
         let fs = &self.settings.formulation;
-        let preds = predict(&req.observed(), fs.n, fs.dt);
+        let observed = req.observed();
+        self.predictor.observe(req.t, &observed);
+        let mut preds = self.predictor.predict(fs.n, fs.dt);
+        if preds.len() != observed.len() {
+            // A vehicle the predictor could not use (it skips unusable samples) is predicted
+            // at constant velocity, so that every vehicle of the request is planned around.
+            let have: Vec<u64> = preds.iter().map(|o| o.id).collect();
+            let missing: Vec<_> = observed
+                .iter()
+                .filter(|v| !have.contains(&v.id))
+                .copied()
+                .collect();
+            preds.extend(predict(&missing, fs.n, fs.dt));
+        }
         let scene = Scene {
             t: req.t,
             road: &road,

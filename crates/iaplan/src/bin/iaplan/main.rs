@@ -28,6 +28,12 @@ enum Command {
         after_help = "Examples:\n  iaplan plan request.json\n  iaplan plan - < request.json\n  iaplan plan --s1 > s1_request.json\n\nThe request is one JSON object: t, road.lanes[{center, width}], ego{x, y, heading, vx, vy,\nyaw_rate, steer, accel}, vehicles[{id, x, y, heading, speed, length, width}],\ndesired_speed, target_lane (null or a lane index). x, y are rectangle centres."
     )]
     Plan(PlanArgs),
+    /// The planning service (SPEC §10): one JSON request per line on stdin, one JSON response
+    /// per line on stdout.
+    #[command(
+        after_help = "Examples:\n  iaplan serve < requests.jsonl > responses.jsonl\n  iaplan plan --s1 | tr -d '\\n' | iaplan serve\n\nState is kept between requests (histories for prediction, the warm start, the held lane);\n\"reset\": true starts a new episode. A line that cannot be used gets {\"error\": \"...\"}."
+    )]
+    Serve,
     /// Run one closed-loop scenario (a scenario file, or the built-in s1 / e2).
     #[command(
         after_help = "Examples:\n  iaplan sim --builtin s1\n  iaplan sim --builtin e2 --seed 3 --out out/e2-3\n  iaplan sim my_scenario.toml --json\n  iaplan sim --builtin e2 --seed 3 --write-scenario e2-3.toml   # then: iaplan sim e2-3.toml\n\nWrites trace.csv (SPEC §9), summary.json (SPEC §8 metrics) and scenario.toml into --out."
@@ -187,6 +193,7 @@ fn main() {
         Command::Demo(a) => cmd_demo(a),
         Command::Plan(a) => cmd_plan(a),
         Command::Sim(a) => cmd_sim(a),
+        Command::Serve => cmd_serve(),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
     };
@@ -266,6 +273,37 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
             .with_context(|| format!("writing {}", out.display()))?;
     }
     println!("{line}");
+    Ok(())
+}
+
+fn cmd_serve() -> Result<()> {
+    use std::io::{BufRead, Write};
+    let mut service = iaplan::service::Service::new(
+        iaplan::vehicle::VehicleParams::default(),
+        iaplan::planner::PlannerSettings::default(),
+    )?;
+    let stdin = std::io::stdin();
+    let mut out = std::io::stdout().lock();
+    for line in stdin.lock().lines() {
+        let line = match line {
+            Ok(l) => l,
+            Err(e) => {
+                // Not UTF-8: answer and go on.
+                writeln!(
+                    out,
+                    "{}",
+                    iaplan::service::error_line(&format!("unreadable line: {e}"))
+                )?;
+                out.flush()?;
+                continue;
+            }
+        };
+        if line.trim().is_empty() {
+            continue;
+        }
+        writeln!(out, "{}", service.handle_line(&line))?;
+        out.flush()?;
+    }
     Ok(())
 }
 
