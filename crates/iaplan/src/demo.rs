@@ -1,5 +1,6 @@
 //! The README's main job (`iaplan demo`): the paper's S1 answered through the planning
-//! service's own code path, with the plan and its pictures written to an output folder.
+//! service's own code path, with the plan and its pictures written to an output folder, and
+//! one seed of the paper's E2 dense traffic in closed loop with its trace and metrics.
 
 use std::path::{Path, PathBuf};
 
@@ -69,6 +70,51 @@ pub fn run_s1(out: &Path) -> Result<S1Report, DemoError> {
         response,
         plan,
         files,
+    })
+}
+
+/// What the E2 part of the demo found and wrote.
+#[derive(Debug, Clone)]
+pub struct E2Report {
+    /// The run's metrics.
+    pub metrics: crate::sim::metrics::Metrics,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+    /// The run itself (for the replay).
+    pub result: crate::sim::run::RunResult,
+    /// The scenario run.
+    pub scenario: crate::sim::scenario::Scenario,
+}
+
+/// Runs E2 with `seed` in closed loop and writes `e2_trace.csv`, `e2_summary.json` and
+/// `e2_scenario.toml` into `out`; `progress(t)` every simulated second.
+pub fn run_e2(out: &Path, seed: u64, progress: &mut dyn FnMut(f64)) -> Result<E2Report, DemoError> {
+    let scenario = crate::sim::scenario::Scenario::e2(seed);
+    let opts = crate::sim::run::RunOptions {
+        keep_plans: true,
+        ..Default::default()
+    };
+    let result = crate::sim::run::run(&scenario, &opts, progress)
+        .map_err(|e| DemoError::Plan(e.to_string()))?;
+    let mut files = Vec::new();
+    if let Some(tr) = &result.trace {
+        write(out.join("e2_trace.csv"), tr.as_str().as_bytes(), &mut files)?;
+    }
+    write(
+        out.join("e2_summary.json"),
+        &pretty(&result.metrics),
+        &mut files,
+    )?;
+    write(
+        out.join("e2_scenario.toml"),
+        scenario.to_toml().as_bytes(),
+        &mut files,
+    )?;
+    Ok(E2Report {
+        metrics: result.metrics.clone(),
+        files,
+        result,
+        scenario,
     })
 }
 

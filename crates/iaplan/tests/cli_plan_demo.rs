@@ -112,8 +112,10 @@ fn demo_writes_the_plan_and_the_pictures() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["target_lane"], 0);
-    assert!((v["y_end_m"].as_f64().unwrap() - 2.0).abs() < 0.3);
+    assert_eq!(v["s1"]["target_lane"], 0);
+    assert!((v["s1"]["y_end_m"].as_f64().unwrap() - 2.0).abs() < 0.3);
+    assert_eq!(v["e2"]["collisions"], 0);
+    assert_eq!(v["e2"]["reached_end"], true);
     let files: Vec<String> = v["files"]
         .as_array()
         .unwrap()
@@ -129,6 +131,9 @@ fn demo_writes_the_plan_and_the_pictures() {
         "fig10_speed_accel.png",
         "fig11_distances.svg",
         "fig11_distances.png",
+        "e2_trace.csv",
+        "e2_summary.json",
+        "e2_scenario.toml",
     ] {
         let path = dir.join(name);
         assert!(
@@ -140,6 +145,11 @@ fn demo_writes_the_plan_and_the_pictures() {
             assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name}");
         } else if name.ends_with(".svg") {
             assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{name}");
+        } else if name.ends_with(".csv") {
+            assert!(bytes.starts_with(b"t,id,x,y,heading,speed,length,width"));
+        } else if name.ends_with(".toml") {
+            iaplan::sim::scenario::Scenario::from_toml(std::str::from_utf8(&bytes).unwrap())
+                .unwrap();
         } else {
             serde_json::from_slice::<serde_json::Value>(&bytes).unwrap();
         }

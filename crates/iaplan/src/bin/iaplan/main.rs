@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// The paper's S1: plan the merge, write the request, the answer and Fig. 9-11.
+    /// The paper's S1 (one plan, Fig. 9-11) and one E2 seed in closed loop, into --out.
     #[command(after_help = "Examples:\n  iaplan demo\n  iaplan demo --out my-folder --json")]
     Demo(DemoArgs),
     /// Answer one planning request (SPEC §10's JSON) with one response line.
@@ -112,6 +112,9 @@ struct DemoArgs {
     /// Output folder.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
+    /// Seed of the E2 run.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     json: bool,
@@ -208,26 +211,40 @@ fn cmd_demo(a: DemoArgs) -> Result<()> {
     let plan = &report.plan;
     let last = plan.states.last().context("empty plan")?;
     let centre = iaplan::geometry::Rect::ego(&iaplan::vehicle::VehicleParams::default(), last);
+    let quiet = a.json;
+    let mut progress = |t: f64| {
+        if !quiet {
+            eprint!("\r  E2 seed {}: simulated {t:4.0} s", a.seed);
+        }
+    };
+    let e2 = iaplan::demo::run_e2(&a.out, a.seed, &mut progress)?;
+    if !quiet {
+        eprintln!();
+    }
     let files: Vec<String> = report
         .files
         .iter()
+        .chain(&e2.files)
         .map(|f| f.display().to_string())
         .collect();
+    let m = &e2.metrics;
     if a.json {
         let json = serde_json::json!({
-            "scenario": "s1",
-            "status": plan.status.as_str(),
-            "target_lane": plan.target_lane,
-            "y_end_m": centre.cy,
-            "speed_end_mps": last[iaplan::vehicle::VX],
-            "min_gap_m": plan.check.min_gap,
-            "plan_ms": plan.timings.total_ms,
+            "s1": {
+                "status": plan.status.as_str(),
+                "target_lane": plan.target_lane,
+                "y_end_m": centre.cy,
+                "speed_end_mps": last[iaplan::vehicle::VX],
+                "min_gap_m": plan.check.min_gap,
+                "plan_ms": plan.timings.total_ms,
+            },
+            "e2": m,
             "files": files,
         });
         println!("{json}");
         return Ok(());
     }
-    println!("S1 (merge right between car1 and car2 for the exit):");
+    println!("S1 (merge right between car1 and car2 for the exit), one plan:");
     println!(
         "  status {}, target lane {} (0 = right), planned in {:.2} ms",
         plan.status.as_str(),
@@ -239,6 +256,16 @@ fn cmd_demo(a: DemoArgs) -> Result<()> {
         centre.cy,
         last[iaplan::vehicle::VX],
         plan.check.min_gap
+    );
+    println!("E2 (3000 m, 40 cars, seed {}), closed loop:", a.seed);
+    println!(
+        "  reached x = 3000 m in {} s at {:.1} m/s mean; {} lane changes; {} collisions; plan p50 {:.2} ms, p99 {:.2} ms",
+        m.travel_time_s.map_or("-".to_string(), |t| format!("{t:.1}")),
+        m.mean_speed,
+        m.lane_changes,
+        m.collisions,
+        m.plan_p50_ms,
+        m.plan_p99_ms
     );
     println!("  wrote:");
     for f in files {
