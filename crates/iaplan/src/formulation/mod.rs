@@ -110,7 +110,10 @@ pub struct Weights {
     pub jerk: f64,
     /// Lateral acceleration `a_y²` per step (our extension: comfort; without it the model's
     /// coupling of lateral and longitudinal motion lets the optimiser weave at the rollover
-    /// limit to change speed without paying for acceleration). Default 2.
+    /// limit to change speed without paying for acceleration). Default 20: with 2, IPOPT
+    /// found such weaving plans (|a_y| at the 6.39 m/s² limit) 0.2–0.4 % cheaper than the
+    /// straight ones once the final speed is capped by the reference's, and capped real-time
+    /// solves in closed loop drifted into them.
     pub lateral_accel: f64,
     /// Terminal lane centring `(y_N − y_target)²` (our extension). Default 20.
     pub terminal_lane: f64,
@@ -132,7 +135,7 @@ impl Default for Weights {
             speed: 10.0,
             lane: 2.0,
             jerk: 20.0,
-            lateral_accel: 2.0,
+            lateral_accel: 20.0,
             terminal_lane: 20.0,
             terminal_heading: 200.0,
             terminal_speed: 100.0,

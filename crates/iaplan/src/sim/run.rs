@@ -143,14 +143,39 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunResult, SimError> {
+    let mut planner =
+        Planner::new(opts.vehicle, opts.planner.clone()).map_err(|e| SimError::Setup {
+            what: "planner",
+            message: e.to_string(),
+        })?;
+    run_with(s, opts, &mut planner, progress)
+}
+
+/// Anything that plans one cycle the way [`Planner::plan`] does, so that the closed loop
+/// can drive other planners (the baseline) on identical traffic.
+pub trait MotionPlanner {
+    /// Plans one cycle.
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError>;
+}
+
+impl MotionPlanner for Planner {
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        Planner::plan(self, sc)
+    }
+}
+
+/// [`run`] with a given planner (`opts.planner` is then unused, except for the horizon `n`
+/// and step `dt` of the predictions, which must match the planner's).
+pub fn run_with(
+    s: &Scenario,
+    opts: &RunOptions,
+    planner: &mut dyn MotionPlanner,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunResult, SimError> {
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
     let setup = |what: &'static str, e: String| SimError::Setup { what, message: e };
-    let mut planner = Planner::new(p, opts.planner.clone()).map_err(|e| SimError::Setup {
-        what: "planner",
-        message: e.to_string(),
-    })?;
     let tyre = match s.sim.tyre {
         TyreSpec::Linear => TyreModel::Linear,
         TyreSpec::Fiala => TyreModel::Fiala { mu: s.sim.mu },
