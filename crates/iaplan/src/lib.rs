@@ -10,6 +10,7 @@ pub mod io;
 pub mod planner;
 pub mod plot;
 pub mod predict;
+pub mod replay;
 pub mod scene;
 pub mod service;
 pub mod sim;
