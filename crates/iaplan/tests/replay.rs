@@ -248,7 +248,8 @@ fn the_page_runs_in_headless_chromium_without_errors() {
     // Two playback seconds per virtual second: about 10 s into the run after 5 s.
     let url = format!("{base}?autoplay=1&rate=2");
 
-    // The DOM after five seconds of (virtual) playback.
+    // The DOM after five seconds of (virtual) playback; the page's self-test presses the
+    // space bar twice and resizes the top view on the way.
     let (dom, err) = chromium(
         &bin,
         &dir,
@@ -257,7 +258,7 @@ fn the_page_runs_in_headless_chromium_without_errors() {
             "--virtual-time-budget=5000".into(),
             "--window-size=1280,800".into(),
             "--dump-dom".into(),
-            url.clone(),
+            format!("{url}&selftest=1"),
         ],
     );
     let errors = page_errors(&err, &base);
@@ -277,6 +278,7 @@ fn the_page_runs_in_headless_chromium_without_errors() {
     let frame = state["frame"].as_u64().unwrap();
     assert!(frame > 0, "the animation did not advance: {state}");
     assert!(state["frames_drawn"].as_u64().unwrap() > 10, "{state}");
+    assert_eq!(state["selftest"], "ok", "{state}");
 
     // A small window (another layout), paused at 15 s: drawn once, without errors.
     let (dom, err) = chromium(

@@ -55,7 +55,8 @@
     last: null,
     hover: null,
     alpha: 0,
-    lateral: 0
+    lateral: 0,
+    selftest: null
   };
   var ZMIN = 50, ZMAX = 1000;
   function zoomToWindow(z) { return ZMIN * Math.pow(ZMAX / ZMIN, z / 100); }
@@ -325,8 +326,15 @@
           g.fill();
         }
         if (labels || isEgo) {
-          g.fillStyle = isEgo ? EGO : "#aebdca";
-          g.fillText(isEgo ? "ego" : String(c[0]), sx(c[1]), sy(c[2]) - sz.width * scale * k / 2 - 4);
+          // A halo of the asphalt's colour keeps the label readable over lane markings.
+          var text = isEgo ? "ego" : String(c[0]);
+          var ly = sy(c[2]) - sz.width * scale * k / 2 - 4;
+          g.lineWidth = 3;
+          g.lineJoin = "round";
+          g.strokeStyle = "#2f3b45";
+          g.strokeText(text, sx(c[1]), ly);
+          g.fillStyle = isEgo ? EGO : "#d5dee6";
+          g.fillText(text, sx(c[1]), ly);
         }
       });
     }
@@ -582,7 +590,8 @@
       plan: planAt[S.frame] === undefined ? -1 : planAt[S.frame],
       frames_drawn: S.drawn,
       errors: errs.count,
-      error_messages: errs.messages
+      error_messages: errs.messages,
+      selftest: S.selftest
     });
   }
   function draw() {
@@ -740,4 +749,30 @@
   setPlaying(params.get("autoplay") !== "0");
   advance(performance.now());
   window.requestAnimationFrame(loop);
+
+  // ?selftest=1 (for the headless test): the space bar toggles playback twice, a resize
+  // redraws at the new size; the outcome goes into #state.
+  if (params.get("selftest") === "1") {
+    window.setTimeout(function () {
+      var fails = [];
+      var space = function () {
+        document.body.dispatchEvent(new KeyboardEvent("keydown", { key: " ", code: "Space", bubbles: true, cancelable: true }));
+      };
+      var before = S.playing;
+      space();
+      if (S.playing === before) fails.push("space did not toggle playback");
+      space();
+      if (S.playing !== before) fails.push("space did not toggle back");
+      var drawn = S.drawn;
+      el.top.parentNode.style.flex = "0 0 200px";
+      window.dispatchEvent(new Event("resize"));
+      advance(performance.now());
+      if (S.drawn === drawn) fails.push("no redraw after resize");
+      if (dims.top.h !== 200) fails.push("top view is " + dims.top.h + " px high after resize, not 200");
+      el.top.parentNode.style.flex = "";
+      resize();
+      S.selftest = fails.length ? fails.join("; ") : "ok";
+      S.dirty = true;
+    }, 300);
+  }
 })();
