@@ -39,6 +39,24 @@
 //! (`κ = 2.447`, √χ²₂(0.95)), `angle` the direction of `a` from +x.
 //!
 //! When the run kept no trace, the frames hold the ego only.
+//!
+//! # Use
+//!
+//! ```text
+//! let opts = RunOptions { keep_plans: true, ..Default::default() };
+//! let result = iaplan::sim::run::run(&scenario, &opts, &mut |_| {})?;
+//! let data = replay_data(&scenario, &result, &opts.vehicle);
+//! write_replay_html(Path::new("replay.html"), &data, "E2, seed 0")?;
+//! ```
+//!
+//! The page plays on load. Keys: space play/pause, ←/→ one step (shift: ten), +/− zoom;
+//! clicking a chart or the road overview jumps there; the mouse wheel zooms the top view.
+//! URL parameters: `autoplay=0` starts paused, `rate=0.25…8` the playback speed, `t=` the start
+//! time \[s\], `window=50…1000` the top view's width \[m\], `lateral=1…4` a fixed lateral
+//! stretch of the top view (default: ×2 when the road would be thin, one affine map, so
+//! rectangles overlap on screen exactly when they do on the road), `debug=1` shows the state
+//! line, `selftest=1` runs the page's keyboard and resize self-test (for the headless test).
+//! The page writes its state (frame, frames drawn, error count) into `<pre id="state">`.
 
 use std::path::Path;
 
