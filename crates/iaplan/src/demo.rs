@@ -87,7 +87,7 @@ pub struct E2Report {
 }
 
 /// Runs E2 with `seed` in closed loop and writes `e2_trace.csv`, `e2_summary.json` and
-/// `e2_scenario.toml` into `out`; `progress(t)` every simulated second.
+/// `e2_scenario.toml` and the browser replay `e2_replay.html` into `out`; `progress(t)` every simulated second.
 pub fn run_e2(out: &Path, seed: u64, progress: &mut dyn FnMut(f64)) -> Result<E2Report, DemoError> {
     let scenario = crate::sim::scenario::Scenario::e2(seed);
     let opts = crate::sim::run::RunOptions {
@@ -110,6 +110,9 @@ pub fn run_e2(out: &Path, seed: u64, progress: &mut dyn FnMut(f64)) -> Result<E2
         scenario.to_toml().as_bytes(),
         &mut files,
     )?;
+    let data = crate::replay::replay_data(&scenario, &result, &opts.vehicle);
+    let html = crate::replay::replay_html(&data, &format!("E2, seed {seed}: IA planner"));
+    write(out.join("e2_replay.html"), html.as_bytes(), &mut files)?;
     Ok(E2Report {
         metrics: result.metrics.clone(),
         files,

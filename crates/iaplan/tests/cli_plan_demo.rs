@@ -134,6 +134,7 @@ fn demo_writes_the_plan_and_the_pictures() {
         "e2_trace.csv",
         "e2_summary.json",
         "e2_scenario.toml",
+        "e2_replay.html",
     ] {
         let path = dir.join(name);
         assert!(
@@ -147,6 +148,9 @@ fn demo_writes_the_plan_and_the_pictures() {
             assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{name}");
         } else if name.ends_with(".csv") {
             assert!(bytes.starts_with(b"t,id,x,y,heading,speed,length,width"));
+        } else if name.ends_with(".html") {
+            let html = String::from_utf8_lossy(&bytes);
+            assert!(html.contains("iaplan-replay/1") && !html.contains("https://"));
         } else if name.ends_with(".toml") {
             iaplan::sim::scenario::Scenario::from_toml(std::str::from_utf8(&bytes).unwrap())
                 .unwrap();

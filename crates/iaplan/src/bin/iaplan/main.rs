@@ -44,6 +44,11 @@ enum Command {
         after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json"
     )]
     E2(E2Args),
+    /// Run a scenario and write its browser replay (one self-contained HTML file).
+    #[command(
+        after_help = "Examples:\n  iaplan replay --builtin e2 --seed 3 --out out/e2-3.html\n  iaplan replay my_scenario.toml --out my.html\n\nOpen the file in any browser (no network needed): play/pause (space), speed, scrubber, zoom."
+    )]
+    Replay(ReplayArgs),
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
     #[command(
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
@@ -175,6 +180,22 @@ struct SimArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// A scenario file (.toml or .json).
+    #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
+    scenario: Option<PathBuf>,
+    /// A built-in scenario instead of a file.
+    #[arg(long, value_enum)]
+    builtin: Option<BuiltinArg>,
+    /// Seed of the built-in E2.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The HTML file to write.
+    #[arg(long, default_value = "out/replay.html")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args, Debug)]
 struct E2Args {
     /// Seeds, half-open: 0..20 is twenty seeds.
     #[arg(long, default_value = "0..20")]
@@ -197,6 +218,7 @@ fn main() {
         Command::Plan(a) => cmd_plan(a),
         Command::Sim(a) => cmd_sim(a),
         Command::Serve => cmd_serve(),
+        Command::Replay(a) => cmd_replay(a),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
     };
@@ -303,6 +325,39 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     Ok(())
 }
 
+fn load_scenario(
+    file: &Option<PathBuf>,
+    builtin: Option<BuiltinArg>,
+    seed: u64,
+) -> Result<iaplan::sim::scenario::Scenario> {
+    use iaplan::sim::scenario::Scenario;
+    Ok(match (file, builtin) {
+        (Some(path), _) => Scenario::load(path)?,
+        (None, Some(BuiltinArg::S1)) => Scenario::s1(),
+        (None, Some(BuiltinArg::E2)) => Scenario::e2(seed),
+        (None, None) => bail!("give a scenario file or --builtin s1|e2"),
+    })
+}
+
+fn cmd_replay(a: ReplayArgs) -> Result<()> {
+    let scenario = load_scenario(&a.scenario, a.builtin, a.seed)?;
+    let opts = iaplan::sim::run::RunOptions {
+        keep_plans: true,
+        ..Default::default()
+    };
+    let duration = scenario.duration_s;
+    let result = iaplan::sim::run::run(&scenario, &opts, &mut |t| {
+        eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
+    })?;
+    eprintln!();
+    let data = iaplan::replay::replay_data(&scenario, &result, &opts.vehicle);
+    let title = format!("{} (seed {}): IA planner", scenario.name, scenario.seed);
+    iaplan::replay::write_replay_html(&a.out, &data, &title)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
+
 fn cmd_serve() -> Result<()> {
     use std::io::{BufRead, Write};
     let mut service = iaplan::service::Service::new(
@@ -335,13 +390,8 @@ fn cmd_serve() -> Result<()> {
 }
 
 fn cmd_sim(a: SimArgs) -> Result<()> {
-    use iaplan::sim::scenario::{Scenario, TyreSpec};
-    let mut scenario = match (&a.scenario, a.builtin) {
-        (Some(path), _) => Scenario::load(path)?,
-        (None, Some(BuiltinArg::S1)) => Scenario::s1(),
-        (None, Some(BuiltinArg::E2)) => Scenario::e2(a.seed),
-        (None, None) => bail!("give a scenario file or --builtin s1|e2"),
-    };
+    use iaplan::sim::scenario::TyreSpec;
+    let mut scenario = load_scenario(&a.scenario, a.builtin, a.seed)?;
     if let Some(t) = a.tyre {
         scenario.sim.tyre = match t {
             TyreArg::Linear => TyreSpec::Linear,
