@@ -15,11 +15,15 @@
 //! ```
 
 mod figures;
+mod style;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
+
+use style::DrawResult;
 
 /// One vehicle's rectangle over the horizon.
 #[derive(Debug, Clone, PartialEq)]
@@ -139,27 +143,72 @@ impl Figure {
 /// Returns the six paths in that order (SVG before PNG).
 pub fn write_plan_figures(dir: &Path, fig: &PlanFigure) -> Result<Vec<PathBuf>, PlotError> {
     validate(fig)?;
+    prepare(dir)?;
+    let mut written = Vec::with_capacity(2 * Figure::ALL.len());
+    for which in Figure::ALL {
+        write_svg_png(
+            dir,
+            which.stem(),
+            which.size(),
+            &PlanDrawing(which, fig),
+            &mut written,
+        )?;
+    }
+    Ok(written)
+}
+
+/// One plan figure, ready to draw.
+struct PlanDrawing<'a>(Figure, &'a PlanFigure);
+
+impl Drawing for PlanDrawing<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let PlanDrawing(which, fig) = *self;
+        match which {
+            Figure::TopView => figures::top_view(root, fig),
+            Figure::SpeedAccel => figures::speed_accel(root, fig),
+            Figure::Distances => figures::distances(root, fig),
+        }
+    }
+}
+
+/// A figure that draws itself on any plotters backend, so that one drawing gives both the SVG
+/// and the PNG. The canvas is filled white before and presented after [`Drawing::draw`].
+pub(crate) trait Drawing {
+    /// Draws the whole figure on `root`.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB>;
+}
+
+/// Registers the embedded font and creates `dir`: what every `write_*` does after validating.
+pub(crate) fn prepare(dir: &Path) -> Result<(), PlotError> {
     register_font()?;
     std::fs::create_dir_all(dir).map_err(|source| PlotError::Io {
         file: dir.to_path_buf(),
         source,
-    })?;
-    let mut written = Vec::with_capacity(2 * Figure::ALL.len());
-    for which in Figure::ALL {
-        let svg_path = dir.join(format!("{}.svg", which.stem()));
-        let svg = render_svg(which, fig).map_err(|message| PlotError::Render {
-            file: svg_path.clone(),
-            message,
-        })?;
-        write(&svg_path, svg.as_bytes())?;
-        written.push(svg_path);
+    })
+}
 
-        let png_path = dir.join(format!("{}.png", which.stem()));
-        let png = render_png(which, fig, &png_path)?;
-        write(&png_path, &png)?;
-        written.push(png_path);
-    }
-    Ok(written)
+/// Renders `drawing` at `size` as `dir/stem.svg` and `dir/stem.png`, writes both atomically and
+/// appends their paths (SVG first) to `written`.
+pub(crate) fn write_svg_png(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    drawing: &impl Drawing,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    let svg_path = dir.join(format!("{stem}.svg"));
+    let svg = render_svg(size, drawing).map_err(|message| PlotError::Render {
+        file: svg_path.clone(),
+        message,
+    })?;
+    write(&svg_path, svg.as_bytes())?;
+    written.push(svg_path);
+
+    let png_path = dir.join(format!("{stem}.png"));
+    let png = render_png(size, drawing, &png_path)?;
+    write(&png_path, &png)?;
+    written.push(png_path);
+    Ok(())
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), PlotError> {
@@ -180,35 +229,35 @@ fn register_font() -> Result<(), PlotError> {
         .map_err(PlotError::Font)
 }
 
-fn draw<DB: DrawingBackend>(
-    which: Figure,
-    root: &DrawingArea<DB, plotters::coord::Shift>,
-    fig: &PlanFigure,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+fn draw_on<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    drawing: &impl Drawing,
+) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    match which {
-        Figure::TopView => figures::top_view(root, fig)?,
-        Figure::SpeedAccel => figures::speed_accel(root, fig)?,
-        Figure::Distances => figures::distances(root, fig)?,
-    }
+    drawing.draw(root)?;
     root.present()
 }
 
-fn render_svg(which: Figure, fig: &PlanFigure) -> Result<String, String> {
+/// The SVG text of `drawing` on a `size` canvas.
+pub(crate) fn render_svg(size: (u32, u32), drawing: &impl Drawing) -> Result<String, String> {
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, which.size()).into_drawing_area();
-        draw(which, &root, fig).map_err(|e| e.to_string())?;
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw_on(&root, drawing).map_err(|e| e.to_string())?;
     }
     Ok(svg)
 }
 
-fn render_png(which: Figure, fig: &PlanFigure, file: &Path) -> Result<Vec<u8>, PlotError> {
-    let (w, h) = which.size();
+/// The PNG bytes of `drawing` on a `size` canvas; `file` names the file in errors.
+pub(crate) fn render_png(
+    (w, h): (u32, u32),
+    drawing: &impl Drawing,
+    file: &Path,
+) -> Result<Vec<u8>, PlotError> {
     let mut rgb = vec![0u8; w as usize * h as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-        draw(which, &root, fig).map_err(|e| PlotError::Render {
+        draw_on(&root, drawing).map_err(|e| PlotError::Render {
             file: file.to_path_buf(),
             message: e.to_string(),
         })?;
