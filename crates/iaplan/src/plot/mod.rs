@@ -1,11 +1,15 @@
-//! Figures of one plan, after the paper's Fig. 9 (top view of the planned path and the predicted
-//! obstacles), Fig. 10 (speed and acceleration) and Fig. 11 (centre distances to each car).
+//! Figures after the paper: of one plan, Fig. 9 (top view of the planned path and the predicted
+//! obstacles), Fig. 10 (speed and acceleration) and Fig. 11 (centre distances to each car); of
+//! closed-loop runs, Fig. 13 (lateral position and behaviour along the road) and Fig. 14 (speed);
+//! of benchmarks, Fig. 15 (planning time against obstacles in range); and the per-seed
+//! distributions of run metrics.
 //!
-//! The input is plain data ([`PlanFigure`]) so that the planner, the demo and tests can fill it
-//! without the plotting code knowing about their types. [`write_plan_figures`] renders every figure
-//! twice, as SVG and as PNG, in memory and writes each file atomically. Text in the PNGs is drawn
-//! from a font embedded in the library (DejaVu Sans, `assets/fonts/`), so no system font or
-//! fontconfig is needed; the SVGs name the generic `sans-serif` family.
+//! The input is plain data ([`PlanFigure`], [`RunFigure`], [`BenchSeries`], [`Distribution`]) so
+//! that the planner, the demo and tests can fill it without the plotting code knowing about
+//! their types. Every `write_*` function validates its input, renders each figure twice, as SVG
+//! and as PNG, in memory and writes each file atomically. Text in the PNGs is drawn from a font
+//! embedded in the library (DejaVu Sans, `assets/fonts/`), so no system font or fontconfig is
+//! needed; the SVGs name the generic `sans-serif` family.
 //!
 //! ```no_run
 //! use iaplan::plot::{write_plan_figures, PlanFigure};
@@ -14,8 +18,15 @@
 //! assert_eq!(written.len(), 6);
 //! ```
 
+mod bench;
+mod dist;
 mod figures;
+mod runs;
 mod style;
+
+pub use bench::{write_bench_figure, BenchSeries};
+pub use dist::{write_distributions, Distribution};
+pub use runs::{write_run_figures, RunFigure, RunSeries};
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -67,8 +78,9 @@ pub struct PlanFigure {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlotError {
-    /// A field of the [`PlanFigure`] is unusable (empty, wrong length, NaN or ±∞, out of range).
-    #[error("invalid plan figure: {field} = {value}: {requirement}")]
+    /// A field of the input ([`PlanFigure`], [`RunFigure`], [`BenchSeries`], [`Distribution`]) is
+    /// unusable (empty, wrong length, NaN or ±∞, out of range).
+    #[error("invalid figure input: {field} = {value}: {requirement}")]
     Invalid {
         /// Field name (dotted path, with indices).
         field: String,

@@ -27,6 +27,19 @@ pub(super) const LIMIT: RGBColor = RGBColor(200, 30, 30);
 pub(super) const ROAD: RGBColor = RGBColor(236, 236, 236);
 pub(super) const MARKING: RGBColor = RGBColor(110, 110, 110);
 pub(super) const ZERO: RGBColor = RGBColor(150, 150, 150);
+/// Opacity of a shaded band around a line.
+pub(super) const BAND_ALPHA: f64 = 0.18;
+/// Colours of behaviour states and other categories drawn as areas (light, to carry text).
+pub(super) const STATES: [RGBColor; 8] = [
+    RGBColor(141, 160, 203),
+    RGBColor(252, 141, 98),
+    RGBColor(102, 194, 165),
+    RGBColor(231, 138, 195),
+    RGBColor(166, 216, 84),
+    RGBColor(255, 217, 47),
+    RGBColor(229, 196, 148),
+    RGBColor(179, 179, 179),
+];
 
 pub(super) const TITLE_SIZE: u32 = 30;
 pub(super) const AXIS_DESC_SIZE: u32 = 21;
@@ -37,6 +50,16 @@ pub(super) const LEGEND_WIDTH: i32 = 270;
 
 /// Most markers drawn on one line of Fig. 10 or 11.
 pub(super) const MAX_MARKERS: usize = 25;
+
+/// Colour of the i-th of several lines of equal rank (runs, solvers, planners): the ego's blue,
+/// then the obstacle palette.
+pub(super) fn series_colour(i: usize) -> RGBColor {
+    if i == 0 {
+        EGO
+    } else {
+        car_colour(i - 1)
+    }
+}
 
 pub(super) fn car_colour(i: usize) -> RGBColor {
     CARS[i % CARS.len()]
@@ -93,6 +116,12 @@ pub(super) enum Swatch {
     Dashed(RGBColor),
     /// Line (solid, or dashed with the given dash and gap lengths in pixels) with a marker.
     LineMarker(RGBColor, Marker, Option<(i32, i32)>),
+    /// Filled, outlined box (a state band or a box plot).
+    Box(RGBColor),
+    /// Faint filled box with a line through it (a line with its band).
+    Band(RGBColor),
+    /// Faint filled circle (a secondary marker).
+    Faint(RGBColor),
 }
 
 /// Marker shapes that tell overlapping lines apart.
@@ -156,6 +185,26 @@ pub(super) fn legend<DB: DrawingBackend>(
                         c.stroke_width(2),
                     ))?;
                 }
+            }
+            Swatch::Box(c) => {
+                area.draw(&Rectangle::new(
+                    [(x0 + 4, y - 9), (x1 - 4, y + 9)],
+                    c.filled(),
+                ))?;
+                area.draw(&Rectangle::new(
+                    [(x0 + 4, y - 9), (x1 - 4, y + 9)],
+                    RGBColor(90, 90, 90).stroke_width(1),
+                ))?;
+            }
+            Swatch::Band(c) => {
+                area.draw(&Rectangle::new(
+                    [(x0, y - 9), (x1, y + 9)],
+                    c.mix(BAND_ALPHA).filled(),
+                ))?;
+                area.draw(&PathElement::new(vec![(x0, y), (x1, y)], c.stroke_width(3)))?;
+            }
+            Swatch::Faint(c) => {
+                area.draw(&Circle::new(((x0 + x1) / 2, y), 5, c.mix(0.4).filled()))?;
             }
             Swatch::LineMarker(c, m, dashes) => {
                 match dashes {
@@ -264,6 +313,47 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
     Ok(())
 }
 
+/// How [`chart_with`] draws the axes.
+pub(super) struct Axes<'f> {
+    pub x_desc: &'f str,
+    pub y_desc: &'f str,
+    /// Height of the x tick-label area (0: no x labels) and width of the y one, in pixels.
+    pub x_label_area: u32,
+    pub y_label_area: u32,
+    /// Grid lines at all (`false` leaves only the axes).
+    pub grid: bool,
+    /// The fine vertical and horizontal grid lines between the labelled ones.
+    pub x_light_lines: bool,
+    pub y_light_lines: bool,
+    /// The vertical grid lines.
+    pub x_mesh: bool,
+    /// Most tick labels on each axis.
+    pub x_labels: usize,
+    pub y_labels: usize,
+    pub x_fmt: &'f dyn Fn(&f64) -> String,
+    pub y_fmt: &'f dyn Fn(&f64) -> String,
+}
+
+impl<'f> Axes<'f> {
+    /// The styling of the plan figures: grid on, 12 and 8 labels, [`tick`] labels.
+    pub(super) fn new(x_desc: &'f str, y_desc: &'f str, y_label_area: u32, grid: bool) -> Self {
+        Axes {
+            x_desc,
+            y_desc,
+            x_label_area: 56,
+            y_label_area,
+            grid,
+            x_light_lines: true,
+            y_light_lines: true,
+            x_mesh: true,
+            x_labels: 12,
+            y_labels: 8,
+            x_fmt: &tick,
+            y_fmt: &tick,
+        }
+    }
+}
+
 /// A chart with the common axis styling; `x_desc`/`y_desc` carry the units.
 pub(super) fn chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
@@ -274,26 +364,46 @@ pub(super) fn chart<'a, DB: DrawingBackend>(
     y_label_area: u32,
     grid: bool,
 ) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    chart_with(area, x, y, &Axes::new(x_desc, y_desc, y_label_area, grid))
+}
+
+/// A chart on `x` × `y` with the common margins, fonts and grid colours.
+pub(super) fn chart_with<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: (f64, f64),
+    y: (f64, f64),
+    axes: &Axes<'_>,
+) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
     let mut chart = ChartBuilder::on(area)
         .margin_top(12)
         .margin_right(16)
         .margin_left(8)
         .margin_bottom(6)
-        .x_label_area_size(56)
-        .y_label_area_size(y_label_area)
+        .x_label_area_size(axes.x_label_area)
+        .y_label_area_size(axes.y_label_area)
         .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc(x_desc)
-        .y_desc(y_desc)
+    mesh.x_desc(axes.x_desc)
+        .y_desc(axes.y_desc)
         .axis_desc_style((FONT_FAMILY, AXIS_DESC_SIZE))
         .label_style((FONT_FAMILY, TICK_SIZE))
-        .x_labels(12)
-        .y_labels(8)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
+        .x_labels(axes.x_labels)
+        .y_labels(axes.y_labels)
+        .x_label_formatter(axes.x_fmt)
+        .y_label_formatter(axes.y_fmt)
         .bold_line_style(RGBColor(215, 215, 215))
         .light_line_style(RGBColor(240, 240, 240));
-    if !grid {
+    if !axes.x_light_lines {
+        mesh.x_max_light_lines(1);
+    }
+    if !axes.y_light_lines {
+        // One light line per label: at the labels, under the bold lines.
+        mesh.y_max_light_lines(1);
+    }
+    if !axes.x_mesh {
+        mesh.disable_x_mesh();
+    }
+    if !axes.grid {
         mesh.disable_mesh();
     }
     mesh.draw()?;
