@@ -44,6 +44,12 @@ enum Command {
         after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json"
     )]
     E2(E2Args),
+    /// Draw the paper's figures from run outputs: Fig. 13/14 from traces, Fig. 15 from a
+    /// benchmark.
+    #[command(
+        after_help = "Examples:\n  iaplan bench --json > bench.json && iaplan plot --bench bench.json\n  iaplan sim --builtin e2 --seed 3 --out out/e2-3 && iaplan plot --trace out/e2-3/trace.csv\n  iaplan plot --trace a/trace.csv --label IA --trace b/trace.csv --label other --out figs"
+    )]
+    Plot(PlotArgs),
     /// Run a scenario and write its browser replay (one self-contained HTML file).
     #[command(
         after_help = "Examples:\n  iaplan replay --builtin e2 --seed 3 --out out/e2-3.html\n  iaplan replay my_scenario.toml --out my.html\n\nOpen the file in any browser (no network needed): play/pause (space), speed, scrubber, zoom."
@@ -180,6 +186,26 @@ struct SimArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct PlotArgs {
+    /// `bench --json` output: draws Fig. 15 (planning time vs obstacles).
+    #[arg(long)]
+    bench: Option<PathBuf>,
+    /// A trace.csv: its ego drawn in Fig. 13 (lane vs position) and Fig. 14 (speed); repeat
+    /// for several runs on the same road.
+    #[arg(long)]
+    trace: Vec<PathBuf>,
+    /// A legend label per --trace, in order (default: the file's folder name).
+    #[arg(long)]
+    label: Vec<String>,
+    /// Title of the figures.
+    #[arg(long, default_value = "closed-loop run")]
+    title: String,
+    /// Output folder.
+    #[arg(long, default_value = "out/plots")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args, Debug)]
 struct ReplayArgs {
     /// A scenario file (.toml or .json).
     #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
@@ -219,6 +245,7 @@ fn main() {
         Command::Sim(a) => cmd_sim(a),
         Command::Serve => cmd_serve(),
         Command::Replay(a) => cmd_replay(a),
+        Command::Plot(a) => cmd_plot(a),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
     };
@@ -337,6 +364,52 @@ fn load_scenario(
         (None, Some(BuiltinArg::E2)) => Scenario::e2(seed),
         (None, None) => bail!("give a scenario file or --builtin s1|e2"),
     })
+}
+
+fn cmd_plot(a: PlotArgs) -> Result<()> {
+    if a.bench.is_none() && a.trace.is_empty() {
+        bail!("nothing to draw: give --bench FILE and/or --trace FILE");
+    }
+    let mut written = Vec::new();
+    if let Some(path) = &a.bench {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not the bench --json object", path.display()))?;
+        let series = iaplan::plot::bench_series_from_json(&v)?;
+        written.extend(iaplan::plot::write_bench_figure(
+            &a.out,
+            "Planning time per cycle (Fig. 15)",
+            &series,
+        )?);
+    }
+    if !a.trace.is_empty() {
+        let mut runs = Vec::new();
+        for (i, path) in a.trace.iter().enumerate() {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let label = a.label.get(i).cloned().unwrap_or_else(|| {
+                path.parent().and_then(|p| p.file_name()).map_or_else(
+                    || format!("run {}", i + 1),
+                    |n| n.to_string_lossy().into_owned(),
+                )
+            });
+            runs.push(iaplan::plot::run_series_from_trace(&label, &text)?);
+        }
+        let road = iaplan::scene::Road::two_lane();
+        let edges = road.edges();
+        let fig = iaplan::plot::RunFigure {
+            title: a.title.clone(),
+            lane_centres: road.lanes.iter().map(|l| l.center).collect(),
+            road_y: (edges.y_min, edges.y_max),
+            runs,
+        };
+        written.extend(iaplan::plot::write_run_figures(&a.out, &fig)?);
+    }
+    for f in written {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
 }
 
 fn cmd_replay(a: ReplayArgs) -> Result<()> {
