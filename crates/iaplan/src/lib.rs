@@ -1,6 +1,7 @@
 //! IA Planner: motion planning by instantaneous analysis for automated cars in dense highway
 //! traffic. See `ARCHITECTURE.md` for the pipeline and where each stage lives.
 
+pub mod baseline;
 pub mod bench;
 pub mod demo;
 pub mod formulation;

@@ -1,0 +1,780 @@
+//! The paper's baseline (SPEC §6, paper Sec. V-C): the Frenet-frame trajectory generator of
+//! Werling et al. ([`werling`]) under the multipolicy decision-making behaviour layer of
+//! Galceran et al. ([`mpdm`]), behind the same call and output types as the IA planner, so
+//! that the simulator and the tests can run either.
+//!
+//! ```text
+//! Scene ──► MPDM: roll out keep / left / right with IDM traffic, score, choose ──► lane
+//!       ──► Werling: lateral quintics to the lane × longitudinal quartics (velocity keeping)
+//!           and quintics (following the lane's leader), ranked by cost
+//!       ──► checks in order of cost (speed, acceleration, curvature, collisions, road):
+//!           the first valid candidate ──► Plan { states, inputs, target lane, status, … }
+//!                                  └─ none valid: previous plan if still collision-free,
+//!                                     else the emergency stop (as the IA planner)
+//! ```
+//!
+//! # What the papers say and what we chose
+//!
+//! * Werling et al. plan `d(t)` and `s(t)` of one reference point in the road's Frenet frame
+//!   ([`frenet`]; the road is straight along +x here, `s = x`, `d = y`, read through
+//!   [`frenet::ReferenceLine`]). We plan the CG. The start state is the measured one (the
+//!   paper starts from the previous trajectory while the car tracks it, "low-level
+//!   stabilisation"; the IA planner starts from the measurement too, so both answer the same
+//!   question each cycle). The start acceleration is the previous command clamped to the
+//!   vehicle's limits, the lateral one the model's lateral acceleration.
+//! * Costs and sampling are the paper's (see [`werling`] for the formulas); the numbers are
+//!   listed, with their sources, in [`werling::WerlingSettings`].
+//! * MPDM's policies, forward model, metrics and normalised score are described in
+//!   [`mpdm`]; weights in [`mpdm::MpdmWeights`]. The chosen policy hands its lane and the
+//!   desired speed (velocity keeping) to Werling; the following mode follows the nearest car
+//!   ahead in that lane.
+//! * Cars behind the ego in its lane are checked as the IA planner checks them
+//!   ([`BaselineSettings::followers_yield`], SPEC §7: traffic follows whatever leads it):
+//!   predicted no faster than the candidate. This is a property of the traffic both planners
+//!   are given, not an improvement of the baseline.
+//! * Output: the trajectory resampled at the plan's steps (`n = 20`, `Δt = 0.5` s) as full
+//!   vehicle states of a kinematic car: position and heading from the path, `δ = atan(L·κ)`,
+//!   `vx` the path speed, `vy = 0`, `r = vx·κ`; state 0 is the measured state. Inputs:
+//!   `γ_k = (δ_{k+1} − δ_k)/Δt` and `a_k = (v_{k+1} − v_k)/Δt` (the mean acceleration of the
+//!   step, so that the speeds integrate exactly).
+//!
+//! # Statuses
+//!
+//! [`PlanStatus::Optimal`] when a candidate passed the checks and [`check_plan`] confirms it;
+//! otherwise [`PlanStatus::Fallback`] with the reason [`FallbackReason::Unsafe`] carrying the
+//! check of the cheapest candidate (no candidate passed), or the IA planner's early reasons
+//! (already in collision, slower than `vx_min`). [`Plan::solver`] is always `None`;
+//! [`Plan::lanes`] has one entry per evaluated policy (its rollout's front-bumper stations,
+//! speeds and accelerations, its MPDM score, and whether the rollout was collision-free).
+//!
+//! Timings: `heuristic_ms` is MPDM, `formulation_ms` the generation of the candidate sets,
+//! `solve_ms` ranking and checking, `check_ms` the final check and any fallback.
+
+pub mod frenet;
+pub mod mpdm;
+pub mod polynomial;
+pub mod werling;
+
+use std::time::Instant;
+
+use crate::formulation::{validate_obstacles, ObstaclePrediction, RoadEdges};
+use crate::geometry::{ego_centre_offset, Rect};
+use crate::heuristic::XtProfile;
+use crate::planner::{
+    check_plan, emergency_stop, in_collision, resample_plan, FallbackInfo, FallbackKind,
+    FallbackReason, FallbackSettings, LaneOption, Plan, PlanCheck, PlanError, PlanStatus, Scene,
+    Timings,
+};
+use crate::predict::interaction::{is_follower, yield_to_leader};
+use crate::vehicle::{self, Input, State, VehicleParams};
+
+use frenet::{CartesianPoint, ReferenceLine, StraightLine};
+use mpdm::{Decision, DecisionInput, MpdmSettings};
+use werling::{LeaderTrack, WerlingSettings};
+
+/// Everything the baseline can be tuned with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaselineSettings {
+    /// Number of plan steps n. Default 20 (as the IA planner).
+    pub n: usize,
+    /// Plan step Δt \[s\]. Default 0.5 (as the IA planner).
+    pub dt: f64,
+    /// The trajectory generator.
+    pub werling: WerlingSettings,
+    /// The behaviour layer.
+    pub mpdm: MpdmSettings,
+    /// The emergency stop and the reuse of the previous plan (the IA planner's defaults).
+    pub fallback: FallbackSettings,
+    /// Cars behind the ego in its lane are checked no faster than the candidate (the IA
+    /// planner's treatment, SPEC §7). Default true.
+    pub followers_yield: bool,
+    /// The steps of [`PlanCheck::near_limit_ratio`] \[s\]. Default 2 (as the IA planner). The
+    /// baseline reports the slip and rollover ratios but does not act on them: Werling et al.
+    /// check curvature and acceleration only.
+    pub near_horizon_s: f64,
+}
+
+impl Default for BaselineSettings {
+    fn default() -> Self {
+        Self {
+            n: 20,
+            dt: 0.5,
+            werling: WerlingSettings::default(),
+            mpdm: MpdmSettings::default(),
+            fallback: FallbackSettings::default(),
+            followers_yield: true,
+            near_horizon_s: 2.0,
+        }
+    }
+}
+
+fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
+    PlanError::Invalid {
+        field: field.into(),
+        value,
+        requirement: requirement.into(),
+    }
+}
+
+impl BaselineSettings {
+    /// Checks every field for `params`; the error names the first bad one.
+    pub fn validate(&self, params: &VehicleParams) -> Result<(), PlanError> {
+        if self.n == 0 {
+            return Err(invalid("n", 0.0, "must be at least 1"));
+        }
+        if !(self.dt > 0.0 && self.dt.is_finite()) {
+            return Err(invalid("dt", self.dt, "must be positive and finite"));
+        }
+        let horizon = self.n as f64 * self.dt;
+        self.werling
+            .validate(horizon)
+            .map_err(|(f, v, r)| invalid(&f, v, r))?;
+        self.mpdm
+            .validate()
+            .map_err(|(f, v, r)| invalid(&f, v, r))?;
+        let f = &self.fallback;
+        if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
+            return Err(invalid(
+                "fallback.decel",
+                f.decel,
+                format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
+            ));
+        }
+        for (name, v) in [
+            ("fallback.jerk", f.jerk),
+            ("fallback.lookahead_s", f.lookahead_s),
+            ("fallback.min_lookahead_m", f.min_lookahead_m),
+            ("near_horizon_s", self.near_horizon_s),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(name, v, "must be positive and finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The previous cycle.
+#[derive(Debug, Clone)]
+struct Memory {
+    t: f64,
+    states: Vec<State>,
+    inputs: Vec<Input>,
+    lane: usize,
+}
+
+/// Werling et al. + MPDM: call [`BaselinePlanner::plan`] once per cycle.
+#[derive(Debug)]
+pub struct BaselinePlanner {
+    params: VehicleParams,
+    settings: BaselineSettings,
+    memory: Option<Memory>,
+    decision: Option<Decision>,
+    checked: usize,
+}
+
+/// A candidate's trajectory at the check times.
+struct Candidate {
+    points: Vec<CartesianPoint>,
+}
+
+impl BaselinePlanner {
+    /// A baseline planner for the vehicle `params`. Settings are validated here.
+    pub fn new(params: VehicleParams, settings: BaselineSettings) -> Result<Self, PlanError> {
+        params.validate()?;
+        settings.validate(&params)?;
+        Ok(Self {
+            params,
+            settings,
+            memory: None,
+            decision: None,
+            checked: 0,
+        })
+    }
+
+    /// The vehicle parameters.
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &BaselineSettings {
+        &self.settings
+    }
+
+    /// The last cycle's MPDM decision (every policy's rollout and score).
+    pub fn last_decision(&self) -> Option<&Decision> {
+        self.decision.as_ref()
+    }
+
+    /// How many candidates the last cycle checked before it found a valid one (or all).
+    pub fn last_checked(&self) -> usize {
+        self.checked
+    }
+
+    /// Drops everything kept between cycles (a new episode).
+    pub fn reset(&mut self) {
+        self.memory = None;
+        self.decision = None;
+        self.checked = 0;
+    }
+
+    fn validate(&self, sc: &Scene<'_>) -> Result<(), PlanError> {
+        if !sc.t.is_finite() {
+            return Err(invalid("t", sc.t, "must be finite"));
+        }
+        if sc.road.lanes.is_empty() {
+            return Err(PlanError::Road("the road has no lanes".into()));
+        }
+        for (i, l) in sc.road.lanes.iter().enumerate() {
+            if !(l.center.is_finite() && l.width > 0.0 && l.width.is_finite()) {
+                return Err(PlanError::Road(format!(
+                    "lane {i} has centre {} and width {}; both must be finite, the width positive",
+                    l.center, l.width
+                )));
+            }
+        }
+        const NAMES: [&str; vehicle::NX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
+        for (i, &v) in sc.ego.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(invalid(&format!("ego.{}", NAMES[i]), v, "must be finite"));
+            }
+        }
+        let vx = sc.ego[vehicle::VX];
+        if !(0.0..=self.params.vx_max).contains(&vx) {
+            return Err(invalid(
+                "ego.vx",
+                vx,
+                format!("must lie in [0, vx_max = {}] m/s", self.params.vx_max),
+            ));
+        }
+        if !sc.a_prev.is_finite() {
+            return Err(invalid("a_prev", sc.a_prev, "must be finite"));
+        }
+        if !(sc.desired_speed > 0.0 && sc.desired_speed <= 100.0) {
+            return Err(invalid(
+                "desired_speed",
+                sc.desired_speed,
+                "must lie in (0, 100] m/s",
+            ));
+        }
+        if let Some(r) = sc.route_lane {
+            if r >= sc.road.lanes.len() {
+                return Err(invalid(
+                    "target_lane",
+                    r as f64,
+                    format!("must be a lane index below {}", sc.road.lanes.len()),
+                ));
+            }
+        }
+        validate_obstacles(sc.obstacles, self.settings.n)?;
+        Ok(())
+    }
+
+    /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan
+    /// with finite values, whose status says whether it is a checked Werling trajectory.
+    pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        let start = Instant::now();
+        self.validate(sc)?;
+        if self.memory.as_ref().is_some_and(|m| sc.t <= m.t) {
+            self.reset();
+        }
+        let p = self.params;
+        let (n, dt) = (self.settings.n, self.settings.dt);
+        let w = &self.settings.werling;
+        let road_edges = sc.road.edges();
+        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+        let mut timings = Timings::default();
+        self.checked = 0;
+
+        let early = if in_collision(&p, &sc.ego, sc.obstacles) {
+            Some(FallbackReason::InCollision)
+        } else if sc.ego[vehicle::VX] < p.vx_min {
+            Some(FallbackReason::TooSlow)
+        } else {
+            None
+        };
+        if let Some(reason) = early {
+            self.decision = None;
+            let lane = self.memory.as_ref().map_or(current, |m| m.lane);
+            let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), start, timings);
+            return Ok(self.remember(plan));
+        }
+        let line = StraightLine::along_x();
+
+        // Behaviour: MPDM.
+        let t0 = Instant::now();
+        let decision = mpdm::decide(
+            &p,
+            &DecisionInput {
+                road: sc.road,
+                line: &line,
+                ego: &sc.ego,
+                a_prev: sc.a_prev,
+                obstacles: sc.obstacles,
+                pred_dt: dt,
+                desired_speed: sc.desired_speed,
+                route_lane: sc.route_lane,
+                previous_lane: self.memory.as_ref().map(|m| m.lane),
+                plan_dt: dt,
+            },
+            &self.settings.mpdm,
+        );
+        let target_lane = decision.best().lane;
+        let lanes: Vec<LaneOption> = decision.outcomes.iter().map(lane_option).collect();
+        let mpdm_v = decision.best().v.clone();
+        self.decision = Some(decision);
+        timings.heuristic_ms = ms(t0);
+
+        // Candidate sets.
+        let t1 = Instant::now();
+        let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
+        let (vx, vy) = (sc.ego[vehicle::VX], sc.ego[vehicle::VY]);
+        let a_long = sc.a_prev.clamp(p.a_min, p.a_max);
+        let a_lat = if vx >= p.vx_min {
+            vehicle::lateral_accel(&p, &sc.ego)
+        } else {
+            0.0
+        };
+        let f0 = line.to_frenet(
+            [sc.ego[vehicle::X], sc.ego[vehicle::Y]],
+            [vx * cs - vy * sn, vx * sn + vy * cs],
+            [a_long * cs - a_lat * sn, a_long * sn + a_lat * cs],
+        );
+        let mut s_start = f0.s;
+        s_start[1] = s_start[1].max(0.0);
+        s_start[2] = s_start[2].clamp(p.a_min, p.a_max);
+        let front = ego_centre_offset(&p) + 0.5 * p.length;
+        let ego_front = f0.s[0] + front;
+        let leader = leader_track(sc, &line, target_lane, ego_front, n, dt);
+        let v_target = sc.desired_speed.min(p.vx_max);
+        let lat = werling::lateral_set(f0.d, sc.road.lanes[target_lane].center, w);
+        let lon_all =
+            werling::longitudinal_set(s_start, v_target, p.vx_max, leader.as_ref(), front, w);
+        let sub = w.check_substeps;
+        let h = dt / sub as f64;
+        let times: Vec<f64> = (0..=n * sub).map(|j| j as f64 * h).collect();
+        // ṡ outside [0, v_max] fails any combination (the speed is at least ṡ on a straight
+        // line): such longitudinal movements are dropped before combining.
+        let mut lon = Vec::with_capacity(lon_all.len());
+        let mut lon_samples = Vec::with_capacity(lon_all.len());
+        for m in lon_all {
+            let smp = werling::sample(&m, &times);
+            if smp[1..]
+                .iter()
+                .all(|x| x[1] >= -1e-9 && x[1] <= p.vx_max + 1e-9)
+            {
+                lon.push(m);
+                lon_samples.push(smp);
+            }
+        }
+        let lat_samples: Vec<Vec<[f64; 3]>> =
+            lat.iter().map(|m| werling::sample(m, &times)).collect();
+        let ranked = werling::ranked_pairs(&lat, &lon, w);
+        let followers = self.followers(sc, current);
+        let fixed: Vec<Vec<[f64; 3]>> = sc
+            .obstacles
+            .iter()
+            .map(|o| interpolate_poses(&o.poses, sub))
+            .collect();
+        timings.formulation_ms = ms(t1);
+
+        // Checks in order of cost.
+        let t2 = Instant::now();
+        let mut points = Vec::with_capacity(times.len());
+        let mut chosen: Option<(u32, u32)> = None;
+        let kappa_max = p.delta_max.tan() / p.wheelbase();
+        for &(_, i, j) in &ranked {
+            self.checked += 1;
+            werling::combine(
+                &line,
+                &lat_samples[i as usize],
+                &lon_samples[j as usize],
+                &mut points,
+            );
+            if !kinematics_ok(&p, &points, kappa_max) {
+                continue;
+            }
+            if self.collision_free(&points, sc.obstacles, &followers, &fixed, road_edges) {
+                chosen = Some((i, j));
+                break;
+            }
+        }
+        timings.solve_ms = ms(t2);
+
+        // Plan and final check.
+        let t3 = Instant::now();
+        let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
+        let pick = chosen.or_else(|| ranked.first().map(|&(_, i, j)| (i, j)));
+        let built = pick.map(|(i, j)| {
+            werling::combine(
+                &line,
+                &lat_samples[i as usize],
+                &lon_samples[j as usize],
+                &mut points,
+            );
+            let cand = Candidate {
+                points: points.clone(),
+            };
+            let (states, inputs) = self.to_vehicle(&sc.ego, &cand);
+            let v_pre: Vec<f64> = (0..=n)
+                .map(|k| lon_samples[j as usize][k * sub][1])
+                .collect();
+            let speeds: Vec<f64> = states.iter().map(|x| x[vehicle::VX]).collect();
+            let preds = with_followers(sc.obstacles, &followers, &speeds, dt);
+            let check = check_plan(&p, &states, &inputs, &preds, road_edges, near);
+            (states, inputs, v_pre, preds, check)
+        });
+        match (chosen, built) {
+            (Some(_), Some((states, inputs, v_pre, predictions, check)))
+                if check.collision_free() =>
+            {
+                timings.check_ms = ms(t3);
+                timings.total_ms = ms(start);
+                let plan = Plan {
+                    t: sc.t,
+                    dt,
+                    states,
+                    inputs,
+                    target_lane,
+                    v_pre,
+                    lanes,
+                    status: PlanStatus::Optimal,
+                    fallback: None,
+                    solver: None,
+                    check,
+                    predictions,
+                    timings,
+                };
+                Ok(self.remember(plan))
+            }
+            (_, built) => {
+                let check = built.map_or(
+                    PlanCheck {
+                        finite: false,
+                        min_gap: f64::NEG_INFINITY,
+                        road_margin: f64::NEG_INFINITY,
+                        slip_ratio: f64::INFINITY,
+                        rollover_ratio: f64::INFINITY,
+                        near_limit_ratio: f64::INFINITY,
+                    },
+                    |b| b.4,
+                );
+                let mut plan = self.fallback(
+                    sc,
+                    FallbackReason::Unsafe(check),
+                    target_lane,
+                    mpdm_v,
+                    lanes,
+                    start,
+                    timings,
+                );
+                plan.timings.check_ms = ms(t3);
+                Ok(self.remember(plan))
+            }
+        }
+    }
+
+    /// Vehicle states and inputs of a candidate at the plan's steps (state 0 the measured).
+    fn to_vehicle(&self, ego: &State, c: &Candidate) -> (Vec<State>, Vec<Input>) {
+        let (n, dt) = (self.settings.n, self.settings.dt);
+        let sub = self.settings.werling.check_substeps;
+        let l = self.params.wheelbase();
+        let mut states = Vec::with_capacity(n + 1);
+        states.push(*ego);
+        for k in 1..=n {
+            let q = &c.points[k * sub];
+            let mut x = [0.0; vehicle::NX];
+            x[vehicle::X] = q.x;
+            x[vehicle::Y] = q.y;
+            x[vehicle::THETA] = q.theta;
+            x[vehicle::DELTA] = (l * q.kappa).atan();
+            x[vehicle::VX] = q.v;
+            x[vehicle::VY] = 0.0;
+            x[vehicle::R] = q.v * q.kappa;
+            states.push(x);
+        }
+        let inputs = (0..n)
+            .map(|k| {
+                let (a, b) = (&states[k], &states[k + 1]);
+                [
+                    (b[vehicle::DELTA] - a[vehicle::DELTA]) / dt,
+                    (b[vehicle::VX] - a[vehicle::VX]) / dt,
+                ]
+            })
+            .collect();
+        (states, inputs)
+    }
+
+    /// No overlap of the ego's enlarged rectangle with any obstacle at the check times, and
+    /// the ego's rectangle on the road.
+    fn collision_free(
+        &self,
+        points: &[CartesianPoint],
+        obstacles: &[ObstaclePrediction],
+        followers: &[bool],
+        fixed: &[Vec<[f64; 3]>],
+        road: RoadEdges,
+    ) -> bool {
+        let p = &self.params;
+        let w = &self.settings.werling;
+        let (n, dt, sub) = (self.settings.n, self.settings.dt, w.check_substeps);
+        let capped: Vec<Option<Vec<[f64; 3]>>> = obstacles
+            .iter()
+            .zip(followers)
+            .map(|(o, &f)| {
+                f.then(|| {
+                    let speeds: Vec<f64> = (0..=n).map(|k| points[k * sub].v).collect();
+                    let mut o = o.clone();
+                    yield_to_leader(&mut o, &speeds, dt);
+                    interpolate_poses(&o.poses, sub)
+                })
+            })
+            .collect();
+        let off = ego_centre_offset(p);
+        for (j, q) in points.iter().enumerate().skip(1) {
+            let (sn, cs) = q.theta.sin_cos();
+            let body = Rect {
+                cx: q.x + off * cs,
+                cy: q.y + off * sn,
+                heading: q.theta,
+                length: p.length,
+                width: p.width,
+            };
+            let (lo, hi) = body.y_extent();
+            if lo < road.y_min || hi > road.y_max {
+                return false;
+            }
+            let safe = Rect {
+                length: p.length + 2.0 * w.margin_long,
+                width: p.width + 2.0 * w.margin_lat,
+                ..body
+            };
+            for (i, o) in obstacles.iter().enumerate() {
+                let pose = capped[i].as_ref().unwrap_or(&fixed[i])[j];
+                let r = Rect {
+                    cx: pose[0],
+                    cy: pose[1],
+                    heading: pose[2],
+                    length: o.length,
+                    width: o.width,
+                };
+                if safe.overlaps(&r) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// The previous plan if it is still collision-free and the ego is where it said, else the
+    /// lane-keeping emergency stop (the IA planner's fallback).
+    #[allow(clippy::too_many_arguments)]
+    fn fallback(
+        &self,
+        sc: &Scene<'_>,
+        reason: FallbackReason,
+        target_lane: usize,
+        v_pre: Vec<f64>,
+        lanes: Vec<LaneOption>,
+        start: Instant,
+        mut timings: Timings,
+    ) -> Plan {
+        let (n, dt) = (self.settings.n, self.settings.dt);
+        let p = &self.params;
+        let fs = &self.settings.fallback;
+        let road_edges = sc.road.edges();
+        let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
+        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+        let followers = self.followers(sc, current);
+        let against = |xs: &[State]| {
+            let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
+            with_followers(sc.obstacles, &followers, &v, dt)
+        };
+        let reusable = !matches!(
+            reason,
+            FallbackReason::InCollision | FallbackReason::TooSlow
+        );
+        let previous = self
+            .memory
+            .as_ref()
+            .filter(|_| reusable)
+            .and_then(|m| resample_plan(p, &m.states, &m.inputs, dt, sc.t - m.t))
+            .filter(|(xs, _)| {
+                let (a, b) = (&xs[0], &sc.ego);
+                (a[vehicle::X] - b[vehicle::X]).hypot(a[vehicle::Y] - b[vehicle::Y])
+                    <= fs.reuse_position_tol
+                    && (a[vehicle::VX] - b[vehicle::VX]).abs() <= fs.reuse_speed_tol
+            })
+            .map(|(mut xs, us)| {
+                xs[0] = sc.ego;
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+                (xs, us, c, preds)
+            })
+            .filter(|(_, _, c, _)| c.collision_free());
+        let (kind, states, inputs, check, predictions) = match previous {
+            Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
+            None => {
+                let lane_y = sc.road.lanes[current].center;
+                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+                (FallbackKind::EmergencyStop, xs, us, c, preds)
+            }
+        };
+        timings.total_ms = ms(start);
+        Plan {
+            t: sc.t,
+            dt,
+            states,
+            inputs,
+            target_lane,
+            v_pre,
+            lanes,
+            status: PlanStatus::Fallback,
+            fallback: Some(FallbackInfo { kind, reason }),
+            solver: None,
+            check,
+            predictions,
+            timings,
+        }
+    }
+
+    /// Which obstacles follow the ego (all false unless followers yield).
+    fn followers(&self, sc: &Scene<'_>, lane: usize) -> Vec<bool> {
+        let ego_x = Rect::ego(&self.params, &sc.ego).cx;
+        sc.obstacles
+            .iter()
+            .map(|o| self.settings.followers_yield && is_follower(o, sc.road.lanes[lane], ego_x))
+            .collect()
+    }
+
+    fn remember(&mut self, plan: Plan) -> Plan {
+        self.memory = Some(Memory {
+            t: plan.t,
+            states: plan.states.clone(),
+            inputs: plan.inputs.clone(),
+            lane: plan.target_lane,
+        });
+        plan
+    }
+}
+
+/// Speed, tangential acceleration and curvature within the vehicle's limits at every check
+/// time after the start.
+fn kinematics_ok(p: &VehicleParams, points: &[CartesianPoint], kappa_max: f64) -> bool {
+    const TOL: f64 = 1e-9;
+    points.iter().skip(1).all(|q| {
+        q.v >= -TOL
+            && q.v <= p.vx_max + TOL
+            && q.a >= p.a_min - TOL
+            && q.a <= p.a_max + TOL
+            && q.kappa.abs() <= kappa_max
+    })
+}
+
+/// The nearest obstacle ahead of the ego's front bumper whose body overlaps `lane` now, as a
+/// rear-bumper track along the line.
+fn leader_track(
+    sc: &Scene<'_>,
+    line: &dyn ReferenceLine,
+    lane: usize,
+    ego_front: f64,
+    n: usize,
+    dt: f64,
+) -> Option<LeaderTrack> {
+    let l = sc.road.lanes[lane];
+    let mut best: Option<(f64, &ObstaclePrediction)> = None;
+    for o in sc.obstacles {
+        let [x, y, th] = o.poses[0];
+        let rect = Rect {
+            cx: x,
+            cy: y,
+            heading: th,
+            length: o.length,
+            width: o.width,
+        };
+        let (lo, hi) = rect.y_extent();
+        let overlap = hi.min(l.center + 0.5 * l.width) - lo.max(l.center - 0.5 * l.width);
+        let s = line.to_frenet([x, y], [0.0; 2], [0.0; 2]).s[0];
+        let rear = s - 0.5 * o.length;
+        if overlap > crate::sim::traffic::LANE_OVERLAP
+            && rear > ego_front
+            && best.is_none_or(|b| rear < b.0)
+        {
+            best = Some((rear, o));
+        }
+    }
+    best.map(|(_, o)| LeaderTrack {
+        id: o.id,
+        s_rear: o
+            .poses
+            .iter()
+            .take(n + 1)
+            .map(|q| line.to_frenet([q[0], q[1]], [0.0; 2], [0.0; 2]).s[0] - 0.5 * o.length)
+            .collect(),
+        dt,
+    })
+}
+
+/// Poses at `sub` points per step, linear between the prediction's steps.
+fn interpolate_poses(poses: &[[f64; 3]], sub: usize) -> Vec<[f64; 3]> {
+    let mut out = Vec::with_capacity((poses.len() - 1) * sub + 1);
+    for k in 0..poses.len() - 1 {
+        let (a, b) = (poses[k], poses[k + 1]);
+        for j in 0..sub {
+            let u = j as f64 / sub as f64;
+            out.push([
+                a[0] + u * (b[0] - a[0]),
+                a[1] + u * (b[1] - a[1]),
+                a[2] + u * (b[2] - a[2]),
+            ]);
+        }
+    }
+    out.push(poses[poses.len() - 1]);
+    out
+}
+
+/// The obstacles with the followers' predictions capped at the ego's `speeds`.
+fn with_followers(
+    obstacles: &[ObstaclePrediction],
+    followers: &[bool],
+    speeds: &[f64],
+    dt: f64,
+) -> Vec<ObstaclePrediction> {
+    obstacles
+        .iter()
+        .zip(followers)
+        .map(|(o, &f)| {
+            let mut o = o.clone();
+            if f {
+                yield_to_leader(&mut o, speeds, dt);
+            }
+            o
+        })
+        .collect()
+}
+
+/// A policy's rollout as a lane option of the plan.
+fn lane_option(o: &mpdm::Outcome) -> LaneOption {
+    LaneOption {
+        lane: o.lane,
+        profile: XtProfile {
+            s: o.s.clone(),
+            v: o.v.clone(),
+            a: o.a.clone(),
+            collision_free: o.valid,
+            violation: 0.0,
+            cost: o.score,
+            expansions: 0,
+            truncated: false,
+        },
+        score: o.score,
+        safe: o.valid,
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
