@@ -25,9 +25,10 @@
 //! * Costs and sampling are the paper's (see [`werling`] for the formulas); the numbers are
 //!   listed, with their sources, in [`werling::WerlingSettings`].
 //! * MPDM's policies, forward model, metrics and normalised score are described in
-//!   [`mpdm`]; weights in [`mpdm::MpdmWeights`]. The chosen policy hands its lane and the
-//!   desired speed (velocity keeping) to Werling; the following mode follows the nearest car
-//!   ahead in that lane.
+//!   [`mpdm`]; weights in [`mpdm::MpdmWeights`]. The chosen policy hands its lane and its
+//!   target speed ([`mpdm::Outcome::target_speed`]: the desired speed, or the speed of the
+//!   car its rollout ends up following) to Werling's velocity keeping; the following mode
+//!   follows the nearest car ahead in that lane (whenever there is one).
 //! * Cars behind the ego in its lane are checked as the IA planner checks them
 //!   ([`BaselineSettings::followers_yield`], SPEC §7: traffic follows whatever leads it):
 //!   predicted no faster than the candidate. This is a property of the traffic both planners
@@ -171,6 +172,26 @@ pub struct BaselinePlanner {
     memory: Option<Memory>,
     decision: Option<Decision>,
     checked: usize,
+    chosen: Option<Choice>,
+}
+
+/// The candidate a cycle returned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    /// Its longitudinal mode.
+    pub mode: werling::LonMode,
+    /// Duration of its lateral movement \[s\].
+    pub t_lat: f64,
+    /// Duration of its longitudinal movement \[s\].
+    pub t_lon: f64,
+    /// Its lateral end offset \[m\].
+    pub d_end: f64,
+    /// Its end speed \[m/s\].
+    pub v_end: f64,
+    /// Its combined cost.
+    pub cost: f64,
+    /// The target speed handed to velocity keeping \[m/s\].
+    pub v_target: f64,
 }
 
 /// A candidate's trajectory at the check times.
@@ -189,6 +210,7 @@ impl BaselinePlanner {
             memory: None,
             decision: None,
             checked: 0,
+            chosen: None,
         })
     }
 
@@ -212,11 +234,17 @@ impl BaselinePlanner {
         self.checked
     }
 
+    /// The candidate the last cycle returned (`None` after a fallback).
+    pub fn last_choice(&self) -> Option<Choice> {
+        self.chosen
+    }
+
     /// Drops everything kept between cycles (a new episode).
     pub fn reset(&mut self) {
         self.memory = None;
         self.decision = None;
         self.checked = 0;
+        self.chosen = None;
     }
 
     fn validate(&self, sc: &Scene<'_>) -> Result<(), PlanError> {
@@ -286,6 +314,7 @@ impl BaselinePlanner {
         let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
         let mut timings = Timings::default();
         self.checked = 0;
+        self.chosen = None;
 
         let early = if in_collision(&p, &sc.ego, sc.obstacles) {
             Some(FallbackReason::InCollision)
@@ -323,6 +352,7 @@ impl BaselinePlanner {
         let target_lane = decision.best().lane;
         let lanes: Vec<LaneOption> = decision.outcomes.iter().map(lane_option).collect();
         let mpdm_v = decision.best().v.clone();
+        let v_policy = decision.best().target_speed(sc.desired_speed.min(p.vx_max));
         self.decision = Some(decision);
         timings.heuristic_ms = ms(t0);
 
@@ -347,7 +377,7 @@ impl BaselinePlanner {
         let front = ego_centre_offset(&p) + 0.5 * p.length;
         let ego_front = f0.s[0] + front;
         let leader = leader_track(sc, &line, target_lane, ego_front, n, dt);
-        let v_target = sc.desired_speed.min(p.vx_max);
+        let v_target = v_policy;
         let lat = werling::lateral_set(f0.d, sc.road.lanes[target_lane].center, w);
         let lon_all =
             werling::longitudinal_set(s_start, v_target, p.vx_max, leader.as_ref(), front, w);
@@ -384,7 +414,7 @@ impl BaselinePlanner {
         let mut points = Vec::with_capacity(times.len());
         let mut chosen: Option<(u32, u32)> = None;
         let kappa_max = p.delta_max.tan() / p.wheelbase();
-        for &(_, i, j) in &ranked {
+        for &(cost, i, j) in &ranked {
             self.checked += 1;
             werling::combine(
                 &line,
@@ -397,6 +427,16 @@ impl BaselinePlanner {
             }
             if self.collision_free(&points, sc.obstacles, &followers, &fixed, road_edges) {
                 chosen = Some((i, j));
+                let (a, b) = (&lat[i as usize], &lon[j as usize]);
+                self.chosen = Some(Choice {
+                    mode: b.mode,
+                    t_lat: a.poly.duration,
+                    t_lon: b.poly.duration,
+                    d_end: a.poly.end()[0],
+                    v_end: b.poly.end()[1],
+                    cost,
+                    v_target,
+                });
                 break;
             }
         }
@@ -449,6 +489,7 @@ impl BaselinePlanner {
                 Ok(self.remember(plan))
             }
             (_, built) => {
+                self.chosen = None;
                 let check = built.map_or(
                     PlanCheck {
                         finite: false,
