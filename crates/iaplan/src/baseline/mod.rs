@@ -26,9 +26,9 @@
 //!   listed, with their sources, in [`werling::WerlingSettings`].
 //! * MPDM's policies, forward model, metrics and normalised score are described in
 //!   [`mpdm`]; weights in [`mpdm::MpdmWeights`]. The chosen policy hands its lane and its
-//!   target speed ([`mpdm::Outcome::target_speed`]: the desired speed, or the speed of the
-//!   car its rollout ends up following) to Werling's velocity keeping; the following mode
-//!   follows the nearest car ahead in that lane (whenever there is one).
+//!   target speed ([`mpdm::Outcome::target_speed`]: the ego's speed at the end of the
+//!   policy's rollout) to Werling's velocity keeping; the following mode follows the
+//!   nearest car ahead in that lane (whenever there is one).
 //! * Cars behind the ego in its lane are checked as the IA planner checks them
 //!   ([`BaselineSettings::followers_yield`], SPEC §7: traffic follows whatever leads it):
 //!   predicted no faster than the candidate. This is a property of the traffic both planners

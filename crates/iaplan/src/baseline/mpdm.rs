@@ -100,9 +100,6 @@ impl Default for MpdmWeights {
 /// The behaviour layer's settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MpdmSettings {
-    /// A car ahead closer than this at the end of a rollout sets the policy's target speed
-    /// \[m\]. Default 50 (the traffic's following range, SPEC §7).
-    pub following_range_m: f64,
     /// Rollout horizon \[s\]. Default 10 (the plan's horizon).
     pub horizon_s: f64,
     /// Rollout step \[s\]. Default 0.25.
@@ -137,7 +134,6 @@ pub struct MpdmSettings {
 impl Default for MpdmSettings {
     fn default() -> Self {
         Self {
-            following_range_m: 50.0,
             horizon_s: 10.0,
             step_s: 0.25,
             lane_change_s: 4.0,
@@ -162,7 +158,6 @@ impl MpdmSettings {
     pub fn validate(&self) -> Result<(), (String, f64, String)> {
         let w = &self.weights;
         for (f, v) in [
-            ("following_range_m", self.following_range_m),
             ("horizon_s", self.horizon_s),
             ("step_s", self.step_s),
             ("lane_change_s", self.lane_change_s),
@@ -276,16 +271,14 @@ pub struct Outcome {
     pub v: Vec<f64>,
     /// The ego's acceleration over each plan step \[m/s²\].
     pub a: Vec<f64>,
-    /// The speed of the car the ego follows at the end of the rollout: the nearest car
-    /// ahead in the policy's lane, if within [`MpdmSettings::following_range_m`] \[m/s\].
-    pub leader_speed: Option<f64>,
 }
 
 impl Outcome {
-    /// The policy's target speed: the desired speed, or the speed of the car it ends up
-    /// following when that is lower.
+    /// The policy's target speed: the ego's speed at the end of its rollout, at most
+    /// `desired` (the desired speed on a free lane, about the leader's behind a slower car;
+    /// continuous in the scene, unlike a threshold on the leader's distance).
     pub fn target_speed(&self, desired: f64) -> f64 {
-        self.leader_speed.map_or(desired, |v| v.min(desired))
+        self.v.last().map_or(desired, |&v| v.clamp(0.0, desired))
     }
 }
 
@@ -587,9 +580,6 @@ fn rollout(
     metrics.route = input
         .route_lane
         .map_or(0.0, |r| (r as f64 - final_lane as f64).abs());
-    let leader_speed = leader_of(&bodies, 0, &[target])
-        .filter(|&(gap, _)| gap < m.following_range_m)
-        .map(|(_, v)| v);
     Outcome {
         policy,
         lane,
@@ -599,7 +589,6 @@ fn rollout(
         s: s_prof,
         v: v_prof,
         a: a_prof,
-        leader_speed,
     }
 }
 
