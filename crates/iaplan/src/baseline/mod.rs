@@ -43,8 +43,10 @@
 //!
 //! [`PlanStatus::Optimal`] when a candidate passed the checks and [`check_plan`] confirms it;
 //! otherwise [`PlanStatus::Fallback`] with the reason [`FallbackReason::Unsafe`] carrying the
-//! check of the cheapest candidate (no candidate passed), or the IA planner's early reasons
-//! (already in collision, slower than `vx_min`). [`Plan::solver`] is always `None`;
+//! check of the cheapest candidate (no candidate passed; the cheapest may have failed a
+//! kinematic limit or the safety margin and still pass the rectangle check), or the IA
+//! planner's early reasons (already in collision, slower than `vx_min`). MPDM's choice is
+//! not revisited when Werling finds nothing in its lane. [`Plan::solver`] is always `None`;
 //! [`Plan::lanes`] has one entry per evaluated policy (its rollout's front-bumper stations,
 //! speeds and accelerations, its MPDM score, and whether the rollout was collision-free).
 //!
