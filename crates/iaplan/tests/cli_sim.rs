@@ -149,3 +149,49 @@ fn e2_json_has_the_documented_aggregates() {
         .starts_with(b"error: seed range"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn compare_runs_both_planners_on_the_same_seeds() {
+    let dir = temp_dir("compare");
+    let o = iaplan(&[
+        "compare",
+        "--seeds",
+        "0..2",
+        "--ablation-seeds",
+        "",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let planners = v["planners"].as_array().unwrap();
+    assert_eq!(planners.len(), 2);
+    assert_eq!(planners[0]["planner"], "iaplan");
+    assert_eq!(planners[1]["planner"], "werling-mpdm");
+    for p in planners {
+        assert_eq!(p["seeds"], serde_json::json!([0, 1]));
+        for key in [
+            "collisions",
+            "travel_time_s",
+            "lane_changes",
+            "decision_switches",
+            "plan_p99_ms",
+        ] {
+            assert!(!p[key].is_null(), "{key}");
+        }
+    }
+    for name in [
+        "compare_per_seed.csv",
+        "compare_table.md",
+        "compare_summary.json",
+        "distributions.png",
+        "fig13_lanes.png",
+        "fig14_speed.png",
+    ] {
+        assert!(dir.join(name).exists(), "{name}");
+    }
+    let csv = std::fs::read_to_string(dir.join("compare_per_seed.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

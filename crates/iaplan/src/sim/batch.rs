@@ -8,7 +8,52 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::metrics::Metrics;
-use super::run::{run, RunOptions, SimError};
+use super::run::{run_with, MotionPlanner, RunOptions, SimError};
+use crate::baseline::{BaselinePlanner, BaselineSettings};
+use crate::formulation::CollisionMode;
+use crate::planner::Planner;
+
+/// The planners the closed loop can drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PlannerKind {
+    /// The IA planner (instantaneous collision rows), as configured in the options.
+    Ia,
+    /// The IA planner with swept space–time collision rows (4·m·n² instead of 4·m·n): the
+    /// ablation of the paper's contribution.
+    IaSwept,
+    /// Werling et al.'s Frenet planner under MPDM, the paper's baseline.
+    Baseline,
+}
+
+impl PlannerKind {
+    /// Name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ia => "iaplan",
+            Self::IaSwept => "iaplan-swept",
+            Self::Baseline => "werling-mpdm",
+        }
+    }
+
+    /// A fresh planner of this kind.
+    pub fn planner(self, opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
+        let setup = |e: crate::planner::PlanError| SimError::Setup {
+            what: "planner",
+            message: e.to_string(),
+        };
+        Ok(match self {
+            Self::Ia => Box::new(Planner::new(opts.vehicle, opts.planner.clone()).map_err(setup)?),
+            Self::IaSwept => {
+                let mut s = opts.planner.clone();
+                s.formulation.collision_mode = CollisionMode::Swept;
+                Box::new(Planner::new(opts.vehicle, s).map_err(setup)?)
+            }
+            Self::Baseline => Box::new(
+                BaselinePlanner::new(opts.vehicle, BaselineSettings::default()).map_err(setup)?,
+            ),
+        })
+    }
+}
 use super::scenario::Scenario;
 
 /// Parses a half-open seed range `A..B` (SPEC §11); a single number `A` is `A..A+1`.
@@ -45,6 +90,18 @@ pub fn run_seeds(
     jobs: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<Metrics>, SimError> {
+    run_seeds_of(PlannerKind::Ia, seeds, scenario, opts, jobs, progress)
+}
+
+/// [`run_seeds`] with the planner `kind`.
+pub fn run_seeds_of(
+    kind: PlannerKind,
+    seeds: Range<u64>,
+    scenario: &(dyn Fn(u64) -> Scenario + Sync),
+    opts: &RunOptions,
+    jobs: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<Metrics>, SimError> {
     let total = (seeds.end - seeds.start) as usize;
     let done = AtomicUsize::new(0);
     let work = || {
@@ -54,7 +111,9 @@ pub fn run_seeds(
             .map(|seed| {
                 let mut o = opts.clone();
                 o.trace = false;
-                let r = run(&scenario(seed), &o, &mut |_| {});
+                let r = kind
+                    .planner(&o)
+                    .and_then(|mut p| run_with(&scenario(seed), &o, p.as_mut(), &mut |_| {}));
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
                 r.map(|r| r.metrics)
             })

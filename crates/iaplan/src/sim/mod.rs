@@ -2,6 +2,7 @@
 //! planner and tracking at their rates, ground-truth metrics and the trace.
 
 pub mod batch;
+pub mod compare;
 pub mod metrics;
 pub mod plant;
 pub mod run;

@@ -164,6 +164,12 @@ impl MotionPlanner for Planner {
     }
 }
 
+impl MotionPlanner for crate::baseline::BaselinePlanner {
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        crate::baseline::BaselinePlanner::plan(self, sc)
+    }
+}
+
 /// [`run`] with a given planner (`opts.planner` is then unused, except for the horizon `n`
 /// and step `dt` of the predictions, which must match the planner's).
 pub fn run_with(

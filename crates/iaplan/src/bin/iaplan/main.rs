@@ -55,6 +55,11 @@ enum Command {
         after_help = "Examples:\n  iaplan replay --builtin e2 --seed 3 --out out/e2-3.html\n  iaplan replay my_scenario.toml --out my.html\n\nOpen the file in any browser (no network needed): play/pause (space), speed, scrubber, zoom."
     )]
     Replay(ReplayArgs),
+    /// The IA planner against the paper's baseline (Werling + MPDM) on identical E2 traffic.
+    #[command(
+        after_help = "Examples:\n  iaplan compare --seeds 0..50 --out docs/compare\n  iaplan compare --seeds 0..10 --ablation-seeds 0..5 --json\n\nWrites compare_per_seed.csv, compare_summary.json, compare_table.md, Fig. 13/14 for --plot-seed\nand the distributions over all seeds into --out. The ablation runs the IA planner with swept\nspace-time collision rows on --ablation-seeds."
+    )]
+    Compare(CompareArgs),
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
     #[command(
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
@@ -186,6 +191,28 @@ struct SimArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct CompareArgs {
+    /// Seeds, half-open: 0..50 is fifty seeds.
+    #[arg(long, default_value = "0..50")]
+    seeds: String,
+    /// Seeds of the swept-rows ablation (slower), half-open; empty to skip.
+    #[arg(long, default_value = "0..10")]
+    ablation_seeds: String,
+    /// The seed drawn in Fig. 13 and 14.
+    #[arg(long, default_value_t = 0)]
+    plot_seed: u64,
+    /// Parallel runs (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Output folder.
+    #[arg(long, default_value = "out/compare")]
+    out: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
 struct PlotArgs {
     /// `bench --json` output: draws Fig. 15 (planning time vs obstacles).
     #[arg(long)]
@@ -246,6 +273,7 @@ fn main() {
         Command::Serve => cmd_serve(),
         Command::Replay(a) => cmd_replay(a),
         Command::Plot(a) => cmd_plot(a),
+        Command::Compare(a) => cmd_compare(a),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
     };
@@ -364,6 +392,114 @@ fn load_scenario(
         (None, Some(BuiltinArg::E2)) => Scenario::e2(seed),
         (None, None) => bail!("give a scenario file or --builtin s1|e2"),
     })
+}
+
+fn cmd_compare(a: CompareArgs) -> Result<()> {
+    use iaplan::sim::batch::{aggregate, parse_seeds, run_seeds_of, PlannerKind};
+    use iaplan::sim::compare::{compare, write_seed_figures, CompareReport};
+    use iaplan::sim::scenario::Scenario;
+    let seeds = parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
+    let ablation = if a.ablation_seeds.trim().is_empty() {
+        None
+    } else {
+        Some(parse_seeds(&a.ablation_seeds).map_err(anyhow::Error::msg)?)
+    };
+    let opts = iaplan::sim::run::RunOptions::default();
+    let quiet = a.json;
+    let progress = |k: PlannerKind, done: usize, total: usize| {
+        if !quiet {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!(
+                "\r{:<14} [{}{}] {done}/{total} seeds",
+                k.name(),
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
+            if done == total {
+                eprintln!();
+            }
+        }
+    };
+    let kinds = [PlannerKind::Ia, PlannerKind::Baseline];
+    let cmp = compare(&kinds, seeds, &Scenario::e2, &opts, a.jobs, &progress)?;
+    let mut files = Vec::new();
+    let mut write = |name: &str, bytes: &[u8]| -> Result<()> {
+        let path = a.out.join(name);
+        iaplan::io::write_atomic(&path, bytes)
+            .with_context(|| format!("writing {}", path.display()))?;
+        files.push(path);
+        Ok(())
+    };
+    write("compare_per_seed.csv", cmp.csv().as_bytes())?;
+    let mut table = format!(
+        "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
+        a.seeds
+    );
+    table.push_str(&cmp.markdown());
+    let ablation_aggs = match &ablation {
+        Some(r) => {
+            let swept = run_seeds_of(
+                PlannerKind::IaSwept,
+                r.clone(),
+                &Scenario::e2,
+                &opts,
+                a.jobs,
+                &|d, t| progress(PlannerKind::IaSwept, d, t),
+            )?;
+            let inst: Vec<_> = cmp.planners[0]
+                .1
+                .iter()
+                .filter(|m| r.contains(&m.seed))
+                .cloned()
+                .collect();
+            let abl = iaplan::sim::compare::Comparison {
+                planners: vec![
+                    (PlannerKind::Ia, inst.clone()),
+                    (PlannerKind::IaSwept, swept.clone()),
+                ],
+            };
+            table.push_str(&format!(
+                "\n## Ablation: instantaneous vs swept collision rows, seeds {}\n\n",
+                a.ablation_seeds
+            ));
+            table.push_str(&abl.markdown());
+            Some(vec![
+                aggregate(PlannerKind::Ia.name(), &inst),
+                aggregate(PlannerKind::IaSwept.name(), &swept),
+            ])
+        }
+        None => None,
+    };
+    write("compare_table.md", table.as_bytes())?;
+    let report = CompareReport {
+        planners: cmp.aggregates(),
+        ablation: ablation_aggs,
+    };
+    write(
+        "compare_summary.json",
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    files.extend(iaplan::plot::write_distributions(
+        &a.out,
+        "E2: IA planner vs Werling + MPDM, per seed",
+        &cmp.distributions(),
+    )?);
+    files.extend(write_seed_figures(
+        &a.out,
+        &kinds,
+        &Scenario::e2(a.plot_seed),
+        &opts,
+    )?);
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    println!("{table}");
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
 }
 
 fn cmd_plot(a: PlotArgs) -> Result<()> {
