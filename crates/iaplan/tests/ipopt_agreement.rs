@@ -39,7 +39,7 @@ use common::{build_cycle, first_cycle, Cycle};
 use iaplan::formulation::collision::circle_covering;
 use iaplan::formulation::{FormulationSettings, IaProblem, A_PREV};
 use iaplan::scene::generate::dense_two_lane;
-use iaplan::vehicle::{self, VehicleParams, DELTA, R, THETA, VX, VY, X, Y};
+use iaplan::vehicle::{self, VehicleParams, DELTA, THETA, VX, X, Y};
 use iaplan_optim::ipopt::{self, IpoptSettings};
 use iaplan_optim::{evaluate, Ocp, SolveReport, SqpSettings, SqpSolver, Trajectory};
 

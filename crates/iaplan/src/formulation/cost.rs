@@ -6,7 +6,12 @@
 //! k < N:  r = [√(2w1)·a, √(2w2)·γ, √(2w_jerk)·(a − a_prev), √(2w3)·(vx − v_pre,k),
 //!              √(2w_lane)·(y − y_t), √(2w_lat)·a_y]
 //!         (the state terms are zero at k = 0, where the state is fixed)
-//! k = N:  r = [√(2(w3 + w_ts))·(vx − v_pre,N), √(2w_tl)·(y − y_t), √(2w_th)·θ, √(2w_th)·δ]
+//! k = N:  r = [√(2(w3 + w_ts))·(vx − v_pre,N), √(2w_tl)·(y − y_t), √(2w_th)·θ, √(2w_th)·δ,
+//!              √(2w_lat)·a_y]
+//!
+//! The lateral acceleration is also paid at the last state: without it the optimiser could
+//! end the plan with a swerve at the rollover limit, which brakes for free (the front tyre's
+//! lateral force has a longitudinal component) and undercuts the cost of braking.
 //! ```
 
 use super::{IaProblem, A_PREV, NU, NX};
@@ -17,7 +22,7 @@ pub(super) fn residual_count(k: usize, n: usize) -> usize {
     if k < n {
         6
     } else {
-        4
+        5
     }
 }
 
@@ -75,12 +80,20 @@ pub(super) fn residuals(
         r[1] = wl * (x[Y] - p.y_target);
         r[2] = wh * x[THETA];
         r[3] = wh * x[DELTA];
+        let wy = s(w.lateral_accel);
+        let mut xv = [0.0; vehicle::NX];
+        xv.copy_from_slice(&x[..vehicle::NX]);
+        let (ay, day) = vehicle::lateral_accel_gradient(&p.params, &xv);
+        r[4] = wy * ay;
         if let Some(j) = jac {
             j.fill(0.0);
             j[VX] = wv;
             j[nz + Y] = wl;
             j[2 * nz + THETA] = wh;
             j[3 * nz + DELTA] = wh;
+            for (c, d) in j[4 * nz..4 * nz + vehicle::NX].iter_mut().zip(&day) {
+                *c = wy * d;
+            }
         }
     }
 }
