@@ -452,107 +452,30 @@ fn plan_time() {
     );
 }
 
-/// The simulator's closed loop (`iaplan::sim::run::run`) with the baseline in place of the
-/// IA planner: traffic, perception, constant-velocity prediction, the tracker and the plant
+/// The simulator's closed loop (`iaplan::sim::run::run_with`) with the baseline in place of
+/// the IA planner: traffic, perception, constant-velocity prediction, the tracker and the plant
 /// as there. Returns the metrics and, per plan, (t, target lane, status).
 fn run_baseline(s: &Scenario) -> (iaplan::sim::metrics::Metrics, Vec<(f64, usize, PlanStatus)>) {
-    use iaplan::predict::{constant_velocity, CvNoise};
-    use iaplan::sim::metrics::MetricsRecorder;
-    use iaplan::sim::plant::{Plant, PlantSettings};
-    use iaplan::sim::traffic::{EgoBody, Traffic};
-    use iaplan::tracking::{Reference, Tracker, TrackerSettings};
+    use iaplan::predict::CvNoise;
+    use iaplan::sim::run::{run_with, Prediction, RunOptions};
 
-    let p = VehicleParams::default();
-    let road = s.road();
+    let opts = RunOptions {
+        prediction: Prediction::ConstantVelocity(CvNoise::default()),
+        trace: false,
+        keep_plans: true,
+        ..RunOptions::default()
+    };
     let mut planner = planner();
-    let plant = Plant::new(
-        p,
-        PlantSettings {
-            step_s: s.sim.control_step_s,
-            ..PlantSettings::default()
-        },
-    )
-    .unwrap();
-    let mut tracker = Tracker::new(&p, TrackerSettings::default()).unwrap();
-    let mut traffic = Traffic::new(s);
-    let mut metrics = MetricsRecorder::default();
-    let step = s.sim.step_s;
-    let substeps = (step / s.sim.control_step_s).round() as usize;
-    let h = step / substeps as f64;
-    let replan_every = (s.sim.replan_period_s / step).round() as usize;
-    let total_steps = (s.duration_s / step).round() as usize;
-    let mut x = iaplan::sim::run::initial_state(s, &p);
-    let mut a_cmd = 0.0;
-    let mut plan: Option<Plan> = None;
-    let mut log = Vec::new();
-    for i in 0..total_steps {
-        let t = i as f64 * step;
-        let rect = Rect::ego(&p, &x);
-        if s.end_x.is_some_and(|e| rect.cx >= e) {
-            break;
-        }
-        if i % replan_every == 0 {
-            let observed =
-                traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
-            let preds: Vec<ObstaclePrediction> = observed
-                .iter()
-                .map(|v| constant_velocity(v, N, DT, CvNoise::default()))
-                .collect();
-            let new = planner
-                .plan(&Scene {
-                    t,
-                    road: &road,
-                    ego: x,
-                    a_prev: a_cmd,
-                    obstacles: &preds,
-                    desired_speed: s.desired_speed,
-                    route_lane: s.route_lane,
-                })
-                .expect("valid scene");
-            assert!(finite(&new), "t = {t}");
-            metrics.plan(
-                new.timings.total_ms,
-                new.target_lane,
-                new.status == PlanStatus::Fallback,
-                false,
-            );
-            log.push((t, new.target_lane, new.status));
-            plan = Some(new);
-        }
-        let current = plan.as_ref().unwrap();
-        let ego_body = EgoBody {
-            rect,
-            speed: x[vehicle::VX],
-        };
-        let reference = Reference {
-            t0: current.t,
-            dt: current.dt,
-            states: &current.states,
-            inputs: &current.inputs,
-        };
-        for j in 0..substeps {
-            let u = tracker.command(t + j as f64 * h, &x, &reference);
-            x = plant.step(&x, &u, h);
-            a_cmd = u[vehicle::ACCEL];
-            let ay = if x[vehicle::VX] > p.vx_min {
-                vehicle::lateral_accel(&p, &x)
-            } else {
-                0.0
-            };
-            metrics.control(a_cmd, ay, h);
-        }
-        traffic.step(t, step, &ego_body);
-        metrics.step(
-            t + step,
-            step,
-            &Rect::ego(&p, &x),
-            x[vehicle::VX],
-            &traffic.cars,
-            &road,
-            s.end_x,
-        );
+    let r = run_with(s, &opts, &mut planner, &mut |_| {}).expect("valid scenario");
+    for plan in &r.plans {
+        assert!(finite(plan), "t = {}", plan.t);
     }
-    (metrics.finish(&s.name, s.seed), log)
+    let log = r
+        .plans
+        .iter()
+        .map(|p| (p.t, p.target_lane, p.status))
+        .collect();
+    (r.metrics, log)
 }
 
 #[test]

@@ -60,15 +60,15 @@ pub mod werling;
 
 use std::time::Instant;
 
-use crate::formulation::{validate_obstacles, ObstaclePrediction, RoadEdges};
+use crate::formulation::{ObstaclePrediction, RoadEdges};
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::XtProfile;
 use crate::planner::{
-    check_plan, emergency_stop, in_collision, resample_plan, FallbackInfo, FallbackKind,
-    FallbackReason, FallbackSettings, LaneOption, Plan, PlanCheck, PlanError, PlanStatus, Scene,
-    Timings,
+    check_plan, choose_fallback, followers_of, in_collision, invalid, ms, validate_scene,
+    FallbackChoice, FallbackInfo, FallbackReason, FallbackSettings, LaneOption, Plan, PlanCheck,
+    PlanError, PlanStatus, Scene, Timings,
 };
-use crate::predict::interaction::{is_follower, yield_to_leader};
+use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::vehicle::{self, Input, State, VehicleParams};
 
 use frenet::{CartesianPoint, ReferenceLine, StraightLine};
@@ -108,14 +108,6 @@ impl Default for BaselineSettings {
             followers_yield: true,
             near_horizon_s: 2.0,
         }
-    }
-}
-
-fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
-    PlanError::Invalid {
-        field: field.into(),
-        value,
-        requirement: requirement.into(),
     }
 }
 
@@ -249,63 +241,11 @@ impl BaselinePlanner {
         self.chosen = None;
     }
 
-    fn validate(&self, sc: &Scene<'_>) -> Result<(), PlanError> {
-        if !sc.t.is_finite() {
-            return Err(invalid("t", sc.t, "must be finite"));
-        }
-        if sc.road.lanes.is_empty() {
-            return Err(PlanError::Road("the road has no lanes".into()));
-        }
-        for (i, l) in sc.road.lanes.iter().enumerate() {
-            if !(l.center.is_finite() && l.width > 0.0 && l.width.is_finite()) {
-                return Err(PlanError::Road(format!(
-                    "lane {i} has centre {} and width {}; both must be finite, the width positive",
-                    l.center, l.width
-                )));
-            }
-        }
-        const NAMES: [&str; vehicle::NX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
-        for (i, &v) in sc.ego.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(invalid(&format!("ego.{}", NAMES[i]), v, "must be finite"));
-            }
-        }
-        let vx = sc.ego[vehicle::VX];
-        if !(0.0..=self.params.vx_max).contains(&vx) {
-            return Err(invalid(
-                "ego.vx",
-                vx,
-                format!("must lie in [0, vx_max = {}] m/s", self.params.vx_max),
-            ));
-        }
-        if !sc.a_prev.is_finite() {
-            return Err(invalid("a_prev", sc.a_prev, "must be finite"));
-        }
-        if !(sc.desired_speed > 0.0 && sc.desired_speed <= 100.0) {
-            return Err(invalid(
-                "desired_speed",
-                sc.desired_speed,
-                "must lie in (0, 100] m/s",
-            ));
-        }
-        if let Some(r) = sc.route_lane {
-            if r >= sc.road.lanes.len() {
-                return Err(invalid(
-                    "target_lane",
-                    r as f64,
-                    format!("must be a lane index below {}", sc.road.lanes.len()),
-                ));
-            }
-        }
-        validate_obstacles(sc.obstacles, self.settings.n)?;
-        Ok(())
-    }
-
     /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan
     /// with finite values, whose status says whether it is a checked Werling trajectory.
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
-        self.validate(sc)?;
+        validate_scene(&self.params, self.settings.n, sc)?;
         if self.memory.as_ref().is_some_and(|m| sc.t <= m.t) {
             self.reset();
         }
@@ -403,7 +343,7 @@ impl BaselinePlanner {
         let lat_samples: Vec<Vec<[f64; 3]>> =
             lat.iter().map(|m| werling::sample(m, &times)).collect();
         let ranked = werling::ranked_pairs(&lat, &lon, w);
-        let followers = self.followers(sc, current);
+        let followers = followers_of(&self.params, sc, current, self.settings.followers_yield);
         let fixed: Vec<Vec<[f64; 3]>> = sc
             .obstacles
             .iter()
@@ -623,49 +563,30 @@ impl BaselinePlanner {
         start: Instant,
         mut timings: Timings,
     ) -> Plan {
-        let (n, dt) = (self.settings.n, self.settings.dt);
-        let p = &self.params;
-        let fs = &self.settings.fallback;
-        let road_edges = sc.road.edges();
+        let dt = self.settings.dt;
         let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
-        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
-        let followers = self.followers(sc, current);
-        let against = |xs: &[State]| {
-            let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
-            with_followers(sc.obstacles, &followers, &v, dt)
-        };
-        let reusable = !matches!(
-            reason,
-            FallbackReason::InCollision | FallbackReason::TooSlow
-        );
         let previous = self
             .memory
             .as_ref()
-            .filter(|_| reusable)
-            .and_then(|m| resample_plan(p, &m.states, &m.inputs, dt, sc.t - m.t))
-            .filter(|(xs, _)| {
-                let (a, b) = (&xs[0], &sc.ego);
-                (a[vehicle::X] - b[vehicle::X]).hypot(a[vehicle::Y] - b[vehicle::Y])
-                    <= fs.reuse_position_tol
-                    && (a[vehicle::VX] - b[vehicle::VX]).abs() <= fs.reuse_speed_tol
-            })
-            .map(|(mut xs, us)| {
-                xs[0] = sc.ego;
-                let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-                (xs, us, c, preds)
-            })
-            .filter(|(_, _, c, _)| c.collision_free());
-        let (kind, states, inputs, check, predictions) = match previous {
-            Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
-            None => {
-                let lane_y = sc.road.lanes[current].center;
-                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
-                let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-                (FallbackKind::EmergencyStop, xs, us, c, preds)
-            }
-        };
+            .map(|m| (m.t, m.states.as_slice(), m.inputs.as_slice()));
+        // The baseline's plans are kinematic: a previous plan is reused on its clearance
+        // alone, whatever its slip and rollover ratios.
+        let FallbackChoice {
+            kind,
+            states,
+            inputs,
+            check,
+            predictions,
+        } = choose_fallback(
+            &self.params,
+            &self.settings.fallback,
+            sc,
+            &reason,
+            previous,
+            self.settings.followers_yield,
+            (self.settings.n, dt, near),
+            f64::INFINITY,
+        );
         timings.total_ms = ms(start);
         Plan {
             t: sc.t,
@@ -682,15 +603,6 @@ impl BaselinePlanner {
             predictions,
             timings,
         }
-    }
-
-    /// Which obstacles follow the ego (all false unless followers yield).
-    fn followers(&self, sc: &Scene<'_>, lane: usize) -> Vec<bool> {
-        let ego_x = Rect::ego(&self.params, &sc.ego).cx;
-        sc.obstacles
-            .iter()
-            .map(|o| self.settings.followers_yield && is_follower(o, sc.road.lanes[lane], ego_x))
-            .collect()
     }
 
     fn remember(&mut self, plan: Plan) -> Plan {
@@ -779,26 +691,6 @@ fn interpolate_poses(poses: &[[f64; 3]], sub: usize) -> Vec<[f64; 3]> {
     out
 }
 
-/// The obstacles with the followers' predictions capped at the ego's `speeds`.
-fn with_followers(
-    obstacles: &[ObstaclePrediction],
-    followers: &[bool],
-    speeds: &[f64],
-    dt: f64,
-) -> Vec<ObstaclePrediction> {
-    obstacles
-        .iter()
-        .zip(followers)
-        .map(|(o, &f)| {
-            let mut o = o.clone();
-            if f {
-                yield_to_leader(&mut o, speeds, dt);
-            }
-            o
-        })
-        .collect()
-}
-
 /// A policy's rollout as a lane option of the plan.
 fn lane_option(o: &mpdm::Outcome) -> LaneOption {
     LaneOption {
@@ -816,8 +708,4 @@ fn lane_option(o: &mpdm::Outcome) -> LaneOption {
         score: o.score,
         safe: o.valid,
     }
-}
-
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
 }

@@ -2,8 +2,10 @@
 //! still collision-free, else a lane-keeping emergency stop within the car's limits; and the
 //! independent check that decides it.
 
+use super::{followers_of, FallbackKind, FallbackReason, Scene};
 use crate::formulation::{ObstaclePrediction, RoadEdges};
 use crate::geometry::Rect;
+use crate::predict::interaction::with_followers;
 use crate::vehicle::{self, Discretisation, Input, State, VehicleParams};
 
 /// How the emergency stop brakes and steers.
@@ -262,6 +264,81 @@ pub fn resample_plan(
         }
     }
     Some((xs, us))
+}
+
+/// What [`choose_fallback`] returns: the kind, the plan, its check and the predictions it
+/// was checked against.
+#[derive(Debug, Clone)]
+pub(crate) struct FallbackChoice {
+    pub kind: FallbackKind,
+    pub states: Vec<State>,
+    pub inputs: Vec<Input>,
+    pub check: PlanCheck,
+    pub predictions: Vec<ObstaclePrediction>,
+}
+
+/// The fallback of every planner: the `previous` plan `(t, states, inputs)` resampled to the
+/// scene's time, if the ego is where it said (within the reuse tolerances) and it is still
+/// collision-free with its near-horizon limit ratio at most `lim`, else the lane-keeping
+/// emergency stop. Followers (when `followers_yield`) are checked at the candidate's own
+/// speed. A scene already in collision or too slow for the model never reuses the previous
+/// plan. `grid` is `(n, dt, near_steps)`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn choose_fallback(
+    p: &VehicleParams,
+    fs: &FallbackSettings,
+    sc: &Scene<'_>,
+    reason: &FallbackReason,
+    previous: Option<(f64, &[State], &[Input])>,
+    followers_yield: bool,
+    grid: (usize, f64, usize),
+    lim: f64,
+) -> FallbackChoice {
+    let (n, dt, near) = grid;
+    let road_edges = sc.road.edges();
+    let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+    let followers = followers_of(p, sc, current, followers_yield);
+    let against = |xs: &[State]| {
+        let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
+        with_followers(sc.obstacles, &followers, &v, dt)
+    };
+    let reusable = !matches!(
+        reason,
+        FallbackReason::InCollision | FallbackReason::TooSlow
+    );
+    let reused = previous
+        .filter(|_| reusable)
+        .and_then(|(tp, xs, us)| resample_plan(p, xs, us, dt, sc.t - tp))
+        .filter(|(xs, _)| {
+            let (a, b) = (&xs[0], &sc.ego);
+            (a[vehicle::X] - b[vehicle::X]).hypot(a[vehicle::Y] - b[vehicle::Y])
+                <= fs.reuse_position_tol
+                && (a[vehicle::VX] - b[vehicle::VX]).abs() <= fs.reuse_speed_tol
+        })
+        .map(|(mut xs, us)| {
+            xs[0] = sc.ego;
+            let preds = against(&xs);
+            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+            (xs, us, c, preds)
+        })
+        .filter(|(_, _, c, _)| c.collision_free() && c.near_limit_ratio <= lim);
+    let (kind, states, inputs, check, predictions) = match reused {
+        Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
+        None => {
+            let lane_y = sc.road.lanes[current].center;
+            let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
+            let preds = against(&xs);
+            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+            (FallbackKind::EmergencyStop, xs, us, c, preds)
+        }
+    };
+    FallbackChoice {
+        kind,
+        states,
+        inputs,
+        check,
+        predictions,
+    }
 }
 
 #[cfg(test)]

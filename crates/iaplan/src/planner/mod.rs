@@ -40,6 +40,7 @@ use thiserror::Error;
 pub use fallback::{
     check_plan, emergency_stop, in_collision, resample_plan, FallbackSettings, PlanCheck,
 };
+pub(crate) use fallback::{choose_fallback, FallbackChoice};
 pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
 
 use crate::formulation::{
@@ -48,7 +49,7 @@ use crate::formulation::{
 };
 use crate::geometry::ego_centre_offset;
 use crate::heuristic::{XtError, XtParams};
-use crate::predict::interaction::{is_follower, yield_to_leader};
+use crate::predict::interaction::{self, with_followers};
 use crate::scene::Road;
 use crate::vehicle::{self, Input, State, VehicleError, VehicleParams};
 
@@ -312,7 +313,7 @@ pub enum PlanError {
     Settings(String),
 }
 
-fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
+pub(crate) fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
     PlanError::Invalid {
         field: field.into(),
         value,
@@ -413,63 +414,11 @@ impl Planner {
         }
     }
 
-    fn validate(&self, sc: &Scene<'_>) -> Result<(), PlanError> {
-        if !sc.t.is_finite() {
-            return Err(invalid("t", sc.t, "must be finite"));
-        }
-        if sc.road.lanes.is_empty() {
-            return Err(PlanError::Road("the road has no lanes".into()));
-        }
-        for (i, l) in sc.road.lanes.iter().enumerate() {
-            if !(l.center.is_finite() && l.width > 0.0 && l.width.is_finite()) {
-                return Err(PlanError::Road(format!(
-                    "lane {i} has centre {} and width {}; both must be finite, the width positive",
-                    l.center, l.width
-                )));
-            }
-        }
-        const NAMES: [&str; vehicle::NX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
-        for (i, &v) in sc.ego.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(invalid(&format!("ego.{}", NAMES[i]), v, "must be finite"));
-            }
-        }
-        let vx = sc.ego[vehicle::VX];
-        if !(0.0..=self.params.vx_max).contains(&vx) {
-            return Err(invalid(
-                "ego.vx",
-                vx,
-                format!("must lie in [0, vx_max = {}] m/s", self.params.vx_max),
-            ));
-        }
-        if !sc.a_prev.is_finite() {
-            return Err(invalid("a_prev", sc.a_prev, "must be finite"));
-        }
-        if !(sc.desired_speed > 0.0 && sc.desired_speed <= 100.0) {
-            return Err(invalid(
-                "desired_speed",
-                sc.desired_speed,
-                "must lie in (0, 100] m/s",
-            ));
-        }
-        if let Some(r) = sc.route_lane {
-            if r >= sc.road.lanes.len() {
-                return Err(invalid(
-                    "target_lane",
-                    r as f64,
-                    format!("must be a lane index below {}", sc.road.lanes.len()),
-                ));
-            }
-        }
-        validate_obstacles(sc.obstacles, self.settings.formulation.n)?;
-        Ok(())
-    }
-
     /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan,
     /// with finite values, whose status says whether it is the optimiser's.
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
-        self.validate(sc)?;
+        validate_scene(&self.params, self.settings.formulation.n, sc)?;
         let capped = cap_uncertainty(
             sc.obstacles,
             self.settings.max_position_sigma,
@@ -501,7 +450,7 @@ impl Planner {
             let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), None, start);
             return Ok(self.remember(sc.t, None, plan));
         }
-        let followers = self.followers(sc, current);
+        let followers = followers_of(&self.params, sc, current, self.settings.followers_yield);
         let xt_obstacles: Vec<ObstaclePrediction> = sc
             .obstacles
             .iter()
@@ -713,51 +662,29 @@ impl Planner {
         solver: Option<SolveReport>,
         start: Instant,
     ) -> Plan {
-        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
-        let p = &self.params;
-        let fs = &self.settings.fallback;
-        let road_edges = sc.road.edges();
-        let lim = 1.0 + self.settings.limit_tolerance;
+        let dt = self.settings.formulation.dt;
         let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
-        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
-        let followers = self.followers(sc, current);
-        let against = |xs: &[State]| {
-            let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
-            with_followers(sc.obstacles, &followers, &v, dt)
-        };
-        let reusable = !matches!(
-            reason,
-            FallbackReason::InCollision | FallbackReason::TooSlow
-        );
         let previous = self
             .memory
             .as_ref()
             .and_then(|m| m.plan.as_ref())
-            .filter(|_| reusable)
-            .and_then(|(tp, xs, us)| resample_plan(p, xs, us, dt, sc.t - tp))
-            .filter(|(xs, _)| {
-                let (a, b) = (&xs[0], &sc.ego);
-                (a[vehicle::X] - b[vehicle::X]).hypot(a[vehicle::Y] - b[vehicle::Y])
-                    <= fs.reuse_position_tol
-                    && (a[vehicle::VX] - b[vehicle::VX]).abs() <= fs.reuse_speed_tol
-            })
-            .map(|(mut xs, us)| {
-                xs[0] = sc.ego;
-                let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-                (xs, us, c, preds)
-            })
-            .filter(|(_, _, c, _)| c.collision_free() && c.near_limit_ratio <= lim);
-        let (kind, states, inputs, check, predictions) = match previous {
-            Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
-            None => {
-                let lane_y = sc.road.lanes[current].center;
-                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
-                let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-                (FallbackKind::EmergencyStop, xs, us, c, preds)
-            }
-        };
+            .map(|(tp, xs, us)| (*tp, xs.as_slice(), us.as_slice()));
+        let FallbackChoice {
+            kind,
+            states,
+            inputs,
+            check,
+            predictions,
+        } = choose_fallback(
+            &self.params,
+            &self.settings.fallback,
+            sc,
+            &reason,
+            previous,
+            self.settings.followers_yield,
+            (self.settings.formulation.n, dt, near),
+            1.0 + self.settings.limit_tolerance,
+        );
         Plan {
             t: sc.t,
             dt,
@@ -778,16 +705,6 @@ impl Planner {
         }
     }
 
-    /// Which obstacles follow the ego (all false unless followers yield).
-    fn followers(&self, sc: &Scene<'_>, lane: usize) -> Vec<bool> {
-        let p = &self.params;
-        let ego_x = crate::geometry::Rect::ego(p, &sc.ego).cx;
-        sc.obstacles
-            .iter()
-            .map(|o| self.settings.followers_yield && is_follower(o, sc.road.lanes[lane], ego_x))
-            .collect()
-    }
-
     fn remember(&mut self, t: f64, warm: Option<Trajectory>, plan: Plan) -> Plan {
         self.memory = Some(Memory {
             t,
@@ -796,6 +713,77 @@ impl Planner {
         });
         plan
     }
+}
+
+/// Checks a scene as both planners need it (the IA planner and the baseline): finite time,
+/// a road with valid lanes, a finite ego state with `0 ≤ vx ≤ vx_max`, a finite previous
+/// acceleration, a desired speed in (0, 100] m/s, a route lane on the road, and obstacle
+/// predictions of `n + 1` steps.
+pub(crate) fn validate_scene(
+    params: &VehicleParams,
+    n: usize,
+    sc: &Scene<'_>,
+) -> Result<(), PlanError> {
+    if !sc.t.is_finite() {
+        return Err(invalid("t", sc.t, "must be finite"));
+    }
+    if sc.road.lanes.is_empty() {
+        return Err(PlanError::Road("the road has no lanes".into()));
+    }
+    for (i, l) in sc.road.lanes.iter().enumerate() {
+        if !(l.center.is_finite() && l.width > 0.0 && l.width.is_finite()) {
+            return Err(PlanError::Road(format!(
+                "lane {i} has centre {} and width {}; both must be finite, the width positive",
+                l.center, l.width
+            )));
+        }
+    }
+    const NAMES: [&str; vehicle::NX] = ["x", "y", "heading", "steer", "vx", "vy", "yaw_rate"];
+    for (i, &v) in sc.ego.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(invalid(&format!("ego.{}", NAMES[i]), v, "must be finite"));
+        }
+    }
+    let vx = sc.ego[vehicle::VX];
+    if !(0.0..=params.vx_max).contains(&vx) {
+        return Err(invalid(
+            "ego.vx",
+            vx,
+            format!("must lie in [0, vx_max = {}] m/s", params.vx_max),
+        ));
+    }
+    if !sc.a_prev.is_finite() {
+        return Err(invalid("a_prev", sc.a_prev, "must be finite"));
+    }
+    if !(sc.desired_speed > 0.0 && sc.desired_speed <= 100.0) {
+        return Err(invalid(
+            "desired_speed",
+            sc.desired_speed,
+            "must lie in (0, 100] m/s",
+        ));
+    }
+    if let Some(r) = sc.route_lane {
+        if r >= sc.road.lanes.len() {
+            return Err(invalid(
+                "target_lane",
+                r as f64,
+                format!("must be a lane index below {}", sc.road.lanes.len()),
+            ));
+        }
+    }
+    validate_obstacles(sc.obstacles, n)?;
+    Ok(())
+}
+
+/// Which obstacles of the scene follow the ego in `lane` (all false unless `enabled`).
+pub(crate) fn followers_of(
+    params: &VehicleParams,
+    sc: &Scene<'_>,
+    lane: usize,
+    enabled: bool,
+) -> Vec<bool> {
+    let ego_x = crate::geometry::Rect::ego(params, &sc.ego).cx;
+    interaction::followers(sc.obstacles, sc.road.lanes[lane], ego_x, enabled)
 }
 
 /// The obstacles with each position covariance scaled down so that σx ≤ `cap_x` and
@@ -824,27 +812,7 @@ fn cap_uncertainty(
         .collect()
 }
 
-/// The obstacles with the followers' predictions capped at the ego's `speeds`.
-fn with_followers(
-    obstacles: &[ObstaclePrediction],
-    followers: &[bool],
-    speeds: &[f64],
-    dt: f64,
-) -> Vec<ObstaclePrediction> {
-    obstacles
-        .iter()
-        .zip(followers)
-        .map(|(o, &f)| {
-            let mut o = o.clone();
-            if f {
-                yield_to_leader(&mut o, speeds, dt);
-            }
-            o
-        })
-        .collect()
-}
-
-fn ms(t: Instant) -> f64 {
+pub(crate) fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 

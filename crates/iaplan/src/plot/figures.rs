@@ -6,9 +6,9 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::style::{
-    car_colour, chart, dash, draw_markers, legend, min_max, padded, seconds, text_style, Chart,
-    DrawResult, Marker, Swatch, EGO, LEGEND_SIZE, LEGEND_WIDTH, LIMIT, MARKERS, MARKING, NOTE_SIZE,
-    ROAD, TITLE_SIZE, ZERO,
+    car_colour, chart, dash, draw_markers, draw_road, legend, min_max, padded, seconds, text_style,
+    Chart, DrawResult, Marker, Swatch, EGO, LEGEND_SIZE, LEGEND_WIDTH, LIMIT, MARKERS, NOTE_SIZE,
+    TITLE_SIZE, ZERO,
 };
 use super::{PlanFigure, VehicleTrack, FONT_FAMILY};
 
@@ -76,28 +76,7 @@ pub(super) fn top_view<DB: DrawingBackend>(
     let mut chart = chart(&plot_area, x, y, "x [m]", "y [m]", 64, false)?;
 
     // Road surface, edges and the dashed lines between lanes.
-    let (road_lo, road_hi) = fig.road_y;
-    chart.draw_series(std::iter::once(Rectangle::new(
-        [(x.0, road_lo), (x.1, road_hi)],
-        ROAD.filled(),
-    )))?;
-    for edge in [road_lo, road_hi] {
-        chart.draw_series(LineSeries::new(
-            [(x.0, edge), (x.1, edge)],
-            BLACK.stroke_width(2),
-        ))?;
-    }
-    let mut centres = fig.lane_centres.clone();
-    centres.sort_by(f64::total_cmp);
-    for pair in centres.windows(2) {
-        let line = 0.5 * (pair[0] + pair[1]);
-        chart.draw_series(DashedLineSeries::new(
-            [(x.0, line), (x.1, line)],
-            14,
-            10,
-            MARKING.stroke_width(2),
-        ))?;
-    }
+    draw_road(&mut chart, x, fig.road_y, &fig.lane_centres)?;
 
     // Later rectangles fainter; drawn last-first so the earlier, stronger ones stay on top.
     let n_poses = fig.ego.poses.len();

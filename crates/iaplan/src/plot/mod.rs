@@ -353,15 +353,12 @@ fn validate_series(
     Ok(())
 }
 
-/// Checks every field the figures use; the first problem found is returned.
-fn validate(fig: &PlanFigure) -> Result<(), PlotError> {
-    if !(fig.dt.is_finite() && fig.dt > 0.0) {
-        return Err(invalid("dt", fig.dt, "must be finite and > 0"));
-    }
-    for (i, &y) in fig.lane_centres.iter().enumerate() {
+/// Lane centres finite, road edges finite and in order.
+fn validate_road(lane_centres: &[f64], road_y: (f64, f64)) -> Result<(), PlotError> {
+    for (i, &y) in lane_centres.iter().enumerate() {
         finite(|| format!("lane_centres[{i}]"), y)?;
     }
-    let (lo, hi) = fig.road_y;
+    let (lo, hi) = road_y;
     finite(|| "road_y.0".into(), lo)?;
     finite(|| "road_y.1".into(), hi)?;
     if lo >= hi {
@@ -371,6 +368,15 @@ fn validate(fig: &PlanFigure) -> Result<(), PlotError> {
             "needs road_y.0 < road_y.1",
         ));
     }
+    Ok(())
+}
+
+/// Checks every field the figures use; the first problem found is returned.
+fn validate(fig: &PlanFigure) -> Result<(), PlotError> {
+    if !(fig.dt.is_finite() && fig.dt > 0.0) {
+        return Err(invalid("dt", fig.dt, "must be finite and > 0"));
+    }
+    validate_road(&fig.lane_centres, fig.road_y)?;
     let (a_lo, a_hi) = fig.accel_limits;
     finite(|| "accel_limits.0".into(), a_lo)?;
     finite(|| "accel_limits.1".into(), a_hi)?;

@@ -8,12 +8,12 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::style::{
-    chart, legend, min_max, padded, seconds, series_colour, text_style, DrawResult, Marker, Swatch,
-    AXIS_DESC_SIZE, LEGEND_SIZE, LEGEND_WIDTH, MARKERS, MARKING, NOTE_SIZE, ROAD, STATES,
+    chart, draw_road, legend, min_max, padded, seconds, series_colour, text_style, DrawResult,
+    Marker, Swatch, AXIS_DESC_SIZE, LEGEND_SIZE, LEGEND_WIDTH, MARKERS, NOTE_SIZE, STATES,
     TITLE_SIZE,
 };
 use super::FONT_FAMILY;
-use super::{finite, invalid, prepare, validate_series, write_svg_png, Drawing, PlotError};
+use super::{invalid, prepare, validate_road, validate_series, write_svg_png, Drawing, PlotError};
 
 /// One closed-loop run of one planner, sampled every 0.1 s.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,19 +90,7 @@ pub fn write_run_figures(dir: &Path, fig: &RunFigure) -> Result<Vec<PathBuf>, Pl
 
 /// Checks every field the figures use; the first problem found is returned.
 fn validate(fig: &RunFigure) -> Result<(), PlotError> {
-    for (i, &y) in fig.lane_centres.iter().enumerate() {
-        finite(|| format!("lane_centres[{i}]"), y)?;
-    }
-    let (lo, hi) = fig.road_y;
-    finite(|| "road_y.0".into(), lo)?;
-    finite(|| "road_y.1".into(), hi)?;
-    if lo >= hi {
-        return Err(invalid(
-            "road_y",
-            format!("({lo}, {hi})"),
-            "needs road_y.0 < road_y.1",
-        ));
-    }
+    validate_road(&fig.lane_centres, fig.road_y)?;
     if fig.runs.is_empty() {
         return Err(invalid("runs", "[] (0 runs)", "needs at least one run"));
     }
@@ -243,28 +231,7 @@ fn lanes<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &RunFigure) -> 
     let mut c = chart(&top, x, y, "x [m]", "y [m]", Y_AREA, false)?;
 
     // Road, edges, dashed lines between lanes, faint dotted centres and the lane names.
-    let (road_lo, road_hi) = fig.road_y;
-    c.draw_series(std::iter::once(Rectangle::new(
-        [(x.0, road_lo), (x.1, road_hi)],
-        ROAD.filled(),
-    )))?;
-    for edge in [road_lo, road_hi] {
-        c.draw_series(LineSeries::new(
-            [(x.0, edge), (x.1, edge)],
-            BLACK.stroke_width(2),
-        ))?;
-    }
-    let mut centres = fig.lane_centres.clone();
-    centres.sort_by(f64::total_cmp);
-    for pair in centres.windows(2) {
-        let line = 0.5 * (pair[0] + pair[1]);
-        c.draw_series(DashedLineSeries::new(
-            [(x.0, line), (x.1, line)],
-            14,
-            10,
-            MARKING.stroke_width(2),
-        ))?;
-    }
+    let centres = draw_road(&mut c, x, fig.road_y, &fig.lane_centres)?;
     let names = lane_names(centres.len());
     let name_style =
         text_style(NOTE_SIZE, Pos::new(HPos::Right, VPos::Bottom)).color(&RGBColor(90, 90, 90));

@@ -367,6 +367,39 @@ pub(super) fn chart<'a, DB: DrawingBackend>(
     chart_with(area, x, y, &Axes::new(x_desc, y_desc, y_label_area, grid))
 }
 
+/// The road of a top view over `x`: surface and solid edges at `road_y`, dashed lines midway
+/// between the lane centres. Returns the centres sorted from the right.
+pub(super) fn draw_road<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    x: (f64, f64),
+    road_y: (f64, f64),
+    lane_centres: &[f64],
+) -> Result<Vec<f64>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let (road_lo, road_hi) = road_y;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x.0, road_lo), (x.1, road_hi)],
+        ROAD.filled(),
+    )))?;
+    for edge in [road_lo, road_hi] {
+        chart.draw_series(LineSeries::new(
+            [(x.0, edge), (x.1, edge)],
+            BLACK.stroke_width(2),
+        ))?;
+    }
+    let mut centres = lane_centres.to_vec();
+    centres.sort_by(f64::total_cmp);
+    for pair in centres.windows(2) {
+        let line = 0.5 * (pair[0] + pair[1]);
+        chart.draw_series(DashedLineSeries::new(
+            [(x.0, line), (x.1, line)],
+            14,
+            10,
+            MARKING.stroke_width(2),
+        ))?;
+    }
+    Ok(centres)
+}
+
 /// A chart on `x` × `y` with the common margins, fonts and grid colours.
 pub(super) fn chart_with<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,

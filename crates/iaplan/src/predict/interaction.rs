@@ -20,6 +20,40 @@ pub fn is_follower(o: &ObstaclePrediction, lane: Lane, ego_x: f64) -> bool {
     (y - lane.center).abs() < 0.5 * lane.width && x < ego_x
 }
 
+/// Which of `obstacles` follow the ego (see [`is_follower`]); all false unless `enabled`.
+pub fn followers(
+    obstacles: &[ObstaclePrediction],
+    lane: Lane,
+    ego_x: f64,
+    enabled: bool,
+) -> Vec<bool> {
+    obstacles
+        .iter()
+        .map(|o| enabled && is_follower(o, lane, ego_x))
+        .collect()
+}
+
+/// The obstacles with the followers' predictions capped at the ego's `speeds`
+/// ([`yield_to_leader`]); the others unchanged.
+pub fn with_followers(
+    obstacles: &[ObstaclePrediction],
+    followers: &[bool],
+    speeds: &[f64],
+    dt: f64,
+) -> Vec<ObstaclePrediction> {
+    obstacles
+        .iter()
+        .zip(followers)
+        .map(|(o, &f)| {
+            let mut o = o.clone();
+            if f {
+                yield_to_leader(&mut o, speeds, dt);
+            }
+            o
+        })
+        .collect()
+}
+
 /// Re-integrates the follower's positions along its predicted path with its speed capped at
 /// `leader_speed[k]` over `[t_k, t_{k+1}]` (the mean of the two ends). Headings, lateral
 /// positions and covariances are kept.

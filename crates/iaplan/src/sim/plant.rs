@@ -252,7 +252,7 @@ impl Plant {
     /// Number of RK4 substeps for a step of `h` seconds starting at speed `vx`.
     pub fn substeps(&self, vx: f64, h: f64) -> usize {
         let v = vx.max(self.s.v_kinematic);
-        let lam = lateral_eigen_magnitude(&self.p, v);
+        let lam = vehicle::lateral_eigen_magnitude(&self.p, v);
         let m = (h * lam / vehicle::MAX_STEP_EIGEN_PRODUCT).ceil();
         if m.is_finite() && m >= 1.0 {
             m as usize
@@ -384,25 +384,6 @@ impl Plant {
     }
 }
 
-/// Magnitude of the stiffest eigenvalue of the linear-tyre lateral (vy, r) subsystem at
-/// speed `vx` and δ = 0 \[1/s\] (as in the planner's discretisation).
-pub fn lateral_eigen_magnitude(p: &VehicleParams, vx: f64) -> f64 {
-    let cf = 2.0 * p.c_af;
-    let cr = 2.0 * p.c_ar;
-    let a11 = -(cf + cr) / (p.mass * vx);
-    let a12 = -(cf * p.l1 - cr * p.l2) / (p.mass * vx) - vx;
-    let a21 = -(cf * p.l1 - cr * p.l2) / (p.iz * vx);
-    let a22 = -(cf * p.l1 * p.l1 + cr * p.l2 * p.l2) / (p.iz * vx);
-    let half_tr = 0.5 * (a11 + a22);
-    let disc = 0.25 * (a11 - a22) * (a11 - a22) + a12 * a21;
-    if disc >= 0.0 {
-        half_tr.abs() + disc.sqrt()
-    } else {
-        // Complex pair: |λ|² = det.
-        (a11 * a22 - a12 * a21).sqrt()
-    }
-}
-
 /// Weight of the dynamic model at speed `vx`: 0 below `lo`, 1 above `hi`, smoothstep between.
 #[inline]
 fn blend_weight(vx: f64, lo: f64, hi: f64) -> f64 {
@@ -453,7 +434,7 @@ mod tests {
         for i in 0..100 {
             let v = 0.5 * i as f64;
             let h = 0.01 / plant.substeps(v, 0.01) as f64;
-            let lam = lateral_eigen_magnitude(&p, v.max(1.0));
+            let lam = vehicle::lateral_eigen_magnitude(&p, v.max(1.0));
             assert!(h * lam <= 2.0 + 1e-12, "{v}");
         }
     }

@@ -6,7 +6,7 @@
 //! speed expected in the interval by [`substeps_for`]. See the module documentation of
 //! [`crate::vehicle`] for the measurements behind the rule.
 
-use super::dynamics::{derivative, derivative_partials, lateral_eigenvalues, Partials};
+use super::dynamics::{derivative, derivative_partials, lateral_eigen_magnitude, Partials};
 use super::params::VehicleParams;
 use super::state::{Input, State, ACCEL, DELTA, GAMMA, NU, NX, R, THETA, VX, VY, X, Y};
 
@@ -61,10 +61,7 @@ pub fn substeps_for(p: &VehicleParams, vx_low: f64, dt: f64) -> usize {
     } else {
         vx_low.max(p.vx_min)
     };
-    let lam = lateral_eigenvalues(p, vx)
-        .iter()
-        .map(|(re, im)| re.hypot(*im))
-        .fold(0.0, f64::max);
+    let lam = lateral_eigen_magnitude(p, vx);
     let m = (dt.abs() * lam / MAX_STEP_EIGEN_PRODUCT).ceil();
     if m.is_finite() && m >= 1.0 {
         m as usize
@@ -280,6 +277,7 @@ pub fn step_jacobian(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vehicle::dynamics::lateral_eigenvalues;
 
     #[test]
     fn substeps_documented_values() {

@@ -274,6 +274,15 @@ pub(crate) fn lateral_eigenvalues(p: &VehicleParams, vx: f64) -> [(f64, f64); 2]
     }
 }
 
+/// Magnitude of the stiffest eigenvalue of the lateral (vy, r) subsystem at speed `vx` and
+/// δ = 0 \[1/s\]: what bounds an explicit integrator's step.
+pub fn lateral_eigen_magnitude(p: &VehicleParams, vx: f64) -> f64 {
+    lateral_eigenvalues(p, vx)
+        .iter()
+        .map(|(re, im)| re.hypot(*im))
+        .fold(0.0, f64::max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

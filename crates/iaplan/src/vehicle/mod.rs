@@ -76,8 +76,8 @@ pub use discrete::{
     step, step_jacobian, substeps_for, DiscreteJacobian, Discretisation, MAX_STEP_EIGEN_PRODUCT,
 };
 pub use dynamics::{
-    derivative, derivative_jacobian, lateral_accel, lateral_accel_gradient, slip_angles,
-    slip_angles_jacobian, ContinuousJacobian,
+    derivative, derivative_jacobian, lateral_accel, lateral_accel_gradient,
+    lateral_eigen_magnitude, slip_angles, slip_angles_jacobian, ContinuousJacobian,
 };
 pub use params::{VehicleError, VehicleParams};
 pub use reference::integrate_fine;

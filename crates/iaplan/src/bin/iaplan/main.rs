@@ -165,8 +165,9 @@ enum TyreArg {
     Fiala,
 }
 
+/// Which scenario to run: a file, or a built-in one.
 #[derive(clap::Args, Debug)]
-struct SimArgs {
+struct ScenarioArgs {
     /// A scenario file (.toml or .json).
     #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
     scenario: Option<PathBuf>,
@@ -176,6 +177,24 @@ struct SimArgs {
     /// Seed of the built-in E2.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+}
+
+impl ScenarioArgs {
+    fn load(&self) -> Result<iaplan::sim::scenario::Scenario> {
+        use iaplan::sim::scenario::Scenario;
+        Ok(match (&self.scenario, self.builtin) {
+            (Some(path), _) => Scenario::load(path)?,
+            (None, Some(BuiltinArg::S1)) => Scenario::s1(),
+            (None, Some(BuiltinArg::E2)) => Scenario::e2(self.seed),
+            (None, None) => bail!("give a scenario file or --builtin s1|e2"),
+        })
+    }
+}
+
+#[derive(clap::Args, Debug)]
+struct SimArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Override the plant's tyre model.
     #[arg(long, value_enum)]
     tyre: Option<TyreArg>,
@@ -234,15 +253,8 @@ struct PlotArgs {
 
 #[derive(clap::Args, Debug)]
 struct ReplayArgs {
-    /// A scenario file (.toml or .json).
-    #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
-    scenario: Option<PathBuf>,
-    /// A built-in scenario instead of a file.
-    #[arg(long, value_enum)]
-    builtin: Option<BuiltinArg>,
-    /// Seed of the built-in E2.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// The HTML file to write.
     #[arg(long, default_value = "out/replay.html")]
     out: PathBuf,
@@ -380,20 +392,6 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_scenario(
-    file: &Option<PathBuf>,
-    builtin: Option<BuiltinArg>,
-    seed: u64,
-) -> Result<iaplan::sim::scenario::Scenario> {
-    use iaplan::sim::scenario::Scenario;
-    Ok(match (file, builtin) {
-        (Some(path), _) => Scenario::load(path)?,
-        (None, Some(BuiltinArg::S1)) => Scenario::s1(),
-        (None, Some(BuiltinArg::E2)) => Scenario::e2(seed),
-        (None, None) => bail!("give a scenario file or --builtin s1|e2"),
-    })
-}
-
 fn cmd_compare(a: CompareArgs) -> Result<()> {
     use iaplan::sim::batch::{aggregate, parse_seeds, run_seeds_of, PlannerKind};
     use iaplan::sim::compare::{compare, write_seed_figures, CompareReport};
@@ -408,17 +406,7 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
     let quiet = a.json;
     let progress = |k: PlannerKind, done: usize, total: usize| {
         if !quiet {
-            let width = 30;
-            let filled = done * width / total.max(1);
-            eprint!(
-                "\r{:<14} [{}{}] {done}/{total} seeds",
-                k.name(),
-                "#".repeat(filled),
-                " ".repeat(width - filled)
-            );
-            if done == total {
-                eprintln!();
-            }
+            progress_bar(&format!("{:<14} ", k.name()), done, total, "seeds");
         }
     };
     let kinds = [PlannerKind::Ia, PlannerKind::Baseline];
@@ -549,7 +537,7 @@ fn cmd_plot(a: PlotArgs) -> Result<()> {
 }
 
 fn cmd_replay(a: ReplayArgs) -> Result<()> {
-    let scenario = load_scenario(&a.scenario, a.builtin, a.seed)?;
+    let scenario = a.scenario.load()?;
     let opts = iaplan::sim::run::RunOptions {
         keep_plans: true,
         ..Default::default()
@@ -600,7 +588,7 @@ fn cmd_serve() -> Result<()> {
 
 fn cmd_sim(a: SimArgs) -> Result<()> {
     use iaplan::sim::scenario::TyreSpec;
-    let mut scenario = load_scenario(&a.scenario, a.builtin, a.seed)?;
+    let mut scenario = a.scenario.load()?;
     if let Some(t) = a.tyre {
         scenario.sim.tyre = match t {
             TyreArg::Linear => TyreSpec::Linear,
@@ -679,16 +667,7 @@ fn cmd_e2(a: E2Args) -> Result<()> {
     let quiet = a.json;
     let progress = |done: usize, total: usize| {
         if !quiet {
-            let width = 30;
-            let filled = done * width / total.max(1);
-            eprint!(
-                "\r[{}{}] {done}/{total} seeds",
-                "#".repeat(filled),
-                " ".repeat(width - filled)
-            );
-            if done == total {
-                eprintln!();
-            }
+            progress_bar("", done, total, "seeds");
         }
     };
     let metrics = run_seeds(
@@ -768,6 +747,20 @@ fn print_e2_table(agg: &iaplan::sim::batch::Aggregate, m: &[iaplan::sim::metrics
     }
 }
 
+/// A progress bar on stderr: `prefix [####    ] done/total unit`, a newline when done.
+fn progress_bar(prefix: &str, done: usize, total: usize, unit: &str) {
+    let width = 30;
+    let filled = done * width / total.max(1);
+    eprint!(
+        "\r{prefix}[{}{}] {done}/{total} {unit}",
+        "#".repeat(filled),
+        " ".repeat(width - filled)
+    );
+    if done == total {
+        eprintln!();
+    }
+}
+
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let mut cfg = BenchConfig {
         obstacles: a.obstacles,
@@ -805,18 +798,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         SolverArg::Planner => vec![BenchSolver::Planner],
         SolverArg::All => cfg.solvers,
     };
-    let mut progress = |done: usize, total: usize| {
-        let width = 30;
-        let filled = done * width / total.max(1);
-        eprint!(
-            "\r[{}{}] {done}/{total} sequences",
-            "#".repeat(filled),
-            " ".repeat(width - filled)
-        );
-        if done == total {
-            eprintln!();
-        }
-    };
+    let mut progress = |done: usize, total: usize| progress_bar("", done, total, "sequences");
     let rows = bench::run(&cfg, &mut progress);
     let json = bench_json(&cfg, &rows);
     if let Some(path) = &a.out {
