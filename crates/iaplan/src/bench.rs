@@ -25,9 +25,10 @@ use iaplan_optim::{SqpSettings, SqpSolver, Trajectory};
 
 pub use crate::planner::{planner_settings, realtime_settings};
 
-use crate::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
+use crate::formulation::{FormulationSettings, IaProblem, PlanRequest};
 use crate::heuristic::{follow_lane, FollowParams};
 use crate::planner::{PlanStatus, Planner, PlannerSettings, Scene};
+use crate::predict::ObstaclePrediction;
 use crate::predict::{constant_velocity, CvNoise};
 use crate::scene::generate::{dense_two_lane, DenseScene};
 use crate::vehicle::{self, VehicleParams};

@@ -5,9 +5,9 @@
 use iaplan::baseline::mpdm::Policy;
 use iaplan::baseline::polynomial::Poly;
 use iaplan::baseline::{BaselinePlanner, BaselineSettings};
-use iaplan::formulation::ObstaclePrediction;
 use iaplan::geometry::{ego_centre_offset, Rect};
 use iaplan::planner::{FallbackKind, Plan, PlanStatus, Scene};
+use iaplan::predict::ObstaclePrediction;
 use iaplan::scene::generate::SplitMix64;
 use iaplan::scene::{ObservedVehicle, Road};
 use iaplan::service::predict;

@@ -1,8 +1,8 @@
 //! Bad input to the formulation is an error that names the field and the value.
 
-use iaplan::formulation::{
-    FormulationError, FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest, RoadEdges,
-};
+use iaplan::formulation::{FormulationError, FormulationSettings, IaProblem, PlanRequest};
+use iaplan::predict::ObstaclePrediction;
+use iaplan::scene::RoadEdges;
 use iaplan::vehicle::{self, VehicleParams};
 
 fn ego(vx: f64) -> vehicle::State {

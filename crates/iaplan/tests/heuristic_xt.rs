@@ -2,8 +2,8 @@
 //! acceleration, occupancy checked by code independent of the search, and agreement with an
 //! exhaustive search over acceleration sequences on random X–T maps.
 
-use iaplan::formulation::ObstaclePrediction;
 use iaplan::heuristic::{search_lane, XtError, XtParams, XtProfile};
+use iaplan::predict::ObstaclePrediction;
 
 const DT: f64 = 0.5;
 const LANE_Y: f64 = 0.0;

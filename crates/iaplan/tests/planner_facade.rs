@@ -5,10 +5,10 @@ mod common;
 
 use common::check::*;
 use iaplan::bench::{advance_traffic, keep_in_window};
-use iaplan::formulation::ObstaclePrediction;
 use iaplan::planner::{
     FallbackKind, FallbackReason, Plan, PlanStatus, Planner, PlannerSettings, Scene,
 };
+use iaplan::predict::ObstaclePrediction;
 use iaplan::scene::generate::dense_two_lane;
 use iaplan::scene::Road;
 use iaplan::service::predict;

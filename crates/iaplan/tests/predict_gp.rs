@@ -2,7 +2,7 @@
 //! of its 95 % ellipses on mixed IDM traffic, the constant-velocity fallback, bad input,
 //! forgetting and bounded memory.
 
-use iaplan::formulation::ObstaclePrediction;
+use iaplan::predict::ObstaclePrediction;
 use iaplan::predict::{constant_velocity, GpParams, Predictor};
 use iaplan::scene::generate::SplitMix64;
 use iaplan::scene::ObservedVehicle;

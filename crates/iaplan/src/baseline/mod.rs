@@ -60,7 +60,6 @@ pub mod werling;
 
 use std::time::Instant;
 
-use crate::formulation::{ObstaclePrediction, RoadEdges};
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::XtProfile;
 use crate::planner::{
@@ -69,6 +68,8 @@ use crate::planner::{
     PlanError, PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
+use crate::predict::ObstaclePrediction;
+use crate::scene::RoadEdges;
 use crate::vehicle::{self, Input, State, VehicleParams};
 
 use frenet::{CartesianPoint, ReferenceLine, StraightLine};

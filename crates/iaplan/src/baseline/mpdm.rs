@@ -33,8 +33,8 @@
 //! default) is an optional hysteresis.
 
 use super::frenet::ReferenceLine;
-use crate::formulation::ObstaclePrediction;
 use crate::geometry::{ego_centre_offset, Rect};
+use crate::predict::ObstaclePrediction;
 use crate::scene::{Lane, Road};
 use crate::sim::scenario::IdmParams;
 use crate::sim::traffic::LANE_OVERLAP;

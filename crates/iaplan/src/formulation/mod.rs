@@ -30,6 +30,8 @@ mod dynamics;
 
 use iaplan_optim::{OcpDims, Trajectory};
 
+use crate::predict::ObstaclePrediction;
+use crate::scene::RoadEdges;
 use crate::vehicle::{self, Discretisation, VehicleParams, NX as VNX};
 pub use constraints::{RowKind, RowSpec};
 
@@ -39,30 +41,6 @@ pub const A_PREV: usize = VNX;
 pub const NX: usize = VNX + 1;
 /// Dimension of the NLP input `[γ, a]`.
 pub const NU: usize = vehicle::NU;
-
-/// Predicted motion of one obstacle over the horizon (from the prediction stage).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ObstaclePrediction {
-    /// Identifier (for diagnostics).
-    pub id: u64,
-    /// Rectangle length \[m\].
-    pub length: f64,
-    /// Rectangle width \[m\].
-    pub width: f64,
-    /// Mean pose `[x, y, θ]` of the rectangle's centre at `t_k = k·Δt`, `k = 0..=n`.
-    pub poses: Vec<[f64; 3]>,
-    /// Position covariance `[σxx, σxy, σyy]` \[m²\] at each `t_k`, `k = 0..=n`.
-    pub cov: Vec<[f64; 3]>,
-}
-
-/// Lateral extent of the drivable road (straight road along +x).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RoadEdges {
-    /// Right edge y \[m\].
-    pub y_min: f64,
-    /// Left edge y \[m\].
-    pub y_max: f64,
-}
 
 /// What one cycle's problem is built from.
 #[derive(Debug, Clone, Copy)]

@@ -7,7 +7,7 @@
 //! clipped to the vehicle's acceleration bounds. `s` is the bumper-to-bumper gap to the
 //! nearest predicted obstacle ahead whose rectangle overlaps the lane.
 
-use crate::formulation::ObstaclePrediction;
+use crate::predict::ObstaclePrediction;
 
 /// IDM parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]

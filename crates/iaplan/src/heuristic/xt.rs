@@ -87,7 +87,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use thiserror::Error;
 
-use crate::formulation::ObstaclePrediction;
+use crate::predict::ObstaclePrediction;
 
 /// Parameters of the X–T search.
 #[derive(Debug, Clone, Copy, PartialEq)]

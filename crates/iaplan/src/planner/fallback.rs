@@ -3,9 +3,10 @@
 //! independent check that decides it.
 
 use super::{followers_of, FallbackKind, FallbackReason, Scene};
-use crate::formulation::{ObstaclePrediction, RoadEdges};
 use crate::geometry::Rect;
 use crate::predict::interaction::with_followers;
+use crate::predict::ObstaclePrediction;
+use crate::scene::RoadEdges;
 use crate::vehicle::{self, Discretisation, Input, State, VehicleParams};
 
 /// How the emergency stop brakes and steers.

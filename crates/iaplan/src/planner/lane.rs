@@ -34,8 +34,8 @@
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
 
-use crate::formulation::ObstaclePrediction;
 use crate::heuristic::{search_lane, XtError, XtParams, XtProfile};
+use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
 
 /// How lanes are scored and how long a choice is held.

@@ -44,12 +44,12 @@ pub(crate) use fallback::{choose_fallback, FallbackChoice};
 pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
 
 use crate::formulation::{
-    validate_obstacles, FormulationError, FormulationSettings, IaProblem, ObstaclePrediction,
-    PlanRequest, A_PREV,
+    validate_obstacles, FormulationError, FormulationSettings, IaProblem, PlanRequest, A_PREV,
 };
 use crate::geometry::ego_centre_offset;
 use crate::heuristic::{XtError, XtParams};
 use crate::predict::interaction::{self, with_followers};
+use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
 use crate::vehicle::{self, Input, State, VehicleError, VehicleParams};
 

@@ -1,7 +1,7 @@
 //! Constant-velocity prediction with linearly growing uncertainty (the fallback predictor for
 //! short histories, and the predictor of the benchmark scenes).
 
-use crate::formulation::ObstaclePrediction;
+use super::ObstaclePrediction;
 use crate::scene::ObservedVehicle;
 
 /// Standard deviations of the constant-velocity prediction, in the vehicle's frame:

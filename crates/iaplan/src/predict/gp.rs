@@ -70,8 +70,8 @@ use std::collections::VecDeque;
 
 use super::history::{History, Sample};
 use super::kernel::{self, congruence, Disc, Kernel};
+use super::ObstaclePrediction;
 use super::{constant_velocity, CvNoise};
-use crate::formulation::ObstaclePrediction;
 use crate::scene::ObservedVehicle;
 
 /// Settings of the GP predictor. [`Default`] gives the values documented on each field.

@@ -10,7 +10,7 @@
 //! the ego cuts in front of, keep their prediction: the ego may only merge ahead of a car
 //! with room to spare under the prediction as given.
 
-use crate::formulation::ObstaclePrediction;
+use super::ObstaclePrediction;
 use crate::scene::Lane;
 
 /// Whether `o` (at `t = 0`) is behind the ego's rectangle centre `ego_x` with its centre in

@@ -3,7 +3,14 @@
 pub mod generate;
 pub mod scenarios;
 
-use crate::formulation::RoadEdges;
+/// Lateral extent of the drivable road (straight road along +x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadEdges {
+    /// Right edge y \[m\].
+    pub y_min: f64,
+    /// Left edge y \[m\].
+    pub y_max: f64,
+}
 
 /// One lane of a straight road along +x.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -22,9 +22,9 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::formulation::ObstaclePrediction;
 use crate::geometry::ego_centre_offset;
 use crate::planner::{FallbackKind, FallbackReason, Plan, PlanError, Planner, Scene};
+use crate::predict::ObstaclePrediction;
 use crate::predict::{constant_velocity, CvNoise};
 use crate::scene::{Lane, ObservedVehicle, Road};
 use crate::vehicle::{self, State, VehicleParams};

@@ -5,7 +5,8 @@
 pub mod check;
 
 use iaplan::bench::cycle_inputs;
-use iaplan::formulation::{FormulationSettings, IaProblem, ObstaclePrediction, PlanRequest};
+use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest};
+use iaplan::predict::ObstaclePrediction;
 use iaplan::scene::generate::{dense_two_lane, DenseScene};
 use iaplan::vehicle::{self, VehicleParams};
 
