@@ -22,15 +22,17 @@
 use std::time::Instant;
 
 use iaplan_optim::{SqpSettings, SqpSolver, Trajectory};
+use serde::Serialize;
 
 pub use crate::planner::{planner_settings, realtime_settings};
 
 use crate::formulation::{FormulationSettings, IaProblem, PlanRequest};
-use crate::heuristic::{follow_lane, FollowParams};
+use crate::heuristic::{follow_lane, reference_idm};
 use crate::planner::{PlanStatus, Planner, PlannerSettings, Scene};
 use crate::predict::ObstaclePrediction;
 use crate::predict::{constant_velocity, CvNoise};
 use crate::scene::generate::{dense_two_lane, DenseScene};
+use crate::stats::percentile;
 use crate::vehicle::{self, VehicleParams};
 
 /// Which solvers to time.
@@ -92,8 +94,36 @@ impl Default for BenchConfig {
     }
 }
 
+/// The most cars [`dense_two_lane`] places in the benchmark's 310 m two-lane window.
+pub const MAX_CARS: usize = 60;
+
+/// A [`BenchConfig`] the benchmark cannot run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BenchError {
+    /// No sequences, no cycles or no obstacle counts.
+    #[error("sequences, cycles and obstacles must be non-empty and positive")]
+    Empty,
+    /// More cars than fit the window.
+    #[error("obstacles = {0}: at most {MAX_CARS} cars fit the benchmark's 310 m two-lane window")]
+    TooManyCars(usize),
+}
+
+impl BenchConfig {
+    /// Checks what the benchmark needs: sequences, cycles and obstacle counts, and at most
+    /// [`MAX_CARS`] cars.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        if self.sequences == 0 || self.cycles == 0 || self.obstacles.is_empty() {
+            return Err(BenchError::Empty);
+        }
+        match self.obstacles.iter().find(|&&c| c > MAX_CARS) {
+            Some(&big) => Err(BenchError::TooManyCars(big)),
+            None => Ok(()),
+        }
+    }
+}
+
 /// One row of the table: a solver at one obstacle count.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchRow {
     /// Solver name.
     pub solver: String,
@@ -120,15 +150,6 @@ pub struct BenchRow {
     pub converged: usize,
     /// Median time of the X–T searches and lane choice \[ms\] (planner rows only).
     pub heuristic_p50_ms: Option<f64>,
-}
-
-/// Percentile `q ∈ [0, 1]` of sorted data (nearest rank).
-pub fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = (q * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
 #[derive(Default)]
@@ -161,6 +182,40 @@ impl Samples {
                 self.heuristic_ms.sort_by(f64::total_cmp);
                 percentile(&self.heuristic_ms, 0.5)
             }),
+        }
+    }
+}
+
+/// The benchmark's result as `bench --json` prints it: the rows and what they were run with.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchReport {
+    /// One per solver and obstacle count.
+    pub rows: Vec<BenchRow>,
+    /// Sequences per count.
+    pub sequences: usize,
+    /// Cycles per sequence.
+    pub cycles: usize,
+    /// Seed of the first sequence.
+    pub seed: u64,
+    /// Our solver's iteration cap.
+    pub max_sqp_iterations: usize,
+    /// Horizon steps.
+    pub horizon_steps: usize,
+    /// Planning step \[s\].
+    pub dt_s: f64,
+}
+
+impl BenchReport {
+    /// The report of `rows` run with `cfg`.
+    pub fn new(cfg: &BenchConfig, rows: Vec<BenchRow>) -> Self {
+        Self {
+            rows,
+            sequences: cfg.sequences,
+            cycles: cfg.cycles,
+            seed: cfg.seed,
+            max_sqp_iterations: cfg.sqp.max_iter,
+            horizon_steps: cfg.formulation.n,
+            dt_s: cfg.formulation.dt,
         }
     }
 }
@@ -411,8 +466,7 @@ pub fn cycle_inputs(
         n,
         dt,
         params.a_min,
-        params.a_max,
-        &FollowParams::default(),
+        &reference_idm(params.a_max),
     );
     // Traffic follows whatever leads it in its lane, the ego included (SPEC §7): a car behind
     // the ego in its lane is predicted to drive no faster than the ego's reference speed, so
@@ -452,16 +506,6 @@ fn solve_ipopt(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn percentiles_by_nearest_rank() {
-        let d: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(percentile(&d, 0.5), 50.0);
-        assert_eq!(percentile(&d, 0.99), 99.0);
-        assert_eq!(percentile(&d, 1.0), 100.0);
-        assert_eq!(percentile(&[3.0], 0.95), 3.0);
-        assert!(percentile(&[], 0.5).is_nan());
-    }
 
     #[test]
     fn a_short_run_times_every_cycle_and_plans_usably() {

@@ -23,9 +23,15 @@ pub struct S1Report {
 /// Why the demo stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
-    /// The planner refused the scenario (a bug: S1 is valid).
+    /// The planning service could not be set up (a bug: the defaults are valid).
+    #[error("setting up the planning service: {0}")]
+    Service(#[from] crate::service::ServiceError),
+    /// The service refused S1 (a bug: S1 is valid).
     #[error("planning S1: {0}")]
-    Plan(String),
+    Plan(#[from] crate::service::RequestError),
+    /// The closed-loop run failed.
+    #[error("running E2: {0}")]
+    Sim(#[from] crate::sim::run::SimError),
     /// An output could not be written.
     #[error("writing {path}: {source}")]
     Write {
@@ -36,7 +42,7 @@ pub enum DemoError {
     },
     /// A figure could not be drawn.
     #[error("drawing the figures: {0}")]
-    Plot(String),
+    Plot(#[from] crate::plot::PlotError),
 }
 
 fn write(path: PathBuf, bytes: &[u8], files: &mut Vec<PathBuf>) -> Result<(), DemoError> {
@@ -54,18 +60,13 @@ pub fn run_s1(out: &Path) -> Result<S1Report, DemoError> {
     let snap = s1(&params);
     let request = Request::from_snapshot(&snap, &params);
     let settings = PlannerSettings::default();
-    let mut service =
-        Service::new(params, settings.clone()).map_err(|e| DemoError::Plan(e.to_string()))?;
-    let (response, plan) = service
-        .handle_with_plan(&request)
-        .map_err(|e| DemoError::Plan(e.to_string()))?;
+    let mut service = Service::new(params, settings.clone())?;
+    let (response, plan) = service.handle_with_plan(&request)?;
     let mut files = Vec::new();
     write(out.join("s1_request.json"), &pretty(&request), &mut files)?;
     write(out.join("s1_response.json"), &pretty(&response), &mut files)?;
     let fig = figure(&snap, &plan, &params, &settings);
-    files.extend(
-        crate::plot::write_plan_figures(out, &fig).map_err(|e| DemoError::Plot(e.to_string()))?,
-    );
+    files.extend(crate::plot::write_plan_figures(out, &fig)?);
     Ok(S1Report {
         response,
         plan,
@@ -94,8 +95,7 @@ pub fn run_e2(out: &Path, seed: u64, progress: &mut dyn FnMut(f64)) -> Result<E2
         keep_plans: true,
         ..Default::default()
     };
-    let result = crate::sim::run::run(&scenario, &opts, progress)
-        .map_err(|e| DemoError::Plan(e.to_string()))?;
+    let result = crate::sim::run::run(&scenario, &opts, progress)?;
     let mut files = Vec::new();
     if let Some(tr) = &result.trace {
         write(out.join("e2_trace.csv"), tr.as_str().as_bytes(), &mut files)?;

@@ -12,9 +12,11 @@ pub mod planner;
 pub mod plot;
 pub mod predict;
 pub mod replay;
+pub mod report;
 pub mod scene;
 pub mod service;
 pub mod sim;
+pub mod stats;
 pub mod tracking;
 pub mod vehicle;
 

@@ -220,7 +220,7 @@ fn mixed_traffic(seed: u64, episodes: usize, noise: f64) -> ([[Stat; 4]; 3], usi
     let mut rng = SplitMix64(seed);
     let mut stats = [[Stat::default(); 4]; 3];
     let mut vehicle_episodes = 0;
-    let mut pred = Predictor::new(GpParams::default());
+    let mut pred = Predictor::new(GpParams::default()).unwrap();
     for e in 0..episodes {
         let mut cars = episode_cars(&mut rng, 10 * e as u64);
         pred.reset();
@@ -325,7 +325,7 @@ fn mixed_traffic_95_percent_ellipses_cover_at_least_90_percent() {
 fn constant_velocity_traffic_is_predicted_within_half_a_metre_at_5_s() {
     let mut rng = SplitMix64(0xC0_FFEE);
     for noise in [0.0, 1.0] {
-        let mut pred = Predictor::new(GpParams::default());
+        let mut pred = Predictor::new(GpParams::default()).unwrap();
         let cars: Vec<(f64, f64, f64)> = (0..200)
             .map(|_| {
                 (
@@ -386,7 +386,7 @@ fn constant_velocity_traffic_is_predicted_within_half_a_metre_at_5_s() {
 
 #[test]
 fn lane_keepers_stay_in_lane_and_headings_follow_the_velocity() {
-    let mut pred = Predictor::new(GpParams::default());
+    let mut pred = Predictor::new(GpParams::default()).unwrap();
     // A car drifting at 0.3 m/s lateral: the mean stops drifting within about a metre.
     for i in 0..=30 {
         let t = 0.1 * i as f64;
@@ -408,7 +408,7 @@ fn lane_keepers_stay_in_lane_and_headings_follow_the_velocity() {
 #[test]
 fn short_histories_fall_back_to_constant_velocity() {
     let params = GpParams::default();
-    let mut pred = Predictor::new(params);
+    let mut pred = Predictor::new(params).unwrap();
     let mut last = car(0, 0.0, 0.0, 0.0, 0.0);
     for i in 0..params.min_points - 1 {
         let t = 0.1 * i as f64;
@@ -428,7 +428,7 @@ fn short_histories_fall_back_to_constant_velocity() {
 
 #[test]
 fn bad_samples_are_skipped_and_non_increasing_times_reset() {
-    let mut pred = Predictor::new(GpParams::default());
+    let mut pred = Predictor::new(GpParams::default()).unwrap();
     for i in 0..=20 {
         let t = 0.1 * i as f64;
         let mut a = car(1, 25.0 * t, 2.0, 0.0, 25.0);
@@ -469,7 +469,7 @@ fn bad_samples_are_skipped_and_non_increasing_times_reset() {
 #[test]
 fn odd_input_never_gives_nan() {
     let mut rng = SplitMix64(77);
-    let mut pred = Predictor::new(GpParams::default());
+    let mut pred = Predictor::new(GpParams::default()).unwrap();
     let mut t = 0.0;
     for _ in 0..300 {
         t += [1e-9, 0.1, 0.1, 0.5, 3.0][(rng.next_u64() % 5) as usize];
@@ -515,7 +515,7 @@ fn odd_input_never_gives_nan() {
 #[test]
 fn vanished_ids_are_forgotten_and_memory_is_bounded() {
     let params = GpParams::default();
-    let mut pred = Predictor::new(params);
+    let mut pred = Predictor::new(params).unwrap();
     // 50 cars for 60 s at 10 Hz: every history stays within max_points.
     for i in 0..600 {
         let t = 0.1 * i as f64;
@@ -552,7 +552,7 @@ fn vanished_ids_are_forgotten_and_memory_is_bounded() {
 #[test]
 #[ignore = "timing; prints the median"]
 fn predict_timing_20_vehicles_3_s_histories() {
-    let mut pred = Predictor::new(GpParams::default());
+    let mut pred = Predictor::new(GpParams::default()).unwrap();
     let mut rng = SplitMix64(5);
     let cars: Vec<(f64, f64, f64)> = (0..20)
         .map(|_| (rng.uniform(0.0, 300.0), 2.0, rng.uniform(20.0, 30.0)))

@@ -64,11 +64,12 @@ use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::XtProfile;
 use crate::planner::{
     check_plan, choose_fallback, followers_of, in_collision, invalid, ms, validate_scene,
-    FallbackChoice, FallbackInfo, FallbackReason, FallbackSettings, LaneOption, Plan, PlanCheck,
-    PlanError, PlanStatus, Scene, Timings,
+    FallbackChoice, FallbackInfo, FallbackReason, FallbackSettings, LaneOption, MotionPlanner,
+    Plan, PlanCheck, PlanError, PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::predict::ObstaclePrediction;
+use crate::scene::idm::in_lane;
 use crate::scene::RoadEdges;
 use crate::vehicle::{self, Input, State, VehicleParams};
 
@@ -192,6 +193,12 @@ pub struct Choice {
 /// A candidate's trajectory at the check times.
 struct Candidate {
     points: Vec<CartesianPoint>,
+}
+
+impl MotionPlanner for BaselinePlanner {
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        BaselinePlanner::plan(self, sc)
+    }
 }
 
 impl BaselinePlanner {
@@ -652,13 +659,9 @@ fn leader_track(
             width: o.width,
         };
         let (lo, hi) = rect.y_extent();
-        let overlap = hi.min(l.center + 0.5 * l.width) - lo.max(l.center - 0.5 * l.width);
         let s = line.to_frenet([x, y], [0.0; 2], [0.0; 2]).s[0];
         let rear = s - 0.5 * o.length;
-        if overlap > crate::sim::traffic::LANE_OVERLAP
-            && rear > ego_front
-            && best.is_none_or(|b| rear < b.0)
-        {
+        if in_lane(lo, hi, l) && rear > ego_front && best.is_none_or(|b| rear < b.0) {
             best = Some((rear, o));
         }
     }

@@ -35,9 +35,8 @@
 use super::frenet::ReferenceLine;
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::predict::ObstaclePrediction;
+use crate::scene::idm::{in_lane, IdmParams};
 use crate::scene::{Lane, Road};
-use crate::sim::scenario::IdmParams;
-use crate::sim::traffic::LANE_OVERLAP;
 use crate::vehicle::{self, State, VehicleParams};
 
 /// A closed-loop policy of the ego.
@@ -181,13 +180,7 @@ impl MpdmSettings {
             ("ego_idm", &self.ego_idm),
             ("traffic_idm", &self.traffic_idm),
         ] {
-            for v in [
-                idm.time_headway_s,
-                idm.min_gap_m,
-                idm.max_accel,
-                idm.comfort_decel,
-                idm.exponent,
-            ] {
+            for (_, v) in idm.fields() {
                 if !(v > 0.0 && v.is_finite()) {
                     return Err((
                         format!("mpdm.{f}"),
@@ -336,22 +329,8 @@ struct Body {
 
 impl Body {
     fn in_lane(&self, l: Lane) -> bool {
-        let (lo, hi) = (self.d - 0.5 * self.width, self.d + 0.5 * self.width);
-        hi.min(l.center + 0.5 * l.width) - lo.max(l.center - 0.5 * l.width) > LANE_OVERLAP
+        in_lane(self.d - 0.5 * self.width, self.d + 0.5 * self.width, l)
     }
-}
-
-/// IDM acceleration at speed `v` (desired `v0`) behind a leader at `(gap, speed)`.
-fn idm(p: &IdmParams, v: f64, v0: f64, leader: Option<(f64, f64)>) -> f64 {
-    let free = p.max_accel * (1.0 - (v / v0.max(0.1)).powf(p.exponent));
-    let inter = leader.map_or(0.0, |(gap, vl)| {
-        let s_star = p.min_gap_m
-            + (v * p.time_headway_s
-                + v * (v - vl) / (2.0 * (p.max_accel * p.comfort_decel).sqrt()))
-            .max(0.0);
-        p.max_accel * (s_star / gap.max(0.1)).powi(2)
-    });
-    free - inter
 }
 
 /// Nearest body ahead of `bodies[i]` in any of `lanes` (gap, speed).
@@ -485,19 +464,18 @@ fn rollout(
                 if !lanes.contains(&target) {
                     lanes.push(target);
                 }
-                let a = idm(&m.ego_idm, b.v, b.desired, leader_of(&bodies, 0, &lanes));
+                let a = m
+                    .ego_idm
+                    .accel(b.v, b.desired, leader_of(&bodies, 0, &lanes));
                 acc[0] = a.clamp(-p.a_brake_max, p.a_max);
             } else {
                 let own = road.lanes[road.nearest_lane(b.d)];
                 if !lanes.contains(&own) {
                     lanes.push(own);
                 }
-                let a = idm(
-                    &m.traffic_idm,
-                    b.v,
-                    b.desired,
-                    leader_of(&bodies, i, &lanes),
-                );
+                let a = m
+                    .traffic_idm
+                    .accel(b.v, b.desired, leader_of(&bodies, i, &lanes));
                 acc[i] = a.max(-m.traffic_max_decel);
             }
         }

@@ -1,35 +1,25 @@
 //! Car-following reference speed in one lane: the intelligent driver model (IDM, Treiber,
-//! Hennecke & Helbing 2000) driven against the predicted leader, integrated at 0.05 s.
+//! Hennecke & Helbing 2000, parameters [`IdmParams`]) driven against the predicted leader,
+//! integrated at 0.05 s.
 //!
 //! ```text
-//! a = a_max·[1 − (v/v0)⁴ − (s*/s)²],   s* = s0 + v·T + v·Δv / (2√(a_max·b))
+//! a = a_max·[1 − (v/v0)^δ − (s*/s)²],   s* = max(0, s0 + v·T + v·Δv / (2√(a_max·b)))
 //! ```
-//! clipped to the vehicle's acceleration bounds. `s` is the bumper-to-bumper gap to the
-//! nearest predicted obstacle ahead whose rectangle overlaps the lane.
+//! clipped to `[a_min, a_max]`. `s` is the bumper-to-bumper gap to the nearest predicted
+//! obstacle ahead whose rectangle overlaps the lane by more than [`LANE_OVERLAP`]. Unlike
+//! [`IdmParams::accel`] (the traffic's), the desired gap is clipped as a whole and `a_max`
+//! factors both terms: this is the benchmark's reference as it has been measured.
 
 use crate::predict::ObstaclePrediction;
+use crate::scene::idm::{IdmParams, LANE_OVERLAP};
 
-/// IDM parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FollowParams {
-    /// Time headway T \[s\]. Default 1.5.
-    pub headway: f64,
-    /// Standstill gap s0 \[m\]. Default 4.
-    pub min_gap: f64,
-    /// Comfortable deceleration b \[m/s²\]. Default 2.
-    pub comfort_decel: f64,
-    /// Acceleration exponent. Default 4.
-    pub delta: f64,
-}
-
-impl Default for FollowParams {
-    fn default() -> Self {
-        Self {
-            headway: 1.5,
-            min_gap: 4.0,
-            comfort_decel: 2.0,
-            delta: 4.0,
-        }
+/// The car-following reference's parameters: the textbook IDM with a 4 m jam distance and
+/// the vehicle's maximum acceleration `a_max`.
+pub fn reference_idm(a_max: f64) -> IdmParams {
+    IdmParams {
+        min_gap_m: 4.0,
+        max_accel: a_max,
+        ..IdmParams::default()
     }
 }
 
@@ -47,9 +37,9 @@ pub fn follow_lane(
     n: usize,
     dt: f64,
     a_min: f64,
-    a_max: f64,
-    fp: &FollowParams,
+    idm: &IdmParams,
 ) -> Vec<f64> {
+    let a_max = idm.max_accel;
     let h = 0.05;
     let sub = ((dt / h).round() as usize).max(1);
     let h = dt / sub as f64;
@@ -69,7 +59,7 @@ pub fn follow_lane(
                 let w = f - i as f64;
                 let (a, b) = (o.poses[i], o.poses[(i + 1).min(n)]);
                 let (ox, oy) = (a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]));
-                if (oy - lane_y).abs() > 0.5 * (lane_w + o.width) - 0.3 {
+                if (oy - lane_y).abs() > 0.5 * (lane_w + o.width) - LANE_OVERLAP {
                     continue;
                 }
                 let g = ox - 0.5 * o.length - (s + front);
@@ -78,11 +68,11 @@ pub fn follow_lane(
                     vl = (b[0] - a[0]) / dt;
                 }
             }
-            let free = 1.0 - (v / desired).powf(fp.delta);
+            let free = 1.0 - (v / desired).powf(idm.exponent);
             let inter = if gap.is_finite() {
-                let sstar = fp.min_gap
-                    + v * fp.headway
-                    + v * (v - vl) / (2.0 * (a_max * fp.comfort_decel).sqrt());
+                let sstar = idm.min_gap_m
+                    + v * idm.time_headway_s
+                    + v * (v - vl) / (2.0 * (a_max * idm.comfort_decel).sqrt());
                 (sstar.max(0.0) / gap.max(0.1)).powi(2)
             } else {
                 0.0
@@ -123,8 +113,7 @@ mod tests {
             20,
             0.5,
             -2.0,
-            2.0,
-            &FollowParams::default(),
+            &reference_idm(2.0),
         );
         assert!(v
             .windows(2)
@@ -147,8 +136,7 @@ mod tests {
             n,
             0.5,
             -2.0,
-            2.0,
-            &FollowParams::default(),
+            &reference_idm(2.0),
         );
         assert!((v[n] - 20.0).abs() < 0.5, "{}", v[n]);
     }
@@ -170,8 +158,7 @@ mod tests {
             20,
             0.5,
             -2.0,
-            2.0,
-            &FollowParams::default(),
+            &reference_idm(2.0),
         );
         assert!(v.iter().all(|&s| (s - 25.0).abs() < 1e-9));
     }

@@ -5,5 +5,5 @@
 mod follow;
 mod xt;
 
-pub use follow::{follow_lane, FollowParams};
+pub use follow::{follow_lane, reference_idm};
 pub use xt::{search_lane, XtError, XtParams, XtProfile};

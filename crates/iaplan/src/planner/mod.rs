@@ -34,7 +34,7 @@ mod lane;
 
 use std::time::Instant;
 
-use iaplan_optim::{Ocp, SolveReport, SolveStatus, SqpSettings, SqpSolver, Trajectory};
+use iaplan_optim::{Ocp, OptimError, SolveReport, SolveStatus, SqpSettings, SqpSolver, Trajectory};
 use thiserror::Error;
 
 pub use fallback::{
@@ -310,7 +310,7 @@ pub enum PlanError {
     Vehicle(#[from] VehicleError),
     /// The solver settings are invalid.
     #[error("solver settings: {0}")]
-    Settings(String),
+    Settings(#[from] OptimError),
 }
 
 pub(crate) fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
@@ -332,6 +332,19 @@ struct Memory {
     plan: Option<(f64, Vec<State>, Vec<Input>)>,
 }
 
+/// Anything that plans one cycle from a [`Scene`] the way [`Planner::plan`] does, so that a
+/// closed loop can drive any planner (the IA planner, the baseline) on identical traffic.
+pub trait MotionPlanner {
+    /// Plans one cycle.
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError>;
+}
+
+impl MotionPlanner for Planner {
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        Planner::plan(self, sc)
+    }
+}
+
 /// The IA planner: call [`Planner::plan`] once per cycle.
 #[derive(Debug)]
 pub struct Planner {
@@ -350,8 +363,7 @@ impl Planner {
         params.validate()?;
         settings.formulation.validate()?;
         for s in [&settings.solver, &settings.cold_solver] {
-            s.validate()
-                .map_err(|e| PlanError::Settings(e.to_string()))?;
+            s.validate()?;
         }
         let f = &settings.fallback;
         if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
@@ -556,10 +568,10 @@ impl Planner {
                 }
                 s
             }
-            None => self.solver.insert(
-                SqpSolver::new(problem.dims(), self.settings.solver.clone())
-                    .map_err(|e| PlanError::Settings(e.to_string()))?,
-            ),
+            None => self.solver.insert(SqpSolver::new(
+                problem.dims(),
+                self.settings.solver.clone(),
+            )?),
         };
         if cold {
             // A cold start's trajectory has nothing to do with the learned curvature.
@@ -572,9 +584,7 @@ impl Planner {
             &self.settings.solver
         };
         if solver.settings() != wanted {
-            solver
-                .set_settings(wanted.clone())
-                .map_err(|e| PlanError::Settings(e.to_string()))?;
+            solver.set_settings(wanted.clone())?;
         }
         let report = solver.solve(&problem, &mut traj);
         timings.solve_ms = ms(t2);

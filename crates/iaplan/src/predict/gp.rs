@@ -221,7 +221,7 @@ impl GpParams {
 /// use iaplan::predict::{GpParams, Predictor};
 /// use iaplan::scene::ObservedVehicle;
 ///
-/// let mut p = Predictor::new(GpParams::default());
+/// let mut p = Predictor::new(GpParams::default()).unwrap();
 /// for i in 0..=30 {
 ///     let t = 0.1 * i as f64;
 ///     let car = ObservedVehicle { id: 7, x: 25.0 * t, y: 2.0, heading: 0.0, speed: 25.0,
@@ -240,19 +240,15 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Predictor with the given settings and no history.
-    ///
-    /// # Panics
-    /// If `params` fails [`GpParams::validate`].
-    pub fn new(params: GpParams) -> Self {
-        if let Err(e) = params.validate() {
-            panic!("{e}");
-        }
-        Self {
+    /// Predictor with the given settings and no history; the settings are validated here
+    /// ([`GpParams::validate`]).
+    pub fn new(params: GpParams) -> Result<Self, GpParamsError> {
+        params.validate()?;
+        Ok(Self {
             history: History::new(params.window, params.max_points, params.forget_time),
             models: Models::new(&params),
             params,
-        }
+        })
     }
 
     /// The settings.

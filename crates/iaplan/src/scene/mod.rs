@@ -1,6 +1,7 @@
 //! The world the planner sees: a straight multi-lane road along +x and the vehicles on it.
 
 pub mod generate;
+pub mod idm;
 pub mod scenarios;
 
 /// Lateral extent of the drivable road (straight road along +x).

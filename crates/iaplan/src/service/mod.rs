@@ -477,6 +477,17 @@ pub fn predict(vehicles: &[ObservedVehicle], n: usize, dt: f64) -> Vec<ObstacleP
         .collect()
 }
 
+/// Why a [`Service`] could not be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServiceError {
+    /// The planner refused the vehicle or its settings.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// The predictor refused its settings.
+    #[error(transparent)]
+    Prediction(#[from] crate::predict::GpParamsError),
+}
+
 /// The planning service: one planner and one predictor kept across the requests of an
 /// episode. Vehicles are predicted by the Gaussian-process predictor over the histories the
 /// requests build up (constant velocity until a vehicle has a few observations).
@@ -494,13 +505,13 @@ impl Service {
     pub fn new(
         params: VehicleParams,
         settings: crate::planner::PlannerSettings,
-    ) -> Result<Self, PlanError> {
+    ) -> Result<Self, ServiceError> {
         let planner = Planner::new(params, settings.clone())?;
         Ok(Self {
             base: params,
             settings,
             planner,
-            predictor: crate::predict::Predictor::new(crate::predict::GpParams::default()),
+            predictor: crate::predict::Predictor::new(crate::predict::GpParams::default())?,
             last_t: None,
         })
     }

@@ -8,57 +8,28 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::metrics::Metrics;
-use super::run::{run_with, MotionPlanner, RunOptions, SimError};
-use crate::baseline::{BaselinePlanner, BaselineSettings};
-use crate::formulation::CollisionMode;
-use crate::planner::Planner;
+use super::run::{ia_planner, run_with, RunOptions, SimError};
+use crate::planner::MotionPlanner;
 
-/// The planners the closed loop can drive.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PlannerKind {
-    /// The IA planner (instantaneous collision rows), as configured in the options.
-    Ia,
-    /// The IA planner with swept space–time collision rows (4·m·n² instead of 4·m·n): the
-    /// ablation of the paper's contribution.
-    IaSwept,
-    /// Werling et al.'s Frenet planner under MPDM, the paper's baseline.
-    Baseline,
-}
-
-impl PlannerKind {
-    /// Name used in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Ia => "iaplan",
-            Self::IaSwept => "iaplan-swept",
-            Self::Baseline => "werling-mpdm",
-        }
-    }
-
-    /// A fresh planner of this kind.
-    pub fn planner(self, opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
-        let setup = |e: crate::planner::PlanError| SimError::Setup {
-            what: "planner",
-            message: e.to_string(),
-        };
-        Ok(match self {
-            Self::Ia => Box::new(Planner::new(opts.vehicle, opts.planner.clone()).map_err(setup)?),
-            Self::IaSwept => {
-                let mut s = opts.planner.clone();
-                s.formulation.collision_mode = CollisionMode::Swept;
-                Box::new(Planner::new(opts.vehicle, s).map_err(setup)?)
-            }
-            Self::Baseline => Box::new(
-                BaselinePlanner::new(opts.vehicle, BaselineSettings::default()).map_err(setup)?,
-            ),
-        })
-    }
-}
 use super::scenario::Scenario;
 
+/// A seed range that [`parse_seeds`] refuses; each names the text.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SeedRangeError {
+    /// Neither `A..B` nor one number.
+    #[error("seed range {0:?}: expected A..B (half-open, e.g. 0..20) or one seed")]
+    Syntax(String),
+    /// `A..B` with `B <= A`.
+    #[error("seed range {0:?} is empty (the end is excluded)")]
+    Empty(String),
+    /// More seeds than a batch runs.
+    #[error("seed range {0:?}: at most 10000 seeds")]
+    TooMany(String),
+}
+
 /// Parses a half-open seed range `A..B` (SPEC §11); a single number `A` is `A..A+1`.
-pub fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
-    let bad = || format!("seed range {text:?}: expected A..B (half-open, e.g. 0..20) or one seed");
+pub fn parse_seeds(text: &str) -> Result<Range<u64>, SeedRangeError> {
+    let bad = || SeedRangeError::Syntax(text.to_string());
     let range = match text.split_once("..") {
         Some((a, b)) => {
             let a: u64 = a.trim().parse().map_err(|_| bad())?;
@@ -71,18 +42,21 @@ pub fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
         }
     };
     if range.is_empty() {
-        return Err(format!(
-            "seed range {text:?} is empty (the end is excluded)"
-        ));
+        return Err(SeedRangeError::Empty(text.to_string()));
     }
     if range.end - range.start > 10_000 {
-        return Err(format!("seed range {text:?}: at most 10000 seeds"));
+        return Err(SeedRangeError::TooMany(text.to_string()));
     }
     Ok(range)
 }
 
-/// Runs `scenario(seed)` for every seed, at most `jobs` at a time (0 = one per core);
-/// `progress(done, total)` after each. Results are in seed order whatever the scheduling.
+/// Makes a fresh planner for one run from the run's options.
+pub type PlannerFactory<'a> =
+    dyn Fn(&RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> + Sync + 'a;
+
+/// Runs `scenario(seed)` for every seed with the IA planner, at most `jobs` at a time (0 = one
+/// per core); `progress(done, total)` after each. Results are in seed order whatever the
+/// scheduling.
 pub fn run_seeds(
     seeds: Range<u64>,
     scenario: &(dyn Fn(u64) -> Scenario + Sync),
@@ -90,12 +64,12 @@ pub fn run_seeds(
     jobs: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<Metrics>, SimError> {
-    run_seeds_of(PlannerKind::Ia, seeds, scenario, opts, jobs, progress)
+    run_seeds_with(&ia_planner, seeds, scenario, opts, jobs, progress)
 }
 
-/// [`run_seeds`] with the planner `kind`.
-pub fn run_seeds_of(
-    kind: PlannerKind,
+/// [`run_seeds`] with the planners `make` builds, a fresh one per run.
+pub fn run_seeds_with(
+    make: &PlannerFactory<'_>,
     seeds: Range<u64>,
     scenario: &(dyn Fn(u64) -> Scenario + Sync),
     opts: &RunOptions,
@@ -111,21 +85,14 @@ pub fn run_seeds_of(
             .map(|seed| {
                 let mut o = opts.clone();
                 o.trace = false;
-                let r = kind
-                    .planner(&o)
+                let r = make(&o)
                     .and_then(|mut p| run_with(&scenario(seed), &o, p.as_mut(), &mut |_| {}));
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
                 r.map(|r| r.metrics)
             })
             .collect::<Result<Vec<_>, _>>()
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .map_err(|e| SimError::Setup {
-            what: "thread pool",
-            message: e.to_string(),
-        })?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     pool.install(work)
 }
 
@@ -268,7 +235,13 @@ mod tests {
     fn seed_ranges_are_half_open() {
         assert_eq!(parse_seeds("0..20").unwrap(), 0..20);
         assert_eq!(parse_seeds("7").unwrap(), 7..8);
-        assert!(parse_seeds("5..5").unwrap_err().contains("empty"));
-        assert!(parse_seeds("a..3").unwrap_err().contains("expected A..B"));
+        assert!(parse_seeds("5..5")
+            .unwrap_err()
+            .to_string()
+            .contains("empty"));
+        assert!(parse_seeds("a..3")
+            .unwrap_err()
+            .to_string()
+            .contains("expected A..B"));
     }
 }

@@ -13,10 +13,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::bench::percentile;
 use crate::geometry::Rect;
 use crate::scene::Road;
 use crate::sim::traffic::Car;
+use crate::stats::percentile;
 
 /// The summary of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -2,7 +2,6 @@
 //! planner and tracking at their rates, ground-truth metrics and the trace.
 
 pub mod batch;
-pub mod compare;
 pub mod metrics;
 pub mod plant;
 pub mod run;

@@ -14,14 +14,14 @@
 //! is its true state. The run ends at the scenario's duration or when the ego passes `end_x`.
 
 use crate::geometry::{ego_centre_offset, Rect};
-use crate::planner::{Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
-use crate::predict::{constant_velocity, CvNoise, GpParams, Predictor};
+use crate::planner::{MotionPlanner, Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
+use crate::predict::{constant_velocity, CvNoise, GpParams, GpParamsError, Predictor};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
-use crate::sim::plant::{Plant, PlantSettings, TyreModel};
+use crate::sim::plant::{Plant, PlantError, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
 use crate::sim::trace::{Row, Trace};
 use crate::sim::traffic::{EgoBody, Traffic};
-use crate::tracking::{Reference, Tracker, TrackerSettings};
+use crate::tracking::{Reference, Tracker, TrackerError, TrackerSettings};
 use crate::vehicle::{self, State, VehicleParams};
 
 /// What to run with.
@@ -115,14 +115,21 @@ pub enum SimError {
         /// Why.
         source: PlanError,
     },
-    /// A component could not be set up.
-    #[error("setting up the {what}: {message}")]
-    Setup {
-        /// Which component.
-        what: &'static str,
-        /// Why.
-        message: String,
-    },
+    /// The planner refused its settings or the vehicle.
+    #[error("setting up the planner: {0}")]
+    Planner(#[source] PlanError),
+    /// The plant refused its settings.
+    #[error("setting up the plant: {0}")]
+    Plant(#[from] PlantError),
+    /// The tracking controller refused its settings.
+    #[error("setting up the tracker: {0}")]
+    Tracker(#[from] TrackerError),
+    /// The predictor refused its settings.
+    #[error("setting up the prediction: {0}")]
+    Prediction(#[from] GpParamsError),
+    /// The worker threads could not be started.
+    #[error("setting up the thread pool: {0}")]
+    ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }
 
 /// The ego's CG state for the scenario's rectangle-centre start.
@@ -143,31 +150,14 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunResult, SimError> {
-    let mut planner =
-        Planner::new(opts.vehicle, opts.planner.clone()).map_err(|e| SimError::Setup {
-            what: "planner",
-            message: e.to_string(),
-        })?;
-    run_with(s, opts, &mut planner, progress)
+    let mut planner = ia_planner(opts)?;
+    run_with(s, opts, planner.as_mut(), progress)
 }
 
-/// Anything that plans one cycle the way [`Planner::plan`] does, so that the closed loop
-/// can drive other planners (the baseline) on identical traffic.
-pub trait MotionPlanner {
-    /// Plans one cycle.
-    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError>;
-}
-
-impl MotionPlanner for Planner {
-    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
-        Planner::plan(self, sc)
-    }
-}
-
-impl MotionPlanner for crate::baseline::BaselinePlanner {
-    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
-        crate::baseline::BaselinePlanner::plan(self, sc)
-    }
+/// The IA planner as `opts.planner` configures it (the planner of [`run`]).
+pub fn ia_planner(opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
+    let planner = Planner::new(opts.vehicle, opts.planner.clone()).map_err(SimError::Planner)?;
+    Ok(Box::new(planner))
 }
 
 /// [`run`] with a given planner (`opts.planner` is then unused, except for the horizon `n`
@@ -181,7 +171,6 @@ pub fn run_with(
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
-    let setup = |what: &'static str, e: String| SimError::Setup { what, message: e };
     let tyre = match s.sim.tyre {
         TyreSpec::Linear => TyreModel::Linear,
         TyreSpec::Fiala => TyreModel::Fiala { mu: s.sim.mu },
@@ -193,16 +182,10 @@ pub fn run_with(
             step_s: s.sim.control_step_s,
             ..PlantSettings::default()
         },
-    )
-    .map_err(|e| setup("plant", e.to_string()))?;
-    let mut tracker =
-        Tracker::new(&p, opts.tracking).map_err(|e| setup("tracker", e.to_string()))?;
+    )?;
+    let mut tracker = Tracker::new(&p, opts.tracking)?;
     let mut gp = match &opts.prediction {
-        Prediction::GaussianProcess(g) => {
-            g.validate()
-                .map_err(|e| setup("prediction", e.to_string()))?;
-            Some(Predictor::new(*g))
-        }
+        Prediction::GaussianProcess(g) => Some(Predictor::new(*g)?),
         Prediction::ConstantVelocity(_) => None,
     };
     let mut traffic = Traffic::new(s);

@@ -53,6 +53,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Rect;
 use crate::scene::generate::SplitMix64;
+use crate::scene::idm::IdmParams;
 use crate::scene::{Lane, Road};
 
 /// One lane.
@@ -134,36 +135,6 @@ fn default_length() -> f64 {
 }
 fn default_width() -> f64 {
     1.9
-}
-
-/// Intelligent Driver Model parameters (Treiber, Hennecke, Helbing 2000). Defaults are the
-/// textbook highway values: desired time gap 1.5 s, jam distance 2 m, maximum acceleration
-/// 1 m/s², comfortable deceleration 2 m/s², exponent 4.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IdmParams {
-    /// Desired time gap T \[s\].
-    pub time_headway_s: f64,
-    /// Jam distance s0 \[m\].
-    pub min_gap_m: f64,
-    /// Maximum acceleration a \[m/s²\].
-    pub max_accel: f64,
-    /// Comfortable deceleration b \[m/s²\].
-    pub comfort_decel: f64,
-    /// Free-road exponent δ.
-    pub exponent: f64,
-}
-
-impl Default for IdmParams {
-    fn default() -> Self {
-        Self {
-            time_headway_s: 1.5,
-            min_gap_m: 2.0,
-            max_accel: 1.0,
-            comfort_decel: 2.0,
-            exponent: 4.0,
-        }
-    }
 }
 
 /// MOBIL lane-change parameters (Kesting, Treiber, Helbing 2007). Defaults: politeness 0.3,
@@ -497,11 +468,9 @@ impl Scenario {
         speed("ego.speed", e.speed)?;
         let t = &self.traffic;
         positive("traffic.following_range_m", t.following_range_m)?;
-        positive("traffic.idm.time_headway_s", t.idm.time_headway_s)?;
-        positive("traffic.idm.min_gap_m", t.idm.min_gap_m)?;
-        positive("traffic.idm.max_accel", t.idm.max_accel)?;
-        positive("traffic.idm.comfort_decel", t.idm.comfort_decel)?;
-        positive("traffic.idm.exponent", t.idm.exponent)?;
+        for (f, v) in t.idm.fields() {
+            positive(&format!("traffic.idm.{f}"), v)?;
+        }
         positive("traffic.mobil_params.safe_decel", t.mobil_params.safe_decel)?;
         finite("traffic.mobil_params.politeness", t.mobil_params.politeness)?;
         finite("traffic.mobil_params.threshold", t.mobil_params.threshold)?;

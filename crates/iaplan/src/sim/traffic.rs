@@ -1,13 +1,13 @@
 //! Traffic (SPEC §5, §7): cruising cars that follow their leader with the Intelligent Driver
 //! Model when closer than the following range, the ego included; optional MOBIL lane changes.
 //!
-//! A vehicle is *in* a lane when its rectangle overlaps the lane laterally by more than
-//! [`LANE_OVERLAP`]; so a car changing lanes (the ego or traffic) is in both lanes while it
-//! crosses, and the followers in both react to it. The leader of a car is the nearest vehicle
-//! ahead that is in one of the lanes the car is in; the gap is bumper to bumper.
+//! A vehicle is *in* a lane as [`crate::scene::idm::in_lane`] says; so a car changing lanes
+//! (the ego or traffic) is in both lanes while it crosses, and the followers in both react to
+//! it. The leader of a car is the nearest vehicle ahead that is in one of the lanes the car is
+//! in; the gap is bumper to bumper.
 //!
-//! The IDM acceleration is `a·[1 − (v/v0)^δ − (s*/s)²]` with
-//! `s* = s0 + max(0, v·T + v·Δv/(2√(a·b)))`. A cruising car drops the interaction term while
+//! The acceleration is [`IdmParams::accel`](crate::scene::idm::IdmParams::accel),
+//! `a·[1 − (v/v0)^δ − (s*/s)²]`. A cruising car drops the interaction term while
 //! its gap is at least the following range (SPEC §7: constant speed, following mode under
 //! 50 m); so the term switches on at 50 m. Accelerations are bounded below by −9 m/s² (a
 //! car's physical limit) and speeds never go negative. Integration: exact for constant
@@ -22,10 +22,9 @@
 
 use super::scenario::{Behaviour, Scenario, TrafficSpec};
 use crate::geometry::Rect;
+use crate::scene::idm::in_lane;
 use crate::scene::{ObservedVehicle, Road};
 
-/// Lateral overlap with a lane beyond which a vehicle is in it \[m\].
-pub const LANE_OVERLAP: f64 = 0.3;
 /// Duration of a traffic lane change \[s\].
 pub const LANE_CHANGE_S: f64 = 4.0;
 /// Hardest braking of a traffic car \[m/s²\].
@@ -104,15 +103,6 @@ pub struct EgoBody {
     pub speed: f64,
 }
 
-/// Whether a rectangle with lateral extent `(lo, hi)` is in `lane`.
-fn in_lane(lo: f64, hi: f64, lane: crate::scene::Lane) -> bool {
-    let (a, b) = (
-        lane.center - 0.5 * lane.width,
-        lane.center + 0.5 * lane.width,
-    );
-    hi.min(b) - lo.max(a) > LANE_OVERLAP
-}
-
 /// All traffic.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Traffic {
@@ -158,20 +148,13 @@ impl Traffic {
 
     /// IDM acceleration of a car at speed `v` (desired `v0`) behind `leader`.
     fn idm(&self, v: f64, v0: f64, behaviour: Behaviour, leader: Neighbour) -> f64 {
-        let p = &self.spec.idm;
-        let free = p.max_accel * (1.0 - (v / v0.max(0.1)).powf(p.exponent));
-        let inter = match leader {
-            Some((gap, vl)) if behaviour == Behaviour::Idm || gap < self.spec.following_range_m => {
-                let s_star = p.min_gap_m
-                    + (v * p.time_headway_s
-                        + v * (v - vl) / (2.0 * (p.max_accel * p.comfort_decel).sqrt()))
-                    .max(0.0);
-                let gap = gap.max(0.1);
-                p.max_accel * (s_star / gap).powi(2)
-            }
-            _ => 0.0,
+        let follows = |&(gap, _): &(f64, f64)| {
+            behaviour == Behaviour::Idm || gap < self.spec.following_range_m
         };
-        (free - inter).max(-MAX_DECEL)
+        self.spec
+            .idm
+            .accel(v, v0, leader.filter(follows))
+            .max(-MAX_DECEL)
     }
 
     /// Nearest body ahead of (`x`, half length `hl`) in lane `lane`, among the cars (except

@@ -1,10 +1,11 @@
 //! The `iaplan` command line: definitions and glue only; the work lives in the library.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use iaplan::bench::{self, BenchConfig, BenchRow, BenchSolver};
+use iaplan::bench::{self, BenchConfig, BenchSolver};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -300,7 +301,7 @@ fn cmd_demo(a: DemoArgs) -> Result<()> {
     let plan = &report.plan;
     let last = plan.states.last().context("empty plan")?;
     let centre = iaplan::geometry::Rect::ego(&iaplan::vehicle::VehicleParams::default(), last);
-    let quiet = a.json;
+    let quiet = a.json || !show_progress();
     let mut progress = |t: f64| {
         if !quiet {
             eprint!("\r  E2 seed {}: simulated {t:4.0} s", a.seed);
@@ -393,98 +394,27 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
 }
 
 fn cmd_compare(a: CompareArgs) -> Result<()> {
-    use iaplan::sim::batch::{aggregate, parse_seeds, run_seeds_of, PlannerKind};
-    use iaplan::sim::compare::{compare, write_seed_figures, CompareReport};
-    use iaplan::sim::scenario::Scenario;
-    let seeds = parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
-    let ablation = if a.ablation_seeds.trim().is_empty() {
-        None
-    } else {
-        Some(parse_seeds(&a.ablation_seeds).map_err(anyhow::Error::msg)?)
+    use iaplan::report::compare::{write_comparison, CompareConfig};
+    let cfg = CompareConfig {
+        seeds: a.seeds,
+        ablation_seeds: a.ablation_seeds,
+        plot_seed: a.plot_seed,
+        jobs: a.jobs,
+        out: a.out,
     };
-    let opts = iaplan::sim::run::RunOptions::default();
     let quiet = a.json;
-    let progress = |k: PlannerKind, done: usize, total: usize| {
+    let progress = |k: iaplan::report::PlannerKind, done: usize, total: usize| {
         if !quiet {
             progress_bar(&format!("{:<14} ", k.name()), done, total, "seeds");
         }
     };
-    let kinds = [PlannerKind::Ia, PlannerKind::Baseline];
-    let cmp = compare(&kinds, seeds, &Scenario::e2, &opts, a.jobs, &progress)?;
-    let mut files = Vec::new();
-    let mut write = |name: &str, bytes: &[u8]| -> Result<()> {
-        let path = a.out.join(name);
-        iaplan::io::write_atomic(&path, bytes)
-            .with_context(|| format!("writing {}", path.display()))?;
-        files.push(path);
-        Ok(())
-    };
-    write("compare_per_seed.csv", cmp.csv().as_bytes())?;
-    let mut table = format!(
-        "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
-        a.seeds
-    );
-    table.push_str(&cmp.markdown());
-    let ablation_aggs = match &ablation {
-        Some(r) => {
-            let swept = run_seeds_of(
-                PlannerKind::IaSwept,
-                r.clone(),
-                &Scenario::e2,
-                &opts,
-                a.jobs,
-                &|d, t| progress(PlannerKind::IaSwept, d, t),
-            )?;
-            let inst: Vec<_> = cmp.planners[0]
-                .1
-                .iter()
-                .filter(|m| r.contains(&m.seed))
-                .cloned()
-                .collect();
-            let abl = iaplan::sim::compare::Comparison {
-                planners: vec![
-                    (PlannerKind::Ia, inst.clone()),
-                    (PlannerKind::IaSwept, swept.clone()),
-                ],
-            };
-            table.push_str(&format!(
-                "\n## Ablation: instantaneous vs swept collision rows, seeds {}\n\n",
-                a.ablation_seeds
-            ));
-            table.push_str(&abl.markdown());
-            Some(vec![
-                aggregate(PlannerKind::Ia.name(), &inst),
-                aggregate(PlannerKind::IaSwept.name(), &swept),
-            ])
-        }
-        None => None,
-    };
-    write("compare_table.md", table.as_bytes())?;
-    let report = CompareReport {
-        planners: cmp.aggregates(),
-        ablation: ablation_aggs,
-    };
-    write(
-        "compare_summary.json",
-        serde_json::to_string_pretty(&report)?.as_bytes(),
-    )?;
-    files.extend(iaplan::plot::write_distributions(
-        &a.out,
-        "E2: IA planner vs Werling + MPDM, per seed",
-        &cmp.distributions(),
-    )?);
-    files.extend(write_seed_figures(
-        &a.out,
-        &kinds,
-        &Scenario::e2(a.plot_seed),
-        &opts,
-    )?);
+    let out = write_comparison(&cfg, &iaplan::sim::run::RunOptions::default(), &progress)?;
     if a.json {
-        println!("{}", serde_json::to_string(&report)?);
+        println!("{}", serde_json::to_string(&out.report)?);
         return Ok(());
     }
-    println!("{table}");
-    for f in files {
+    println!("{}", out.table);
+    for f in out.files {
         println!("wrote {}", f.display());
     }
     Ok(())
@@ -543,10 +473,15 @@ fn cmd_replay(a: ReplayArgs) -> Result<()> {
         ..Default::default()
     };
     let duration = scenario.duration_s;
+    let quiet = !show_progress();
     let result = iaplan::sim::run::run(&scenario, &opts, &mut |t| {
-        eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
+        if !quiet {
+            eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
+        }
     })?;
-    eprintln!();
+    if !quiet {
+        eprintln!();
+    }
     let data = iaplan::replay::replay_data(&scenario, &result, &opts.vehicle);
     let title = format!("{} (seed {}): IA planner", scenario.name, scenario.seed);
     iaplan::replay::write_replay_html(&a.out, &data, &title)
@@ -602,13 +537,14 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
     }
     let opts = iaplan::sim::run::RunOptions::default();
     let duration = scenario.duration_s;
+    let quiet = a.json || !show_progress();
     let mut progress = |t: f64| {
-        if !a.json {
+        if !quiet {
             eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
         }
     };
     let result = iaplan::sim::run::run(&scenario, &opts, &mut progress)?;
-    if !a.json {
+    if !quiet {
         eprintln!();
     }
     let m = &result.metrics;
@@ -627,36 +563,7 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
         println!("{}", serde_json::to_string(m)?);
         return Ok(());
     }
-    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
-    println!(
-        "{} (seed {}): {:.1} s simulated, {:.0} m driven",
-        m.scenario, m.seed, m.duration_s, m.distance_m
-    );
-    println!(
-        "  travel time {} s, mean speed {:.2} m/s (std {:.2})",
-        opt(m.travel_time_s),
-        m.mean_speed,
-        m.speed_std
-    );
-    println!(
-        "  collisions {}, off-road {:.2} s, smallest gap {} m, smallest TTC {} s",
-        m.collisions,
-        m.offroad_s,
-        opt(m.min_gap_m),
-        opt(m.min_ttc_s)
-    );
-    println!(
-        "  lane changes {}, decision switches {}, RMS jerk {:.2} m/s³, max |a_y| {:.2} m/s²",
-        m.lane_changes, m.decision_switches, m.rms_jerk, m.max_abs_lat_accel
-    );
-    println!(
-        "  plans {}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; fallbacks {}",
-        m.plans, m.plan_p50_ms, m.plan_p99_ms, m.plan_max_ms, m.fallbacks
-    );
-    println!(
-        "  wrote {}/{{trace.csv, summary.json, scenario.toml}}",
-        a.out.display()
-    );
+    print!("{}", iaplan::report::runs::run_summary(m, &a.out));
     Ok(())
 }
 
@@ -693,7 +600,7 @@ fn cmd_e2(a: E2Args) -> Result<()> {
         println!("{json}");
         return Ok(());
     }
-    print_e2_table(&agg, &metrics);
+    print!("{}", iaplan::report::runs::e2_table(&agg, &metrics));
     println!(
         "wrote {}/{{e2_per_seed.csv, e2_summary.json}}",
         a.out.display()
@@ -701,54 +608,17 @@ fn cmd_e2(a: E2Args) -> Result<()> {
     Ok(())
 }
 
-fn print_e2_table(agg: &iaplan::sim::batch::Aggregate, m: &[iaplan::sim::metrics::Metrics]) {
-    let rows: [(&str, &iaplan::sim::batch::Stat, &str); 12] = [
-        ("travel time [s]", &agg.travel_time_s, "max"),
-        ("mean speed [m/s]", &agg.mean_speed, "min"),
-        ("speed std [m/s]", &agg.speed_std, "max"),
-        ("lane changes", &agg.lane_changes, "max"),
-        ("decision switches", &agg.decision_switches, "max"),
-        ("RMS jerk [m/s³]", &agg.rms_jerk, "max"),
-        ("max |a_y| [m/s²]", &agg.max_abs_lat_accel, "max"),
-        ("min gap [m]", &agg.min_gap_m, "min"),
-        ("min TTC [s]", &agg.min_ttc_s, "min"),
-        ("plan p50 [ms]", &agg.plan_p50_ms, "max"),
-        ("plan p99 [ms]", &agg.plan_p99_ms, "max"),
-        ("fallbacks", &agg.fallbacks, "max"),
-    ];
-    println!(
-        "E2, {} seeds: {} collisions, {} of {} reached x = 3000 m, off-road worst {:.2} s",
-        m.len(),
-        agg.collisions,
-        agg.reached_end,
-        m.len(),
-        agg.offroad_s.worst
-    );
-    println!("{:<20} {:>10} {:>10}", "metric", "mean", "worst");
-    for (name, st, _) in rows {
-        println!("{name:<20} {:>10.2} {:>10.2}", st.mean, st.worst);
-    }
-    println!(
-        "{:>5} {:>8} {:>8} {:>6} {:>6} {:>8} {:>8} {:>9}",
-        "seed", "travel", "speed", "lanes", "coll", "gap", "p99 ms", "fallback"
-    );
-    for x in m {
-        println!(
-            "{:>5} {:>8} {:>8.2} {:>6} {:>6} {:>8} {:>8.2} {:>9}",
-            x.seed,
-            x.travel_time_s.map_or("-".into(), |v| format!("{v:.1}")),
-            x.mean_speed,
-            x.lane_changes,
-            x.collisions,
-            x.min_gap_m.map_or("-".into(), |v| format!("{v:.1}")),
-            x.plan_p99_ms,
-            x.fallbacks
-        );
-    }
+/// Whether progress is drawn: only when stderr is a terminal, so logs get no `\r` lines.
+fn show_progress() -> bool {
+    std::io::stderr().is_terminal()
 }
 
-/// A progress bar on stderr: `prefix [####    ] done/total unit`, a newline when done.
+/// A progress bar on stderr: `prefix [####    ] done/total unit`, a newline when done; nothing
+/// when stderr is not a terminal.
 fn progress_bar(prefix: &str, done: usize, total: usize, unit: &str) {
+    if !show_progress() {
+        return;
+    }
     let width = 30;
     let filled = done * width / total.max(1);
     eprint!(
@@ -783,12 +653,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         cfg.sequences = 2;
         cfg.cycles = 20;
     }
-    if cfg.sequences == 0 || cfg.cycles == 0 || cfg.obstacles.is_empty() {
-        bail!("--sequences, --cycles and --obstacles must be non-empty and positive");
-    }
-    if let Some(&big) = cfg.obstacles.iter().find(|&&c| c > 60) {
-        bail!("--obstacles {big}: at most 60 cars fit the benchmark's 310 m two-lane window");
-    }
+    cfg.validate()?;
     cfg.solvers = match a.solver {
         SolverArg::Sqp => vec![BenchSolver::Sqp],
         SolverArg::Ipopt if !cfg!(feature = "ipopt") => {
@@ -799,96 +664,14 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         SolverArg::All => cfg.solvers,
     };
     let mut progress = |done: usize, total: usize| progress_bar("", done, total, "sequences");
-    let rows = bench::run(&cfg, &mut progress);
-    let json = bench_json(&cfg, &rows);
+    let report = bench::BenchReport::new(&cfg, bench::run(&cfg, &mut progress));
     if let Some(path) = &a.out {
-        iaplan::io::write_atomic(path, serde_json::to_string_pretty(&json)?.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
+        iaplan::report::write_file(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
     }
     if a.json {
-        println!("{}", serde_json::to_string(&json)?);
+        println!("{}", serde_json::to_string(&report)?);
     } else {
-        print_table(&rows);
+        print!("{}", iaplan::report::bench::bench_table(&report.rows));
     }
     Ok(())
-}
-
-fn bench_json(cfg: &BenchConfig, rows: &[BenchRow]) -> serde_json::Value {
-    let rows: Vec<_> = rows
-        .iter()
-        .map(|r| {
-            serde_json::json!({
-                "solver": r.solver,
-                "obstacles": r.obstacles,
-                "samples": r.samples,
-                "p50_ms": r.p50_ms,
-                "p95_ms": r.p95_ms,
-                "p99_ms": r.p99_ms,
-                "max_ms": r.max_ms,
-                "mean_iterations": r.mean_iterations,
-                "failures": r.failures,
-                "converged": r.converged,
-                "soft_violations": r.soft_violations,
-                "heuristic_p50_ms": r.heuristic_p50_ms,
-            })
-        })
-        .collect();
-    serde_json::json!({
-        "rows": rows,
-        "sequences": cfg.sequences,
-        "cycles": cfg.cycles,
-        "seed": cfg.seed,
-        "max_sqp_iterations": cfg.sqp.max_iter,
-        "horizon_steps": cfg.formulation.n,
-        "dt_s": cfg.formulation.dt,
-    })
-}
-
-fn print_table(rows: &[BenchRow]) {
-    println!(
-        "{:<14} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9}",
-        "solver",
-        "obstacles",
-        "cycles",
-        "p50 ms",
-        "p95 ms",
-        "p99 ms",
-        "max ms",
-        "heur p50",
-        "iters",
-        "conv",
-        "soft",
-        "fail",
-        "p99/sqp"
-    );
-    for r in rows {
-        let ours = rows
-            .iter()
-            .find(|o| o.obstacles == r.obstacles && o.solver == BenchSolver::Sqp.name());
-        let ratio = ours.map_or(String::from("-"), |o| {
-            format!("{:.1}x", r.p99_ms / o.p99_ms)
-        });
-        let heur = r
-            .heuristic_p50_ms
-            .map_or(String::from("-"), |h| format!("{h:.3}"));
-        println!(
-            "{:<14} {:>9} {:>7} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>6.2} {:>5} {:>5} {:>5} {:>9}",
-            r.solver,
-            r.obstacles,
-            r.samples,
-            r.p50_ms,
-            r.p95_ms,
-            r.p99_ms,
-            r.max_ms,
-            heur,
-            r.mean_iterations,
-            r.converged,
-            r.soft_violations,
-            r.failures,
-            ratio
-        );
-    }
-    println!(
-        "conv: cycles converged (planner: optimal); soft: cycles paying a soft violation; fail: unusable solves (planner: fallbacks)"
-    );
 }

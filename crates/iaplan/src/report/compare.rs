@@ -8,11 +8,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::batch::{aggregate, per_seed_csv, run_seeds_of, Aggregate, PlannerKind};
-use super::metrics::Metrics;
-use super::run::{run_with, RunOptions, RunResult, SimError};
-use super::scenario::Scenario;
+use super::{write_file, PlannerKind, ReportError};
 use crate::plot::{Distribution, RunFigure, RunSeries};
+use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds_with, Aggregate, Stat};
+use crate::sim::metrics::Metrics;
+use crate::sim::run::{run_with, RunOptions, RunResult, SimError};
+use crate::sim::scenario::Scenario;
 
 /// Every planner's per-seed metrics.
 #[derive(Debug, Clone)]
@@ -62,8 +63,7 @@ impl Comparison {
             }
             s.push('\n');
         };
-        let stat =
-            |st: &super::batch::Stat, d: usize| format!("{:.d$} ({:.d$})", st.mean, st.worst);
+        let stat = |st: &Stat, d: usize| format!("{:.d$} ({:.d$})", st.mean, st.worst);
         row(&mut s, "seeds", &|a| a.seeds.len().to_string());
         row(&mut s, "collisions (total)", &|a| a.collisions.to_string());
         row(&mut s, "reached x = 3000 m", &|a| a.reached_end.to_string());
@@ -117,7 +117,8 @@ pub fn compare(
 ) -> Result<Comparison, SimError> {
     let mut planners = Vec::new();
     for &k in kinds {
-        let m = run_seeds_of(k, seeds.clone(), scenario, opts, jobs, &|d, t| {
+        let make = |o: &RunOptions| k.planner(o);
+        let m = run_seeds_with(&make, seeds.clone(), scenario, opts, jobs, &|d, t| {
             progress(k, d, t)
         })?;
         planners.push((k, m));
@@ -149,7 +150,7 @@ pub fn write_seed_figures(
     kinds: &[PlannerKind],
     scenario: &Scenario,
     opts: &RunOptions,
-) -> Result<Vec<PathBuf>, SimError> {
+) -> Result<Vec<PathBuf>, ReportError> {
     let road = scenario.road();
     let p = opts.vehicle;
     let mut runs = Vec::new();
@@ -179,10 +180,7 @@ pub fn write_seed_figures(
         road_y: (edges.y_min, edges.y_max),
         runs,
     };
-    crate::plot::write_run_figures(dir, &fig).map_err(|e| SimError::Setup {
-        what: "figures",
-        message: e.to_string(),
-    })
+    Ok(crate::plot::write_run_figures(dir, &fig)?)
 }
 
 /// The JSON object of `compare --json`.
@@ -193,4 +191,124 @@ pub struct CompareReport {
     /// The ablation, when run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ablation: Option<Vec<Aggregate>>,
+}
+
+/// What `iaplan compare` runs: seed ranges as typed (they title the tables), the seed drawn
+/// in Fig. 13 and 14, the parallel runs and the output folder.
+#[derive(Debug, Clone)]
+pub struct CompareConfig {
+    /// Seeds of the comparison, `A..B` (SPEC §11).
+    pub seeds: String,
+    /// Seeds of the swept-rows ablation; empty to skip it.
+    pub ablation_seeds: String,
+    /// The seed drawn in Fig. 13 and 14.
+    pub plot_seed: u64,
+    /// Parallel runs (0 = one per core).
+    pub jobs: usize,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// What [`write_comparison`] made.
+#[derive(Debug, Clone)]
+pub struct CompareOutput {
+    /// The Markdown tables (comparison, then the ablation when run).
+    pub table: String,
+    /// The aggregates (`compare --json`, `compare_summary.json`).
+    pub report: CompareReport,
+    /// Every file written.
+    pub files: Vec<PathBuf>,
+}
+
+/// The IA planner against the baseline on identical E2 traffic, and the swept-rows ablation:
+/// runs them and writes compare_per_seed.csv, compare_table.md, compare_summary.json, the
+/// distributions over all seeds and Fig. 13/14 of `plot_seed` into `cfg.out`.
+pub fn write_comparison(
+    cfg: &CompareConfig,
+    opts: &RunOptions,
+    progress: &(dyn Fn(PlannerKind, usize, usize) + Sync),
+) -> Result<CompareOutput, ReportError> {
+    let seeds = parse_seeds(&cfg.seeds)?;
+    let ablation = if cfg.ablation_seeds.trim().is_empty() {
+        None
+    } else {
+        Some(parse_seeds(&cfg.ablation_seeds)?)
+    };
+    let kinds = [PlannerKind::Ia, PlannerKind::Baseline];
+    let cmp = compare(&kinds, seeds, &Scenario::e2, opts, cfg.jobs, progress)?;
+    let mut files = Vec::new();
+    let mut write = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
+        let path = cfg.out.join(name);
+        write_file(&path, bytes)?;
+        files.push(path);
+        Ok(())
+    };
+    write("compare_per_seed.csv", cmp.csv().as_bytes())?;
+    let mut table = format!(
+        "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
+        cfg.seeds
+    );
+    table.push_str(&cmp.markdown());
+    let ablation_aggs = match &ablation {
+        Some(r) => {
+            let swept = compare(
+                &[PlannerKind::IaSwept],
+                r.clone(),
+                &Scenario::e2,
+                opts,
+                cfg.jobs,
+                progress,
+            )?
+            .planners
+            .remove(0)
+            .1;
+            let inst: Vec<_> = cmp.planners[0]
+                .1
+                .iter()
+                .filter(|m| r.contains(&m.seed))
+                .cloned()
+                .collect();
+            let abl = Comparison {
+                planners: vec![
+                    (PlannerKind::Ia, inst.clone()),
+                    (PlannerKind::IaSwept, swept.clone()),
+                ],
+            };
+            table.push_str(&format!(
+                "\n## Ablation: instantaneous vs swept collision rows, seeds {}\n\n",
+                cfg.ablation_seeds
+            ));
+            table.push_str(&abl.markdown());
+            Some(vec![
+                aggregate(PlannerKind::Ia.name(), &inst),
+                aggregate(PlannerKind::IaSwept.name(), &swept),
+            ])
+        }
+        None => None,
+    };
+    write("compare_table.md", table.as_bytes())?;
+    let report = CompareReport {
+        planners: cmp.aggregates(),
+        ablation: ablation_aggs,
+    };
+    write(
+        "compare_summary.json",
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    files.extend(crate::plot::write_distributions(
+        &cfg.out,
+        "E2: IA planner vs Werling + MPDM, per seed",
+        &cmp.distributions(),
+    )?);
+    files.extend(write_seed_figures(
+        &cfg.out,
+        &kinds,
+        &Scenario::e2(cfg.plot_seed),
+        opts,
+    )?);
+    Ok(CompareOutput {
+        table,
+        report,
+        files,
+    })
 }

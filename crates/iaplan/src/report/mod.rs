@@ -1,0 +1,92 @@
+//! The reports the command line prints and writes, assembled from the engine's results:
+//! which planner drives a run ([`PlannerKind`]), the planners on identical seeds
+//! ([`compare`]), the E2 batch and single-run summaries ([`runs`]) and the benchmark's table
+//! ([`bench`]). This is the layer that writes files, so the figures are drawn from here.
+
+pub mod bench;
+pub mod compare;
+pub mod runs;
+
+use std::path::{Path, PathBuf};
+
+use crate::baseline::{BaselinePlanner, BaselineSettings};
+use crate::formulation::CollisionMode;
+use crate::planner::{MotionPlanner, Planner};
+use crate::plot::PlotError;
+use crate::sim::batch::SeedRangeError;
+use crate::sim::run::{RunOptions, SimError};
+
+/// The planners the closed loop can drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PlannerKind {
+    /// The IA planner (instantaneous collision rows), as configured in the options.
+    Ia,
+    /// The IA planner with swept space–time collision rows (4·m·n² instead of 4·m·n): the
+    /// ablation of the paper's contribution.
+    IaSwept,
+    /// Werling et al.'s Frenet planner under MPDM, the paper's baseline.
+    Baseline,
+}
+
+impl PlannerKind {
+    /// Name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ia => "iaplan",
+            Self::IaSwept => "iaplan-swept",
+            Self::Baseline => "werling-mpdm",
+        }
+    }
+
+    /// A fresh planner of this kind.
+    pub fn planner(self, opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
+        Ok(match self {
+            Self::Ia => Box::new(
+                Planner::new(opts.vehicle, opts.planner.clone()).map_err(SimError::Planner)?,
+            ),
+            Self::IaSwept => {
+                let mut s = opts.planner.clone();
+                s.formulation.collision_mode = CollisionMode::Swept;
+                Box::new(Planner::new(opts.vehicle, s).map_err(SimError::Planner)?)
+            }
+            Self::Baseline => Box::new(
+                BaselinePlanner::new(opts.vehicle, BaselineSettings::default())
+                    .map_err(SimError::Planner)?,
+            ),
+        })
+    }
+}
+
+/// Why a report could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A run failed.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A seed range is malformed.
+    #[error(transparent)]
+    Seeds(#[from] SeedRangeError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// JSON could not be written.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// A file could not be written.
+    #[error("writing {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// Writes `bytes` to `path` atomically ([`crate::io::write_atomic`]), naming the file in the
+/// error.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    crate::io::write_atomic(path, bytes).map_err(|source| ReportError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
