@@ -201,7 +201,9 @@ fn the_previous_plan_is_reused_while_it_is_safe_and_dropped_when_it_is_not() {
     assert_eq!(second.status, PlanStatus::Fallback);
     let fb = second.fallback.clone().unwrap();
     assert_eq!(fb.kind, FallbackKind::PreviousPlan);
-    assert!(matches!(fb.reason, FallbackReason::Formulation(ref e) if e.contains("ego.steer")));
+    assert!(
+        matches!(fb.reason, FallbackReason::Formulation(ref e) if e.to_string().contains("ego.steer"))
+    );
     // The reused plan is the first one, shifted by a step.
     for k in 1..20 {
         assert_eq!(second.states[k][X], first.states[k + 1][X]);

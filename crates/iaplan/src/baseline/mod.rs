@@ -63,9 +63,9 @@ use std::time::Instant;
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::XtProfile;
 use crate::planner::{
-    check_plan, choose_fallback, followers_of, in_collision, invalid, ms, validate_scene,
-    FallbackChoice, FallbackInfo, FallbackReason, FallbackSettings, LaneOption, MotionPlanner,
-    Plan, PlanCheck, PlanError, PlanStatus, Scene, Timings,
+    check_plan, choose_fallback, early_exit, followers_of, invalid, ms, validate_scene,
+    FallbackReason, FallbackSettings, LaneOption, MotionPlanner, Plan, PlanCheck, PlanError,
+    PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::predict::ObstaclePrediction;
@@ -195,6 +195,30 @@ struct Candidate {
     points: Vec<CartesianPoint>,
 }
 
+/// What the behaviour stage decided: the target lane, every policy's lane option, the chosen
+/// rollout's speeds (the fallback's `v_pre`) and the speed the candidates aim for.
+struct Behaviour {
+    target_lane: usize,
+    lanes: Vec<LaneOption>,
+    mpdm_v: Vec<f64>,
+    v_target: f64,
+}
+
+/// The candidate sets of one cycle: the movements, their samples at the check times, the
+/// ranked combinations `(cost, lateral, longitudinal)`, which obstacles follow the ego, the
+/// others' poses at the check times, and the speed aimed for.
+struct Candidates {
+    lat: Vec<werling::Movement>,
+    lon: Vec<werling::Movement>,
+    lat_samples: Vec<Vec<[f64; 3]>>,
+    lon_samples: Vec<Vec<[f64; 3]>>,
+    ranked: Vec<(f64, u32, u32)>,
+    followers: Vec<bool>,
+    fixed: Vec<Vec<[f64; 3]>>,
+    times: Vec<f64>,
+    v_target: f64,
+}
+
 impl MotionPlanner for BaselinePlanner {
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         BaselinePlanner::plan(self, sc)
@@ -251,29 +275,23 @@ impl BaselinePlanner {
 
     /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan
     /// with finite values, whose status says whether it is a checked Werling trajectory.
+    ///
+    /// The stages: the early exits (the IA planner's), the behaviour ([`Self::decide`]: MPDM),
+    /// the candidate sets ([`Self::candidates`]), the checks in order of cost
+    /// ([`Self::select`]) and the plan with its final check or the fallback
+    /// ([`Self::finish`]).
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
         validate_scene(&self.params, self.settings.n, sc)?;
         if self.memory.as_ref().is_some_and(|m| sc.t <= m.t) {
             self.reset();
         }
-        let p = self.params;
-        let (n, dt) = (self.settings.n, self.settings.dt);
-        let w = &self.settings.werling;
-        let road_edges = sc.road.edges();
         let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
         let mut timings = Timings::default();
         self.checked = 0;
         self.chosen = None;
 
-        let early = if in_collision(&p, &sc.ego, sc.obstacles) {
-            Some(FallbackReason::InCollision)
-        } else if sc.ego[vehicle::VX] < p.vx_min {
-            Some(FallbackReason::TooSlow)
-        } else {
-            None
-        };
-        if let Some(reason) = early {
+        if let Some(reason) = early_exit(&self.params, sc) {
             self.decision = None;
             let lane = self.memory.as_ref().map_or(current, |m| m.lane);
             let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), start, timings);
@@ -281,13 +299,32 @@ impl BaselinePlanner {
         }
         let line = StraightLine::along_x();
 
-        // Behaviour: MPDM.
         let t0 = Instant::now();
+        let behaviour = self.decide(sc, &line);
+        timings.heuristic_ms = ms(t0);
+
+        let t1 = Instant::now();
+        let cands = self.candidates(sc, &line, current, &behaviour);
+        timings.formulation_ms = ms(t1);
+
+        let t2 = Instant::now();
+        let mut points = Vec::with_capacity(cands.times.len());
+        let chosen = self.select(sc, &line, &cands, &mut points);
+        timings.solve_ms = ms(t2);
+
+        Ok(self.finish(sc, &line, behaviour, &cands, chosen, points, timings, start))
+    }
+
+    /// The behaviour: MPDM's decision among keep lane / change left / change right, kept for
+    /// [`Self::last_decision`].
+    fn decide(&mut self, sc: &Scene<'_>, line: &StraightLine) -> Behaviour {
+        let p = self.params;
+        let dt = self.settings.dt;
         let decision = mpdm::decide(
             &p,
             &DecisionInput {
                 road: sc.road,
-                line: &line,
+                line,
                 ego: &sc.ego,
                 a_prev: sc.a_prev,
                 obstacles: sc.obstacles,
@@ -299,15 +336,29 @@ impl BaselinePlanner {
             },
             &self.settings.mpdm,
         );
-        let target_lane = decision.best().lane;
-        let lanes: Vec<LaneOption> = decision.outcomes.iter().map(lane_option).collect();
-        let mpdm_v = decision.best().v.clone();
-        let v_policy = decision.best().target_speed(sc.desired_speed.min(p.vx_max));
+        let behaviour = Behaviour {
+            target_lane: decision.best().lane,
+            lanes: decision.outcomes.iter().map(lane_option).collect(),
+            mpdm_v: decision.best().v.clone(),
+            v_target: decision.best().target_speed(sc.desired_speed.min(p.vx_max)),
+        };
         self.decision = Some(decision);
-        timings.heuristic_ms = ms(t0);
+        behaviour
+    }
 
-        // Candidate sets.
-        let t1 = Instant::now();
+    /// The candidate sets: Werling's lateral and longitudinal movements from the ego's Frenet
+    /// state towards the behaviour's lane and speed (behind its leader), sampled at the check
+    /// times, and their combinations ranked by cost.
+    fn candidates(
+        &self,
+        sc: &Scene<'_>,
+        line: &StraightLine,
+        current: usize,
+        behaviour: &Behaviour,
+    ) -> Candidates {
+        let p = self.params;
+        let (n, dt) = (self.settings.n, self.settings.dt);
+        let w = &self.settings.werling;
         let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
         let (vx, vy) = (sc.ego[vehicle::VX], sc.ego[vehicle::VY]);
         let a_long = sc.a_prev.clamp(p.a_min, p.a_max);
@@ -326,8 +377,9 @@ impl BaselinePlanner {
         s_start[2] = s_start[2].clamp(p.a_min, p.a_max);
         let front = ego_centre_offset(&p) + 0.5 * p.length;
         let ego_front = f0.s[0] + front;
-        let leader = leader_track(sc, &line, target_lane, ego_front, n, dt);
-        let v_target = v_policy;
+        let target_lane = behaviour.target_lane;
+        let v_target = behaviour.v_target;
+        let leader = leader_track(sc, line, target_lane, ego_front, n, dt);
         let lat = werling::lateral_set(f0.d, sc.road.lanes[target_lane].center, w);
         let lon_all =
             werling::longitudinal_set(s_start, v_target, p.vx_max, leader.as_ref(), front, w);
@@ -357,27 +409,45 @@ impl BaselinePlanner {
             .iter()
             .map(|o| interpolate_poses(&o.poses, sub))
             .collect();
-        timings.formulation_ms = ms(t1);
+        Candidates {
+            lat,
+            lon,
+            lat_samples,
+            lon_samples,
+            ranked,
+            followers,
+            fixed,
+            times,
+            v_target,
+        }
+    }
 
-        // Checks in order of cost.
-        let t2 = Instant::now();
-        let mut points = Vec::with_capacity(times.len());
-        let mut chosen: Option<(u32, u32)> = None;
+    /// The checks in order of cost: the first combination within the kinematic limits and
+    /// collision-free is chosen (kept for [`Self::last_choice`]); `points` is the scratch the
+    /// combinations are built in.
+    fn select(
+        &mut self,
+        sc: &Scene<'_>,
+        line: &StraightLine,
+        c: &Candidates,
+        points: &mut Vec<CartesianPoint>,
+    ) -> Option<(u32, u32)> {
+        let p = self.params;
+        let road_edges = sc.road.edges();
         let kappa_max = p.delta_max.tan() / p.wheelbase();
-        for &(cost, i, j) in &ranked {
+        for &(cost, i, j) in &c.ranked {
             self.checked += 1;
             werling::combine(
-                &line,
-                &lat_samples[i as usize],
-                &lon_samples[j as usize],
-                &mut points,
+                line,
+                &c.lat_samples[i as usize],
+                &c.lon_samples[j as usize],
+                points,
             );
-            if !kinematics_ok(&p, &points, kappa_max) {
+            if !kinematics_ok(&p, points, kappa_max) {
                 continue;
             }
-            if self.collision_free(&points, sc.obstacles, &followers, &fixed, road_edges) {
-                chosen = Some((i, j));
-                let (a, b) = (&lat[i as usize], &lon[j as usize]);
+            if self.collision_free(points, sc.obstacles, &c.followers, &c.fixed, road_edges) {
+                let (a, b) = (&c.lat[i as usize], &c.lon[j as usize]);
                 self.chosen = Some(Choice {
                     mode: b.mode,
                     t_lat: a.poly.duration,
@@ -385,22 +455,47 @@ impl BaselinePlanner {
                     d_end: a.poly.end()[0],
                     v_end: b.poly.end()[1],
                     cost,
-                    v_target,
+                    v_target: c.v_target,
                 });
-                break;
+                return Some((i, j));
             }
         }
-        timings.solve_ms = ms(t2);
+        None
+    }
 
-        // Plan and final check.
+    /// The plan and its final check: the chosen combination (or, for the fallback's reason,
+    /// the cheapest) as vehicle states, checked against the predictions; a chosen
+    /// combination that passes is the plan, anything else the fallback.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        sc: &Scene<'_>,
+        line: &StraightLine,
+        behaviour: Behaviour,
+        c: &Candidates,
+        chosen: Option<(u32, u32)>,
+        mut points: Vec<CartesianPoint>,
+        mut timings: Timings,
+        start: Instant,
+    ) -> Plan {
+        let p = self.params;
+        let (n, dt) = (self.settings.n, self.settings.dt);
+        let sub = self.settings.werling.check_substeps;
+        let road_edges = sc.road.edges();
+        let Behaviour {
+            target_lane,
+            lanes,
+            mpdm_v,
+            ..
+        } = behaviour;
         let t3 = Instant::now();
         let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
-        let pick = chosen.or_else(|| ranked.first().map(|&(_, i, j)| (i, j)));
+        let pick = chosen.or_else(|| c.ranked.first().map(|&(_, i, j)| (i, j)));
         let built = pick.map(|(i, j)| {
             werling::combine(
-                &line,
-                &lat_samples[i as usize],
-                &lon_samples[j as usize],
+                line,
+                &c.lat_samples[i as usize],
+                &c.lon_samples[j as usize],
                 &mut points,
             );
             let cand = Candidate {
@@ -408,10 +503,10 @@ impl BaselinePlanner {
             };
             let (states, inputs) = self.to_vehicle(&sc.ego, &cand);
             let v_pre: Vec<f64> = (0..=n)
-                .map(|k| lon_samples[j as usize][k * sub][1])
+                .map(|k| c.lon_samples[j as usize][k * sub][1])
                 .collect();
             let speeds: Vec<f64> = states.iter().map(|x| x[vehicle::VX]).collect();
-            let preds = with_followers(sc.obstacles, &followers, &speeds, dt);
+            let preds = with_followers(sc.obstacles, &c.followers, &speeds, dt);
             let check = check_plan(&p, &states, &inputs, &preds, road_edges, near);
             (states, inputs, v_pre, preds, check)
         });
@@ -436,7 +531,7 @@ impl BaselinePlanner {
                     predictions,
                     timings,
                 };
-                Ok(self.remember(plan))
+                self.remember(plan)
             }
             (_, built) => {
                 self.chosen = None;
@@ -461,7 +556,7 @@ impl BaselinePlanner {
                     timings,
                 );
                 plan.timings.check_ms = ms(t3);
-                Ok(self.remember(plan))
+                self.remember(plan)
             }
         }
     }
@@ -579,13 +674,7 @@ impl BaselinePlanner {
             .map(|m| (m.t, m.states.as_slice(), m.inputs.as_slice()));
         // The baseline's plans are kinematic: a previous plan is reused on its clearance
         // alone, whatever its slip and rollover ratios.
-        let FallbackChoice {
-            kind,
-            states,
-            inputs,
-            check,
-            predictions,
-        } = choose_fallback(
+        let choice = choose_fallback(
             &self.params,
             &self.settings.fallback,
             sc,
@@ -596,21 +685,7 @@ impl BaselinePlanner {
             f64::INFINITY,
         );
         timings.total_ms = ms(start);
-        Plan {
-            t: sc.t,
-            dt,
-            states,
-            inputs,
-            target_lane,
-            v_pre,
-            lanes,
-            status: PlanStatus::Fallback,
-            fallback: Some(FallbackInfo { kind, reason }),
-            solver: None,
-            check,
-            predictions,
-            timings,
-        }
+        choice.into_plan(sc.t, dt, reason, target_lane, v_pre, lanes, None, timings)
     }
 
     fn remember(&mut self, plan: Plan) -> Plan {

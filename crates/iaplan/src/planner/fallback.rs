@@ -2,7 +2,12 @@
 //! still collision-free, else a lane-keeping emergency stop within the car's limits; and the
 //! independent check that decides it.
 
-use super::{followers_of, FallbackKind, FallbackReason, Scene};
+use iaplan_optim::SolveReport;
+
+use super::{
+    followers_of, FallbackInfo, FallbackKind, FallbackReason, LaneOption, Plan, PlanStatus, Scene,
+    Timings,
+};
 use crate::geometry::Rect;
 use crate::predict::interaction::with_followers;
 use crate::predict::ObstaclePrediction;
@@ -276,6 +281,55 @@ pub(crate) struct FallbackChoice {
     pub inputs: Vec<Input>,
     pub check: PlanCheck,
     pub predictions: Vec<ObstaclePrediction>,
+}
+
+impl FallbackChoice {
+    /// The fallback [`Plan`] of a cycle at `t` on the grid `dt`: status
+    /// [`PlanStatus::Fallback`], with why (`reason`), what the stages before had found (the
+    /// target lane, `v_pre`, the lanes scored and the solver's report) and the timings.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn into_plan(
+        self,
+        t: f64,
+        dt: f64,
+        reason: FallbackReason,
+        target_lane: usize,
+        v_pre: Vec<f64>,
+        lanes: Vec<LaneOption>,
+        solver: Option<SolveReport>,
+        timings: Timings,
+    ) -> Plan {
+        Plan {
+            t,
+            dt,
+            states: self.states,
+            inputs: self.inputs,
+            target_lane,
+            v_pre,
+            lanes,
+            status: PlanStatus::Fallback,
+            fallback: Some(FallbackInfo {
+                kind: self.kind,
+                reason,
+            }),
+            solver,
+            check: self.check,
+            predictions: self.predictions,
+            timings,
+        }
+    }
+}
+
+/// Why a cycle goes straight to the fallback, before any search: the ego already overlaps a
+/// car, or is slower than the model's `vx_min`.
+pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackReason> {
+    if in_collision(p, &sc.ego, sc.obstacles) {
+        Some(FallbackReason::InCollision)
+    } else if sc.ego[vehicle::VX] < p.vx_min {
+        Some(FallbackReason::TooSlow)
+    } else {
+        None
+    }
 }
 
 /// The fallback of every planner: the `previous` plan `(t, states, inputs)` resampled to the

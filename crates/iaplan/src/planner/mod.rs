@@ -40,7 +40,7 @@ use thiserror::Error;
 pub use fallback::{
     check_plan, emergency_stop, in_collision, resample_plan, FallbackSettings, PlanCheck,
 };
-pub(crate) use fallback::{choose_fallback, FallbackChoice};
+pub(crate) use fallback::{choose_fallback, early_exit};
 pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
 
 use crate::formulation::{
@@ -211,7 +211,10 @@ pub enum FallbackReason {
     /// The solver's plan failed the independent check.
     Unsafe(PlanCheck),
     /// The NLP could not be built (e.g. the ego's steering angle is beyond `δ_max`).
-    Formulation(String),
+    Formulation(FormulationError),
+    /// The solver refused the problem it was given (a bug in the formulation, not a failed
+    /// solve).
+    SolverInput(OptimError),
 }
 
 /// The fallback that was returned, and why.
@@ -345,6 +348,14 @@ impl MotionPlanner for Planner {
     }
 }
 
+/// What the heuristic stage chose: the target lane, its reference speeds and every lane it
+/// scored.
+struct LaneStage {
+    target_lane: usize,
+    v_pre: Vec<f64>,
+    options: Vec<LaneOption>,
+}
+
 /// The IA planner: call [`Planner::plan`] once per cycle.
 #[derive(Debug)]
 pub struct Planner {
@@ -428,6 +439,11 @@ impl Planner {
 
     /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan,
     /// with finite values, whose status says whether it is the optimiser's.
+    ///
+    /// The stages: the early exits (already in collision, too slow), the heuristic and lane
+    /// choice ([`Self::choose_lane`]), the formulation and warm start ([`Self::formulate`]),
+    /// the solve ([`Self::solve`]) and the independent check with its fallback
+    /// ([`Self::check`]).
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
         validate_scene(&self.params, self.settings.formulation.n, sc)?;
@@ -440,24 +456,14 @@ impl Planner {
             obstacles: &capped,
             ..*sc
         };
-        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
-        let p = self.params;
         // A new episode when time does not advance.
         if self.memory.as_ref().is_some_and(|m| sc.t <= m.t) {
             self.reset();
         }
-        let road_edges = sc.road.edges();
         let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
         let mut timings = Timings::default();
 
-        let early = if in_collision(&p, &sc.ego, sc.obstacles) {
-            Some(FallbackReason::InCollision)
-        } else if sc.ego[vehicle::VX] < p.vx_min {
-            Some(FallbackReason::TooSlow)
-        } else {
-            None
-        };
-        if let Some(reason) = early {
+        if let Some(reason) = early_exit(&self.params, sc) {
             let lane = self.lanes.held().unwrap_or(current);
             let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), None, start);
             return Ok(self.remember(sc.t, None, plan));
@@ -471,8 +477,43 @@ impl Planner {
             .map(|(o, _)| o.clone())
             .collect();
 
-        // Heuristic: X–T search per candidate lane, then the held choice.
         let t0 = Instant::now();
+        let choice = self.choose_lane(sc, current, &xt_obstacles)?;
+        timings.heuristic_ms = ms(t0);
+
+        let t1 = Instant::now();
+        let (problem, mut traj, warm) = match self.formulate(sc, &choice, &xt_obstacles) {
+            Ok(f) => f,
+            Err(e) => {
+                let reason = FallbackReason::Formulation(e);
+                let LaneStage {
+                    target_lane,
+                    v_pre,
+                    options,
+                } = choice;
+                let plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
+                return Ok(self.remember(sc.t, None, plan));
+            }
+        };
+        timings.formulation_ms = ms(t1);
+
+        let t2 = Instant::now();
+        let report = self.solve(&problem, &mut traj, warm)?;
+        timings.solve_ms = ms(t2);
+
+        Ok(self.check(sc, choice, &followers, traj, report, timings, start))
+    }
+
+    /// The heuristic: the X–T search for the current and neighbouring lanes, then the held
+    /// lane choice, and the chosen lane's reference speeds within the model's speed range.
+    fn choose_lane(
+        &mut self,
+        sc: &Scene<'_>,
+        current: usize,
+        xt_obstacles: &[ObstaclePrediction],
+    ) -> Result<LaneStage, PlanError> {
+        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
+        let p = self.params;
         let mut xt = self.settings.xt;
         xt.a_min = p.a_min;
         xt.a_max = p.a_max;
@@ -491,7 +532,7 @@ impl Planner {
             station,
             desired,
             sc.route_lane,
-            &xt_obstacles,
+            xt_obstacles,
             n,
             dt,
             &xt,
@@ -507,27 +548,32 @@ impl Planner {
             .iter()
             .map(|v| v.clamp(p.vx_min, p.vx_max))
             .collect();
-        timings.heuristic_ms = ms(t0);
+        Ok(LaneStage {
+            target_lane,
+            v_pre,
+            options,
+        })
+    }
 
-        // Formulation and warm start.
-        let t1 = Instant::now();
+    /// The formulation: the NLP towards the chosen lane, and its start — the previous solution
+    /// shifted by the elapsed time (with the shift in steps), or a cold initial guess (`None`).
+    fn formulate(
+        &self,
+        sc: &Scene<'_>,
+        choice: &LaneStage,
+        xt_obstacles: &[ObstaclePrediction],
+    ) -> Result<(IaProblem, Trajectory, Option<f64>), FormulationError> {
+        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
+        let target_lane = choice.target_lane;
         let req = PlanRequest {
             x0: sc.ego,
             a_prev: sc.a_prev,
-            v_pre: &v_pre,
+            v_pre: &choice.v_pre,
             y_target: sc.road.lanes[target_lane].center,
-            road: road_edges,
-            obstacles: &xt_obstacles,
+            road: sc.road.edges(),
+            obstacles: xt_obstacles,
         };
-        let problem = match IaProblem::new(&p, &self.settings.formulation, &req) {
-            Ok(pr) => pr,
-            Err(e) => {
-                let reason = FallbackReason::Formulation(e.to_string());
-                let plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
-                return Ok(self.remember(sc.t, None, plan));
-            }
-        };
-        let mut shift_steps = 0.0;
+        let problem = IaProblem::new(&self.params, &self.settings.formulation, &req)?;
         // A previous solution that ends in another lane than the target (the target has just
         // changed) is a poor start for a capped solve: it would keep the old manoeuvre for
         // several cycles. Start cold instead.
@@ -540,21 +586,33 @@ impl Planner {
             .filter(|(_, prev)| {
                 prev.n() == n && (prev.xk(n)[vehicle::Y] - y_target).abs() < 0.5 * lane_w
             });
-        let cold = warm.is_none();
-        let mut traj = match warm {
+        let (traj, shift) = match warm {
             Some((tw, prev)) => {
-                shift_steps = (sc.t - tw) / dt;
-                problem.warm_start_shifted(prev, shift_steps)
+                let shift_steps = (sc.t - tw) / dt;
+                (
+                    problem.warm_start_shifted(prev, shift_steps),
+                    Some(shift_steps),
+                )
             }
-            None => problem.initial_guess(),
+            None => (problem.initial_guess(), None),
         };
-        timings.formulation_ms = ms(t1);
+        Ok((problem, traj, shift))
+    }
 
-        // Solve.
-        let t2 = Instant::now();
+    /// The solve: the curvature estimate shifted with the warm start (`warm` is its shift in
+    /// steps; `None` for a cold start, which uses the converging `cold_solver` settings and
+    /// drops the learned curvature), then the SQP solver on `traj` in place.
+    fn solve(
+        &mut self,
+        problem: &IaProblem,
+        traj: &mut Trajectory,
+        warm: Option<f64>,
+    ) -> Result<Result<SolveReport, OptimError>, PlanError> {
+        let n = self.settings.formulation.n;
+        let cold = warm.is_none();
         // The curvature estimate moves by whole stages: the fractional shifts of fast
         // replanning accumulate until they make one.
-        self.curvature_lag += shift_steps;
+        self.curvature_lag += warm.unwrap_or(0.0);
         let solver = match self.solver.as_mut() {
             Some(s) => {
                 let mut moved = 0;
@@ -586,20 +644,40 @@ impl Planner {
         if solver.settings() != wanted {
             solver.set_settings(wanted.clone())?;
         }
-        let report = solver.solve(&problem, &mut traj);
-        timings.solve_ms = ms(t2);
+        Ok(solver.solve(problem, traj))
+    }
 
-        // Check.
+    /// The check: the solution against the predictions (followers at the plan's own speed),
+    /// the road and the limits; a usable, safe solution is the plan, anything else the
+    /// fallback.
+    #[allow(clippy::too_many_arguments)]
+    fn check(
+        &mut self,
+        sc: &Scene<'_>,
+        choice: LaneStage,
+        followers: &[bool],
+        traj: Trajectory,
+        report: Result<SolveReport, OptimError>,
+        mut timings: Timings,
+        start: Instant,
+    ) -> Plan {
+        let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
+        let p = self.params;
+        let LaneStage {
+            target_lane,
+            v_pre,
+            options,
+        } = choice;
         let t3 = Instant::now();
         let (states, inputs) = split(&traj, n);
         let speeds: Vec<f64> = states.iter().map(|x| x[vehicle::VX]).collect();
-        let predictions = with_followers(sc.obstacles, &followers, &speeds, dt);
+        let predictions = with_followers(sc.obstacles, followers, &speeds, dt);
         let lim = 1.0 + self.settings.limit_tolerance;
         let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
-        let check = check_plan(&p, &states, &inputs, &predictions, road_edges, near);
+        let check = check_plan(&p, &states, &inputs, &predictions, sc.road.edges(), near);
         let verdict = match &report {
             Ok(r) if !r.status.is_usable() => Err(FallbackReason::Solver(r.status)),
-            Err(_) => Err(FallbackReason::Solver(SolveStatus::Failed)),
+            Err(e) => Err(FallbackReason::SolverInput(e.clone())),
             Ok(r) => {
                 if check.collision_free() && check.near_limit_ratio <= lim {
                     Ok(*r)
@@ -634,7 +712,7 @@ impl Planner {
                     predictions,
                     timings,
                 };
-                Ok(self.remember(sc.t, Some(traj), plan))
+                self.remember(sc.t, Some(traj), plan)
             }
             Err(reason) => {
                 let mut plan =
@@ -654,7 +732,7 @@ impl Planner {
                 if let (Some(mem), Some(w)) = (self.memory.as_mut(), keep) {
                     mem.warm = Some(w);
                 }
-                Ok(m)
+                m
             }
         }
     }
@@ -679,13 +757,7 @@ impl Planner {
             .as_ref()
             .and_then(|m| m.plan.as_ref())
             .map(|(tp, xs, us)| (*tp, xs.as_slice(), us.as_slice()));
-        let FallbackChoice {
-            kind,
-            states,
-            inputs,
-            check,
-            predictions,
-        } = choose_fallback(
+        choose_fallback(
             &self.params,
             &self.settings.fallback,
             sc,
@@ -694,25 +766,20 @@ impl Planner {
             self.settings.followers_yield,
             (self.settings.formulation.n, dt, near),
             1.0 + self.settings.limit_tolerance,
-        );
-        Plan {
-            t: sc.t,
+        )
+        .into_plan(
+            sc.t,
             dt,
-            states,
-            inputs,
+            reason,
             target_lane,
             v_pre,
             lanes,
-            status: PlanStatus::Fallback,
-            fallback: Some(FallbackInfo { kind, reason }),
             solver,
-            check,
-            predictions,
-            timings: Timings {
+            Timings {
                 total_ms: ms(start),
                 ..Timings::default()
             },
-        }
+        )
     }
 
     fn remember(&mut self, t: f64, warm: Option<Trajectory>, plan: Plan) -> Plan {

@@ -466,6 +466,7 @@ pub fn describe(r: &FallbackReason) -> String {
             c.min_gap, c.road_margin, c.slip_ratio, c.rollover_ratio
         ),
         FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
+        FallbackReason::SolverInput(e) => format!("the solver refused the problem: {e}"),
     }
 }
 
