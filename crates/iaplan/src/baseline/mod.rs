@@ -123,29 +123,15 @@ impl BaselineSettings {
             return Err(invalid("dt", self.dt, "must be positive and finite"));
         }
         let horizon = self.n as f64 * self.dt;
-        self.werling
-            .validate(horizon)
-            .map_err(|(f, v, r)| invalid(&f, v, r))?;
-        self.mpdm
-            .validate()
-            .map_err(|(f, v, r)| invalid(&f, v, r))?;
-        let f = &self.fallback;
-        if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
+        self.werling.validate(horizon)?;
+        self.mpdm.validate()?;
+        self.fallback.validate(params)?;
+        if !(self.near_horizon_s > 0.0 && self.near_horizon_s.is_finite()) {
             return Err(invalid(
-                "fallback.decel",
-                f.decel,
-                format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
+                "near_horizon_s",
+                self.near_horizon_s,
+                "must be positive and finite",
             ));
-        }
-        for (name, v) in [
-            ("fallback.jerk", f.jerk),
-            ("fallback.lookahead_s", f.lookahead_s),
-            ("fallback.min_lookahead_m", f.min_lookahead_m),
-            ("near_horizon_s", self.near_horizon_s),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(invalid(name, v, "must be positive and finite"));
-            }
         }
         Ok(())
     }

@@ -34,6 +34,7 @@
 
 use super::frenet::ReferenceLine;
 use crate::geometry::{ego_centre_offset, Rect};
+use crate::planner::{invalid, PlanError};
 use crate::predict::ObstaclePrediction;
 use crate::scene::idm::{in_lane, IdmParams};
 use crate::scene::{Lane, Road};
@@ -154,7 +155,7 @@ impl Default for MpdmSettings {
 
 impl MpdmSettings {
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), (String, f64, String)> {
+    pub fn validate(&self) -> Result<(), PlanError> {
         let w = &self.weights;
         for (f, v) in [
             ("horizon_s", self.horizon_s),
@@ -166,14 +167,18 @@ impl MpdmSettings {
             ("gap_ref_s", self.gap_ref_s),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err((format!("mpdm.{f}"), v, "must be positive and finite".into()));
+                return Err(invalid(
+                    &format!("mpdm.{f}"),
+                    v,
+                    "must be positive and finite",
+                ));
             }
         }
         if self.step_s > self.horizon_s {
-            return Err((
-                "mpdm.step_s".into(),
+            return Err(invalid(
+                "mpdm.step_s",
                 self.step_s,
-                "must not exceed the horizon".into(),
+                "must not exceed the horizon",
             ));
         }
         for (f, idm) in [
@@ -182,10 +187,10 @@ impl MpdmSettings {
         ] {
             for (_, v) in idm.fields() {
                 if !(v > 0.0 && v.is_finite()) {
-                    return Err((
-                        format!("mpdm.{f}"),
+                    return Err(invalid(
+                        &format!("mpdm.{f}"),
                         v,
-                        "every IDM parameter must be positive and finite".into(),
+                        "every IDM parameter must be positive and finite",
                     ));
                 }
             }
@@ -201,10 +206,10 @@ impl MpdmSettings {
             ("switch_penalty", self.switch_penalty),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
-                return Err((
-                    format!("mpdm.weights.{f}"),
+                return Err(invalid(
+                    &format!("mpdm.weights.{f}"),
                     v,
-                    "must be non-negative and finite".into(),
+                    "must be non-negative and finite",
                 ));
             }
         }

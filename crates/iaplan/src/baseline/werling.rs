@@ -30,6 +30,7 @@
 
 use super::frenet::{to_cartesian, CartesianPoint, FrenetState, ReferenceLine};
 use super::polynomial::Poly;
+use crate::planner::{invalid, PlanError};
 
 /// The sampling, weights and checks of the trajectory generator.
 ///
@@ -126,8 +127,8 @@ impl WerlingSettings {
     }
 
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self, horizon: f64) -> Result<(), (String, f64, String)> {
-        let bad = |f: &str, v: f64, r: &str| Err((format!("werling.{f}"), v, r.to_string()));
+    pub fn validate(&self, horizon: f64) -> Result<(), PlanError> {
+        let bad = |f: &str, v: f64, r: &str| Err(invalid(&format!("werling.{f}"), v, r));
         for (f, v) in [
             ("k_j", self.k_j),
             ("k_t", self.k_t),

@@ -5,8 +5,8 @@
 use iaplan_optim::SolveReport;
 
 use super::{
-    followers_of, FallbackInfo, FallbackKind, FallbackReason, LaneOption, Plan, PlanStatus, Scene,
-    Timings,
+    followers_of, invalid, FallbackInfo, FallbackKind, FallbackReason, LaneOption, Plan, PlanError,
+    PlanStatus, Scene, Timings,
 };
 use crate::geometry::Rect;
 use crate::predict::interaction::with_followers;
@@ -32,6 +32,30 @@ pub struct FallbackSettings {
     pub reuse_position_tol: f64,
     /// … and within this speed of it \[m/s\]. Default 1.
     pub reuse_speed_tol: f64,
+}
+
+impl FallbackSettings {
+    /// Checks every field for the vehicle `params` (the deceleration within its braking
+    /// capability); the error names the first bad one.
+    pub fn validate(&self, params: &VehicleParams) -> Result<(), PlanError> {
+        if !(self.decel > 0.0 && self.decel <= params.a_brake_max) {
+            return Err(invalid(
+                "fallback.decel",
+                self.decel,
+                format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
+            ));
+        }
+        for (name, v) in [
+            ("fallback.jerk", self.jerk),
+            ("fallback.lookahead_s", self.lookahead_s),
+            ("fallback.min_lookahead_m", self.min_lookahead_m),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(name, v, "must be positive and finite"));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for FallbackSettings {

@@ -348,6 +348,33 @@ impl MotionPlanner for Planner {
     }
 }
 
+impl PlannerSettings {
+    /// Checks every field for the vehicle `params` (the fallback's deceleration must be within
+    /// its braking capability); the error names the first bad one.
+    pub fn validate(&self, params: &VehicleParams) -> Result<(), PlanError> {
+        self.formulation.validate()?;
+        for s in [&self.solver, &self.cold_solver] {
+            s.validate()?;
+        }
+        self.fallback.validate(params)?;
+        for (name, v) in [
+            ("limit_tolerance", self.limit_tolerance),
+            ("near_horizon_s", self.near_horizon_s),
+            ("max_position_sigma", self.max_position_sigma),
+            ("max_lateral_sigma", self.max_lateral_sigma),
+            ("soft_tolerance", self.soft_tolerance),
+            ("lanes.min_hold_s", self.lanes.min_hold_s),
+            ("lanes.switch_cost", self.lanes.switch_cost),
+            ("lanes.merge_window_s", self.lanes.merge_window_s),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(invalid(name, v, "must be non-negative and finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What the heuristic stage chose: the target lane, its reference speeds and every lane it
 /// scored.
 struct LaneStage {
@@ -369,44 +396,11 @@ pub struct Planner {
 }
 
 impl Planner {
-    /// A planner for the vehicle `params`. Settings are validated here.
+    /// A planner for the vehicle `params`. Settings are validated here
+    /// ([`PlannerSettings::validate`]).
     pub fn new(params: VehicleParams, settings: PlannerSettings) -> Result<Self, PlanError> {
         params.validate()?;
-        settings.formulation.validate()?;
-        for s in [&settings.solver, &settings.cold_solver] {
-            s.validate()?;
-        }
-        let f = &settings.fallback;
-        if !(f.decel > 0.0 && f.decel <= params.a_brake_max) {
-            return Err(invalid(
-                "fallback.decel",
-                f.decel,
-                format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
-            ));
-        }
-        for (name, v) in [
-            ("fallback.jerk", f.jerk),
-            ("fallback.lookahead_s", f.lookahead_s),
-            ("fallback.min_lookahead_m", f.min_lookahead_m),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(invalid(name, v, "must be positive and finite"));
-            }
-        }
-        for (name, v) in [
-            ("limit_tolerance", settings.limit_tolerance),
-            ("near_horizon_s", settings.near_horizon_s),
-            ("max_position_sigma", settings.max_position_sigma),
-            ("max_lateral_sigma", settings.max_lateral_sigma),
-            ("soft_tolerance", settings.soft_tolerance),
-            ("lanes.min_hold_s", settings.lanes.min_hold_s),
-            ("lanes.switch_cost", settings.lanes.switch_cost),
-            ("lanes.merge_window_s", settings.lanes.merge_window_s),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(invalid(name, v, "must be non-negative and finite"));
-            }
-        }
+        settings.validate(&params)?;
         Ok(Self {
             params,
             settings,

@@ -111,28 +111,60 @@ pub struct TraceRecord {
     pub width: f64,
 }
 
+/// A trace [`parse`] cannot read; each names the line (and column).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TraceError {
+    /// No header line.
+    #[error("empty trace")]
+    Empty,
+    /// The header does not start with SPEC §9's columns.
+    #[error("unexpected header {0:?}")]
+    Header(String),
+    /// A line with fewer than the eight SPEC §9 columns.
+    #[error("line {line}: {columns} columns")]
+    Columns {
+        /// Line number (1 is the header).
+        line: usize,
+        /// Columns found.
+        columns: usize,
+    },
+    /// A value that is not a number.
+    #[error("line {line}, column {column}: {message}")]
+    Value {
+        /// Line number (1 is the header).
+        line: usize,
+        /// Column number, from 1.
+        column: usize,
+        /// The parser's complaint.
+        message: String,
+    },
+}
+
 /// Reads the SPEC §9 columns of a trace (extra columns are ignored); errors name the line.
-pub fn parse(text: &str) -> Result<Vec<TraceRecord>, String> {
+pub fn parse(text: &str) -> Result<Vec<TraceRecord>, TraceError> {
     let mut lines = text.lines();
-    let header = lines.next().ok_or("empty trace")?;
+    let header = lines.next().ok_or(TraceError::Empty)?;
     if !header.starts_with("t,id,x,y,heading,speed,length,width") {
-        return Err(format!("unexpected header {header:?}"));
+        return Err(TraceError::Header(header.to_string()));
     }
     let mut out = Vec::new();
     for (i, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();
         if f.len() < 8 {
-            return Err(format!("line {}: {} columns", i + 2, f.len()));
+            return Err(TraceError::Columns {
+                line: i + 2,
+                columns: f.len(),
+            });
         }
-        let num = |k: usize| {
-            f[k].parse::<f64>()
-                .map_err(|e| format!("line {}, column {}: {e}", i + 2, k + 1))
+        let value = |column: usize, e: &dyn std::fmt::Display| TraceError::Value {
+            line: i + 2,
+            column,
+            message: e.to_string(),
         };
+        let num = |k: usize| f[k].parse::<f64>().map_err(|e| value(k + 1, &e));
         out.push(TraceRecord {
             t: num(0)?,
-            id: f[1]
-                .parse()
-                .map_err(|e| format!("line {}, column 2: {e}", i + 2))?,
+            id: f[1].parse().map_err(|e| value(2, &e))?,
             x: num(2)?,
             y: num(3)?,
             heading: num(4)?,
@@ -183,6 +215,7 @@ mod tests {
         assert!(parse("t,id\n").is_err());
         assert!(parse(&format!("{HEADER}\n1,2,3\n"))
             .unwrap_err()
+            .to_string()
             .contains("line 2"));
     }
 }
