@@ -2,7 +2,7 @@
 //! acceleration, occupancy checked by code independent of the search, and agreement with an
 //! exhaustive search over acceleration sequences on random X–T maps.
 
-use iaplan::heuristic::{search_lane, XtError, XtParams, XtProfile};
+use iaplan::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
 use iaplan::predict::ObstaclePrediction;
 
 const DT: f64 = 0.5;
@@ -65,7 +65,7 @@ fn inside_depth(obs: &[ObstaclePrediction], p: &XtParams, k: usize, w: f64, s: f
         let front = f0 + w * (f1 - f0);
         // Behind it: s ≤ rear − gap(v); ahead of it: s − ℓ ≥ front + g_b.
         let lo = rear - p.standstill_gap - p.headway * v;
-        let hi = front + p.behind_gap + p.ego_length;
+        let hi = front + p.behind_gap + XtEgo::default().length;
         worst = worst.max((s - lo).min(hi - s));
     }
     worst
@@ -80,7 +80,10 @@ fn max_penetration(prof: &XtProfile, obs: &[ObstaclePrediction], p: &XtParams, s
     let mut worst = inside_depth(obs, p, 0, 0.0, prof.s[0], prof.v[0]);
     for k in 0..n {
         let (s, v, a) = (prof.s[k], prof.v[k], prof.a[k]);
-        assert!(a >= p.a_min - 1e-9 && a <= p.a_max + 1e-9, "a[{k}] = {a}");
+        assert!(
+            a >= XtEgo::default().a_min - 1e-9 && a <= XtEgo::default().a_max + 1e-9,
+            "a[{k}] = {a}"
+        );
         assert!((s + v * DT + 0.5 * a * DT * DT - prof.s[k + 1]).abs() < 1e-9);
         assert!((v + a * DT - prof.v[k + 1]).abs() < 1e-9);
         for j in 1..=sub {
@@ -101,7 +104,20 @@ fn search(
     n: usize,
     p: &XtParams,
 ) -> XtProfile {
-    search_lane(s0, v0, 0.0, desired, LANE_Y, LANE_W, obs, n, DT, p).unwrap()
+    search_lane(
+        s0,
+        v0,
+        0.0,
+        desired,
+        LANE_Y,
+        LANE_W,
+        obs,
+        n,
+        DT,
+        &XtEgo::default(),
+        p,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -161,7 +177,7 @@ fn follower_behind_at_the_same_speed_changes_nothing() {
     let p = XtParams::default();
     let n = 20;
     // Its front bumper 40 m behind the ego's rear bumper, at the ego's speed.
-    let obs = vec![car(1, -p.ego_length - 40.0 - 2.4, 0.0, 27.0, n)];
+    let obs = vec![car(1, -XtEgo::default().length - 40.0 - 2.4, 0.0, 27.0, n)];
     let prof = search(0.0, 27.0, 27.0, &obs, n, &p);
     assert!(prof.collision_free && !prof.truncated, "{prof:?}");
     assert!(
@@ -186,7 +202,10 @@ fn free_lane_reaches_the_desired_speed_within_the_acceleration_limit() {
     let prof = search(0.0, 25.0, 33.0, &obs, n, &p);
     assert!(prof.collision_free);
     for w in prof.v.windows(2) {
-        assert!((w[1] - w[0]).abs() <= p.a_max * DT + 1e-9, "{w:?}");
+        assert!(
+            (w[1] - w[0]).abs() <= XtEgo::default().a_max * DT + 1e-9,
+            "{w:?}"
+        );
     }
     assert!((prof.v[n] - 33.0).abs() < 0.5, "v_N = {}", prof.v[n]);
     // And a desired speed below the current one is approached by braking within the limit.
@@ -194,7 +213,7 @@ fn free_lane_reaches_the_desired_speed_within_the_acceleration_limit() {
     assert!(prof
         .v
         .windows(2)
-        .all(|w| (w[1] - w[0]).abs() <= -p.a_min * DT + 1e-9));
+        .all(|w| (w[1] - w[0]).abs() <= -XtEgo::default().a_min * DT + 1e-9));
     assert!((prof.v[n] - 24.0).abs() < 0.5, "v_N = {}", prof.v[n]);
 }
 
@@ -225,7 +244,9 @@ fn profile_never_enters_an_occupied_cell_with_follower_cut_in_and_uncertainty() 
     assert!(pen <= 1e-6, "enters the occupied region by {pen} m");
     // The follower behind forces the ego not to brake hard: it stays ahead of it.
     for k in 0..=n {
-        assert!(prof.s[k] - p.ego_length >= obs[0].poses[k][0] + 2.4 + p.behind_gap - 1e-6);
+        assert!(
+            prof.s[k] - XtEgo::default().length >= obs[0].poses[k][0] + 2.4 + p.behind_gap - 1e-6
+        );
     }
     // An obstacle that blocks the ego's own position is reported, not hidden.
     let blocked = vec![car(9, 3.0, 0.0, 26.0, n)];
@@ -355,19 +376,61 @@ fn random_maps_agree_with_exhaustive_search_over_acceleration_sequences() {
 #[test]
 fn invalid_inputs_name_the_field_and_results_are_deterministic() {
     let p = XtParams::default();
-    let e = search_lane(0.0, f64::NAN, 0.0, 30.0, 0.0, 3.5, &[], 20, DT, &p).unwrap_err();
+    let e = search_lane(
+        0.0,
+        f64::NAN,
+        0.0,
+        30.0,
+        0.0,
+        3.5,
+        &[],
+        20,
+        DT,
+        &XtEgo::default(),
+        &p,
+    )
+    .unwrap_err();
     assert!(matches!(e, XtError::NotFinite { field: "v0", .. }), "{e}");
-    let e = search_lane(0.0, -1.0, 0.0, 30.0, 0.0, 3.5, &[], 20, DT, &p).unwrap_err();
+    let e = search_lane(
+        0.0,
+        -1.0,
+        0.0,
+        30.0,
+        0.0,
+        3.5,
+        &[],
+        20,
+        DT,
+        &XtEgo::default(),
+        &p,
+    )
+    .unwrap_err();
     assert!(matches!(e, XtError::Negative { field: "v0", .. }), "{e}");
     let short = car(1, 50.0, 0.0, 20.0, 10);
-    let e = search_lane(0.0, 20.0, 0.0, 30.0, 0.0, 3.5, &[short], 20, DT, &p).unwrap_err();
+    let e = search_lane(
+        0.0,
+        20.0,
+        0.0,
+        30.0,
+        0.0,
+        3.5,
+        &[short],
+        20,
+        DT,
+        &XtEgo::default(),
+        &p,
+    )
+    .unwrap_err();
     assert!(
         matches!(e, XtError::ShortPrediction { index: 0, .. }),
         "{e}"
     );
-    let bad = XtParams { a_max: 0.0, ..p };
+    let bad = XtEgo {
+        a_max: 0.0,
+        ..XtEgo::default()
+    };
     assert!(matches!(
-        search_lane(0.0, 20.0, 0.0, 30.0, 0.0, 3.5, &[], 20, DT, &bad),
+        search_lane(0.0, 20.0, 0.0, 30.0, 0.0, 3.5, &[], 20, DT, &bad, &p),
         Err(XtError::AccelLimits { .. })
     ));
     let obs = scene20(20);

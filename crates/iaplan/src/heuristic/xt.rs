@@ -6,7 +6,7 @@
 //! # Occupancy
 //!
 //! The ego is described by its front-bumper station `s` (along +x) and its length `ℓ`
-//! ([`XtParams::ego_length`]). An obstacle occupies the lane at step `k` when its rectangle
+//! ([`XtEgo::length`]). An obstacle occupies the lane at step `k` when its rectangle
 //! (heading-aware extents) overlaps the lane laterally by more than
 //! [`XtParams::min_lateral_overlap`]. Its longitudinal extent is widened on both sides by the
 //! uncertainty margin `κ·σx` with `σx = √cov[k][0]`, giving the edges `rear_k`, `front_k`.
@@ -88,15 +88,46 @@ use std::hash::{BuildHasherDefault, Hasher};
 use thiserror::Error;
 
 use crate::predict::ObstaclePrediction;
+use crate::scene::idm::LANE_OVERLAP;
+use crate::vehicle::VehicleParams;
 
-/// Parameters of the X–T search.
+/// The ego as the search sees it: its acceleration range and its length. The planner takes
+/// them from the vehicle ([`XtEgo::of`]), so they are not part of its settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct XtParams {
+pub struct XtEgo {
     /// Lowest acceleration \[m/s²\]. Default −2.
     pub a_min: f64,
     /// Highest acceleration \[m/s²\]. Default 2.
     pub a_max: f64,
-    /// Number of accelerations evenly spaced in `[a_min, a_max]` (≥ 2). Default 5.
+    /// Length `ℓ` (front bumper to rear bumper) \[m\]. Default 4.8.
+    pub length: f64,
+}
+
+impl Default for XtEgo {
+    fn default() -> Self {
+        Self {
+            a_min: -2.0,
+            a_max: 2.0,
+            length: 4.8,
+        }
+    }
+}
+
+impl XtEgo {
+    /// The vehicle's acceleration bounds and length.
+    pub fn of(p: &VehicleParams) -> Self {
+        Self {
+            a_min: p.a_min,
+            a_max: p.a_max,
+            length: p.length,
+        }
+    }
+}
+
+/// Parameters of the X–T search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XtParams {
+    /// Number of accelerations evenly spaced in `[a_min, a_max]` ([`XtEgo`]) (≥ 2). Default 5.
     pub n_actions: usize,
     /// Time headway `T` of the gap kept behind an obstacle \[s\]. Default 1.5 (the traffic's
     /// own IDM time gap).
@@ -116,12 +147,10 @@ pub struct XtParams {
     pub standstill_gap: f64,
     /// Gap `g_b` between the ego's rear bumper and an obstacle behind it \[m\]. Default 2.
     pub behind_gap: f64,
-    /// Ego length `ℓ` (front bumper to rear bumper) \[m\]. Default 4.8.
-    pub ego_length: f64,
     /// Uncertainty margin factor `κ` on `σx` (one-sided 95 %). Default 1.645.
     pub kappa: f64,
     /// Lateral overlap with the lane below which an obstacle does not occupy it \[m\].
-    /// Default 0.3 (as [`super::follow_lane`]).
+    /// Default [`LANE_OVERLAP`] = 0.3 (as [`super::follow_lane`]).
     pub min_lateral_overlap: f64,
     /// Station cell size \[m\]. Default 2.
     pub cell_s: f64,
@@ -153,17 +182,14 @@ pub struct XtParams {
 impl Default for XtParams {
     fn default() -> Self {
         Self {
-            a_min: -2.0,
-            a_max: 2.0,
             n_actions: 5,
             headway: 1.5,
             comfort_headway: 2.5,
             w_comfort: 1.0,
             standstill_gap: 5.0,
             behind_gap: 2.0,
-            ego_length: 4.8,
             kappa: 1.645,
-            min_lateral_overlap: 0.3,
+            min_lateral_overlap: LANE_OVERLAP,
             cell_s: 2.0,
             cell_v: 1.0,
             substeps: 10,
@@ -303,6 +329,7 @@ fn validate(
     obstacles: &[ObstaclePrediction],
     n: usize,
     dt: f64,
+    ego: &XtEgo,
     p: &XtParams,
 ) -> Result<(), XtError> {
     finite("s0", s0)?;
@@ -312,12 +339,12 @@ fn validate(
     finite("lane_y", lane_y)?;
     positive("lane_w", lane_w)?;
     positive("dt", dt)?;
-    finite("a_min", p.a_min)?;
-    finite("a_max", p.a_max)?;
-    if !(p.a_min < 0.0 && p.a_max > 0.0) {
+    finite("a_min", ego.a_min)?;
+    finite("a_max", ego.a_max)?;
+    if !(ego.a_min < 0.0 && ego.a_max > 0.0) {
         return Err(XtError::AccelLimits {
-            a_min: p.a_min,
-            a_max: p.a_max,
+            a_min: ego.a_min,
+            a_max: ego.a_max,
         });
     }
     at_least("n_actions", 2, p.n_actions)?;
@@ -336,7 +363,7 @@ fn validate(
     }
     non_negative("standstill_gap", p.standstill_gap)?;
     non_negative("behind_gap", p.behind_gap)?;
-    non_negative("ego_length", p.ego_length)?;
+    non_negative("ego_length", ego.length)?;
     non_negative("kappa", p.kappa)?;
     finite("min_lateral_overlap", p.min_lateral_overlap)?;
     positive("cell_s", p.cell_s)?;
@@ -402,6 +429,7 @@ impl Occupancy {
         obstacles: &[ObstaclePrediction],
         n: usize,
         dt: f64,
+        ego: &XtEgo,
         p: &XtParams,
     ) -> Self {
         // Per obstacle and step: present, lower bound base, upper bound.
@@ -417,7 +445,7 @@ impl Occupancy {
                 per.push((
                     present,
                     x - hl - m - p.standstill_gap,
-                    x + hl + m + p.behind_gap + p.ego_length,
+                    x + hl + m + p.behind_gap + ego.length,
                 ));
             }
         }
@@ -673,21 +701,21 @@ struct Cells {
 }
 
 impl Cells {
-    fn new(v0: f64, v_des: f64, n: usize, dt: f64, p: &XtParams) -> Self {
+    fn new(v0: f64, v_des: f64, n: usize, dt: f64, ego: &XtEgo, p: &XtParams) -> Self {
         let cap = v0.max(v_des);
         let mut layout = Vec::with_capacity(n + 1);
         let mut size = 0usize;
         for k in 0..=n {
             let t = k as f64 * dt;
-            let t_stop = v0 / -p.a_min;
+            let t_stop = v0 / -ego.a_min;
             let s_lo = if t >= t_stop {
                 0.5 * v0 * t_stop
             } else {
-                v0 * t + 0.5 * p.a_min * t * t
+                v0 * t + 0.5 * ego.a_min * t * t
             };
-            let s_hi = (v0 * t + 0.5 * p.a_max * t * t).min(cap * t);
-            let v_lo = (v0 + p.a_min * t).max(0.0);
-            let v_hi = (v0 + p.a_max * t).min(cap);
+            let s_hi = (v0 * t + 0.5 * ego.a_max * t * t).min(cap * t);
+            let v_lo = (v0 + ego.a_min * t).max(0.0);
+            let v_hi = (v0 + ego.a_max * t).min(cap);
             let sb0 = (s_lo / p.cell_s).floor() as i64 - 1;
             let sb1 = (s_hi / p.cell_s).floor() as i64 + 1;
             let vb0 = (v_lo / p.cell_v).floor() as i64 - 1;
@@ -752,6 +780,7 @@ fn floor_i64(x: f64) -> i64 {
 
 struct Search<'a> {
     occ: &'a Occupancy,
+    ego: &'a XtEgo,
     p: &'a XtParams,
     n: usize,
     dt: f64,
@@ -802,7 +831,7 @@ impl Search<'_> {
     /// smallest `Σ (v_j − v_des)²` (each `v_j` as close to `v_des` as `a_min`, `a_max`
     /// allow). Closed forms of the per-step sums.
     fn free_bounds(&self, m: usize, v: f64) -> (f64, f64) {
-        let (p, dt, vd) = (self.p, self.dt, self.v_des);
+        let (ego, dt, vd) = (self.ego, self.dt, self.v_des);
         let m = m as f64;
         // Σ_{j=1}^{J} (r − j)² and Σ_{j=1}^{J} (r − j) with J = min(jmax, ⌊r⌋).
         let sums = |r: f64, jmax: f64| {
@@ -813,12 +842,12 @@ impl Search<'_> {
         };
         if v > vd {
             // Held at v (capped at v_des per step); the speed can only come down at a_min.
-            let b = -p.a_min * dt;
+            let b = -ego.a_min * dt;
             let (sq, _) = sums((v - vd) / b, m);
             (m * vd * dt, b * b * sq)
         } else {
             // v_j = min(v + j·A, v_des), A = a_max·Δt, i.e. v_des − A·max(0, r − j).
-            let a = p.a_max * dt;
+            let a = ego.a_max * dt;
             let r = (vd - v) / a;
             let (sq, _) = sums(r, m);
             let (_, lin) = sums(r, m - 1.0);
@@ -882,12 +911,16 @@ pub fn search_lane(
     obstacles: &[ObstaclePrediction],
     n: usize,
     dt: f64,
+    ego: &XtEgo,
     p: &XtParams,
 ) -> Result<XtProfile, XtError> {
-    validate(s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, p)?;
-    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, p);
+    validate(
+        s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p,
+    )?;
+    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, ego, p);
     let sr = Search {
         occ: &occ,
+        ego,
         p,
         n,
         dt,
@@ -895,7 +928,7 @@ pub fn search_lane(
         s0,
     };
     let actions: Vec<f64> = (0..p.n_actions)
-        .map(|i| p.a_min + (p.a_max - p.a_min) * i as f64 / (p.n_actions - 1) as f64)
+        .map(|i| ego.a_min + (ego.a_max - ego.a_min) * i as f64 / (p.n_actions - 1) as f64)
         .collect();
 
     let pen0 = occ.initial_depth(s0, v0);
@@ -912,7 +945,7 @@ pub fn search_lane(
     };
     let mut nodes = Vec::with_capacity(4096);
     nodes.push(root);
-    let mut cells = Cells::new(v0, desired, n, dt, p);
+    let mut cells = Cells::new(v0, desired, n, dt, ego, p);
     cells.set(sr.cell(0, s0, v0), 0);
     let mut heap = BinaryHeap::with_capacity(1024);
     let mut seq = 0u32;

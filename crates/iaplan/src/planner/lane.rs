@@ -34,7 +34,7 @@
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
 
-use crate::heuristic::{search_lane, XtError, XtParams, XtProfile};
+use crate::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
 use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
 
@@ -110,6 +110,7 @@ pub(crate) fn evaluate_lanes(
     obstacles: &[ObstaclePrediction],
     n: usize,
     dt: f64,
+    xt_ego: &XtEgo,
     xt: &XtParams,
     s: &LaneChoiceSettings,
 ) -> Result<Vec<LaneOption>, XtError> {
@@ -123,7 +124,7 @@ pub(crate) fn evaluate_lanes(
         let l = road.lanes[lane];
         let profile = if lane == current || k_merge == 0 {
             search_lane(
-                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, obstacles, n, dt, xt,
+                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, obstacles, n, dt, xt_ego, xt,
             )?
         } else {
             // Obstacles of the current lane, moved into this one for the merge window.
@@ -143,7 +144,7 @@ pub(crate) fn evaluate_lanes(
                 merged.push(p);
             }
             search_lane(
-                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, &merged, n, dt, xt,
+                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, &merged, n, dt, xt_ego, xt,
             )?
         };
         let mut score = profile.cost + s.lane_change_cost * lane.abs_diff(current) as f64;

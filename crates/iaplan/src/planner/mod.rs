@@ -47,7 +47,7 @@ use crate::formulation::{
     validate_obstacles, FormulationError, FormulationSettings, IaProblem, PlanRequest, A_PREV,
 };
 use crate::geometry::ego_centre_offset;
-use crate::heuristic::{XtError, XtParams};
+use crate::heuristic::{XtEgo, XtError, XtParams};
 use crate::predict::interaction::{self, with_followers};
 use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
@@ -508,10 +508,6 @@ impl Planner {
     ) -> Result<LaneStage, PlanError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let p = self.params;
-        let mut xt = self.settings.xt;
-        xt.a_min = p.a_min;
-        xt.a_max = p.a_max;
-        xt.ego_length = p.length;
         let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
         let off = ego_centre_offset(&p);
         let station = lane::EgoStation {
@@ -529,7 +525,8 @@ impl Planner {
             xt_obstacles,
             n,
             dt,
-            &xt,
+            &XtEgo::of(&p),
+            &self.settings.xt,
             &self.settings.lanes,
         )?;
         let chosen = self
