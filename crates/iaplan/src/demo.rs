@@ -121,6 +121,97 @@ pub fn run_e2(out: &Path, seed: u64, progress: &mut dyn FnMut(f64)) -> Result<E2
     })
 }
 
+/// What `iaplan demo` reports: the S1 plan's outcome, the E2 run's metrics and the files.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DemoSummary {
+    /// The S1 plan.
+    pub s1: S1Summary,
+    /// The E2 run's metrics.
+    pub e2: crate::sim::metrics::Metrics,
+    /// Every file written.
+    pub files: Vec<String>,
+    /// The E2 seed.
+    #[serde(skip)]
+    pub seed: u64,
+}
+
+/// The S1 plan's outcome.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct S1Summary {
+    /// Its status.
+    pub status: &'static str,
+    /// Its target lane (0 = right).
+    pub target_lane: usize,
+    /// The ego's rectangle centre y at the horizon's end \[m\].
+    pub y_end_m: f64,
+    /// Its speed there \[m/s\].
+    pub speed_end_mps: f64,
+    /// The smallest gap to any car along the plan \[m\].
+    pub min_gap_m: f64,
+    /// Planning time \[ms\].
+    pub plan_ms: f64,
+}
+
+impl DemoSummary {
+    /// The summary of the S1 and E2 (`seed`) parts.
+    pub fn new(s1: &S1Report, e2: &E2Report, seed: u64) -> Self {
+        let plan = &s1.plan;
+        let last = plan.states.last().copied().unwrap_or_default();
+        let centre = crate::geometry::Rect::ego(&VehicleParams::default(), &last);
+        Self {
+            s1: S1Summary {
+                status: plan.status.as_str(),
+                target_lane: plan.target_lane,
+                y_end_m: centre.cy,
+                speed_end_mps: last[vehicle::VX],
+                min_gap_m: plan.check.min_gap,
+                plan_ms: plan.timings.total_ms,
+            },
+            e2: e2.metrics.clone(),
+            files: s1
+                .files
+                .iter()
+                .chain(&e2.files)
+                .map(|f| f.display().to_string())
+                .collect(),
+            seed,
+        }
+    }
+
+    /// The text `iaplan demo` prints.
+    pub fn text(&self) -> String {
+        let (p, m) = (&self.s1, &self.e2);
+        let mut s =
+            String::from("S1 (merge right between car1 and car2 for the exit), one plan:\n");
+        s.push_str(&format!(
+            "  status {}, target lane {} (0 = right), planned in {:.2} ms\n",
+            p.status, p.target_lane, p.plan_ms
+        ));
+        s.push_str(&format!(
+            "  at t = 10 s: y = {:.2} m, speed {:.2} m/s; smallest gap to any car {:.2} m\n",
+            p.y_end_m, p.speed_end_mps, p.min_gap_m
+        ));
+        s.push_str(&format!(
+            "E2 (3000 m, 40 cars, seed {}), closed loop:\n",
+            self.seed
+        ));
+        s.push_str(&format!(
+            "  reached x = 3000 m in {} s at {:.1} m/s mean; {} lane changes; {} collisions; plan p50 {:.2} ms, p99 {:.2} ms\n",
+            m.travel_time_s.map_or("-".to_string(), |t| format!("{t:.1}")),
+            m.mean_speed,
+            m.lane_changes,
+            m.collisions,
+            m.plan_p50_ms,
+            m.plan_p99_ms
+        ));
+        s.push_str("  wrote:\n");
+        for f in &self.files {
+            s.push_str(&format!("    {f}\n"));
+        }
+        s
+    }
+}
+
 fn pretty<T: serde::Serialize>(v: &T) -> Vec<u8> {
     let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
     s.push('\n');

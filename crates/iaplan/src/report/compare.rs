@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::{write_file, PlannerKind, ReportError};
-use crate::plot::{Distribution, RunFigure, RunSeries};
+use super::{run_figure, write_file, PlannerKind, ReportError};
+use crate::plot::{Distribution, RunSeries};
 use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds_with, Aggregate, Stat};
 use crate::sim::metrics::Metrics;
 use crate::sim::run::{run_with, RunOptions, RunResult, SimError};
@@ -173,13 +173,11 @@ pub fn write_seed_figures(
             behaviour: behaviour(&r, &road),
         });
     }
-    let edges = road.edges();
-    let fig = RunFigure {
-        title: format!("{} (seed {})", scenario.name, scenario.seed),
-        lane_centres: road.lanes.iter().map(|l| l.center).collect(),
-        road_y: (edges.y_min, edges.y_max),
+    let fig = run_figure(
+        format!("{} (seed {})", scenario.name, scenario.seed),
+        &road,
         runs,
-    };
+    );
     Ok(crate::plot::write_run_figures(dir, &fig)?)
 }
 

@@ -7,6 +7,9 @@ pub mod bench;
 pub mod compare;
 pub mod runs;
 
+use crate::plot::{RunFigure, RunSeries};
+use crate::scene::Road;
+
 use std::path::{Path, PathBuf};
 
 use crate::baseline::{BaselinePlanner, BaselineSettings};
@@ -15,6 +18,7 @@ use crate::planner::{MotionPlanner, Planner};
 use crate::plot::PlotError;
 use crate::sim::batch::SeedRangeError;
 use crate::sim::run::{RunOptions, SimError};
+use crate::sim::scenario::ScenarioError;
 
 /// The planners the closed loop can drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -66,6 +70,9 @@ pub enum ReportError {
     /// A seed range is malformed.
     #[error(transparent)]
     Seeds(#[from] SeedRangeError),
+    /// A scenario could not be written.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
     /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] PlotError),
@@ -89,4 +96,43 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Fig. 13/14's data for `runs` on `road`: its lane centres and edges.
+pub fn run_figure(title: String, road: &Road, runs: Vec<RunSeries>) -> RunFigure {
+    let edges = road.edges();
+    RunFigure {
+        title,
+        lane_centres: road.lanes.iter().map(|l| l.center).collect(),
+        road_y: (edges.y_min, edges.y_max),
+        runs,
+    }
+}
+
+/// Fig. 13/14 of traces given as `(label, trace.csv text)`, on the paper's two-lane road,
+/// into `out`.
+pub fn write_trace_figures(
+    out: &Path,
+    title: &str,
+    traces: &[(String, String)],
+) -> Result<Vec<PathBuf>, ReportError> {
+    let runs = traces
+        .iter()
+        .map(|(label, text)| crate::plot::run_series_from_trace(label, text))
+        .collect::<Result<Vec<_>, _>>()?;
+    let fig = run_figure(title.to_string(), &Road::two_lane(), runs);
+    Ok(crate::plot::write_run_figures(out, &fig)?)
+}
+
+/// Fig. 15 of a `bench --json` object, into `out`.
+pub fn write_bench_figure(
+    out: &Path,
+    bench: &serde_json::Value,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let series = crate::plot::bench_series_from_json(bench)?;
+    Ok(crate::plot::write_bench_figure(
+        out,
+        "Planning time per cycle (Fig. 15)",
+        &series,
+    )?)
 }

@@ -1,9 +1,64 @@
-//! The summaries of one closed-loop run (`iaplan sim`) and of an E2 batch (`iaplan e2`).
+//! The files and summaries of one closed-loop run (`iaplan sim`) and of an E2 batch
+//! (`iaplan e2`).
 
 use std::path::Path;
 
-use crate::sim::batch::{Aggregate, Stat};
+use super::{write_file, ReportError};
+use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds, Aggregate, Stat};
 use crate::sim::metrics::Metrics;
+use crate::sim::run::{RunOptions, RunResult};
+use crate::sim::scenario::Scenario;
+
+/// Writes one run's `summary.json` (SPEC §8 metrics), `scenario.toml` and, when kept,
+/// `trace.csv` (SPEC §9) into `out`.
+pub fn write_run(out: &Path, scenario: &Scenario, result: &RunResult) -> Result<(), ReportError> {
+    let summary = serde_json::to_string_pretty(&result.metrics)?;
+    write_file(&out.join("summary.json"), format!("{summary}\n").as_bytes())?;
+    scenario.save(&out.join("scenario.toml"))?;
+    if let Some(tr) = &result.trace {
+        write_file(&out.join("trace.csv"), tr.as_str().as_bytes())?;
+    }
+    Ok(())
+}
+
+/// What [`write_e2`] ran and wrote.
+#[derive(Debug, Clone)]
+pub struct E2Output {
+    /// Per seed.
+    pub metrics: Vec<Metrics>,
+    /// Over the seeds.
+    pub aggregate: Aggregate,
+    /// The JSON object of `e2 --json` and `e2_summary.json`: `{"planners": [aggregate]}`.
+    pub json: serde_json::Value,
+}
+
+/// E2 over the seed range `seeds` (`A..B`) with the IA planner, at most `jobs` runs at a time;
+/// writes `e2_per_seed.csv` and `e2_summary.json` into `out`.
+pub fn write_e2(
+    seeds: &str,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
+    let seeds = parse_seeds(seeds)?;
+    let metrics = run_seeds(seeds, &Scenario::e2, opts, jobs, progress)?;
+    let agg = aggregate("iaplan", &metrics);
+    write_file(
+        &out.join("e2_per_seed.csv"),
+        per_seed_csv("iaplan", &metrics).as_bytes(),
+    )?;
+    let json = serde_json::json!({ "planners": [agg] });
+    write_file(
+        &out.join("e2_summary.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    Ok(E2Output {
+        metrics,
+        aggregate: agg,
+        json,
+    })
+}
 
 /// The text `iaplan sim` prints for one run whose files went to `out`.
 pub fn run_summary(m: &Metrics, out: &Path) -> String {

@@ -297,10 +297,7 @@ fn main() {
 }
 
 fn cmd_demo(a: DemoArgs) -> Result<()> {
-    let report = iaplan::demo::run_s1(&a.out)?;
-    let plan = &report.plan;
-    let last = plan.states.last().context("empty plan")?;
-    let centre = iaplan::geometry::Rect::ego(&iaplan::vehicle::VehicleParams::default(), last);
+    let s1 = iaplan::demo::run_s1(&a.out)?;
     let quiet = a.json || !show_progress();
     let mut progress = |t: f64| {
         if !quiet {
@@ -311,55 +308,11 @@ fn cmd_demo(a: DemoArgs) -> Result<()> {
     if !quiet {
         eprintln!();
     }
-    let files: Vec<String> = report
-        .files
-        .iter()
-        .chain(&e2.files)
-        .map(|f| f.display().to_string())
-        .collect();
-    let m = &e2.metrics;
+    let summary = iaplan::demo::DemoSummary::new(&s1, &e2, a.seed);
     if a.json {
-        let json = serde_json::json!({
-            "s1": {
-                "status": plan.status.as_str(),
-                "target_lane": plan.target_lane,
-                "y_end_m": centre.cy,
-                "speed_end_mps": last[iaplan::vehicle::VX],
-                "min_gap_m": plan.check.min_gap,
-                "plan_ms": plan.timings.total_ms,
-            },
-            "e2": m,
-            "files": files,
-        });
-        println!("{json}");
-        return Ok(());
-    }
-    println!("S1 (merge right between car1 and car2 for the exit), one plan:");
-    println!(
-        "  status {}, target lane {} (0 = right), planned in {:.2} ms",
-        plan.status.as_str(),
-        plan.target_lane,
-        plan.timings.total_ms
-    );
-    println!(
-        "  at t = 10 s: y = {:.2} m, speed {:.2} m/s; smallest gap to any car {:.2} m",
-        centre.cy,
-        last[iaplan::vehicle::VX],
-        plan.check.min_gap
-    );
-    println!("E2 (3000 m, 40 cars, seed {}), closed loop:", a.seed);
-    println!(
-        "  reached x = 3000 m in {} s at {:.1} m/s mean; {} lane changes; {} collisions; plan p50 {:.2} ms, p99 {:.2} ms",
-        m.travel_time_s.map_or("-".to_string(), |t| format!("{t:.1}")),
-        m.mean_speed,
-        m.lane_changes,
-        m.collisions,
-        m.plan_p50_ms,
-        m.plan_p99_ms
-    );
-    println!("  wrote:");
-    for f in files {
-        println!("    {f}");
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        print!("{}", summary.text());
     }
     Ok(())
 }
@@ -430,15 +383,10 @@ fn cmd_plot(a: PlotArgs) -> Result<()> {
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{} is not the bench --json object", path.display()))?;
-        let series = iaplan::plot::bench_series_from_json(&v)?;
-        written.extend(iaplan::plot::write_bench_figure(
-            &a.out,
-            "Planning time per cycle (Fig. 15)",
-            &series,
-        )?);
+        written.extend(iaplan::report::write_bench_figure(&a.out, &v)?);
     }
     if !a.trace.is_empty() {
-        let mut runs = Vec::new();
+        let mut traces = Vec::new();
         for (i, path) in a.trace.iter().enumerate() {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
@@ -448,17 +396,11 @@ fn cmd_plot(a: PlotArgs) -> Result<()> {
                     |n| n.to_string_lossy().into_owned(),
                 )
             });
-            runs.push(iaplan::plot::run_series_from_trace(&label, &text)?);
+            traces.push((label, text));
         }
-        let road = iaplan::scene::Road::two_lane();
-        let edges = road.edges();
-        let fig = iaplan::plot::RunFigure {
-            title: a.title.clone(),
-            lane_centres: road.lanes.iter().map(|l| l.center).collect(),
-            road_y: (edges.y_min, edges.y_max),
-            runs,
-        };
-        written.extend(iaplan::plot::write_run_figures(&a.out, &fig)?);
+        written.extend(iaplan::report::write_trace_figures(
+            &a.out, &a.title, &traces,
+        )?);
     }
     for f in written {
         println!("wrote {}", f.display());
@@ -547,18 +489,8 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
     if !quiet {
         eprintln!();
     }
+    iaplan::report::runs::write_run(&a.out, &scenario, &result)?;
     let m = &result.metrics;
-    let summary = serde_json::to_string_pretty(m)?;
-    iaplan::io::write_atomic(
-        &a.out.join("summary.json"),
-        format!("{summary}\n").as_bytes(),
-    )
-    .with_context(|| format!("writing {}", a.out.display()))?;
-    scenario.save(&a.out.join("scenario.toml"))?;
-    if let Some(tr) = &result.trace {
-        tr.write(&a.out.join("trace.csv"))
-            .with_context(|| format!("writing {}", a.out.display()))?;
-    }
     if a.json {
         println!("{}", serde_json::to_string(m)?);
         return Ok(());
@@ -568,39 +500,22 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
 }
 
 fn cmd_e2(a: E2Args) -> Result<()> {
-    use iaplan::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds};
-    let seeds = parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
-    let opts = iaplan::sim::run::RunOptions::default();
     let quiet = a.json;
     let progress = |done: usize, total: usize| {
         if !quiet {
             progress_bar("", done, total, "seeds");
         }
     };
-    let metrics = run_seeds(
-        seeds,
-        &iaplan::sim::scenario::Scenario::e2,
-        &opts,
-        a.jobs,
-        &progress,
-    )?;
-    let agg = aggregate("iaplan", &metrics);
-    iaplan::io::write_atomic(
-        &a.out.join("e2_per_seed.csv"),
-        per_seed_csv("iaplan", &metrics).as_bytes(),
-    )
-    .with_context(|| format!("writing {}", a.out.display()))?;
-    let json = serde_json::json!({ "planners": [agg] });
-    iaplan::io::write_atomic(
-        &a.out.join("e2_summary.json"),
-        serde_json::to_string_pretty(&json)?.as_bytes(),
-    )
-    .with_context(|| format!("writing {}", a.out.display()))?;
+    let opts = iaplan::sim::run::RunOptions::default();
+    let e2 = iaplan::report::runs::write_e2(&a.seeds, a.jobs, &a.out, &opts, &progress)?;
     if a.json {
-        println!("{json}");
+        println!("{}", e2.json);
         return Ok(());
     }
-    print!("{}", iaplan::report::runs::e2_table(&agg, &metrics));
+    print!(
+        "{}",
+        iaplan::report::runs::e2_table(&e2.aggregate, &e2.metrics)
+    );
     println!(
         "wrote {}/{{e2_per_seed.csv, e2_summary.json}}",
         a.out.display()
