@@ -97,14 +97,15 @@ impl Default for BenchConfig {
 /// The most cars [`dense_two_lane`] places in the benchmark's 310 m two-lane window.
 pub const MAX_CARS: usize = 60;
 
-/// A [`BenchConfig`] the benchmark cannot run.
+/// A [`BenchConfig`] the benchmark cannot run (named by the `iaplan bench` flags, which are
+/// the fields' names).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum BenchError {
     /// No sequences, no cycles or no obstacle counts.
-    #[error("sequences, cycles and obstacles must be non-empty and positive")]
+    #[error("--sequences, --cycles and --obstacles must be non-empty and positive")]
     Empty,
     /// More cars than fit the window.
-    #[error("obstacles = {0}: at most {MAX_CARS} cars fit the benchmark's 310 m two-lane window")]
+    #[error("--obstacles {0}: at most {MAX_CARS} cars fit the benchmark's 310 m two-lane window")]
     TooManyCars(usize),
 }
 
