@@ -376,51 +376,15 @@ fn random_maps_agree_with_exhaustive_search_over_acceleration_sequences() {
 #[test]
 fn invalid_inputs_name_the_field_and_results_are_deterministic() {
     let p = XtParams::default();
-    let e = search_lane(
-        0.0,
-        f64::NAN,
-        0.0,
-        30.0,
-        0.0,
-        3.5,
-        &[],
-        20,
-        DT,
-        &XtEgo::default(),
-        &p,
-    )
-    .unwrap_err();
+    let run = |v0: f64, obs: &[ObstaclePrediction], ego: &XtEgo| {
+        search_lane(0.0, v0, 0.0, 30.0, 0.0, 3.5, obs, 20, DT, ego, &p)
+    };
+    let e = run(f64::NAN, &[], &XtEgo::default()).unwrap_err();
     assert!(matches!(e, XtError::NotFinite { field: "v0", .. }), "{e}");
-    let e = search_lane(
-        0.0,
-        -1.0,
-        0.0,
-        30.0,
-        0.0,
-        3.5,
-        &[],
-        20,
-        DT,
-        &XtEgo::default(),
-        &p,
-    )
-    .unwrap_err();
+    let e = run(-1.0, &[], &XtEgo::default()).unwrap_err();
     assert!(matches!(e, XtError::Negative { field: "v0", .. }), "{e}");
     let short = car(1, 50.0, 0.0, 20.0, 10);
-    let e = search_lane(
-        0.0,
-        20.0,
-        0.0,
-        30.0,
-        0.0,
-        3.5,
-        &[short],
-        20,
-        DT,
-        &XtEgo::default(),
-        &p,
-    )
-    .unwrap_err();
+    let e = run(20.0, &[short], &XtEgo::default()).unwrap_err();
     assert!(
         matches!(e, XtError::ShortPrediction { index: 0, .. }),
         "{e}"
@@ -430,7 +394,7 @@ fn invalid_inputs_name_the_field_and_results_are_deterministic() {
         ..XtEgo::default()
     };
     assert!(matches!(
-        search_lane(0.0, 20.0, 0.0, 30.0, 0.0, 3.5, &[], 20, DT, &bad, &p),
+        run(20.0, &[], &bad),
         Err(XtError::AccelLimits { .. })
     ));
     let obs = scene20(20);

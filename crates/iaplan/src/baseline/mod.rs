@@ -63,9 +63,9 @@ use std::time::Instant;
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::XtProfile;
 use crate::planner::{
-    check_plan, choose_fallback, early_exit, followers_of, invalid, ms, validate_scene,
-    FallbackReason, FallbackSettings, LaneOption, MotionPlanner, Plan, PlanCheck, PlanError,
-    PlanStatus, Scene, Timings,
+    check_fields, check_plan, choose_fallback, early_exit, followers_of, invalid, ms,
+    validate_scene, Allowed, FallbackReason, FallbackSettings, LaneOption, MotionPlanner, Plan,
+    PlanCheck, PlanError, PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::predict::ObstaclePrediction;
@@ -126,13 +126,11 @@ impl BaselineSettings {
         self.werling.validate(horizon)?;
         self.mpdm.validate()?;
         self.fallback.validate(params)?;
-        if !(self.near_horizon_s > 0.0 && self.near_horizon_s.is_finite()) {
-            return Err(invalid(
-                "near_horizon_s",
-                self.near_horizon_s,
-                "must be positive and finite",
-            ));
-        }
+        check_fields(
+            "",
+            Allowed::Positive,
+            &[("near_horizon_s", self.near_horizon_s)],
+        )?;
         Ok(())
     }
 }

@@ -34,9 +34,9 @@
 
 use super::frenet::ReferenceLine;
 use crate::geometry::{ego_centre_offset, Rect};
-use crate::planner::{invalid, PlanError};
+use crate::planner::{check_fields, invalid, Allowed, PlanError};
 use crate::predict::ObstaclePrediction;
-use crate::scene::idm::{in_lane, IdmParams};
+use crate::scene::idm::{advance, in_lane, IdmParams};
 use crate::scene::{Lane, Road};
 use crate::vehicle::{self, State, VehicleParams};
 
@@ -157,23 +157,19 @@ impl MpdmSettings {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), PlanError> {
         let w = &self.weights;
-        for (f, v) in [
-            ("horizon_s", self.horizon_s),
-            ("step_s", self.step_s),
-            ("lane_change_s", self.lane_change_s),
-            ("min_lateral_s", self.min_lateral_s),
-            ("traffic_max_decel", self.traffic_max_decel),
-            ("ttc_ref_s", self.ttc_ref_s),
-            ("gap_ref_s", self.gap_ref_s),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(invalid(
-                    &format!("mpdm.{f}"),
-                    v,
-                    "must be positive and finite",
-                ));
-            }
-        }
+        check_fields(
+            "mpdm.",
+            Allowed::Positive,
+            &[
+                ("horizon_s", self.horizon_s),
+                ("step_s", self.step_s),
+                ("lane_change_s", self.lane_change_s),
+                ("min_lateral_s", self.min_lateral_s),
+                ("traffic_max_decel", self.traffic_max_decel),
+                ("ttc_ref_s", self.ttc_ref_s),
+                ("gap_ref_s", self.gap_ref_s),
+            ],
+        )?;
         if self.step_s > self.horizon_s {
             return Err(invalid(
                 "mpdm.step_s",
@@ -195,25 +191,20 @@ impl MpdmSettings {
                 }
             }
         }
-        for (f, v) in [
-            ("progress", w.progress),
-            ("accel", w.accel),
-            ("jerk", w.jerk),
-            ("yaw_rate", w.yaw_rate),
-            ("safety", w.safety),
-            ("lane_change", w.lane_change),
-            ("route", w.route),
-            ("switch_penalty", self.switch_penalty),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(invalid(
-                    &format!("mpdm.weights.{f}"),
-                    v,
-                    "must be non-negative and finite",
-                ));
-            }
-        }
-        Ok(())
+        check_fields(
+            "mpdm.weights.",
+            Allowed::NonNegative,
+            &[
+                ("progress", w.progress),
+                ("accel", w.accel),
+                ("jerk", w.jerk),
+                ("yaw_rate", w.yaw_rate),
+                ("safety", w.safety),
+                ("lane_change", w.lane_change),
+                ("route", w.route),
+                ("switch_penalty", self.switch_penalty),
+            ],
+        )
     }
 }
 
@@ -486,14 +477,7 @@ fn rollout(
         }
         // Integrate (constant acceleration over the step, no reversing).
         for (b, &a) in bodies.iter_mut().zip(&acc) {
-            let v1 = b.v + a * h;
-            if v1 < 0.0 {
-                b.s += b.v * b.v / (2.0 * -a);
-                b.v = 0.0;
-            } else {
-                b.s += b.v * h + 0.5 * a * h * h;
-                b.v = v1;
-            }
+            advance(&mut b.s, &mut b.v, a, h);
         }
         let t1 = t + h;
         let [d1, dd1, _] = lat.eval(t1);

@@ -30,7 +30,7 @@
 
 use super::frenet::{to_cartesian, CartesianPoint, FrenetState, ReferenceLine};
 use super::polynomial::Poly;
-use crate::planner::{invalid, PlanError};
+use crate::planner::{check_fields, invalid, Allowed, PlanError};
 
 /// The sampling, weights and checks of the trajectory generator.
 ///
@@ -129,23 +129,23 @@ impl WerlingSettings {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self, horizon: f64) -> Result<(), PlanError> {
         let bad = |f: &str, v: f64, r: &str| Err(invalid(&format!("werling.{f}"), v, r));
-        for (f, v) in [
-            ("k_j", self.k_j),
-            ("k_t", self.k_t),
-            ("k_d", self.k_d),
-            ("k_s_dot", self.k_s_dot),
-            ("k_s", self.k_s),
-            ("k_lat", self.k_lat),
-            ("k_lon", self.k_lon),
-            ("d0", self.d0),
-            ("tau", self.tau),
-            ("margin_long", self.margin_long),
-            ("margin_lat", self.margin_lat),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return bad(f, v, "must be non-negative and finite");
-            }
-        }
+        check_fields(
+            "werling.",
+            Allowed::NonNegative,
+            &[
+                ("k_j", self.k_j),
+                ("k_t", self.k_t),
+                ("k_d", self.k_d),
+                ("k_s_dot", self.k_s_dot),
+                ("k_s", self.k_s),
+                ("k_lat", self.k_lat),
+                ("k_lon", self.k_lon),
+                ("d0", self.d0),
+                ("tau", self.tau),
+                ("margin_long", self.margin_long),
+                ("margin_lat", self.margin_lat),
+            ],
+        )?;
         if !(self.t_min > 0.0 && self.t_step > 0.0 && self.t_max.is_finite()) {
             return bad("t_min", self.t_min, "t_min and t_step must be positive");
         }

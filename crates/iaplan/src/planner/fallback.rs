@@ -5,8 +5,8 @@
 use iaplan_optim::SolveReport;
 
 use super::{
-    followers_of, invalid, FallbackInfo, FallbackKind, FallbackReason, LaneOption, Plan, PlanError,
-    PlanStatus, Scene, Timings,
+    check_fields, followers_of, invalid, Allowed, FallbackInfo, FallbackKind, FallbackReason,
+    LaneOption, Plan, PlanError, PlanStatus, Scene, Timings,
 };
 use crate::geometry::Rect;
 use crate::predict::interaction::with_followers;
@@ -45,16 +45,15 @@ impl FallbackSettings {
                 format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
             ));
         }
-        for (name, v) in [
-            ("fallback.jerk", self.jerk),
-            ("fallback.lookahead_s", self.lookahead_s),
-            ("fallback.min_lookahead_m", self.min_lookahead_m),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(invalid(name, v, "must be positive and finite"));
-            }
-        }
-        Ok(())
+        check_fields(
+            "fallback.",
+            Allowed::Positive,
+            &[
+                ("jerk", self.jerk),
+                ("lookahead_s", self.lookahead_s),
+                ("min_lookahead_m", self.min_lookahead_m),
+            ],
+        )
     }
 }
 

@@ -316,6 +316,34 @@ pub enum PlanError {
     Settings(#[from] OptimError),
 }
 
+/// The values a settings field may take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Allowed {
+    /// Positive and finite.
+    Positive,
+    /// Non-negative and finite.
+    NonNegative,
+}
+
+/// The first of `fields` outside `allowed`, as the error naming it (`prefix` + its name).
+pub(crate) fn check_fields(
+    prefix: &str,
+    allowed: Allowed,
+    fields: &[(&str, f64)],
+) -> Result<(), PlanError> {
+    let (ok, requirement): (fn(f64) -> bool, _) = match allowed {
+        Allowed::Positive => (|v| v > 0.0 && v.is_finite(), "must be positive and finite"),
+        Allowed::NonNegative => (
+            |v| v >= 0.0 && v.is_finite(),
+            "must be non-negative and finite",
+        ),
+    };
+    match fields.iter().find(|(_, v)| !ok(*v)) {
+        Some(&(f, v)) => Err(invalid(&format!("{prefix}{f}"), v, requirement)),
+        None => Ok(()),
+    }
+}
+
 pub(crate) fn invalid(field: &str, value: f64, requirement: impl Into<String>) -> PlanError {
     PlanError::Invalid {
         field: field.into(),
@@ -357,21 +385,20 @@ impl PlannerSettings {
             s.validate()?;
         }
         self.fallback.validate(params)?;
-        for (name, v) in [
-            ("limit_tolerance", self.limit_tolerance),
-            ("near_horizon_s", self.near_horizon_s),
-            ("max_position_sigma", self.max_position_sigma),
-            ("max_lateral_sigma", self.max_lateral_sigma),
-            ("soft_tolerance", self.soft_tolerance),
-            ("lanes.min_hold_s", self.lanes.min_hold_s),
-            ("lanes.switch_cost", self.lanes.switch_cost),
-            ("lanes.merge_window_s", self.lanes.merge_window_s),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(invalid(name, v, "must be non-negative and finite"));
-            }
-        }
-        Ok(())
+        check_fields(
+            "",
+            Allowed::NonNegative,
+            &[
+                ("limit_tolerance", self.limit_tolerance),
+                ("near_horizon_s", self.near_horizon_s),
+                ("max_position_sigma", self.max_position_sigma),
+                ("max_lateral_sigma", self.max_lateral_sigma),
+                ("soft_tolerance", self.soft_tolerance),
+                ("lanes.min_hold_s", self.lanes.min_hold_s),
+                ("lanes.switch_cost", self.lanes.switch_cost),
+                ("lanes.merge_window_s", self.lanes.merge_window_s),
+            ],
+        )
     }
 }
 

@@ -84,6 +84,19 @@ impl IdmParams {
     }
 }
 
+/// Advances position `s` and speed `v` over `dt` at constant acceleration `a`, stopping at zero
+/// speed (a vehicle does not reverse).
+pub fn advance(s: &mut f64, v: &mut f64, a: f64, dt: f64) {
+    let v1 = *v + a * dt;
+    if v1 < 0.0 {
+        *s += *v * *v / (2.0 * -a);
+        *v = 0.0;
+    } else {
+        *s += *v * dt + 0.5 * a * dt * dt;
+        *v = v1;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,6 +116,15 @@ mod tests {
         let a = p.accel(20.0, 30.0, Some((32.0, 20.0)));
         let free = 1.0 - (20.0f64 / 30.0).powi(4);
         assert!((a - (free - 1.0)).abs() < 1e-12, "{a}");
+    }
+
+    #[test]
+    fn advancing_stops_at_zero_speed_instead_of_reversing() {
+        let (mut s, mut v) = (0.0, 10.0);
+        advance(&mut s, &mut v, -2.0, 1.0);
+        assert_eq!((s, v), (9.0, 8.0));
+        advance(&mut s, &mut v, -4.0, 10.0);
+        assert_eq!((s, v), (17.0, 0.0));
     }
 
     #[test]

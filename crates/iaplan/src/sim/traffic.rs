@@ -22,7 +22,7 @@
 
 use super::scenario::{Behaviour, Scenario, TrafficSpec};
 use crate::geometry::Rect;
-use crate::scene::idm::in_lane;
+use crate::scene::idm::{advance, in_lane};
 use crate::scene::{ObservedVehicle, Road};
 
 /// Duration of a traffic lane change \[s\].
@@ -228,14 +228,7 @@ impl Traffic {
             self.mobil(t, ego, &acc);
         }
         for (c, a) in self.cars.iter_mut().zip(acc) {
-            let v1 = c.speed + a * dt;
-            if v1 < 0.0 {
-                c.x += c.speed * c.speed / (2.0 * -a);
-                c.speed = 0.0;
-            } else {
-                c.x += c.speed * dt + 0.5 * a * dt * dt;
-                c.speed = v1;
-            }
+            advance(&mut c.x, &mut c.speed, a, dt);
             c.accel = a;
             if c.lateral_speed != 0.0 {
                 let target = self.road.lanes[c.lane].center;
