@@ -12,6 +12,7 @@ pub mod planner;
 pub mod plot;
 pub mod predict;
 pub mod replay;
+pub mod road;
 pub mod scene;
 pub mod service;
 pub mod sim;
