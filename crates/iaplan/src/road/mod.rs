@@ -7,7 +7,8 @@
 //! left (the Frenet frame). Lane `k`'s centre is at `d = center_k(s)`, its width `width_k(s)`;
 //! both are piecewise linear in `s` between the lane's [samples](LaneSample) (one sample: a
 //! constant). Lane 0 is the rightmost: where two lanes exist at the same station, the one
-//! with the higher index lies to the left.
+//! with the higher index lies to the left (or coincides with it, where one forks off the
+//! other or merges into it).
 //!
 //! [`Road::two_lane`] is today's road: the line along +x through the origin, lanes at
 //! `d = 2` and `d = 6`, 4 m wide, without ends; on it `s = x` and `d = y` exactly.
@@ -155,6 +156,10 @@ pub const MAX_LANE_WIDTH: f64 = 20.0;
 /// where the projection to `(s, d)` is unique and the Frenet map is regular.
 pub const MIN_FRENET_SCALE: f64 = 0.2;
 
+/// Where two lanes coincide (one forks off the other, or merges into it), the left one may
+/// lie this much right of the right one, for the noise of recorded geometry \[m\].
+pub const LANE_ORDER_TOLERANCE: f64 = 0.05;
+
 /// A road: a reference line and its lanes (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Road {
@@ -168,8 +173,8 @@ impl Road {
     /// # Errors
     /// No lanes; a lane without samples, with non-finite or non-increasing sample stations,
     /// a non-finite centre, a width outside (0, [`MAX_LANE_WIDTH`]), a start not before its
-    /// end; two lanes present at the same station out of order (lane `k + 1` not left of
-    /// lane `k`); a lane edge so far to the inside of a bend that `1 − κ·d` falls below
+    /// end; two lanes present at the same station out of order (lane `k + 1`'s centre right
+    /// of lane `k`'s by more than [`LANE_ORDER_TOLERANCE`]; they may coincide, as at a fork); a lane edge so far to the inside of a bend that `1 − κ·d` falls below
     /// [`MIN_FRENET_SCALE`]. Fields are named `lanes[k]...`.
     pub fn new(reference: ReferenceLine, lanes: Vec<Lane>) -> Result<Self, RoadError> {
         if lanes.is_empty() {
@@ -259,7 +264,7 @@ impl Road {
                 }
                 let c = lane.center_at(s);
                 if let Some((j, cj)) = prev {
-                    if c <= cj {
+                    if c < cj - LANE_ORDER_TOLERANCE {
                         return Err(invalid(
                             format!("lanes[{k}].center"),
                             c,
