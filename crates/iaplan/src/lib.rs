@@ -3,6 +3,7 @@
 
 pub mod baseline;
 pub mod bench;
+pub mod commonroad;
 pub mod demo;
 pub mod formulation;
 pub mod geometry;
