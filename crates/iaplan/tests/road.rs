@@ -509,3 +509,56 @@ route = { lane = 0, by_station = 300.0 }
     let back: RoadGeometrySpec = toml::from_str(&toml::to_string(&spec).unwrap()).unwrap();
     assert_eq!(back, spec);
 }
+
+#[test]
+fn the_hinted_projection_agrees_with_the_global_one() {
+    for line in [
+        bend_400(),
+        hairpin_30(),
+        builtin::e2_curved().reference().clone(),
+    ] {
+        let len = line.length();
+        let mut worst: f64 = 0.0;
+        for i in 0..=2000 {
+            let s = -10.0 + (len + 20.0) * i as f64 / 2000.0;
+            let d = -8.0 + 16.0 * ((i * 37) % 100) as f64 / 100.0;
+            let w = line.to_world(Frenet { s, d });
+            let global = line.to_frenet(w);
+            // Hints off by up to ±4 m, windows of 10 m.
+            let hint = s + 4.0 * (((i * 13) % 9) as f64 / 4.0 - 1.0);
+            let near = line.to_frenet_near(w, hint, 10.0);
+            worst = worst
+                .max((near.s - global.s).abs())
+                .max((near.d - global.d).abs());
+        }
+        println!("hinted projection: largest difference to the global one {worst:.1e} m");
+        assert!(worst < 1e-9, "{worst}");
+    }
+}
+
+#[test]
+fn the_request_form_in_json() {
+    // The §10 request's road with the optional reference and lane stations.
+    let spec: RoadGeometrySpec = serde_json::from_str(
+        r#"{"reference": [[0, 0], [100, 0], [200, 10]],
+            "lanes": [{"center": 2, "width": 4}, {"center": 6, "width": 4, "end": 150}]}"#,
+    )
+    .unwrap();
+    let (road, route) = spec.build("road", 0.0).unwrap();
+    assert_eq!(road.lanes().len(), 2);
+    assert_eq!(road.lanes()[1].end, 150.0);
+    assert_eq!(route, None);
+    // Without a reference: today's request, today's road.
+    let spec: RoadGeometrySpec = serde_json::from_str(
+        r#"{"lanes": [{"center": 2.0, "width": 4.0}, {"center": 6.0, "width": 4.0}]}"#,
+    )
+    .unwrap();
+    assert_eq!(spec.build("road", 3000.0).unwrap().0, Road::two_lane());
+    // One point is named with the request's field.
+    let spec: RoadGeometrySpec =
+        serde_json::from_str(r#"{"reference": [[0, 0]], "lanes": [{"center": 2, "width": 4}]}"#)
+            .unwrap();
+    let (f, msg) = field_of(spec.build("road", 0.0).unwrap_err());
+    assert_eq!(f, "road.reference", "{msg}");
+    assert!(msg.contains("at least two points"), "{msg}");
+}

@@ -334,6 +334,21 @@ impl ReferenceLine {
     }
 }
 
+impl ReferenceLine {
+    /// [`to_frenet`](Self::to_frenet) for a point known to be near station `s_hint`: only
+    /// the line within `window` metres of it is searched, which is cheaper on long lines and
+    /// keeps to the hinted leg of a hairpin. When the nearest foot point found lies on the
+    /// window's edge or at an end of the line, the whole line is searched instead.
+    pub fn to_frenet_near(&self, p: [f64; 2], s_hint: f64, window: f64) -> Frenet {
+        match &self.kind {
+            Kind::Straight { .. } => self.to_frenet(p),
+            Kind::Spline(sp) => sp
+                .project_near(p, s_hint, window, self.length)
+                .unwrap_or_else(|| sp.project(p, self.length)),
+        }
+    }
+}
+
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
@@ -741,13 +756,48 @@ impl Spline {
         // continuous there but evaluated from two polynomials): polish with Newton steps that
         // may cross the knot.
         let (best_i, best_u) = self.polish(p, best_i, best_u, best_d2);
-        let e = self.eval(best_i, best_u);
+        self.frenet_at(best_i, best_u, p)
+    }
+
+    fn frenet_at(&self, i: usize, u: f64, p: [f64; 2]) -> Frenet {
+        let e = self.eval(i, u);
         let q = sub(p, e.r);
         let sp = e.d1[0].hypot(e.d1[1]);
         Frenet {
-            s: self.s[best_i] + self.seg_len(best_i, best_u),
+            s: self.s[i] + self.seg_len(i, u),
             d: (e.d1[0] * q[1] - e.d1[1] * q[0]) / sp,
         }
+    }
+
+    /// The segment holding station `s` (clamped to the line).
+    fn segment_of(&self, s: f64) -> usize {
+        let n = self.cx.len();
+        self.s
+            .partition_point(|v| *v <= s)
+            .saturating_sub(1)
+            .min(n - 1)
+    }
+
+    /// The nearest foot point among the segments within `window` of `s_hint`, or `None` when
+    /// it lies on the window's edge (the true one may be outside) or at an end of the line.
+    fn project_near(&self, p: [f64; 2], s_hint: f64, window: f64, length: f64) -> Option<Frenet> {
+        if !(s_hint >= 0.0 && s_hint <= length && window >= 0.0) {
+            return None;
+        }
+        let lo = self.segment_of(s_hint - window);
+        let hi = self.segment_of(s_hint + window);
+        let (mut best_d2, mut best_i, mut best_u) = (f64::INFINITY, lo, 0.0);
+        for i in lo..=hi {
+            let (d2, u) = self.nearest_in_segment(i, p);
+            if d2 < best_d2 {
+                (best_d2, best_i, best_u) = (d2, i, u);
+            }
+        }
+        let (i, u) = self.polish(p, best_i, best_u, best_d2);
+        if (i == lo && u == 0.0) || (i == hi && u == self.h(hi)) || i < lo || i > hi {
+            return None;
+        }
+        Some(self.frenet_at(i, u, p))
     }
 }
 
