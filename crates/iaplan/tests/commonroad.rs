@@ -612,3 +612,47 @@ fn an_obstacle_without_a_shape_is_named() {
     assert_eq!(el, "obstacle 363");
     assert!(msg.contains("needs a <trajectory>"), "{msg}");
 }
+
+#[test]
+fn a_lane_that_tapers_to_nothing_ends_where_it_has_width() {
+    // Lanelet 2's right bound runs from y = 4 up to its left bound at y = 8: a merge.
+    let start = V2020A.find("<lanelet id=\"2\">").unwrap();
+    let r = start
+        + V2020A[start..]
+            .find("<point><x>100</x><y>4</y></point>")
+            .unwrap();
+    let xml = format!(
+        "{}<point><x>100</x><y>8</y></point>{}",
+        &V2020A[..r],
+        &V2020A[r + "<point><x>100</x><y>4</y></point>".len()..]
+    );
+    let sc = commonroad::parse(&xml).unwrap();
+    let net = commonroad::join(&sc).unwrap();
+    let road = &net.roads[0].road;
+    let lane = &road.lanes()[1];
+    // It ends exactly where it is 0.1 m wide: in the world, where 4 − 0.04·x = 0.1, x = 97.5,
+    // up to the reference line's bend towards lanelet 3 (centimetres).
+    let end = road.to_world(iaplan::road::Frenet {
+        s: lane.end,
+        d: lane.center_at(lane.end),
+    });
+    println!(
+        "tapering lane ends at station {:.4}, x = {:.4}",
+        lane.end, end[0]
+    );
+    assert!((lane.width_at(lane.end) - 0.1).abs() < 1e-9);
+    assert!((end[0] - 97.5).abs() < 0.05, "{end:?}");
+    assert!(lane.samples.iter().all(|x| x.width >= 0.1 - 1e-12));
+    // Crossed bounds inside a lane are still an error naming the lanelet.
+    let xml = V2020A.replace(
+        "<point><x>150</x><y>4.5</y></point>",
+        "<point><x>150</x><y>-1</y></point>",
+    );
+    let e = commonroad::join(&commonroad::parse(&xml).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("lanelet 3: its left bound is not left of its right bound"),
+        "{e}"
+    );
+}

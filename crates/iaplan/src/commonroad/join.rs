@@ -16,7 +16,8 @@
 //! 4. **Lane geometry.** Every bound point of every lane is projected to `(s, d)`; the lane's
 //!    samples are the union of its two bounds' stations, with `center = (d_left + d_right)/2`
 //!    and `width = d_left − d_right` there (each bound interpolated linearly in `(s, d)`).
-//!    The lane begins at its first sample and ends at its last.
+//!    The lane begins at its first sample and ends at its last; a lane drawn down to zero
+//!    width (a taper) begins or ends where it is [`MIN_TAPER_WIDTH`] wide.
 //! 5. **Detaching.** A lanelet at the start or end of a lane whose bounds run backwards along
 //!    the reference line (an on-ramp arriving at right angles, an exit curling back) cannot
 //!    be described by offsets from it; it is detached and joined, with the lanelets linked to
@@ -188,6 +189,33 @@ fn resample(poly: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
         out.push([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])]);
     }
     out
+}
+
+/// Lane ends narrower than this are tapers: the lane begins or ends where it is this wide \[m\].
+pub const MIN_TAPER_WIDTH: f64 = 0.1;
+
+/// Drops the leading samples narrower than [`MIN_TAPER_WIDTH`] and starts the lane where
+/// its width, linear between samples, reaches it.
+fn trim_taper(samples: &mut Vec<LaneSample>) {
+    let k = samples.iter().position(|x| x.width >= MIN_TAPER_WIDTH);
+    let Some(k) = k else {
+        samples.clear();
+        return;
+    };
+    if k == 0 {
+        return;
+    }
+    let (a, b) = (samples[k - 1], samples[k]);
+    let t = (MIN_TAPER_WIDTH - a.width) / (b.width - a.width);
+    let first = LaneSample {
+        s: a.s + t * (b.s - a.s),
+        center: a.center + t * (b.center - a.center),
+        width: MIN_TAPER_WIDTH,
+    };
+    samples.drain(..k);
+    if (samples[0].s - first.s).abs() > 1e-6 {
+        samples.insert(0, first);
+    }
 }
 
 fn err(msg: String) -> CommonRoadError {
@@ -514,24 +542,39 @@ fn join_road(
                 st.push(s);
             }
         }
-        let mut samples = Vec::with_capacity(st.len());
-        for &s in &st {
-            let (dl, dr) = (interp(&lb, s), interp(&rb, s));
-            if dl - dr <= 0.0 {
-                let id = spans
-                    .iter()
-                    .find(|sp| sp.start <= s && s <= sp.end)
-                    .or(spans.last())
-                    .map_or(chain[0], |sp| sp.id);
-                return Err(err(format!(
-                    "lanelet {id}: its left bound is not left of its right bound at station {s:.2} (offsets {dl:.3} and {dr:.3} m)"
-                )));
-            }
-            samples.push(LaneSample {
-                s,
-                center: 0.5 * (dl + dr),
-                width: dl - dr,
-            });
+        let mut samples: Vec<LaneSample> = st
+            .iter()
+            .map(|&s| {
+                let (dl, dr) = (interp(&lb, s), interp(&rb, s));
+                LaneSample {
+                    s,
+                    center: 0.5 * (dl + dr),
+                    width: dl - dr,
+                }
+            })
+            .collect();
+        // A lane that tapers in or out (a merge drawn down to zero width) begins or ends
+        // where it is MIN_TAPER_WIDTH wide.
+        trim_taper(&mut samples);
+        samples.reverse();
+        trim_taper(&mut samples);
+        samples.reverse();
+        if samples.len() < 2 {
+            return Err(err(format!(
+                "lanelets {} are nowhere wider than {MIN_TAPER_WIDTH} m",
+                ids(chain)
+            )));
+        }
+        if let Some(bad) = samples.iter().find(|x| x.width <= 0.0) {
+            let id = spans
+                .iter()
+                .find(|sp| sp.start <= bad.s && bad.s <= sp.end)
+                .or(spans.last())
+                .map_or(chain[0], |sp| sp.id);
+            return Err(err(format!(
+                "lanelet {id}: its left bound is not left of its right bound at station {:.2} (width {:.3} m)",
+                bad.s, bad.width
+            )));
         }
         let mean = samples.iter().map(|x| x.center).sum::<f64>() / samples.len() as f64;
         let lane = Lane {
