@@ -598,6 +598,12 @@ fn an_obstacle_without_a_shape_is_named() {
     let (el, _, msg) = element_error(&bad);
     assert_eq!(el, "dynamicObstacle 21 > shape");
     assert!(msg.contains("only one <rectangle>"), "{msg}");
+    // Two obstacles with one id: the second is named, at its line.
+    let bad = V2020A.replace("<dynamicObstacle id=\"21\">", "<dynamicObstacle id=\"20\">");
+    let (el, line, msg) = element_error(&bad);
+    assert_eq!(el, "obstacle 20");
+    assert_eq!(line, line_of(&bad, "<dynamicObstacle id=\"20\">"));
+    assert!(msg.contains("used twice"), "{msg}");
     // 2018b: an obstacle without a role, one without a trajectory.
     let us = text("USA_US101-3_3_T-1.xml");
     let bad = us.replacen("    <role>dynamic</role>\n", "", 1);

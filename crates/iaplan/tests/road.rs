@@ -478,6 +478,8 @@ fn bad_lanes_and_routes_are_named() {
     .unwrap();
     let (f, msg) = field_of(spec.build("road", 100.0).unwrap_err());
     assert_eq!(f, "road.route.lane", "{msg}");
+    let (f, msg) = field_of(spec.build("road", -5.0).unwrap_err());
+    assert_eq!(f, "road.length", "{msg}");
 }
 
 #[test]
@@ -561,4 +563,60 @@ fn the_request_form_in_json() {
     let (f, msg) = field_of(spec.build("road", 0.0).unwrap_err());
     assert_eq!(f, "road.reference", "{msg}");
     assert!(msg.contains("at least two points"), "{msg}");
+}
+
+#[test]
+fn seeded_random_lines_round_trip_or_fail_with_a_name() {
+    // 200 random polylines: 3–40 points 2–25 m apart, turning up to ±35° per point, one in
+    // ten points up to ±100° (which a reference line must refuse beyond 90°).
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut built, mut refused) = (0, 0);
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let n = 3 + (next() * 38.0) as usize;
+        let mut pts = vec![[100.0 * next(), -100.0 * next()]];
+        let mut th = std::f64::consts::TAU * next();
+        for _ in 1..n {
+            let turn = if next() < 0.1 { 100f64 } else { 35.0 };
+            th += (next() - 0.5) * turn.to_radians() * 2.0;
+            let step = 2.0 + 23.0 * next();
+            let p = pts[pts.len() - 1];
+            pts.push([p[0] + step * th.cos(), p[1] + step * th.sin()]);
+        }
+        let line = match ReferenceLine::through(&pts) {
+            Ok(l) => l,
+            Err(e) => {
+                let RoadError::Invalid { field, .. } = &e;
+                assert!(field.starts_with("reference["), "{e}");
+                refused += 1;
+                continue;
+            }
+        };
+        built += 1;
+        let len = line.length();
+        let mut k_max: f64 = 1e-9;
+        for i in 0..=(len as usize) {
+            k_max = k_max.max(line.point(i as f64).curvature.abs());
+        }
+        // Offsets well inside the smallest radius, where the foot point is unique.
+        let d_max = (0.3 / k_max).min(8.0);
+        for i in 0..=400 {
+            let s = len * i as f64 / 400.0;
+            for d in [-d_max, -0.5 * d_max, 0.0, 0.5 * d_max, d_max] {
+                let w = line.to_world(Frenet { s, d });
+                let f = line.to_frenet(w);
+                let w2 = line.to_world(f);
+                worst = worst.max((w2[0] - w[0]).hypot(w2[1] - w[1]));
+            }
+        }
+    }
+    println!("random lines: {built} built, {refused} refused with a named point; world round trip max {worst:.1e} m");
+    assert!(built > 100 && refused > 0);
+    assert!(worst < 1e-6, "{worst}");
 }

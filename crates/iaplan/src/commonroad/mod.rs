@@ -292,6 +292,8 @@ pub struct Obstacle {
     pub initial: State,
     /// Recorded states, in increasing time steps (empty for a static obstacle).
     pub trajectory: Vec<State>,
+    /// Line in the file, for later messages.
+    pub line: u32,
 }
 
 /// One goal state of a planning problem (the ego must satisfy every field given).
@@ -316,6 +318,8 @@ pub struct PlanningProblem {
     pub initial: State,
     /// Reaching any one of these solves the problem.
     pub goals: Vec<GoalState>,
+    /// Line in the file, for later messages.
+    pub line: u32,
 }
 
 /// A CommonRoad scenario.

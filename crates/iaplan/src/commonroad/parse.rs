@@ -629,6 +629,7 @@ fn obstacle(node: Node, tag: &str, notes: &mut Notes) -> Res<Obstacle> {
         width,
         initial,
         trajectory,
+        line: line(node),
     })
 }
 
@@ -722,7 +723,12 @@ fn planning_problem(node: Node) -> Res<PlanningProblem> {
     if goals.is_empty() {
         return fail(at, "has no <goalState>");
     }
-    Ok(PlanningProblem { id, initial, goals })
+    Ok(PlanningProblem {
+        id,
+        initial,
+        goals,
+        line: line(node),
+    })
 }
 
 /// Parses CommonRoad XML (2018b or 2020a; see the module documentation).
@@ -824,13 +830,12 @@ pub fn parse(xml: &str) -> Result<Scenario, CommonRoadError> {
         }
     }
     sc.notes = notes.list;
-    check_references(&sc, &doc)?;
+    check_references(&sc)?;
     Ok(sc)
 }
 
 /// Ids are unique per kind and every reference names an existing lanelet.
-fn check_references(sc: &Scenario, doc: &roxmltree::Document) -> Res<()> {
-    let root = doc.root_element();
+fn check_references(sc: &Scenario) -> Res<()> {
     let at_line = |path: String, l: u32, message: String| CommonRoadError::Element {
         element: path,
         line: l,
@@ -869,7 +874,7 @@ fn check_references(sc: &Scenario, doc: &roxmltree::Document) -> Res<()> {
         if !obs.insert(o.id) {
             return Err(at_line(
                 format!("obstacle {}", o.id),
-                line(root),
+                o.line,
                 "the id is used twice".into(),
             ));
         }
@@ -881,7 +886,7 @@ fn check_references(sc: &Scenario, doc: &roxmltree::Document) -> Res<()> {
                     if !ids.contains(r) {
                         return Err(at_line(
                             format!("planningProblem {} > goalState[{i}] > position", p.id),
-                            line(root),
+                            p.line,
                             format!("refers to lanelet {r}, which does not exist"),
                         ));
                     }

@@ -72,10 +72,20 @@ impl RoadGeometrySpec {
         length: f64,
     ) -> Result<(Road, Option<RouteDemand>), RoadError> {
         let line = match &self.reference {
-            Some(points) => ReferenceLine::through(points),
-            None => ReferenceLine::straight([0.0, 0.0], 0.0, length),
-        }
-        .map_err(|e| e.prefixed(prefix))?;
+            Some(points) => ReferenceLine::through(points).map_err(|e| e.prefixed(prefix))?,
+            None => ReferenceLine::straight([0.0, 0.0], 0.0, length).map_err(|e| {
+                // The length is the file's own field beside `lanes`.
+                let RoadError::Invalid {
+                    value, requirement, ..
+                } = e;
+                RoadError::Invalid {
+                    field: "length".into(),
+                    value,
+                    requirement,
+                }
+                .prefixed(prefix)
+            })?,
+        };
         let lanes = self
             .lanes
             .iter()
