@@ -1,0 +1,90 @@
+"""Type stubs of the native module ``iaplan._iaplan`` (re-exported by ``iaplan``)."""
+
+from os import PathLike
+from typing import Any, Dict, Iterable, List, Optional, Union
+
+__version__: str
+
+Request = Dict[str, Any]
+"""A SPEC §10 request: ``t``, ``reset``, ``road.lanes[{center, width}]``, ``ego{x, y, heading,
+vx, vy, yaw_rate, steer, accel, length?, width?}``, ``vehicles[{id, x, y, heading, speed,
+length, width}]``, ``desired_speed``, ``target_lane`` (None or a lane index, 0 = right)."""
+
+Response = Dict[str, Any]
+"""A SPEC §10 response: ``status`` (``optimal`` | ``approximate`` | ``fallback``),
+``target_lane``, ``trajectory[{t, x, y, heading, speed, accel, steer}]`` (times relative to
+the request's ``t``), ``solve_ms``, plus ``fallback``, ``timings``, ``lanes``, ``warnings``."""
+
+Summary = Dict[str, Any]
+"""One closed-loop run's metrics (SPEC §8), as ``iaplan sim --json`` prints them."""
+
+Settings = Dict[str, Any]
+"""Planner settings: any of ``horizon_steps``, ``dt``, ``max_iter``, ``cold_max_iter``,
+``collision_mode`` (``"instantaneous"`` | ``"swept"``), ``followers_yield``,
+``limit_tolerance``, ``near_horizon_s``, ``soft_tolerance``, ``max_position_sigma``,
+``max_lateral_sigma``."""
+
+ScenarioLike = Union[Dict[str, Any], str, "PathLike[str]"]
+
+class RequestError(ValueError):
+    """A request the service cannot use; the message names the field and its value."""
+
+class SettingsError(ValueError):
+    """Unknown or out-of-range planner settings; the message names the key."""
+
+class ScenarioError(ValueError):
+    """A scenario that does not parse or validate; the message names the field."""
+
+class SimError(RuntimeError):
+    """A closed-loop run that could not be done."""
+
+class Planner:
+    """Plans each request on its own, as ``iaplan plan`` does (no history, no warm start)."""
+
+    def __init__(self, settings: Optional[Settings] = None) -> None: ...
+    def plan(self, request: Request) -> Response:
+        """Plans one request; raises :class:`RequestError` naming the field it cannot use."""
+    def plan_json(self, request: str) -> str:
+        """Plans one request given as JSON text; returns ``iaplan plan``'s output line."""
+
+class Service:
+    """The planning service of ``iaplan serve``: keeps each vehicle's history (for the
+    Gaussian-process prediction), the warm start and the held lane within an episode."""
+
+    def __init__(self, settings: Optional[Settings] = None) -> None: ...
+    def plan(self, request: Request) -> Response:
+        """Plans one request of the episode."""
+    def plan_json(self, request: str) -> str:
+        """Plans one request given as JSON text; returns the response line."""
+    def handle_line(self, line: str) -> str:
+        """Answers one protocol line as ``iaplan serve`` does (errors as ``{"error": ...}``)."""
+    def reset(self) -> None:
+        """Drops the episode's state."""
+
+class Traffic:
+    """The simulator's traffic of a scenario (IDM following, the ego included)."""
+
+    def __init__(self, scenario: ScenarioLike) -> None: ...
+    def observe(self, x: float, ahead: float = 300.0, behind: float = 100.0) -> List[Dict[str, Any]]:
+        """The vehicles within ``[x - behind, x + ahead]`` in the request's ``vehicles`` form."""
+    def step(self, t: float, dt: float, ego: Dict[str, float]) -> None:
+        """Advances by ``dt`` from ``t``; ``ego`` has ``x, y, heading, speed, length, width``."""
+    @property
+    def cars(self) -> List[Dict[str, Any]]:
+        """Every car still on the road."""
+
+def run(scenario: ScenarioLike) -> Summary:
+    """One closed-loop run of a scenario (a dict or a ``.toml``/``.json`` path): its summary."""
+
+def e2(seeds: Union[range, Iterable[int]], jobs: int = 0) -> List[Summary]:
+    """E2 over ``seeds`` with the IA planner, one summary per seed (``jobs`` 0: every core)."""
+
+def aggregate(summaries: Iterable[Summary], planner: str = "iaplan") -> Dict[str, Any]:
+    """The aggregate of ``iaplan e2 --json`` (one ``planners`` entry) over per-seed summaries,
+    taken in seed order."""
+
+def scenario(name: str, seed: int = 0) -> Dict[str, Any]:
+    """A built-in scenario (``"s1"`` or ``"e2"``) as a dict in the scenario file's format."""
+
+def s1_request() -> Request:
+    """S1 as a planning request: what ``iaplan plan --s1`` prints."""
