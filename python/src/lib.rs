@@ -94,8 +94,9 @@ fn settings_from(settings: Option<&Bound<'_, PyDict>>) -> PyResult<PlannerSettin
             .extract()
             .map_err(|_| SettingsError::new_err(format!("settings key {k}: must be a string")))?;
         let float = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
-            v.extract::<f64>()
-                .map_err(|_| SettingsError::new_err(format!("settings[{key:?}] = {v}: must be a number")))
+            v.extract::<f64>().map_err(|_| {
+                SettingsError::new_err(format!("settings[{key:?}] = {v}: must be a number"))
+            })
         };
         let count = |v: &Bound<'_, PyAny>| -> PyResult<usize> {
             v.extract::<usize>().map_err(|_| {
@@ -212,7 +213,11 @@ impl Planner {
 
     /// Plans one SPEC §10 request (a dict) and returns the response dict. Raises
     /// `RequestError` naming the field for a request it cannot use.
-    fn plan<'py>(&self, py: Python<'py>, request: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn plan<'py>(
+        &self,
+        py: Python<'py>,
+        request: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let req = request_from(request)?;
         let service = Mutex::new(new_service(&self.settings)?);
         to_py(py, &answer(py, &service, &req)?)
@@ -250,7 +255,11 @@ impl Service {
     }
 
     /// Plans one request of the episode (a dict) and returns the response dict.
-    fn plan<'py>(&self, py: Python<'py>, request: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn plan<'py>(
+        &self,
+        py: Python<'py>,
+        request: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let req = request_from(request)?;
         to_py(py, &answer(py, &self.inner, &req)?)
     }
@@ -284,7 +293,8 @@ impl Service {
 fn scenario_from(obj: &Bound<'_, PyAny>) -> PyResult<Scenario> {
     if obj.is_instance_of::<PyDict>() {
         let v: serde_json::Value = from_py(obj).map_err(ScenarioError::new_err)?;
-        return Scenario::from_json(&v.to_string()).map_err(|e| ScenarioError::new_err(e.to_string()));
+        return Scenario::from_json(&v.to_string())
+            .map_err(|e| ScenarioError::new_err(e.to_string()));
     }
     let path: std::path::PathBuf = obj.extract().map_err(|_| {
         PyTypeError::new_err("a scenario is a dict or the path of a .toml/.json scenario file")
@@ -321,9 +331,14 @@ fn seed_list(seeds: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
                 "seeds = range({start}, {stop}, {step}): seeds are non-negative and ascending"
             )));
         }
-        (start..stop.max(start)).step_by(step as usize).map(|s| s as u64).collect()
+        (start..stop.max(start))
+            .step_by(step as usize)
+            .map(|s| s as u64)
+            .collect()
     } else if seeds.is_instance_of::<PyString>() {
-        return Err(PyTypeError::new_err("seeds: a range or a list of ints, not a string"));
+        return Err(PyTypeError::new_err(
+            "seeds: a range or a list of ints, not a string",
+        ));
     } else {
         seeds
             .try_iter()?
@@ -368,7 +383,8 @@ fn e2<'py>(py: Python<'py>, seeds: &Bound<'py, PyAny>, jobs: usize) -> PyResult<
             let mut all = Vec::with_capacity(seeds.len());
             for r in ranges(&seeds) {
                 all.extend(
-                    run_seeds(r, &Scenario::e2, &opts, jobs, &|_, _| {}).map_err(|e| e.to_string())?,
+                    run_seeds(r, &Scenario::e2, &opts, jobs, &|_, _| {})
+                        .map_err(|e| e.to_string())?,
                 );
             }
             Ok(all)
@@ -466,8 +482,19 @@ impl Traffic {
 
     /// The vehicles within `[x - behind, x + ahead]`, in id order.
     #[pyo3(signature = (x, ahead=300.0, behind=100.0))]
-    fn observe<'py>(&self, py: Python<'py>, x: f64, ahead: f64, behind: f64) -> PyResult<Bound<'py, PyAny>> {
-        let v: Vec<VehicleMsg> = self.inner.observe(x, ahead, behind).iter().map(vehicle_msg).collect();
+    fn observe<'py>(
+        &self,
+        py: Python<'py>,
+        x: f64,
+        ahead: f64,
+        behind: f64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let v: Vec<VehicleMsg> = self
+            .inner
+            .observe(x, ahead, behind)
+            .iter()
+            .map(vehicle_msg)
+            .collect();
         to_py(py, &v)
     }
 
@@ -492,7 +519,12 @@ impl Traffic {
     /// Every car still on the road.
     #[getter]
     fn cars<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v: Vec<VehicleMsg> = self.inner.cars.iter().map(|c| vehicle_msg(&c.observed())).collect();
+        let v: Vec<VehicleMsg> = self
+            .inner
+            .cars
+            .iter()
+            .map(|c| vehicle_msg(&c.observed()))
+            .collect();
         to_py(py, &v)
     }
 }
