@@ -42,8 +42,9 @@ ACCEL_RANGE = (-8.0, 8.0)
 STEER_RANGE = (-math.pi / 4, math.pi / 4)
 
 
-def make_env(duration: float):
+def make_env(duration: float, density: float = 1.0):
     config = {
+        "vehicles_density": density,
         "action": {
             "type": "ContinuousAction",
             "acceleration_range": list(ACCEL_RANGE),
@@ -147,8 +148,8 @@ class IaplanDriver:
                          2 * (self.steer_cmd - lo_s) / (hi_s - lo_s) - 1], dtype=np.float32)
 
 
-def episode(seed: int, driver: str, duration: float, desired: float) -> dict:
-    env = make_env(duration)
+def episode(seed: int, driver: str, duration: float, desired: float, density: float) -> dict:
+    env = make_env(duration, density)
     env.reset(seed=seed)
     u = env.unwrapped
     ego = u.vehicle
@@ -221,13 +222,15 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=40.0, help="episode length [s] (default 40)")
     ap.add_argument("--desired-speed", type=float, default=30.0,
                     help="the planner's desired speed and the IDM's target speed [m/s]")
+    ap.add_argument("--density", type=float, default=1.0,
+                    help="highway-v0's vehicles_density (default 1, the environment's own)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds)
     rows = []
     for seed in seeds:
         for driver in ("iaplan", "idm"):
-            rows.append(episode(seed, driver, a.duration, a.desired_speed))
+            rows.append(episode(seed, driver, a.duration, a.desired_speed, a.density))
             if not a.json:
                 r = rows[-1]
                 print(f"  seed {seed:3d} {driver:7s} crashed {str(r['crashed']):5s} "
@@ -235,7 +238,7 @@ def main(argv=None) -> int:
                       file=sys.stderr)
     result = {
         "env": "highway-v0", "seeds": list(seeds), "duration_s": a.duration,
-        "desired_speed": a.desired_speed, "policy_hz": POLICY_HZ, "simulation_hz": SIM_HZ,
+        "desired_speed": a.desired_speed, "vehicles_density": a.density, "policy_hz": POLICY_HZ, "simulation_hz": SIM_HZ,
         "drivers": {d: summarise(rows, d) for d in ("iaplan", "idm")},
         "per_seed": rows,
     }
@@ -243,8 +246,9 @@ def main(argv=None) -> int:
         print(json.dumps(result))
         return 0
     ia, idm = result["drivers"]["iaplan"], result["drivers"]["idm"]
-    print(f"highway-env highway-v0, seeds {a.seeds}, {a.duration:.0f} s each, desired speed "
-          f"{a.desired_speed:.0f} m/s (continuous actions, {POLICY_HZ} Hz)")
+    print(f"highway-env highway-v0 (vehicles_density {a.density:g}), seeds {a.seeds}, "
+          f"{a.duration:.0f} s each, desired speed {a.desired_speed:.0f} m/s "
+          f"(continuous actions, {POLICY_HZ} Hz)")
     print("| driver | crashes | distance mean [m] | distance min [m] | mean speed [m/s] | min speed [m/s] |")
     print("|---|---:|---:|---:|---:|---:|")
     for name, s in (("iaplan (IA planner)", ia), ("highway-env IDMVehicle", idm)):
