@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod merge;
 pub mod runs;
 
 use crate::plot::{RunFigure, RunSeries};
@@ -16,7 +17,7 @@ use crate::baseline::{BaselinePlanner, BaselineSettings};
 use crate::formulation::CollisionMode;
 use crate::planner::{MotionPlanner, Planner};
 use crate::plot::PlotError;
-use crate::sim::batch::SeedRangeError;
+use crate::sim::batch::{SeedRangeError, ShardError};
 use crate::sim::run::{RunOptions, SimError};
 use crate::sim::scenario::ScenarioError;
 
@@ -70,6 +71,12 @@ pub enum ReportError {
     /// A seed range is malformed.
     #[error(transparent)]
     Seeds(#[from] SeedRangeError),
+    /// A shard is malformed or empty.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// Shards could not be merged.
+    #[error(transparent)]
+    Merge(#[from] merge::MergeError),
     /// A scenario could not be written.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),

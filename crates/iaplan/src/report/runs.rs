@@ -3,10 +3,13 @@
 
 use std::path::Path;
 
+use super::merge::{PerSeedRuns, PlannerRuns, E2_FILE};
 use super::{write_file, ReportError};
-use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds, Aggregate, Stat};
+use crate::sim::batch::{
+    aggregate, parse_seeds, per_seed_csv, run_seed_list_with, Aggregate, Shard, Stat,
+};
 use crate::sim::metrics::Metrics;
-use crate::sim::run::{RunOptions, RunResult};
+use crate::sim::run::{ia_planner, RunOptions, RunResult};
 use crate::sim::scenario::Scenario;
 
 /// Writes one run's `summary.json` (SPEC §8 metrics), `scenario.toml` and, when kept,
@@ -33,7 +36,7 @@ pub struct E2Output {
 }
 
 /// E2 over the seed range `seeds` (`A..B`) with the IA planner, at most `jobs` runs at a time;
-/// writes `e2_per_seed.csv` and `e2_summary.json` into `out`.
+/// writes `e2_per_seed.csv`, `e2_per_seed.json` and `e2_summary.json` into `out`.
 pub fn write_e2(
     seeds: &str,
     jobs: usize,
@@ -41,18 +44,63 @@ pub fn write_e2(
     opts: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
-    let seeds = parse_seeds(seeds)?;
-    let metrics = run_seeds(seeds, &Scenario::e2, opts, jobs, progress)?;
+    write_e2_shard(seeds, Shard::WHOLE, jobs, out, opts, progress)
+}
+
+/// [`write_e2`] over one shard of the range: every `shard.count`-th seed from the
+/// `shard.index`-th (`iaplan e2 --shard K/N`); `iaplan merge` combines the shards' folders.
+pub fn write_e2_shard(
+    seeds: &str,
+    shard: Shard,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
+    let list = shard.seeds(parse_seeds(seeds)?)?;
+    let metrics = run_seed_list_with(&ia_planner, &list, &Scenario::e2, opts, jobs, progress)?;
+    let shard = (shard != Shard::WHOLE).then(|| shard.to_string());
+    write_e2_files(out, seeds, shard, metrics)
+}
+
+/// Writes the files of an E2 batch over `metrics` (one per seed, in seed order) into `out`:
+/// `e2_per_seed.csv`, `e2_summary.json` (`{"planners": [aggregate]}`, also what `e2 --json`
+/// prints) and `e2_per_seed.json`, the exact per-seed metrics `iaplan merge` reads back.
+pub fn write_e2_files(
+    out: &Path,
+    seeds: &str,
+    shard: Option<String>,
+    metrics: Vec<Metrics>,
+) -> Result<E2Output, ReportError> {
     let agg = aggregate("iaplan", &metrics);
     write_file(
         &out.join("e2_per_seed.csv"),
         per_seed_csv("iaplan", &metrics).as_bytes(),
+    )?;
+    let runs = PerSeedRuns {
+        command: "e2".into(),
+        seeds: seeds.into(),
+        shard,
+        planners: vec![PlannerRuns {
+            planner: "iaplan".into(),
+            runs: metrics,
+        }],
+    };
+    write_file(
+        &out.join(E2_FILE),
+        serde_json::to_string_pretty(&runs)?.as_bytes(),
     )?;
     let json = serde_json::json!({ "planners": [agg] });
     write_file(
         &out.join("e2_summary.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;
+    let metrics = runs
+        .planners
+        .into_iter()
+        .next()
+        .map(|p| p.runs)
+        .unwrap_or_default();
     Ok(E2Output {
         metrics,
         aggregate: agg,

@@ -76,13 +76,103 @@ pub fn run_seeds_with(
     jobs: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<Metrics>, SimError> {
-    let total = (seeds.end - seeds.start) as usize;
+    let seeds: Vec<u64> = seeds.collect();
+    run_seed_list_with(make, &seeds, scenario, opts, jobs, progress)
+}
+
+/// One of `count` parts of a seed range for a scheduler (`--shard K/N`): the seeds at
+/// positions `index`, `index + count`, `index + 2·count`, … of the range, so the parts are
+/// disjoint, cover the range and take turns through it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K, counted from 0.
+    pub index: u64,
+    /// N.
+    pub count: u64,
+}
+
+/// A `--shard` argument that [`Shard::parse`] refuses, or a shard without seeds.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ShardError {
+    /// Not `K/N` with `K < N`.
+    #[error("shard {text:?}: {why}")]
+    Syntax {
+        /// As given.
+        text: String,
+        /// What is wrong.
+        why: &'static str,
+    },
+    /// The shard of the range is empty.
+    #[error("shard {shard} of seeds {seeds} has no seed (the range has fewer than {} seeds)", .shard.index + 1)]
+    Empty {
+        /// `K/N`.
+        shard: Shard,
+        /// The range, `A..B`.
+        seeds: String,
+    },
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl Shard {
+    /// The whole range: `0/1`.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `K/N` (K from 0 to N − 1, as a Slurm array index).
+    pub fn parse(text: &str) -> Result<Self, ShardError> {
+        let err = |why| ShardError::Syntax {
+            text: text.to_string(),
+            why,
+        };
+        let syntax = "expected K/N with 0 <= K < N, e.g. 0/4";
+        let (k, n) = text.split_once('/').ok_or_else(|| err(syntax))?;
+        let index: u64 = k.trim().parse().map_err(|_| err(syntax))?;
+        let count: u64 = n.trim().parse().map_err(|_| err(syntax))?;
+        if count == 0 {
+            return Err(err("N must be at least 1"));
+        }
+        if index >= count {
+            return Err(err("K must be below N (K counts from 0)"));
+        }
+        Ok(Self { index, count })
+    }
+
+    /// This shard's seeds of `range`, ascending; an error when there are none.
+    pub fn seeds(&self, range: Range<u64>) -> Result<Vec<u64>, ShardError> {
+        let text = format!("{}..{}", range.start, range.end);
+        let v: Vec<u64> = range
+            .skip(self.index as usize)
+            .step_by(self.count as usize)
+            .collect();
+        if v.is_empty() {
+            return Err(ShardError::Empty {
+                shard: *self,
+                seeds: text,
+            });
+        }
+        Ok(v)
+    }
+}
+
+/// [`run_seeds_with`] over any list of seeds (a shard's, say), in the list's order.
+pub fn run_seed_list_with(
+    make: &PlannerFactory<'_>,
+    seeds: &[u64],
+    scenario: &(dyn Fn(u64) -> Scenario + Sync),
+    opts: &RunOptions,
+    jobs: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<Metrics>, SimError> {
+    let total = seeds.len();
     let done = AtomicUsize::new(0);
     let work = || {
         seeds
-            .clone()
-            .into_par_iter()
-            .map(|seed| {
+            .par_iter()
+            .map(|&seed| {
                 let mut o = opts.clone();
                 o.trace = false;
                 let r = make(&o)
@@ -94,6 +184,38 @@ pub fn run_seeds_with(
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     pool.install(work)
+}
+
+/// A seed found in two of the parts [`merge_seed_runs`] was given.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("seed {seed} is in part {first} and in part {second}")]
+pub struct DuplicateSeed {
+    /// The seed.
+    pub seed: u64,
+    /// Index of the first part holding it.
+    pub first: usize,
+    /// Index of the other.
+    pub second: usize,
+}
+
+/// The per-seed metrics of several parts of a batch (shards) as one batch: in seed order, as
+/// one run over their seeds returns them, so [`aggregate`] of the result has the numbers of
+/// that one run. A seed in two parts is an error.
+pub fn merge_seed_runs(parts: Vec<Vec<Metrics>>) -> Result<Vec<Metrics>, DuplicateSeed> {
+    let mut all: Vec<(usize, Metrics)> = parts
+        .into_iter()
+        .enumerate()
+        .flat_map(|(i, p)| p.into_iter().map(move |m| (i, m)))
+        .collect();
+    all.sort_by_key(|(i, m)| (m.seed, *i));
+    if let Some(w) = all.windows(2).find(|w| w[0].1.seed == w[1].1.seed) {
+        return Err(DuplicateSeed {
+            seed: w[0].1.seed,
+            first: w[0].0,
+            second: w[1].0,
+        });
+    }
+    Ok(all.into_iter().map(|(_, m)| m).collect())
 }
 
 /// Mean over seeds and the worst seed's value of one metric.
@@ -243,5 +365,67 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("expected A..B"));
+    }
+
+    #[test]
+    fn shards_take_turns_through_the_range() {
+        let parts: Vec<Vec<u64>> = (0..3)
+            .map(|k| Shard { index: k, count: 3 }.seeds(10..17).unwrap())
+            .collect();
+        assert_eq!(parts, [vec![10, 13, 16], vec![11, 14], vec![12, 15]]);
+        assert_eq!(Shard::WHOLE.seeds(4..6).unwrap(), [4, 5]);
+        assert_eq!(Shard::parse(" 2/5").unwrap(), Shard { index: 2, count: 5 });
+        assert_eq!(Shard::parse("2/5").unwrap().to_string(), "2/5");
+        for (text, want) in [
+            ("5/5", "K must be below N"),
+            ("0/0", "N must be at least 1"),
+            ("1-4", "expected K/N"),
+            ("a/4", "expected K/N"),
+        ] {
+            let e = Shard::parse(text).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains(text), "{e}");
+        }
+        let e = Shard { index: 3, count: 4 }
+            .seeds(0..2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("3/4") && e.contains("0..2") && e.contains("no seed"),
+            "{e}"
+        );
+    }
+
+    fn metrics(seed: u64, x: f64) -> Metrics {
+        let mut m: Metrics = serde_json::from_value(serde_json::json!({
+            "scenario": "e2", "seed": seed, "reached_end": true, "travel_time_s": 100.0,
+            "duration_s": 100.0, "distance_m": 3000.0, "mean_speed": 30.0, "speed_std": 1.0,
+            "lane_changes": 1, "decision_switches": 1, "rms_accel": 0.1, "max_abs_accel": 1.0,
+            "rms_jerk": 1.0, "max_abs_lat_accel": 0.5, "min_gap_m": 20.0, "min_ttc_s": 10.0,
+            "collisions": 0, "offroad_s": 0.0, "plans": 1000, "plan_p50_ms": 1.0,
+            "plan_p99_ms": 2.0, "plan_max_ms": 3.0, "solver_failures": 0, "fallbacks": 0
+        }))
+        .unwrap();
+        m.mean_speed = x;
+        m
+    }
+
+    #[test]
+    fn merged_parts_aggregate_as_one_batch() {
+        // Means depend on the order of summation: the merge restores seed order.
+        let speeds = [0.1, 0.7, 0.2, 1e16, 0.3, -1e16];
+        let all: Vec<Metrics> = (0..6).map(|s| metrics(s, speeds[s as usize])).collect();
+        let odd: Vec<Metrics> = all.iter().filter(|m| m.seed % 2 == 1).cloned().collect();
+        let even: Vec<Metrics> = all.iter().filter(|m| m.seed % 2 == 0).cloned().collect();
+        let merged = merge_seed_runs(vec![odd.clone(), even.clone()]).unwrap();
+        assert_eq!(merged, all);
+        assert_eq!(aggregate("x", &merged), aggregate("x", &all));
+        let shuffled: Vec<Metrics> = odd.iter().chain(&even).cloned().collect();
+        assert_ne!(
+            aggregate("x", &shuffled).mean_speed.mean,
+            aggregate("x", &all).mean_speed.mean,
+            "the check above could not fail"
+        );
+        let e = merge_seed_runs(vec![even.clone(), odd, even[1..2].to_vec()]).unwrap_err();
+        assert_eq!((e.seed, e.first, e.second), (2, 0, 2));
     }
 }

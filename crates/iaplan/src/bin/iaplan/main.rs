@@ -42,9 +42,15 @@ enum Command {
     Sim(SimArgs),
     /// The paper's E2 over a seed range, in parallel, with an aggregated table.
     #[command(
-        after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json"
+        after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json\n  iaplan e2 --seeds 0..1000 --shard 3/8 --out out/e2-3   # every 8th seed from the 4th; then iaplan merge"
     )]
     E2(E2Args),
+    /// Combine the output folders of `e2` shards (or of any e2 batches) into the files and
+    /// aggregate of one batch over all their seeds.
+    #[command(
+        after_help = "Examples:\n  iaplan merge out/e2-0 out/e2-1 out/e2-2 --out out/e2\n  iaplan merge out/e2-shards/*/ --out out/e2 --json\n\nReads each folder's e2_per_seed.json (exact per-seed metrics), puts them in seed order and\nwrites e2_per_seed.csv, e2_per_seed.json and e2_summary.json: the numbers one run over the\nsame seeds writes. A seed in two folders is an error."
+    )]
+    Merge(MergeArgs),
     /// Draw the paper's figures from run outputs: Fig. 13/14 from traces, Fig. 15 from a
     /// benchmark.
     #[command(
@@ -269,10 +275,27 @@ struct E2Args {
     /// Parallel runs (0 = one per core).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
-    /// Output folder for e2_per_seed.csv and e2_summary.json.
+    /// Run only shard K of N (K from 0): every N-th seed of the range from the K-th, for a
+    /// job array; `iaplan merge` combines the shards' folders.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Output folder for e2_per_seed.csv, e2_per_seed.json and e2_summary.json.
     #[arg(long, default_value = "out/e2")]
     out: PathBuf,
     /// Print the aggregate as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct MergeArgs {
+    /// Output folders of `iaplan e2` (shards or whole batches).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder of the merged batch.
+    #[arg(long, default_value = "out/e2")]
+    out: PathBuf,
+    /// Print the aggregate as one JSON object (as `e2 --json`).
     #[arg(long)]
     json: bool,
 }
@@ -288,6 +311,7 @@ fn main() {
         Command::Plot(a) => cmd_plot(a),
         Command::Compare(a) => cmd_compare(a),
         Command::E2(a) => cmd_e2(a),
+        Command::Merge(a) => cmd_merge(a),
         Command::Bench(a) => cmd_bench(a),
     };
     if let Err(e) = result {
@@ -507,20 +531,35 @@ fn cmd_e2(a: E2Args) -> Result<()> {
         }
     };
     let opts = iaplan::sim::run::RunOptions::default();
-    let e2 = iaplan::report::runs::write_e2(&a.seeds, a.jobs, &a.out, &opts, &progress)?;
-    if a.json {
+    let shard = match &a.shard {
+        Some(s) => iaplan::sim::batch::Shard::parse(s)?,
+        None => iaplan::sim::batch::Shard::WHOLE,
+    };
+    let e2 =
+        iaplan::report::runs::write_e2_shard(&a.seeds, shard, a.jobs, &a.out, &opts, &progress)?;
+    print_e2(&e2, &a.out, a.json);
+    Ok(())
+}
+
+fn cmd_merge(a: MergeArgs) -> Result<()> {
+    let e2 = iaplan::report::merge::merge_dirs(&a.dirs, &a.out)?;
+    print_e2(&e2, &a.out, a.json);
+    Ok(())
+}
+
+fn print_e2(e2: &iaplan::report::runs::E2Output, out: &std::path::Path, json: bool) {
+    if json {
         println!("{}", e2.json);
-        return Ok(());
+        return;
     }
     print!(
         "{}",
         iaplan::report::runs::e2_table(&e2.aggregate, &e2.metrics)
     );
     println!(
-        "wrote {}/{{e2_per_seed.csv, e2_summary.json}}",
-        a.out.display()
+        "wrote {}/{{e2_per_seed.csv, e2_per_seed.json, e2_summary.json}}",
+        out.display()
     );
-    Ok(())
 }
 
 /// Whether progress is drawn: only when stderr is a terminal, so logs get no `\r` lines.
