@@ -10,15 +10,14 @@
 //! `None`, as `json.loads` of the command's output gives). The GIL is released while planning
 //! and simulating.
 
-use std::ops::Range;
 use std::sync::Mutex;
 
 use iaplan::formulation::CollisionMode;
 use iaplan::planner::PlannerSettings;
 use iaplan::service::{Request, Response, Service as CoreService, VehicleMsg};
-use iaplan::sim::batch::{aggregate as core_aggregate, run_seeds};
+use iaplan::sim::batch::{aggregate as core_aggregate, merge_seed_runs, run_seed_list_with};
 use iaplan::sim::metrics::Metrics;
-use iaplan::sim::run::{run as core_run, RunOptions};
+use iaplan::sim::run::{ia_planner, run as core_run, RunOptions};
 use iaplan::sim::scenario::Scenario;
 use iaplan::sim::traffic::{EgoBody, Traffic as CoreTraffic};
 use iaplan::vehicle::VehicleParams;
@@ -358,18 +357,6 @@ fn seed_list(seeds: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
     Ok(v)
 }
 
-/// Contiguous ascending runs of `seeds`, as ranges.
-fn ranges(seeds: &[u64]) -> Vec<Range<u64>> {
-    let mut out: Vec<Range<u64>> = Vec::new();
-    for &s in seeds {
-        match out.last_mut() {
-            Some(r) if r.end == s => r.end += 1,
-            _ => out.push(s..s + 1),
-        }
-    }
-    out
-}
-
 /// The paper's E2 (3000 m, 40 cars) over `seeds` in closed loop with the IA planner, as
 /// `iaplan e2` runs it; returns one summary dict per seed, in the order given. `jobs` runs
 /// at most that many at a time (0 = one per core).
@@ -379,17 +366,8 @@ fn e2<'py>(py: Python<'py>, seeds: &Bound<'py, PyAny>, jobs: usize) -> PyResult<
     let seeds = seed_list(seeds)?;
     let opts = RunOptions::default();
     let metrics = py
-        .detach(|| -> Result<Vec<Metrics>, String> {
-            let mut all = Vec::with_capacity(seeds.len());
-            for r in ranges(&seeds) {
-                all.extend(
-                    run_seeds(r, &Scenario::e2, &opts, jobs, &|_, _| {})
-                        .map_err(|e| e.to_string())?,
-                );
-            }
-            Ok(all)
-        })
-        .map_err(SimError::new_err)?;
+        .detach(|| run_seed_list_with(&ia_planner, &seeds, &Scenario::e2, &opts, jobs, &|_, _| {}))
+        .map_err(|e| SimError::new_err(e.to_string()))?;
     to_py(py, &metrics)
 }
 
@@ -404,15 +382,12 @@ fn aggregate<'py>(
     summaries: &Bound<'py, PyAny>,
     planner: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let mut m: Vec<Metrics> =
+    let m: Vec<Metrics> =
         from_py(summaries).map_err(|e| PyValueError::new_err(prefixed("summaries", &e)))?;
-    m.sort_by_key(|x| x.seed);
-    if let Some(w) = m.windows(2).find(|w| w[0].seed == w[1].seed) {
-        return Err(PyValueError::new_err(format!(
-            "summaries: seed {} appears twice",
-            w[0].seed
-        )));
-    }
+    // One part per summary: the library's merge puts them in seed order and refuses a seed
+    // given twice, as `iaplan merge` does.
+    let m = merge_seed_runs(m.into_iter().map(|x| vec![x]).collect())
+        .map_err(|d| PyValueError::new_err(format!("summaries: seed {} appears twice", d.seed)))?;
     to_py(py, &core_aggregate(planner, &m))
 }
 
