@@ -15,6 +15,7 @@ pub mod replay;
 pub mod scene;
 pub mod service;
 pub mod sim;
+pub mod sumo;
 pub mod tracking;
 pub mod vehicle;
 

@@ -65,6 +65,11 @@ enum Command {
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
     )]
     Bench(BenchArgs),
+    /// The ego in SUMO's traffic over TraCI (install SUMO: bash tools/sumo/setup.sh).
+    #[command(
+        after_help = "Examples:\n  iaplan sumo --seed 3 --out out/sumo-3\n  iaplan sumo --seeds 0..10 --out out/sumo\n  iaplan sumo --config my.sumocfg --route E1,E2"
+    )]
+    Sumo(iaplan::sumo::batch::SumoArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -288,6 +293,7 @@ fn main() {
         Command::Compare(a) => cmd_compare(a),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Sumo(a) => iaplan::sumo::batch::command(&a).map(|s| println!("{s}")),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
