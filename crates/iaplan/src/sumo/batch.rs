@@ -58,13 +58,17 @@ pub struct DriverAggregate {
 }
 
 fn min_opt(it: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    it.flatten().fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
+    it.flatten()
+        .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
 }
 
 /// The aggregate of `runs` (one driver).
 pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
     let n = runs.len().max(1) as f64;
-    let tt: Vec<f64> = runs.iter().filter_map(|r| r.metrics.travel_time_s).collect();
+    let tt: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.metrics.travel_time_s)
+        .collect();
     let ia = runs.first().is_some_and(|r| r.driver == Driver::Ia);
     let mut p50: Vec<f64> = runs.iter().map(|r| r.metrics.plan_p50_ms).collect();
     p50.sort_by(f64::total_cmp);
@@ -77,7 +81,11 @@ pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
         travel_time_s: (!tt.is_empty()).then(|| tt.iter().sum::<f64>() / tt.len() as f64),
         travel_time_worst_s: tt.iter().copied().reduce(f64::max),
         mean_speed: runs.iter().map(|r| r.metrics.mean_speed).sum::<f64>() / n,
-        lane_changes: runs.iter().map(|r| r.metrics.lane_changes as f64).sum::<f64>() / n,
+        lane_changes: runs
+            .iter()
+            .map(|r| r.metrics.lane_changes as f64)
+            .sum::<f64>()
+            / n,
         rms_jerk: runs.iter().map(|r| r.metrics.rms_jerk).sum::<f64>() / n,
         min_gap_m: min_opt(runs.iter().map(|r| r.metrics.min_gap_m)),
         min_ttc_s: min_opt(runs.iter().map(|r| r.metrics.min_ttc_s)),

@@ -160,7 +160,10 @@ mod tests {
         };
         let f5 = Body { accel: -5.0, ..f };
         c.step(2.9, &ego, &[f5, between], &road);
-        assert_eq!(c.max_brake, 5.0, "within 3 s of the ego becoming its leader");
+        assert_eq!(
+            c.max_brake, 5.0,
+            "within 3 s of the ego becoming its leader"
+        );
         assert_eq!(c.hard_events, 1, "still the same braking");
         let f6 = Body { accel: -6.0, ..f };
         c.step(3.5, &ego, &[f6, between], &road);

@@ -113,8 +113,39 @@ pub struct Files {
     pub config: PathBuf,
 }
 
+/// The ego's vehicle as SUMO is told it (also the reference car's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EgoType {
+    /// Length \[m\].
+    pub length: f64,
+    /// Width \[m\].
+    pub width: f64,
+    /// Desired speed \[m/s\].
+    pub desired_speed: f64,
+    /// Highest acceleration \[m/s²\].
+    pub accel: f64,
+    /// Highest planned deceleration \[m/s²\].
+    pub decel: f64,
+    /// Emergency deceleration \[m/s²\].
+    pub emergency_decel: f64,
+}
+
+impl EgoType {
+    /// The planner's vehicle `p` at `desired_speed`.
+    pub fn of(p: &crate::vehicle::VehicleParams, desired_speed: f64) -> Self {
+        Self {
+            length: p.length,
+            width: p.width,
+            desired_speed,
+            accel: p.a_max,
+            decel: -p.a_min,
+            emergency_decel: p.a_brake_max,
+        }
+    }
+}
+
 /// The route file: the types, the ego's route and the flows until `end_s`.
-pub fn routes_xml(h: &Highway, ego: (f64, f64), desired_speed: f64, end_s: f64) -> String {
+pub fn routes_xml(h: &Highway, ego: &EgoType, end_s: f64) -> String {
     let mut s = String::new();
     s.push_str("<routes>\n");
     let _ = writeln!(
@@ -131,18 +162,20 @@ pub fn routes_xml(h: &Highway, ego: (f64, f64), desired_speed: f64, end_s: f64) 
          speedFactor=\"normc(1,0.05,0.9,1.1)\" lcOvertakeRight=\"1\" probability=\"{:.3}\"/>",
         h.truck_share
     );
-    let _ = writeln!(
-        s,
-        "  <vType id=\"{EGO_TYPE}\" vClass=\"passenger\" length=\"{}\" width=\"{}\" \
-         maxSpeed=\"{desired_speed}\" speedFactor=\"1\" color=\"0,0,1\"/>",
-        ego.0, ego.1
-    );
-    let _ = writeln!(
-        s,
-        "  <vType id=\"{REFERENCE_TYPE}\" vClass=\"passenger\" length=\"{}\" width=\"{}\" \
-         maxSpeed=\"{desired_speed}\" speedFactor=\"1\" lcOvertakeRight=\"1\" color=\"1,0,1\"/>",
-        ego.0, ego.1
-    );
+    // The ego and the reference car: the same vehicle (size, desired speed, the planner's
+    // acceleration bounds as SUMO's accel/decel, its emergency braking as emergencyDecel);
+    // SUMO's followers judge their safe speed by the leader's decel.
+    for (id, extra) in [
+        (EGO_TYPE, "sigma=\"0\" color=\"0,0,1\""),
+        (REFERENCE_TYPE, "lcOvertakeRight=\"1\" color=\"1,0,1\""),
+    ] {
+        let _ = writeln!(
+            s,
+            "  <vType id=\"{id}\" vClass=\"passenger\" length=\"{}\" width=\"{}\" \
+             maxSpeed=\"{}\" speedFactor=\"1\" accel=\"{}\" decel=\"{}\" emergencyDecel=\"{}\" {extra}/>",
+            ego.length, ego.width, ego.desired_speed, ego.accel, ego.decel, ego.emergency_decel
+        );
+    }
     let _ = writeln!(s, "  <route id=\"{EGO_ROUTE}\" edges=\"{EDGE}\"/>");
     let rate = h.inflow_per_s();
     if rate > 0.0 {
@@ -177,8 +210,7 @@ pub fn write_builtin(
     netgenerate: &Path,
     dir: &Path,
     h: &Highway,
-    ego: (f64, f64),
-    desired_speed: f64,
+    ego: &EgoType,
     end_s: f64,
 ) -> Result<Files, SumoError> {
     let file_err = |p: &Path| {
@@ -216,11 +248,8 @@ pub fn write_builtin(
     .map(|s| s.to_string())
     .collect();
     run_tool(netgenerate, &args)?;
-    crate::io::write_atomic(
-        &files.routes,
-        routes_xml(h, ego, desired_speed, end_s).as_bytes(),
-    )
-    .map_err(file_err(&files.routes))?;
+    crate::io::write_atomic(&files.routes, routes_xml(h, ego, end_s).as_bytes())
+        .map_err(file_err(&files.routes))?;
     crate::io::write_atomic(&files.config, config_xml(&files).as_bytes())
         .map_err(file_err(&files.config))?;
     Ok(files)
@@ -236,18 +265,26 @@ mod tests {
         // 12 veh/km/lane × 3 lanes × (0.85·36.1·0.85 + 25·0.15) m/s.
         let v = 0.85 * 0.85 * 130.0 / 3.6 + 0.15 * 25.0;
         assert!((h.inflow_per_s() - 12.0 * 3.0 * v / 1000.0).abs() < 1e-12);
-        let xml = routes_xml(&h, (4.8, 1.875), 33.3, 600.0);
+        let ego = EgoType::of(&crate::vehicle::VehicleParams::default(), 33.3);
+        let xml = routes_xml(&h, &ego, 600.0);
+        assert!(xml.contains("decel=\"2\" emergencyDecel=\"6\""));
         assert!(xml.contains("period=\"exp("));
         assert!(xml.contains("<route id=\"r_ego\" edges=\"A0B0\"/>"));
         let none = Highway {
             density: 0.0,
             ..h.clone()
         };
-        assert!(!routes_xml(&none, (4.8, 1.875), 33.3, 600.0).contains("<flow"));
-        assert!(Highway { density: -1.0, ..h.clone() }
+        assert!(!routes_xml(&none, &ego, 600.0).contains("<flow"));
+        assert!(Highway {
+            density: -1.0,
+            ..h.clone()
+        }
+        .validate()
+        .unwrap_err()
+        .contains("--density = -1"));
+        assert!(Highway { lanes: 0, ..h }
             .validate()
             .unwrap_err()
-            .contains("--density = -1"));
-        assert!(Highway { lanes: 0, ..h }.validate().unwrap_err().contains("--lanes"));
+            .contains("--lanes"));
     }
 }

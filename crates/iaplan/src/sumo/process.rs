@@ -181,6 +181,8 @@ pub struct Sumo {
     /// The port it listens on.
     pub port: u16,
     closed: bool,
+    /// SUMO's version string (from `getVersion`).
+    pub version: String,
 }
 
 /// The last `n` lines of a file (for error messages).
@@ -256,13 +258,21 @@ impl Sumo {
             }
         };
         let conn = Connection::new(stream, read_timeout).map_err(SumoError::Traci)?;
-        Ok(Self {
+        let mut s = Self {
             child,
             log: log.to_path_buf(),
             conn,
             port,
             closed: false,
-        })
+            version: String::new(),
+        };
+        // SUMO loads its input once a client is connected: the first exchange tells whether
+        // it could.
+        match s.conn.version() {
+            Ok((_, v)) => s.version = v,
+            Err(e) => return Err(s.explain(e, "while loading its input")),
+        }
+        Ok(s)
     }
 
     /// Turns a TraCI error into the clearer "SUMO exited" when the process has ended.

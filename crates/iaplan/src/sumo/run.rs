@@ -182,6 +182,10 @@ pub struct EgoCheck {
     pub plan: (f64, f64),
     /// The ego was re-placed against the ghost before this step.
     pub replaced: bool,
+    /// The speed SUMO reports for the ego \[m/s\].
+    pub sumo_speed: f64,
+    /// The speed of the plan \[m/s\].
+    pub plan_speed: f64,
 }
 
 /// What an episode produced.
@@ -262,12 +266,15 @@ pub fn angle_from_heading(h: f64, frame: &Frame) -> f64 {
     (90.0 - (h + frame.heading()).to_degrees()).rem_euclid(360.0)
 }
 
+/// One lane as SUMO gives it: id, shape, width.
+pub type LaneShape = (String, Vec<(f64, f64)>, f64);
+
 /// The road of an edge from its lanes' shapes: straight and parallel, else an error naming
 /// the lane.
-pub fn road_from_lanes(
-    shapes: &[(String, Vec<(f64, f64)>, f64)],
-) -> Result<(Frame, Road, f64), String> {
-    let (id0, s0, w0) = shapes.first().ok_or("the route's first edge has no lanes")?;
+pub fn road_from_lanes(shapes: &[LaneShape]) -> Result<(Frame, Road, f64), String> {
+    let (id0, s0, w0) = shapes
+        .first()
+        .ok_or("the route's first edge has no lanes")?;
     if s0.len() < 2 {
         return Err(format!("lane {id0}: its shape has fewer than 2 points"));
     }
@@ -531,8 +538,8 @@ pub fn replacement_commands(
     }];
     let (lane_s, pos_s, speed_s) = (
         lane.to_string(),
-        format!("{front_pos:.3}"),
-        format!("{:.3}", speed.max(0.0)),
+        format!("{front_pos}"),
+        format!("{}", speed.max(0.0)),
     );
     cmds.push(traci::add_vehicle(
         id,
@@ -572,9 +579,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
         source: e,
     })?;
     let p = &opts.vehicle;
-    let warmup = opts
-        .warmup_s
-        .unwrap_or(opts.highway.length_m / 25.0 + 20.0);
+    let warmup = opts.warmup_s.unwrap_or(opts.highway.length_m / 25.0 + 20.0);
     let (config, route_edges, vtype) = match &opts.config {
         Some(c) => {
             if !c.is_file() {
@@ -598,8 +603,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
                 &netgen,
                 dir,
                 &opts.highway,
-                (p.length, p.width),
-                opts.desired_speed,
+                &network::EgoType::of(p, opts.desired_speed),
                 end,
             )?;
             let t = match opts.driver {
@@ -710,8 +714,7 @@ pub fn run_episode(
     progress: &mut dyn FnMut(f64),
 ) -> Result<SumoRun, SumoRunError> {
     let mut ep = setup(opts)?;
-    let version = ep.sumo.conn.version();
-    let (_api, sumo_version) = ep.traci(version, "asking the version")?;
+    let sumo_version = ep.sumo.version.clone();
     let p = opts.vehicle;
     let vtype = ep.vtype.clone();
     ep.insert(&vtype)?;
@@ -773,14 +776,16 @@ pub fn run_episode(
             x = Some(state_from(&ego_seen.rect, ego_seen.speed, &p));
         }
         if let Some(pr) = planned {
-            let e = ((ego_seen.rect.cx - pr.cx).powi(2) + (ego_seen.rect.cy - pr.cy).powi(2))
-                .sqrt();
+            let e =
+                ((ego_seen.rect.cx - pr.cx).powi(2) + (ego_seen.rect.cy - pr.cy).powi(2)).sqrt();
             max_err = max_err.max(e);
             checks.push(EgoCheck {
                 t,
                 sumo: (ego_seen.rect.cx, ego_seen.rect.cy),
                 plan: (pr.cx, pr.cy),
                 replaced,
+                sumo_speed: ego_seen.speed,
+                plan_speed: x.map_or(f64::NAN, |xs| xs[vehicle::VX]),
             });
         }
         let cars: Vec<Car> = others
@@ -852,13 +857,12 @@ pub fn run_episode(
                 requests.push_str(&serde_json::to_string(&req).expect("a request serialises"));
                 requests.push('\n');
             }
-            let (_resp, plan) =
-                service
-                    .handle_with_plan(&req)
-                    .map_err(|e| SumoRunError::Plan {
-                        t,
-                        message: e.to_string(),
-                    })?;
+            let (_resp, plan) = service
+                .handle_with_plan(&req)
+                .map_err(|e| SumoRunError::Plan {
+                    t,
+                    message: e.to_string(),
+                })?;
             let failed = plan.solver.is_some_and(|r| !r.status.is_usable());
             metrics.plan(
                 plan.timings.total_ms,
@@ -1006,16 +1010,18 @@ pub fn write_outputs(run: &SumoRun, dir: &Path) -> Result<(), SumoError> {
     let json = serde_json::to_string_pretty(&run.summary).expect("summary serialises");
     crate::io::write_atomic(&sp, json.as_bytes()).map_err(file(&sp))?;
     let cp = dir.join("ego_check.csv");
-    let mut s = String::from("t,sumo_x,sumo_y,plan_x,plan_y,replaced\n");
+    let mut s = String::from("t,sumo_x,sumo_y,plan_x,plan_y,replaced,sumo_speed,plan_speed\n");
     for c in &run.checks {
         s.push_str(&format!(
-            "{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             (c.t * 1e6).round() / 1e6,
             c.sumo.0,
             c.sumo.1,
             c.plan.0,
             c.plan.1,
-            u8::from(c.replaced)
+            u8::from(c.replaced),
+            c.sumo_speed,
+            c.plan_speed
         ));
     }
     crate::io::write_atomic(&cp, s.as_bytes()).map_err(file(&cp))?;

@@ -172,7 +172,9 @@ impl Value {
         match self {
             Value::Double(v) => Ok(*v),
             Value::Int(v) => Ok(f64::from(*v)),
-            other => Err(TraciError::Protocol(format!("expected a double, got {other:?}"))),
+            other => Err(TraciError::Protocol(format!(
+                "expected a double, got {other:?}"
+            ))),
         }
     }
 
@@ -182,7 +184,9 @@ impl Value {
             Value::Int(v) => Ok(*v),
             Value::UByte(v) => Ok(i32::from(*v)),
             Value::Byte(v) => Ok(i32::from(*v)),
-            other => Err(TraciError::Protocol(format!("expected an integer, got {other:?}"))),
+            other => Err(TraciError::Protocol(format!(
+                "expected an integer, got {other:?}"
+            ))),
         }
     }
 
@@ -190,7 +194,9 @@ impl Value {
     pub fn as_str(&self) -> Result<&str, TraciError> {
         match self {
             Value::Str(s) => Ok(s),
-            other => Err(TraciError::Protocol(format!("expected a string, got {other:?}"))),
+            other => Err(TraciError::Protocol(format!(
+                "expected a string, got {other:?}"
+            ))),
         }
     }
 
@@ -198,7 +204,9 @@ impl Value {
     pub fn as_pos(&self) -> Result<(f64, f64), TraciError> {
         match self {
             Value::Pos2(x, y) | Value::Pos3(x, y, _) => Ok((*x, *y)),
-            other => Err(TraciError::Protocol(format!("expected a position, got {other:?}"))),
+            other => Err(TraciError::Protocol(format!(
+                "expected a position, got {other:?}"
+            ))),
         }
     }
 }
@@ -430,7 +438,9 @@ impl<'a> Reader<'a> {
             (short, 1)
         };
         if len < header + 1 {
-            return Err(TraciError::Protocol(format!("command length {len} too short")));
+            return Err(TraciError::Protocol(format!(
+                "command length {len} too short"
+            )));
         }
         let id = self.u8()?;
         Ok((id, len - header - 1))
@@ -542,35 +552,30 @@ pub struct Collision {
     pub lane: String,
 }
 
-/// The collision list from its typed value.
-pub fn parse_collisions(v: &Value) -> Result<Vec<Collision>, TraciError> {
-    let Value::Compound(items) = v else {
+/// Reads the collision list (a compound: its item count, an integer `n`, then `n` times
+/// collider, victim, their types, their speeds, the collision type, the lane and the position,
+/// each typed).
+pub fn read_collisions(r: &mut Reader<'_>) -> Result<Vec<Collision>, TraciError> {
+    let ty = r.u8()?;
+    if ty != TYPE_COMPOUND {
         return Err(TraciError::Protocol(format!(
-            "collisions: expected a compound, got {v:?}"
+            "collisions: type 0x{ty:02x}, expected a compound"
         )));
-    };
-    let n = items
-        .first()
-        .ok_or_else(|| TraciError::Protocol("collisions: empty compound".into()))?
-        .as_i32()?;
+    }
+    let _items = r.i32()?;
+    let n = r.value()?.as_i32()?;
     let n = usize::try_from(n).map_err(|_| TraciError::Protocol("collisions: negative".into()))?;
-    if n == 0 {
-        return Ok(Vec::new());
-    }
-    let per = (items.len() - 1) / n;
-    if per < 8 || (items.len() - 1) % n != 0 {
-        return Err(TraciError::Protocol(format!(
-            "collisions: {} values for {n} collisions",
-            items.len() - 1
-        )));
-    }
     let mut out = Vec::with_capacity(n);
-    for c in items[1..].chunks(per) {
+    for _ in 0..n {
+        let mut v = Vec::with_capacity(9);
+        for _ in 0..9 {
+            v.push(r.value()?);
+        }
         out.push(Collision {
-            collider: c[0].as_str()?.to_owned(),
-            victim: c[1].as_str()?.to_owned(),
-            kind: c[6].as_str()?.to_owned(),
-            lane: c[7].as_str()?.to_owned(),
+            collider: v[0].as_str()?.to_owned(),
+            victim: v[1].as_str()?.to_owned(),
+            kind: v[6].as_str()?.to_owned(),
+            lane: v[7].as_str()?.to_owned(),
         });
     }
     Ok(out)
@@ -877,7 +882,18 @@ impl Connection {
 
     /// The collisions of the last step.
     pub fn collisions(&mut self) -> Result<Vec<Collision>, TraciError> {
-        parse_collisions(&self.sim_var(VAR_COLLISIONS)?)
+        let mut w = Writer::new();
+        w.u8(VAR_COLLISIONS).string("");
+        let body = self.exchange(&[Command {
+            id: CMD_GET_SIM_VARIABLE,
+            content: w.buf,
+        }])?;
+        let mut r = Reader::new(&body);
+        r.status(CMD_GET_SIM_VARIABLE)?;
+        let _ = r.command_header()?;
+        let _var = r.u8()?;
+        let _obj = r.string()?;
+        read_collisions(&mut r)
     }
 
     /// A lane's shape.
@@ -931,10 +947,7 @@ mod tests {
         };
         let m = encode_message(std::slice::from_ref(&c));
         // 4 (message length) + 1 (command length) + 1 (id) + 8 (double).
-        assert_eq!(
-            m,
-            vec![0, 0, 0, 14, 10, 0x02, 0x3f, 0xf8, 0, 0, 0, 0, 0, 0]
-        );
+        assert_eq!(m, vec![0, 0, 0, 14, 10, 0x02, 0x3f, 0xf8, 0, 0, 0, 0, 0, 0]);
         let long = Command {
             id: 0xc4,
             content: vec![7; 300],
@@ -1057,15 +1070,19 @@ mod tests {
         );
         assert!(c.objects[1].get(VAR_ANGLE).is_err());
 
+        // The item count of the compound is not 1 + 9n in SUMO 1.28: it is not relied on.
         let mut w = Writer::new();
-        w.compound(10).typed_i32(1);
+        w.compound(5).typed_i32(1);
         for s in ["a", "b", "t1", "t2"] {
             w.typed_string(s);
         }
         w.typed_f64(20.0).typed_f64(10.0);
-        w.typed_string("collision").typed_string("E_0").typed_f64(55.0);
-        let v = Reader::new(&w.buf).value().unwrap();
-        let cs = parse_collisions(&v).unwrap();
+        w.typed_string("collision")
+            .typed_string("E_0")
+            .typed_f64(55.0);
+        let mut r = Reader::new(&w.buf);
+        let cs = read_collisions(&mut r).unwrap();
+        assert_eq!(r.remaining(), 0);
         assert_eq!(
             cs,
             vec![Collision {
@@ -1077,7 +1094,11 @@ mod tests {
         );
         let mut w = Writer::new();
         w.compound(1).typed_i32(0);
-        let v = Reader::new(&w.buf).value().unwrap();
-        assert!(parse_collisions(&v).unwrap().is_empty());
+        assert!(read_collisions(&mut Reader::new(&w.buf))
+            .unwrap()
+            .is_empty());
+        let mut w = Writer::new();
+        w.typed_i32(0);
+        assert!(read_collisions(&mut Reader::new(&w.buf)).is_err());
     }
 }
