@@ -14,7 +14,17 @@ if ! command -v "$python" >/dev/null 2>&1; then
   exit 1
 fi
 if [ ! -x "$venv/bin/python" ]; then
-  "$python" -m venv "$venv"
+  if ! "$python" -m venv "$venv"; then
+    # Debian's python3 needs python3-venv for `-m venv`.
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+      apt-get update -qq && apt-get install -y -qq python3-venv
+      rm -rf "$venv"
+      "$python" -m venv "$venv"
+    else
+      echo "error: cannot create a virtual environment; install python3-venv" >&2
+      exit 1
+    fi
+  fi
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-sumo==$version"
 # The wheel puts the binaries under the package's data directory; locate them.

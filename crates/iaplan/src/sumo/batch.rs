@@ -167,7 +167,8 @@ pub fn table(aggs: &[DriverAggregate]) -> String {
     for a in aggs {
         let name = match a.driver {
             Driver::Ia => "IA planner",
-            Driver::Sumo => "SUMO car (Krauss, LC2013)",
+            Driver::Sumo => "SUMO car (Krauss, LC2013), the ego's limits",
+            Driver::SumoDefault => "SUMO car (Krauss, LC2013), SUMO's default limits",
         };
         s.push_str(&format!(
             "| {name} | {} / {} | {} / {} | {} / {} | {:.1} | {:.1} | {} | {} | {:.2} | {} | {:.2} | {} | {} |\n",
@@ -219,8 +220,9 @@ pub struct SumoArgs {
     /// A batch over seeds `A..B` (half-open), both drivers, with the aggregate table.
     #[arg(long)]
     pub seeds: Option<String>,
-    /// Who drives one run: `ia` (the planner) or `sumo` (SUMO's own car, the reference).
-    #[arg(long, default_value = "ia", value_parser = ["ia", "sumo"])]
+    /// Who drives one run: `ia` (the planner), `sumo` (SUMO's own car with the ego's
+    /// acceleration bounds, the reference) or `sumo-default` (SUMO's default passenger limits).
+    #[arg(long, default_value = "ia", value_parser = ["ia", "sumo", "sumo-default"])]
     pub driver: String,
     /// Longest episode after the ego's insertion [s].
     #[arg(long, default_value_t = 300.0)]
@@ -243,6 +245,13 @@ pub struct SumoArgs {
     /// Print one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// The gap the planner's lane search keeps between the ego's rear bumper and a car behind
+    /// it in another lane [m] (default: the planner's).
+    #[arg(long)]
+    pub rear_gap: Option<f64>,
+    /// In a batch, drive only the IA planner (no reference rows).
+    #[arg(long)]
+    pub ia_only: bool,
     /// Also write every planning request to requests.jsonl (replayable with `iaplan serve`).
     #[arg(long)]
     pub write_requests: bool,
@@ -250,7 +259,15 @@ pub struct SumoArgs {
 
 /// Runs `iaplan sumo`; returns what to print.
 pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
+    let mut planner = crate::planner::PlannerSettings::default();
+    if let Some(g) = a.rear_gap {
+        if !(g.is_finite() && (0.0..=200.0).contains(&g)) {
+            anyhow::bail!("invalid --rear-gap = {g}: must lie in [0, 200] m");
+        }
+        planner.xt.behind_gap = g;
+    }
     let opts = SumoOptions {
+        planner,
         sumo: a.sumo.clone(),
         port: a.port,
         config: a.config.clone(),
@@ -260,10 +277,10 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
             ..Highway::default()
         },
         seed: a.seed,
-        driver: if a.driver == "sumo" {
-            Driver::Sumo
-        } else {
-            Driver::Ia
+        driver: match a.driver.as_str() {
+            "sumo" => Driver::Sumo,
+            "sumo-default" => Driver::SumoDefault,
+            _ => Driver::Ia,
         },
         warmup_s: a.warmup,
         duration_s: a.duration,
@@ -312,7 +329,12 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
     let seeds = parse_seeds(seeds).map_err(anyhow::Error::msg)?;
     let mut aggs = Vec::new();
     let mut per_seed = Vec::new();
-    for driver in [Driver::Ia, Driver::Sumo] {
+    let drivers: &[Driver] = if a.ia_only {
+        &[Driver::Ia]
+    } else {
+        &[Driver::Ia, Driver::Sumo, Driver::SumoDefault]
+    };
+    for &driver in drivers {
         let label = driver.as_str();
         let runs = run_seeds(&opts, driver, seeds.clone(), a.jobs, true, &|d, n| {
             if !a.json {
@@ -367,16 +389,17 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
         "SUMO co-simulation, seeds {}..{} (density {} veh/km/lane):\n\n{table}\n",
         seeds.start, seeds.end, a.density
     );
-    for (ia, sumo) in per_seed
-        .iter()
-        .filter(|r| r.driver == Driver::Ia)
-        .zip(per_seed.iter().filter(|r| r.driver == Driver::Sumo))
+    let of = |d: Driver| per_seed.iter().filter(move |r| r.driver == d);
+    for ((ia, sumo), sd) in of(Driver::Ia)
+        .zip(of(Driver::Sumo))
+        .zip(of(Driver::SumoDefault))
     {
         s.push_str(&format!(
-            "  seed {:>3}: IA {} s, SUMO car {} s; IA collisions {}/{}, follower brake {:.2} m/s²\n",
+            "  seed {:>3}: IA {} s, SUMO car {} s (default limits {} s); IA collisions {}/{}, follower brake {:.2} m/s²\n",
             ia.metrics.seed,
             f(ia.metrics.travel_time_s, 1),
             f(sumo.metrics.travel_time_s, 1),
+            f(sd.metrics.travel_time_s, 1),
             ia.metrics.collisions,
             ia.sumo_collisions,
             ia.max_follower_brake_mps2

@@ -28,6 +28,8 @@ pub const EGO_ROUTE: &str = "r_ego";
 pub const EGO_TYPE: &str = "ego";
 /// The SUMO-driven reference car's vehicle type id.
 pub const REFERENCE_TYPE: &str = "reference";
+/// The reference car with SUMO's default passenger acceleration and deceleration.
+pub const REFERENCE_DEFAULT_TYPE: &str = "reference_default";
 
 /// The built-in highway and its traffic.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,8 +122,11 @@ pub struct EgoType {
     pub length: f64,
     /// Width \[m\].
     pub width: f64,
-    /// Desired speed \[m/s\].
+    /// Desired speed \[m/s\] (the reference car's maximum speed).
     pub desired_speed: f64,
+    /// The planner's highest speed \[m/s\] (the ego's maximum speed in SUMO, which does not
+    /// drive it).
+    pub max_speed: f64,
     /// Highest acceleration \[m/s²\].
     pub accel: f64,
     /// Highest planned deceleration \[m/s²\].
@@ -137,6 +142,7 @@ impl EgoType {
             length: p.length,
             width: p.width,
             desired_speed,
+            max_speed: p.vx_max,
             accel: p.a_max,
             decel: -p.a_min,
             emergency_decel: p.a_brake_max,
@@ -165,17 +171,27 @@ pub fn routes_xml(h: &Highway, ego: &EgoType, end_s: f64) -> String {
     // The ego and the reference car: the same vehicle (size, desired speed, the planner's
     // acceleration bounds as SUMO's accel/decel, its emergency braking as emergencyDecel);
     // SUMO's followers judge their safe speed by the leader's decel.
-    for (id, extra) in [
-        (EGO_TYPE, "sigma=\"0\" color=\"0,0,1\""),
-        (REFERENCE_TYPE, "lcOvertakeRight=\"1\" color=\"1,0,1\""),
+    for (id, vmax, extra) in [
+        (EGO_TYPE, ego.max_speed, "sigma=\"0\" color=\"0,0,1\""),
+        (
+            REFERENCE_TYPE,
+            ego.desired_speed,
+            "lcOvertakeRight=\"1\" color=\"1,0,1\"",
+        ),
     ] {
         let _ = writeln!(
             s,
             "  <vType id=\"{id}\" vClass=\"passenger\" length=\"{}\" width=\"{}\" \
-             maxSpeed=\"{}\" speedFactor=\"1\" accel=\"{}\" decel=\"{}\" emergencyDecel=\"{}\" {extra}/>",
-            ego.length, ego.width, ego.desired_speed, ego.accel, ego.decel, ego.emergency_decel
+             maxSpeed=\"{vmax}\" speedFactor=\"1\" accel=\"{}\" decel=\"{}\" emergencyDecel=\"{}\" {extra}/>",
+            ego.length, ego.width, ego.accel, ego.decel, ego.emergency_decel
         );
     }
+    let _ = writeln!(
+        s,
+        "  <vType id=\"{REFERENCE_DEFAULT_TYPE}\" vClass=\"passenger\" length=\"{}\" width=\"{}\" \
+         maxSpeed=\"{}\" speedFactor=\"1\" lcOvertakeRight=\"1\" color=\"1,0,1\"/>",
+        ego.length, ego.width, ego.desired_speed
+    );
     let _ = writeln!(s, "  <route id=\"{EGO_ROUTE}\" edges=\"{EDGE}\"/>");
     let rate = h.inflow_per_s();
     if rate > 0.0 {

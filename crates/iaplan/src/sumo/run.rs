@@ -25,8 +25,9 @@
 //! modes and context subscription restored; the trace does not see the difference.
 //!
 //! With [`Driver::Sumo`], the same route is driven by a SUMO car (type `reference`: the ego's
-//! size and desired speed, SUMO's Krauss and LC2013), inserted the same way at the same time,
-//! and measured with the same metrics.
+//! size, desired speed and acceleration bounds, SUMO's Krauss and LC2013), inserted the same
+//! way at the same time, and measured with the same metrics; [`Driver::SumoDefault`] is the
+//! same car with SUMO's default passenger acceleration and deceleration (2.6 and 4.5 m/s²).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -65,8 +66,12 @@ pub const EGO_ID: &str = "ego";
 pub enum Driver {
     /// Our planner.
     Ia,
-    /// SUMO's own car following and lane changing (the reference).
+    /// SUMO's own car following and lane changing (the reference), with the ego's size,
+    /// desired speed and acceleration bounds.
     Sumo,
+    /// The same with SUMO's default passenger car's acceleration (2.6 m/s²) and deceleration
+    /// (4.5 m/s²).
+    SumoDefault,
 }
 
 impl Driver {
@@ -75,6 +80,7 @@ impl Driver {
         match self {
             Driver::Ia => "ia",
             Driver::Sumo => "sumo",
+            Driver::SumoDefault => "sumo-default",
         }
     }
 }
@@ -609,6 +615,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
             let t = match opts.driver {
                 Driver::Ia => network::EGO_TYPE,
                 Driver::Sumo => network::REFERENCE_TYPE,
+                Driver::SumoDefault => network::REFERENCE_DEFAULT_TYPE,
             };
             (files.config, vec![network::EDGE.to_string()], t.to_string())
         }
@@ -886,7 +893,7 @@ pub fn run_episode(
             if opts.keep_plans {
                 plans.push(plan);
             }
-        } else if opts.driver == Driver::Sumo {
+        } else if opts.driver != Driver::Ia {
             a_cmd = ego_seen.accel;
             metrics.control(a_cmd, 0.0, STEP_S);
         }
