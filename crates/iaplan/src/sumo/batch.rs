@@ -94,7 +94,7 @@ pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
             .map(|r| r.max_follower_brake_mps2)
             .fold(0.0, f64::max),
         hard_brake_events: runs.iter().map(|r| r.hard_brake_events).sum(),
-        plan_p50_ms: ia.then(|| crate::bench::percentile(&p50, 0.5)),
+        plan_p50_ms: ia.then(|| crate::stats::percentile(&p50, 0.5)),
         plan_p99_ms: ia.then(|| {
             runs.iter()
                 .map(|r| r.metrics.plan_p99_ms)

@@ -24,8 +24,10 @@ use super::process::{run_tool, SumoError};
 pub const EDGE: &str = "A0B0";
 /// The ego's route id (in the route file).
 pub const EGO_ROUTE: &str = "r_ego";
-/// The ego's vehicle type id.
+/// The ego's vehicle type id (at its insertion, like the reference car).
 pub const EGO_TYPE: &str = "ego";
+/// The ego's vehicle type once the planner drives it: the planner's top speed.
+pub const EGO_CONTROLLED_TYPE: &str = "ego_controlled";
 /// The SUMO-driven reference car's vehicle type id.
 pub const REFERENCE_TYPE: &str = "reference";
 /// The reference car with SUMO's default passenger acceleration and deceleration.
@@ -122,10 +124,10 @@ pub struct EgoType {
     pub length: f64,
     /// Width \[m\].
     pub width: f64,
-    /// Desired speed \[m/s\] (the reference car's maximum speed).
+    /// Desired speed \[m/s\] (the maximum speed of the type, so that the ego and the
+    /// reference car are inserted alike; the ego's is raised once it is controlled).
     pub desired_speed: f64,
-    /// The planner's highest speed \[m/s\] (the ego's maximum speed in SUMO, which does not
-    /// drive it).
+    /// The planner's top speed \[m/s\].
     pub max_speed: f64,
     /// Highest acceleration \[m/s²\].
     pub accel: f64,
@@ -172,7 +174,12 @@ pub fn routes_xml(h: &Highway, ego: &EgoType, end_s: f64) -> String {
     // acceleration bounds as SUMO's accel/decel, its emergency braking as emergencyDecel);
     // SUMO's followers judge their safe speed by the leader's decel.
     for (id, vmax, extra) in [
-        (EGO_TYPE, ego.max_speed, "sigma=\"0\" color=\"0,0,1\""),
+        (EGO_TYPE, ego.desired_speed, "sigma=\"0\" color=\"0,0,1\""),
+        (
+            EGO_CONTROLLED_TYPE,
+            ego.max_speed,
+            "sigma=\"0\" color=\"0,0,1\"",
+        ),
         (
             REFERENCE_TYPE,
             ego.desired_speed,

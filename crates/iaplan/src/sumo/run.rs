@@ -407,6 +407,7 @@ struct Episode {
     route_id: String,
     vtype: String,
     road_length: f64,
+    depart_speed_max: f64,
 }
 
 impl Episode {
@@ -489,11 +490,26 @@ impl Episode {
         ]
     }
 
-    fn take_control(&mut self) -> Result<(), SumoRunError> {
-        let r = self.sumo.conn.set(&[
+    fn take_control(&mut self, vx_max: f64) -> Result<(), SumoRunError> {
+        let mut cmds = vec![
             traci::set_vehicle_i32(traci::VAR_SPEEDSETMODE, EGO_ID, 0),
             traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, EGO_ID, 0),
-        ]);
+            traci::set_vehicle_f64(traci::VAR_MAXSPEED, EGO_ID, vx_max),
+        ];
+        if self.vtype == network::EGO_TYPE {
+            // From now on (re-placements too) the type of the planner's top speed.
+            let mut w = traci::Writer::new();
+            w.u8(traci::VAR_TYPE)
+                .string(EGO_ID)
+                .typed_string(network::EGO_CONTROLLED_TYPE);
+            cmds.push(traci::Command {
+                id: traci::CMD_SET_VEHICLE_VARIABLE,
+                content: w.buf,
+            });
+            self.vtype = network::EGO_CONTROLLED_TYPE.into();
+            self.depart_speed_max = vx_max;
+        }
+        let r = self.sumo.conn.set(&cmds);
         self.traci(r, "taking control of the ego")
     }
 
@@ -509,14 +525,20 @@ impl Episode {
     fn replace(&mut self, x: &State, p: &VehicleParams, lane: usize) -> Result<(), SumoRunError> {
         let r = Rect::ego(p, x);
         let front_x = r.cx + 0.5 * r.length * r.heading.cos();
+        let mut moves = vec![traci::set_vehicle_f64(
+            traci::VAR_MAXSPEED,
+            EGO_ID,
+            p.vx_max,
+        )];
+        moves.extend(self.control_commands(x, p));
         let cmds = replacement_commands(
             EGO_ID,
             &self.route_id.clone(),
             &self.vtype.clone(),
             lane,
             front_x.max(r.length),
-            x[vehicle::VX],
-            self.control_commands(x, p),
+            x[vehicle::VX].min(self.depart_speed_max),
+            moves,
         );
         let r = self.sumo.conn.set(&cmds);
         self.traci(r, "re-placing the ego")
@@ -524,9 +546,9 @@ impl Episode {
 }
 
 /// The commands that re-place a vehicle moved by `moveToXY` (the ghost workaround): remove
-/// it, add it again on `lane` at `front_pos` along its route with `speed`, move it with
-/// `moves` (its `moveToXY` and speed), and turn SUMO's speed checks and lane changes off
-/// again. Its subscriptions must be renewed after the next step.
+/// it, add it again on `lane` at `front_pos` along its route with `speed` (at most its type's
+/// maximum), move it with `moves` (its maximum speed, `moveToXY` and speed), and turn SUMO's
+/// speed checks and lane changes off again. Its subscriptions must be renewed after the next step.
 pub fn replacement_commands(
     id: &str,
     route: &str,
@@ -664,6 +686,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
         route_id: network::EGO_ROUTE.into(),
         vtype,
         road_length: 0.0,
+        depart_speed_max: opts.desired_speed,
     };
     let r = ep.sumo.conn.set_order(1);
     ep.traci(r, "setting the client order")?;
@@ -727,7 +750,7 @@ pub fn run_episode(
     ep.insert(&vtype)?;
     let t0 = ep.sim_time()?;
     if opts.driver == Driver::Ia {
-        ep.take_control()?;
+        ep.take_control(p.vx_max)?;
     }
     let mut ctx = ep.subscribe()?;
     let end_x = opts.end_x.unwrap_or(ep.road_length - 50.0);

@@ -52,6 +52,8 @@ pub const VAR_ANGLE: u8 = 0x43;
 pub const VAR_LENGTH: u8 = 0x44;
 /// Variable: width \[m\].
 pub const VAR_WIDTH: u8 = 0x4d;
+/// Variable: vehicle type id.
+pub const VAR_TYPE: u8 = 0x4f;
 /// Variable: shape (lanes).
 pub const VAR_SHAPE: u8 = 0x4e;
 /// Variable: edge id.
