@@ -19,6 +19,7 @@ pub mod scene;
 pub mod service;
 pub mod sim;
 pub mod stats;
+pub mod sumo;
 pub mod tracking;
 pub mod vehicle;
 
