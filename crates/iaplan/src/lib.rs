@@ -15,6 +15,9 @@ pub mod replay;
 pub mod scene;
 pub mod service;
 pub mod sim;
+/// Declared here until `sim/mod.rs` lists it.
+#[path = "sim/external.rs"]
+pub mod sim_external;
 pub mod tracking;
 pub mod vehicle;
 
