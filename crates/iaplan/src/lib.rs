@@ -16,6 +16,9 @@ pub mod scene;
 pub mod service;
 pub mod sim;
 /// Declared here until `sim/mod.rs` lists it.
+#[path = "sim/courtesy.rs"]
+pub mod sim_courtesy;
+/// Declared here until `sim/mod.rs` lists it.
 #[path = "sim/external.rs"]
 pub mod sim_external;
 pub mod tracking;
