@@ -21,6 +21,9 @@ pub mod sim_courtesy;
 /// Declared here until `sim/mod.rs` lists it.
 #[path = "sim/external.rs"]
 pub mod sim_external;
+/// Declared here until `sim/mod.rs` lists it.
+#[path = "sim/traffic_model.rs"]
+pub mod sim_traffic_model;
 pub mod tracking;
 pub mod vehicle;
 
