@@ -29,7 +29,8 @@ response's `peer.settings`, so a table can name it.
 
 The response holds SPEC §10's fields (`status`, `target_lane`, `trajectory`, `solve_ms`) with
 the trajectory at the package's own 0.1 s sampling (51 points over 5 s; its acceleration is
-continuous, so interpolating between points drives what was planned), plus `core_ms` (the
+continuous, so interpolating between points drives what was planned, and the response says
+so with `accel_continuous: true`), plus `core_ms` (the
 package's own timing of its planner, `stats.time_ms`), `step_ms` (the whole
 `LocalPlanner.step`: corridor, stitching, planner, fail-safes), `fallback` when the package
 fell back, and `peer` (package, version, planner, changed settings). `solve_ms` is the
@@ -285,6 +286,7 @@ class Adapter:
             "core_ms": float(out.stats.time_ms),
             "step_ms": step_ms,
             "current_lane": current,
+            "accel_continuous": True,
             "peer": self.peer,
         }
         if fell_back:

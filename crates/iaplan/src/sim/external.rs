@@ -6,8 +6,10 @@
 //!
 //! The returned trajectory (rectangle centres, heading, speed, acceleration and steering at
 //! times relative to the request) is resampled onto a uniform grid of
-//! [`ExternalSettings::sample_dt`] and turned into the CG states and held inputs that the
-//! tracker follows, exactly as it follows our own plans. A response that is late, not JSON,
+//! [`ExternalSettings::sample_dt`] (acceleration held from each point, as SPEC §10 says; a
+//! response with `"accel_continuous": true` is resampled at [`ExternalSettings::continuous_dt`]
+//! with the acceleration interpolated between points) and turned into the CG states and held
+//! inputs that the tracker follows, exactly as it follows our own plans. A response that is late, not JSON,
 //! an `{"error": …}`, a `fallback` without a trajectory, or a trajectory that is unusable
 //! (fewer than two points, times not starting at 0 or not increasing, non-finite values,
 //! shorter than [`ExternalSettings::min_horizon_s`]) is a *planner failure*: the cycle returns
@@ -46,6 +48,11 @@ pub struct ExternalSettings {
     pub timeout: Duration,
     /// Spacing of the grid the trajectory is resampled to \[s\]. Default 0.1.
     pub sample_dt: f64,
+    /// Spacing used instead when the response says its acceleration is continuous
+    /// (`"accel_continuous": true`): the acceleration is then interpolated linearly between
+    /// the points, so the tracker drives what was planned \[s\]. Default 0.01 (the control
+    /// step).
+    pub continuous_dt: f64,
     /// A usable trajectory spans at least this long \[s\]. Default 1.
     pub min_horizon_s: f64,
     /// After a failure the last good trajectory is kept while it still reaches this far
@@ -62,6 +69,7 @@ impl ExternalSettings {
             command: command.into(),
             timeout: Duration::from_secs(1),
             sample_dt: 0.1,
+            continuous_dt: 0.01,
             min_horizon_s: 1.0,
             keep_last_s: 1.0,
             fallback: FallbackSettings::default(),
@@ -144,6 +152,8 @@ struct ResponseMsg {
     core_ms: Option<f64>,
     #[serde(default)]
     peer: Option<Value>,
+    #[serde(default)]
+    accel_continuous: bool,
 }
 
 /// The client of one external planner process (one per run).
@@ -189,6 +199,13 @@ impl ExternalPlanner {
             return Err(bad(
                 "external.sample_dt",
                 settings.sample_dt,
+                "must be positive",
+            ));
+        }
+        if !(settings.continuous_dt.is_finite() && settings.continuous_dt > 0.0) {
+            return Err(bad(
+                "external.continuous_dt",
+                settings.continuous_dt,
                 "must be positive",
             ));
         }
@@ -429,7 +446,12 @@ impl ExternalPlanner {
                 "target_lane = {l}: the road has {n_lanes} lanes"
             )));
         }
-        let (states, inputs) = resample(&self.params, pts, self.settings.sample_dt);
+        let dt = if r.accel_continuous {
+            self.settings.continuous_dt
+        } else {
+            self.settings.sample_dt
+        };
+        let (states, inputs) = resample(&self.params, pts, dt, r.accel_continuous);
         let target_lane = r
             .target_lane
             .unwrap_or_else(|| sc.road.nearest_lane(states[states.len() - 1][vehicle::Y]));
@@ -440,7 +462,7 @@ impl ExternalPlanner {
         };
         Ok(Plan {
             t: sc.t,
-            dt: self.settings.sample_dt,
+            dt,
             states,
             inputs,
             target_lane,
@@ -520,6 +542,12 @@ impl ExternalPlanner {
     }
 }
 
+impl crate::sim::run::MotionPlanner for ExternalPlanner {
+    fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        ExternalPlanner::plan(self, sc)
+    }
+}
+
 impl Drop for ExternalPlanner {
     fn drop(&mut self) {
         // Closing stdin ends a well-behaved service; one that does not stop is killed.
@@ -577,9 +605,14 @@ fn wrap(a: f64) -> f64 {
 
 /// CG states and held inputs on a uniform grid of `dt` from the points (rectangle centres):
 /// position, heading, speed and steering interpolated linearly, the acceleration held from
-/// the point at or before each grid time; yaw rate from the steering (kinematic), no lateral
-/// speed.
-fn resample(p: &VehicleParams, pts: &[PointMsg], dt: f64) -> (Vec<State>, Vec<Input>) {
+/// the point at or before each grid time (or, when `continuous`, interpolated linearly too);
+/// yaw rate from the steering (kinematic), no lateral speed.
+fn resample(
+    p: &VehicleParams,
+    pts: &[PointMsg],
+    dt: f64,
+    continuous: bool,
+) -> (Vec<State>, Vec<Input>) {
     let span = pts[pts.len() - 1].t;
     let m = ((span / dt) + 1e-9).floor() as usize;
     let off = ego_centre_offset(p);
@@ -612,7 +645,13 @@ fn resample(p: &VehicleParams, pts: &[PointMsg], dt: f64) -> (Vec<State>, Vec<In
         x[vehicle::VX] = v;
         x[vehicle::R] = v * delta.tan() / l;
         states.push(x);
-        accels.push(if w >= 1.0 { b.accel } else { a.accel });
+        accels.push(if continuous {
+            lerp(a.accel, b.accel)
+        } else if w >= 1.0 {
+            b.accel
+        } else {
+            a.accel
+        });
     }
     let inputs = (0..m)
         .map(|k| {
@@ -651,7 +690,7 @@ mod tests {
                 pt(t, 20.0 * t + 0.5 * t * t, 20.0 + t, 1.0)
             })
             .collect();
-        let (xs, us) = resample(&p, &pts, 0.1);
+        let (xs, us) = resample(&p, &pts, 0.1, false);
         assert_eq!(xs.len(), 21);
         assert_eq!(us.len(), 20);
         let off = ego_centre_offset(&p);
@@ -662,6 +701,14 @@ mod tests {
         assert!((xs[3][vehicle::X] + off - lin).abs() < 1e-12);
         assert!((xs[3][vehicle::VX] - 20.3).abs() < 1e-12);
         assert!(us.iter().all(|u| u[vehicle::ACCEL] == 1.0));
+        // A continuous acceleration ramp is interpolated, not held.
+        let ramp: Vec<PointMsg> = (0..=2)
+            .map(|k| pt(0.5 * k as f64, 10.0 * k as f64, 20.0, k as f64))
+            .collect();
+        let (_, us) = resample(&p, &ramp, 0.01, true);
+        assert_eq!(us.len(), 100);
+        assert!((us[25][vehicle::ACCEL] - 0.5).abs() < 1e-12);
+        assert!((us[75][vehicle::ACCEL] - 1.5).abs() < 1e-12);
     }
 
     #[test]
