@@ -43,8 +43,9 @@ use iaplan_optim::{SolveReport, SolveStatus};
 pub struct ExternalSettings {
     /// The command line (run with `sh -c`).
     pub command: String,
-    /// Longest wait for a response. Default 1 s (the planning period is 0.1 s; a generous
-    /// limit keeps runs reproducible on a loaded machine, and the response time is reported).
+    /// Longest wait for a response. Default 5 s: the planning period is 0.1 s, but a batch on a
+    /// loaded machine is not a real-time test, and a peer must not fail because other runs
+    /// share its core; the round trip and the peer's own time are reported instead.
     pub timeout: Duration,
     /// Spacing of the grid the trajectory is resampled to \[s\]. Default 0.1.
     pub sample_dt: f64,
@@ -67,7 +68,7 @@ impl ExternalSettings {
     pub fn new(command: impl Into<String>) -> Self {
         Self {
             command: command.into(),
-            timeout: Duration::from_secs(1),
+            timeout: Duration::from_secs(5),
             sample_dt: 0.1,
             continuous_dt: 0.01,
             min_horizon_s: 1.0,
