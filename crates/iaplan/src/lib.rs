@@ -12,18 +12,11 @@ pub mod planner;
 pub mod plot;
 pub mod predict;
 pub mod replay;
+pub mod report;
 pub mod scene;
 pub mod service;
 pub mod sim;
-/// Declared here until `sim/mod.rs` lists it.
-#[path = "sim/courtesy.rs"]
-pub mod sim_courtesy;
-/// Declared here until `sim/mod.rs` lists it.
-#[path = "sim/external.rs"]
-pub mod sim_external;
-/// Declared here until `sim/mod.rs` lists it.
-#[path = "sim/traffic_model.rs"]
-pub mod sim_traffic_model;
+pub mod stats;
 pub mod tracking;
 pub mod vehicle;
 

@@ -16,7 +16,8 @@
 
 use crate::geometry::Rect;
 use crate::scene::Road;
-use crate::sim::traffic::{Car, LANE_OVERLAP};
+use crate::scene::idm::LANE_OVERLAP;
+use crate::sim::traffic::Car;
 
 /// RMS and largest |jerk| of a sampled acceleration.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

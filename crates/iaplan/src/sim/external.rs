@@ -30,6 +30,7 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::geometry::ego_centre_offset;
+use crate::planner::{MotionPlanner, PeerSummary};
 use crate::planner::{
     emergency_stop, FallbackInfo, FallbackKind, FallbackReason, FallbackSettings, Plan, PlanCheck,
     PlanError, PlanStatus, Scene, Timings,
@@ -472,7 +473,7 @@ impl ExternalPlanner {
             status,
             fallback: (status == PlanStatus::Fallback).then(|| FallbackInfo {
                 kind: FallbackKind::PreviousPlan,
-                reason: FallbackReason::Formulation("the external planner's own fallback".into()),
+                reason: FallbackReason::External("its own fallback".into()),
             }),
             solver: None,
             check: unchecked(),
@@ -543,9 +544,23 @@ impl ExternalPlanner {
     }
 }
 
-impl crate::sim::run::MotionPlanner for ExternalPlanner {
+impl MotionPlanner for ExternalPlanner {
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         ExternalPlanner::plan(self, sc)
+    }
+
+    fn observe(&mut self, t: f64, vehicles: &[ObservedVehicle]) {
+        ExternalPlanner::observe(self, t, vehicles);
+    }
+
+    fn peer_summary(&self) -> Option<PeerSummary> {
+        let s = &self.stats;
+        Some(PeerSummary {
+            peer: s.peer.clone(),
+            core_ms: s.core_ms.clone(),
+            round_trip_ms: s.round_trip_ms.clone(),
+            failures: s.failures.len(),
+        })
     }
 }
 

@@ -1,0 +1,152 @@
+//! The files and summaries of one closed-loop run (`iaplan sim`) and of an E2 batch
+//! (`iaplan e2`).
+
+use std::path::Path;
+
+use super::{write_file, ReportError};
+use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds, Aggregate, Stat};
+use crate::sim::metrics::Metrics;
+use crate::sim::run::{RunOptions, RunResult};
+use crate::sim::scenario::Scenario;
+
+/// Writes one run's `summary.json` (SPEC §8 metrics), `scenario.toml` and, when kept,
+/// `trace.csv` (SPEC §9) into `out`.
+pub fn write_run(out: &Path, scenario: &Scenario, result: &RunResult) -> Result<(), ReportError> {
+    let summary = serde_json::to_string_pretty(&result.metrics)?;
+    write_file(&out.join("summary.json"), format!("{summary}\n").as_bytes())?;
+    scenario.save(&out.join("scenario.toml"))?;
+    if let Some(tr) = &result.trace {
+        write_file(&out.join("trace.csv"), tr.as_str().as_bytes())?;
+    }
+    Ok(())
+}
+
+/// What [`write_e2`] ran and wrote.
+#[derive(Debug, Clone)]
+pub struct E2Output {
+    /// Per seed.
+    pub metrics: Vec<Metrics>,
+    /// Over the seeds.
+    pub aggregate: Aggregate,
+    /// The JSON object of `e2 --json` and `e2_summary.json`: `{"planners": [aggregate]}`.
+    pub json: serde_json::Value,
+}
+
+/// E2 over the seed range `seeds` (`A..B`) with the IA planner, at most `jobs` runs at a time;
+/// writes `e2_per_seed.csv` and `e2_summary.json` into `out`.
+pub fn write_e2(
+    seeds: &str,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
+    let seeds = parse_seeds(seeds)?;
+    let metrics = run_seeds(seeds, &Scenario::e2, opts, jobs, progress)?;
+    let agg = aggregate("iaplan", &metrics);
+    write_file(
+        &out.join("e2_per_seed.csv"),
+        per_seed_csv("iaplan", &metrics).as_bytes(),
+    )?;
+    let json = serde_json::json!({ "planners": [agg] });
+    write_file(
+        &out.join("e2_summary.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    Ok(E2Output {
+        metrics,
+        aggregate: agg,
+        json,
+    })
+}
+
+/// The text `iaplan sim` prints for one run whose files went to `out`.
+pub fn run_summary(m: &Metrics, out: &Path) -> String {
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    let mut s = String::new();
+    s.push_str(&format!(
+        "{} (seed {}): {:.1} s simulated, {:.0} m driven\n",
+        m.scenario, m.seed, m.duration_s, m.distance_m
+    ));
+    s.push_str(&format!(
+        "  travel time {} s, mean speed {:.2} m/s (std {:.2})\n",
+        opt(m.travel_time_s),
+        m.mean_speed,
+        m.speed_std
+    ));
+    s.push_str(&format!(
+        "  collisions {}, off-road {:.2} s, smallest gap {} m, smallest TTC {} s\n",
+        m.collisions,
+        m.offroad_s,
+        opt(m.min_gap_m),
+        opt(m.min_ttc_s)
+    ));
+    s.push_str(&format!(
+        "  lane changes {}, decision switches {}, RMS jerk {:.2} m/s³, max |a_y| {:.2} m/s²\n",
+        m.lane_changes, m.decision_switches, m.rms_jerk, m.max_abs_lat_accel
+    ));
+    s.push_str(&format!(
+        "  plans {}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; fallbacks {}\n",
+        m.plans, m.plan_p50_ms, m.plan_p99_ms, m.plan_max_ms, m.fallbacks
+    ));
+    s.push_str(&format!(
+        "  wrote {}/{{trace.csv, summary.json, scenario.toml}}\n",
+        out.display()
+    ));
+    s
+}
+
+/// The table `iaplan e2` prints: the aggregate (mean and worst per metric), then one line
+/// per seed.
+pub fn e2_table(agg: &Aggregate, m: &[Metrics]) -> String {
+    let rows: [(&str, &Stat); 12] = [
+        ("travel time [s]", &agg.travel_time_s),
+        ("mean speed [m/s]", &agg.mean_speed),
+        ("speed std [m/s]", &agg.speed_std),
+        ("lane changes", &agg.lane_changes),
+        ("decision switches", &agg.decision_switches),
+        ("RMS jerk [m/s³]", &agg.rms_jerk),
+        ("max |a_y| [m/s²]", &agg.max_abs_lat_accel),
+        ("min gap [m]", &agg.min_gap_m),
+        ("min TTC [s]", &agg.min_ttc_s),
+        ("plan p50 [ms]", &agg.plan_p50_ms),
+        ("plan p99 [ms]", &agg.plan_p99_ms),
+        ("fallbacks", &agg.fallbacks),
+    ];
+    let mut s = format!(
+        "E2, {} seeds: {} collisions, {} of {} reached x = 3000 m, off-road worst {:.2} s\n",
+        m.len(),
+        agg.collisions,
+        agg.reached_end,
+        m.len(),
+        agg.offroad_s.worst
+    );
+    s.push_str(&format!(
+        "{:<20} {:>10} {:>10}\n",
+        "metric", "mean", "worst"
+    ));
+    for (name, st) in rows {
+        s.push_str(&format!(
+            "{name:<20} {:>10.2} {:>10.2}\n",
+            st.mean, st.worst
+        ));
+    }
+    s.push_str(&format!(
+        "{:>5} {:>8} {:>8} {:>6} {:>6} {:>8} {:>8} {:>9}\n",
+        "seed", "travel", "speed", "lanes", "coll", "gap", "p99 ms", "fallback"
+    ));
+    for x in m {
+        s.push_str(&format!(
+            "{:>5} {:>8} {:>8.2} {:>6} {:>6} {:>8} {:>8.2} {:>9}\n",
+            x.seed,
+            x.travel_time_s.map_or("-".into(), |v| format!("{v:.1}")),
+            x.mean_speed,
+            x.lane_changes,
+            x.collisions,
+            x.min_gap_m.map_or("-".into(), |v| format!("{v:.1}")),
+            x.plan_p99_ms,
+            x.fallbacks
+        ));
+    }
+    s
+}
