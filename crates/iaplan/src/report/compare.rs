@@ -27,7 +27,7 @@ impl Comparison {
     pub fn aggregates(&self) -> Vec<Aggregate> {
         self.planners
             .iter()
-            .map(|(k, m)| aggregate(k.name(), m))
+            .map(|(k, m)| aggregate(&k.name(), m))
             .collect()
     }
 
@@ -35,7 +35,7 @@ impl Comparison {
     pub fn csv(&self) -> String {
         let mut out = String::new();
         for (i, (k, m)) in self.planners.iter().enumerate() {
-            let text = per_seed_csv(k.name(), m);
+            let text = per_seed_csv(&k.name(), m);
             if i == 0 {
                 out.push_str(&text);
             } else {
@@ -75,7 +75,19 @@ impl Comparison {
             stat(&a.decision_switches, 2)
         });
         row(&mut s, "speed std [m/s]", &|a| stat(&a.speed_std, 2));
-        row(&mut s, "RMS jerk [m/s³]", &|a| stat(&a.rms_jerk, 2));
+        row(&mut s, "RMS jerk, plant [m/s³]", &|a| stat(&a.rms_jerk, 2));
+        row(&mut s, "max jerk, plant [m/s³]", &|a| {
+            stat(&a.max_abs_jerk, 1)
+        });
+        row(&mut s, "RMS jerk, executed plan [m/s³]", &|a| {
+            stat(&a.plan_rms_jerk, 2)
+        });
+        row(&mut s, "max follower brake [m/s²]", &|a| {
+            stat(&a.max_follower_brake_mps2, 2)
+        });
+        row(&mut s, "hard-brake events (total)", &|a| {
+            a.hard_brake_events.to_string()
+        });
         row(&mut s, "min gap [m]", &|a| stat(&a.min_gap_m, 1));
         row(&mut s, "min TTC [s]", &|a| stat(&a.min_ttc_s, 1));
         row(&mut s, "plan p50 [ms]", &|a| stat(&a.plan_p50_ms, 2));
@@ -92,7 +104,7 @@ impl Comparison {
             planners: self
                 .planners
                 .iter()
-                .map(|(k, m)| (k.name().to_string(), m.iter().filter_map(f).collect()))
+                .map(|(k, m)| (k.name(), m.iter().filter_map(f).collect()))
                 .collect(),
         };
         vec![
@@ -113,15 +125,15 @@ pub fn compare(
     scenario: &(dyn Fn(u64) -> Scenario + Sync),
     opts: &RunOptions,
     jobs: usize,
-    progress: &(dyn Fn(PlannerKind, usize, usize) + Sync),
+    progress: &(dyn Fn(&PlannerKind, usize, usize) + Sync),
 ) -> Result<Comparison, SimError> {
     let mut planners = Vec::new();
-    for &k in kinds {
+    for k in kinds {
         let make = |o: &RunOptions| k.planner(o);
         let m = run_seeds_with(&make, seeds.clone(), scenario, opts, jobs, &|d, t| {
             progress(k, d, t)
         })?;
-        planners.push((k, m));
+        planners.push((k.clone(), m));
     }
     Ok(Comparison { planners })
 }
@@ -154,7 +166,7 @@ pub fn write_seed_figures(
     let road = scenario.road();
     let p = opts.vehicle;
     let mut runs = Vec::new();
-    for &k in kinds {
+    for k in kinds {
         let mut o = opts.clone();
         o.trace = false;
         let mut planner = k.planner(&o)?;
@@ -189,6 +201,8 @@ pub struct CompareReport {
     /// The ablation, when run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ablation: Option<Vec<Aggregate>>,
+    /// The traffic model (`e2`, the paper's, or `interactive`).
+    pub traffic: String,
 }
 
 /// What `iaplan compare` runs: seed ranges as typed (they title the tables), the seed drawn
@@ -205,6 +219,10 @@ pub struct CompareConfig {
     pub jobs: usize,
     /// Output folder.
     pub out: PathBuf,
+    /// The planners, in table order; `None` is the IA planner and the baseline.
+    pub planners: Option<Vec<PlannerKind>>,
+    /// The traffic model.
+    pub traffic: crate::sim::traffic_model::TrafficModel,
 }
 
 /// What [`write_comparison`] made.
@@ -224,7 +242,7 @@ pub struct CompareOutput {
 pub fn write_comparison(
     cfg: &CompareConfig,
     opts: &RunOptions,
-    progress: &(dyn Fn(PlannerKind, usize, usize) + Sync),
+    progress: &(dyn Fn(&PlannerKind, usize, usize) + Sync),
 ) -> Result<CompareOutput, ReportError> {
     let seeds = parse_seeds(&cfg.seeds)?;
     let ablation = if cfg.ablation_seeds.trim().is_empty() {
@@ -232,8 +250,13 @@ pub fn write_comparison(
     } else {
         Some(parse_seeds(&cfg.ablation_seeds)?)
     };
-    let kinds = [PlannerKind::Ia, PlannerKind::Baseline];
-    let cmp = compare(&kinds, seeds, &Scenario::e2, opts, cfg.jobs, progress)?;
+    let kinds = cfg
+        .planners
+        .clone()
+        .unwrap_or_else(|| vec![PlannerKind::Ia, PlannerKind::Baseline]);
+    let traffic = cfg.traffic;
+    let scenario = move |seed: u64| traffic.e2(seed);
+    let cmp = compare(&kinds, seeds, &scenario, opts, cfg.jobs, progress)?;
     let mut files = Vec::new();
     let mut write = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
         let path = cfg.out.join(name);
@@ -252,7 +275,7 @@ pub fn write_comparison(
             let swept = compare(
                 &[PlannerKind::IaSwept],
                 r.clone(),
-                &Scenario::e2,
+                &scenario,
                 opts,
                 cfg.jobs,
                 progress,
@@ -278,8 +301,8 @@ pub fn write_comparison(
             ));
             table.push_str(&abl.markdown());
             Some(vec![
-                aggregate(PlannerKind::Ia.name(), &inst),
-                aggregate(PlannerKind::IaSwept.name(), &swept),
+                aggregate(&PlannerKind::Ia.name(), &inst),
+                aggregate(&PlannerKind::IaSwept.name(), &swept),
             ])
         }
         None => None,
@@ -288,6 +311,7 @@ pub fn write_comparison(
     let report = CompareReport {
         planners: cmp.aggregates(),
         ablation: ablation_aggs,
+        traffic: cfg.traffic.as_str().to_string(),
     };
     write(
         "compare_summary.json",

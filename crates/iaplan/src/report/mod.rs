@@ -20,8 +20,9 @@ use crate::sim::batch::SeedRangeError;
 use crate::sim::run::{RunOptions, SimError};
 use crate::sim::scenario::ScenarioError;
 
-/// The planners the closed loop can drive.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// The planners the closed loop can drive (SPEC §12: `ia`, `baseline`, `ia-swept`,
+/// `external:CMD`).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum PlannerKind {
     /// The IA planner (instantaneous collision rows), as configured in the options.
     Ia,
@@ -30,20 +31,57 @@ pub enum PlannerKind {
     IaSwept,
     /// Werling et al.'s Frenet planner under MPDM, the paper's baseline.
     Baseline,
+    /// A planner in another process speaking SPEC §10 ([`crate::sim::external`]): the
+    /// command line, run with `sh -c` once per run.
+    External(String),
 }
 
 impl PlannerKind {
     /// Name used in reports.
-    pub fn name(self) -> &'static str {
+    pub fn name(&self) -> String {
         match self {
-            Self::Ia => "iaplan",
-            Self::IaSwept => "iaplan-swept",
-            Self::Baseline => "werling-mpdm",
+            Self::Ia => "iaplan".into(),
+            Self::IaSwept => "iaplan-swept".into(),
+            Self::Baseline => "werling-mpdm".into(),
+            Self::External(cmd) => format!("external:{cmd}"),
         }
     }
 
+    /// Parses one name of `--planner` / `--planners`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let t = text.trim();
+        match t {
+            "ia" | "iaplan" => Ok(Self::Ia),
+            "ia-swept" | "iaplan-swept" => Ok(Self::IaSwept),
+            "baseline" | "werling-mpdm" => Ok(Self::Baseline),
+            _ => match t.strip_prefix("external:") {
+                Some(cmd) if !cmd.trim().is_empty() => Ok(Self::External(cmd.trim().to_string())),
+                Some(_) => Err(format!(
+                    "invalid planner {text:?}: external: needs a command (external:CMD)"
+                )),
+                None => Err(format!(
+                    "invalid planner {text:?}: expected ia, baseline, ia-swept or external:CMD"
+                )),
+            },
+        }
+    }
+
+    /// Parses a comma-separated `--planners` list. A command containing commas is not
+    /// supported there (give it to `--planner`, or wrap it in a script).
+    pub fn parse_list(text: &str) -> Result<Vec<Self>, String> {
+        let v: Vec<Self> = text
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(Self::parse)
+            .collect::<Result<_, _>>()?;
+        if v.is_empty() {
+            return Err(format!("invalid --planners {text:?}: no planner named"));
+        }
+        Ok(v)
+    }
+
     /// A fresh planner of this kind.
-    pub fn planner(self, opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
+    pub fn planner(&self, opts: &RunOptions) -> Result<Box<dyn MotionPlanner>, SimError> {
         Ok(match self {
             Self::Ia => Box::new(
                 Planner::new(opts.vehicle, opts.planner.clone()).map_err(SimError::Planner)?,
@@ -56,6 +94,13 @@ impl PlannerKind {
             Self::Baseline => Box::new(
                 BaselinePlanner::new(opts.vehicle, BaselineSettings::default())
                     .map_err(SimError::Planner)?,
+            ),
+            Self::External(cmd) => Box::new(
+                crate::sim::external::ExternalPlanner::start(
+                    opts.vehicle,
+                    crate::sim::external::ExternalSettings::new(cmd.clone()),
+                )
+                .map_err(SimError::Planner)?,
             ),
         })
     }

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::{write_file, ReportError};
-use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds, Aggregate, Stat};
+use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, Aggregate, Stat};
 use crate::sim::metrics::Metrics;
 use crate::sim::run::{RunOptions, RunResult};
 use crate::sim::scenario::Scenario;
@@ -41,12 +41,36 @@ pub fn write_e2(
     opts: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
+    write_e2_with(
+        &super::PlannerKind::Ia,
+        crate::sim::traffic_model::TrafficModel::Paper,
+        seeds,
+        jobs,
+        out,
+        opts,
+        progress,
+    )
+}
+
+/// [`write_e2`] with the planner `kind` on the traffic model `traffic`.
+pub fn write_e2_with(
+    kind: &super::PlannerKind,
+    traffic: crate::sim::traffic_model::TrafficModel,
+    seeds: &str,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
     let seeds = parse_seeds(seeds)?;
-    let metrics = run_seeds(seeds, &Scenario::e2, opts, jobs, progress)?;
-    let agg = aggregate("iaplan", &metrics);
+    let scenario = move |seed: u64| traffic.e2(seed);
+    let make = |o: &RunOptions| kind.planner(o);
+    let metrics = crate::sim::batch::run_seeds_with(&make, seeds, &scenario, opts, jobs, progress)?;
+    let name = kind.name();
+    let agg = aggregate(&name, &metrics);
     write_file(
         &out.join("e2_per_seed.csv"),
-        per_seed_csv("iaplan", &metrics).as_bytes(),
+        per_seed_csv(&name, &metrics).as_bytes(),
     )?;
     let json = serde_json::json!({ "planners": [agg] });
     write_file(

@@ -146,6 +146,23 @@ pub struct Aggregate {
     pub plan_p99_ms: Stat,
     /// Fallback plans.
     pub fallbacks: Stat,
+    /// Largest |jerk| of the plant \[m/s³\] (SPEC §13).
+    pub max_abs_jerk: Stat,
+    /// RMS jerk of the executed plan \[m/s³\] (SPEC §13).
+    pub plan_rms_jerk: Stat,
+    /// Hardest braking of a car behind the ego \[m/s²\] (SPEC §13).
+    pub max_follower_brake_mps2: Stat,
+    /// Decelerations above 3 m/s² of cars behind the ego, over all seeds (SPEC §13).
+    pub hard_brake_events: usize,
+    /// A planner in another process: its self-description, from the first run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer: Option<serde_json::Value>,
+    /// … its own planning time per cycle, the mean over seeds of each run's median \[ms\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer_core_p50_ms: Option<f64>,
+    /// … the round trip of a request, the mean over seeds of each run's median \[ms\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub round_trip_p50_ms: Option<f64>,
 }
 
 fn stat(values: impl Iterator<Item = f64>, worst_is_max: bool) -> Stat {
@@ -189,18 +206,30 @@ pub fn aggregate(planner: &str, m: &[Metrics]) -> Aggregate {
         plan_p50_ms: hi(&|x| x.plan_p50_ms),
         plan_p99_ms: hi(&|x| x.plan_p99_ms),
         fallbacks: hi(&|x| x.fallbacks as f64),
+        max_abs_jerk: hi(&|x| x.max_abs_jerk),
+        plan_rms_jerk: hi(&|x| x.plan_rms_jerk),
+        max_follower_brake_mps2: hi(&|x| x.max_follower_brake_mps2),
+        hard_brake_events: m.iter().map(|x| x.hard_brake_events).sum(),
+        peer: m.iter().find_map(|x| x.peer.clone()),
+        peer_core_p50_ms: mean_of(m.iter().filter_map(|x| x.peer_core_p50_ms)),
+        round_trip_p50_ms: mean_of(m.iter().filter_map(|x| x.round_trip_p50_ms)),
     }
+}
+
+fn mean_of(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let v: Vec<f64> = v.collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// The per-seed rows as CSV.
 pub fn per_seed_csv(planner: &str, m: &[Metrics]) -> String {
     let mut s = String::from(
-        "planner,seed,reached_end,travel_time_s,mean_speed,speed_std,lane_changes,decision_switches,rms_accel,max_abs_accel,rms_jerk,max_abs_lat_accel,min_gap_m,min_ttc_s,collisions,offroad_s,plans,plan_p50_ms,plan_p99_ms,plan_max_ms,solver_failures,fallbacks\n",
+        "planner,seed,reached_end,travel_time_s,mean_speed,speed_std,lane_changes,decision_switches,rms_accel,max_abs_accel,rms_jerk,max_abs_lat_accel,min_gap_m,min_ttc_s,collisions,offroad_s,plans,plan_p50_ms,plan_p99_ms,plan_max_ms,solver_failures,fallbacks,max_abs_jerk,plan_rms_jerk,plan_max_abs_jerk,max_follower_brake_mps2,hard_brake_events\n",
     );
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for x in m {
         s.push_str(&format!(
-            "{planner},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{planner},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             x.seed,
             x.reached_end,
             opt(x.travel_time_s),
@@ -221,7 +250,12 @@ pub fn per_seed_csv(planner: &str, m: &[Metrics]) -> String {
             x.plan_p99_ms,
             x.plan_max_ms,
             x.solver_failures,
-            x.fallbacks
+            x.fallbacks,
+            x.max_abs_jerk,
+            x.plan_rms_jerk,
+            x.plan_max_abs_jerk,
+            x.max_follower_brake_mps2,
+            x.hard_brake_events
         ));
     }
     s

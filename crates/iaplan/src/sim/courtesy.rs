@@ -15,8 +15,8 @@
 //!   second, tracking corrections only in the first.
 
 use crate::geometry::Rect;
-use crate::scene::Road;
 use crate::scene::idm::LANE_OVERLAP;
+use crate::scene::Road;
 use crate::sim::traffic::Car;
 
 /// RMS and largest |jerk| of a sampled acceleration.

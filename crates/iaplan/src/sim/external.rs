@@ -30,11 +30,11 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::geometry::ego_centre_offset;
-use crate::planner::{MotionPlanner, PeerSummary};
 use crate::planner::{
     emergency_stop, FallbackInfo, FallbackKind, FallbackReason, FallbackSettings, Plan, PlanCheck,
     PlanError, PlanStatus, Scene, Timings,
 };
+use crate::planner::{MotionPlanner, PeerSummary};
 use crate::scene::ObservedVehicle;
 use crate::vehicle::{self, Input, State, VehicleParams};
 use iaplan_optim::{SolveReport, SolveStatus};

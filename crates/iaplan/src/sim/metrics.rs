@@ -69,6 +69,33 @@ pub struct Metrics {
     pub solver_failures: usize,
     /// Plans that were fallbacks.
     pub fallbacks: usize,
+    /// Largest |longitudinal jerk| of the plant's commanded acceleration at the control step
+    /// \[m/s³\] (SPEC §13).
+    #[serde(default)]
+    pub max_abs_jerk: f64,
+    /// RMS jerk of the planned acceleration being executed (the current plan's acceleration
+    /// at each control step) \[m/s³\] (SPEC §13).
+    #[serde(default)]
+    pub plan_rms_jerk: f64,
+    /// Its largest magnitude \[m/s³\].
+    #[serde(default)]
+    pub plan_max_abs_jerk: f64,
+    /// Hardest deceleration of a car while the ego is its leader or within 3 s after the ego
+    /// became it \[m/s²\] (SPEC §13, [`crate::sim::courtesy`]).
+    #[serde(default)]
+    pub max_follower_brake_mps2: f64,
+    /// How often such a deceleration rose above 3 m/s².
+    #[serde(default)]
+    pub hard_brake_events: usize,
+    /// A planner in another process: its self-description (package, version, settings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peer: Option<serde_json::Value>,
+    /// … the median of its own planning time per cycle (`core_ms`) \[ms\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peer_core_p50_ms: Option<f64>,
+    /// … the median round trip of a request \[ms\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub round_trip_p50_ms: Option<f64>,
 }
 
 /// Accumulates the metrics during a run.
@@ -95,9 +122,23 @@ pub struct MetricsRecorder {
     solver_failures: usize,
     fallbacks: usize,
     travel_time: Option<f64>,
+    plant_jerk: crate::sim::courtesy::Jerk,
+    plan_jerk: crate::sim::courtesy::Jerk,
+    brakes: crate::sim::courtesy::FollowerBrakes,
 }
 
 impl MetricsRecorder {
+    /// One control step of the plan being executed: its acceleration at that instant.
+    pub fn planned(&mut self, accel: f64, dt: f64) {
+        self.plan_jerk.push(accel, dt);
+    }
+
+    /// One traffic step that started at `t`: the ids of the cars whose leader was the ego
+    /// then, and the cars with the accelerations they applied.
+    pub fn followers(&mut self, t: f64, led: &[u64], cars: &[Car]) {
+        self.brakes.record(t, led, cars);
+    }
+
     /// One control step of the ego: commanded acceleration and lateral acceleration.
     pub fn control(&mut self, accel: f64, lat_accel: f64, dt: f64) {
         self.accel.0 += accel * accel;
@@ -109,6 +150,7 @@ impl MetricsRecorder {
             self.jerk.1 += 1;
         }
         self.last_accel = Some(accel);
+        self.plant_jerk.push(accel, dt);
         self.max_lat = self.max_lat.max(lat_accel.abs());
     }
 
@@ -229,6 +271,14 @@ impl MetricsRecorder {
             plan_max_ms: self.plan_ms.last().copied().unwrap_or(f64::NAN),
             solver_failures: self.solver_failures,
             fallbacks: self.fallbacks,
+            max_abs_jerk: self.plant_jerk.max_abs(),
+            plan_rms_jerk: self.plan_jerk.rms(),
+            plan_max_abs_jerk: self.plan_jerk.max_abs(),
+            max_follower_brake_mps2: self.brakes.max_brake(),
+            hard_brake_events: self.brakes.hard_events(),
+            peer: None,
+            peer_core_p50_ms: None,
+            round_trip_p50_ms: None,
         }
     }
 }

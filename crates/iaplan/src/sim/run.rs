@@ -207,6 +207,7 @@ pub fn run_with(
     let mut plans = Vec::new();
     let mut ego_log = Vec::with_capacity(total_steps + 1);
     let mut next_progress = 1.0;
+    let mut led = Vec::new();
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
@@ -224,6 +225,7 @@ pub fn run_with(
                     .collect(),
                 (Prediction::GaussianProcess(_), None) => unreachable!("set up above"),
             };
+            planner.observe(t, &observed);
             let new = planner
                 .plan(&Scene {
                     t,
@@ -306,8 +308,16 @@ pub fn run_with(
             states: &current.states,
             inputs: &current.inputs,
         };
+        led.clear();
+        crate::sim::courtesy::ego_followers(&road, &traffic.cars, &rect, &mut led);
         for j in 0..substeps {
-            let u = tracker.command(t + j as f64 * h, &x, &reference);
+            let tc = t + j as f64 * h;
+            if let Some(last) = current.inputs.len().checked_sub(1) {
+                let k =
+                    (((tc - current.t) / current.dt + 1e-9).floor().max(0.0) as usize).min(last);
+                metrics.planned(current.inputs[k][vehicle::ACCEL], h);
+            }
+            let u = tracker.command(tc, &x, &reference);
             x = plant.step(&x, &u, h);
             a_cmd = u[vehicle::ACCEL];
             let ay = if x[vehicle::VX] > p.vx_min {
@@ -318,6 +328,7 @@ pub fn run_with(
             metrics.control(a_cmd, ay, h);
         }
         traffic.step(t, step, &ego_body);
+        metrics.followers(t, &led, &traffic.cars);
         let t1 = t + step;
         metrics.step(
             t1,
@@ -333,8 +344,19 @@ pub fn run_with(
             next_progress += 1.0;
         }
     }
+    let mut metrics = metrics.finish(&s.name, s.seed);
+    if let Some(peer) = planner.peer_summary() {
+        let median = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            (!v.is_empty()).then(|| crate::stats::percentile(&v, 0.5))
+        };
+        metrics.peer = peer.peer;
+        metrics.peer_core_p50_ms = median(&peer.core_ms);
+        metrics.round_trip_p50_ms = median(&peer.round_trip_ms);
+    }
     Ok(RunResult {
-        metrics: metrics.finish(&s.name, s.seed),
+        metrics,
         trace,
         ego: ego_log,
         first_plan,

@@ -205,6 +205,14 @@ struct SimArgs {
     /// Write the scenario (e.g. the generated E2) to this file and stop.
     #[arg(long)]
     write_scenario: Option<PathBuf>,
+    /// The planner: ia, baseline, ia-swept or external:CMD (a program speaking the planning
+    /// service's line protocol, started once per run with `sh -c CMD`).
+    #[arg(long, default_value = "ia")]
+    planner: String,
+    /// Traffic model of the built-in E2: e2 (the paper's) or interactive (MOBIL lane
+    /// changes, IDM time gap 1.0 s).
+    #[arg(long, default_value = "e2")]
+    traffic: String,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -227,6 +235,14 @@ struct CompareArgs {
     /// Output folder.
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
+    /// Comma-separated planners (ia, baseline, ia-swept, external:CMD), in table order;
+    /// without it, the IA planner and the baseline.
+    #[arg(long)]
+    planners: Option<String>,
+    /// Traffic model: e2 (the paper's) or interactive (MOBIL lane changes, IDM time gap
+    /// 1.0 s).
+    #[arg(long, default_value = "e2")]
+    traffic: String,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -272,6 +288,13 @@ struct E2Args {
     /// Output folder for e2_per_seed.csv and e2_summary.json.
     #[arg(long, default_value = "out/e2")]
     out: PathBuf,
+    /// The planner: ia, baseline, ia-swept or external:CMD.
+    #[arg(long, default_value = "ia")]
+    planner: String,
+    /// Traffic model: e2 (the paper's) or interactive (MOBIL lane changes, IDM time gap
+    /// 1.0 s).
+    #[arg(long, default_value = "e2")]
+    traffic: String,
     /// Print the aggregate as one JSON object.
     #[arg(long)]
     json: bool,
@@ -354,9 +377,16 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
         plot_seed: a.plot_seed,
         jobs: a.jobs,
         out: a.out,
+        planners: a
+            .planners
+            .as_deref()
+            .map(iaplan::report::PlannerKind::parse_list)
+            .transpose()
+            .map_err(anyhow::Error::msg)?,
+        traffic: a.traffic.parse().map_err(anyhow::Error::msg)?,
     };
     let quiet = a.json;
-    let progress = |k: iaplan::report::PlannerKind, done: usize, total: usize| {
+    let progress = |k: &iaplan::report::PlannerKind, done: usize, total: usize| {
         if !quiet {
             progress_bar(&format!("{:<14} ", k.name()), done, total, "seeds");
         }
@@ -465,7 +495,13 @@ fn cmd_serve() -> Result<()> {
 
 fn cmd_sim(a: SimArgs) -> Result<()> {
     use iaplan::sim::scenario::TyreSpec;
+    let kind = iaplan::report::PlannerKind::parse(&a.planner).map_err(anyhow::Error::msg)?;
+    let traffic: iaplan::sim::traffic_model::TrafficModel =
+        a.traffic.parse().map_err(anyhow::Error::msg)?;
     let mut scenario = a.scenario.load()?;
+    if matches!(a.scenario.builtin, Some(BuiltinArg::E2)) {
+        traffic.apply(&mut scenario);
+    }
     if let Some(t) = a.tyre {
         scenario.sim.tyre = match t {
             TyreArg::Linear => TyreSpec::Linear,
@@ -485,7 +521,9 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
             eprint!("\r  simulated {t:5.0} s of at most {duration:.0} s");
         }
     };
-    let result = iaplan::sim::run::run(&scenario, &opts, &mut progress)?;
+    let mut planner = kind.planner(&opts)?;
+    let result = iaplan::sim::run::run_with(&scenario, &opts, planner.as_mut(), &mut progress)?;
+    drop(planner);
     if !quiet {
         eprintln!();
     }
@@ -507,7 +545,11 @@ fn cmd_e2(a: E2Args) -> Result<()> {
         }
     };
     let opts = iaplan::sim::run::RunOptions::default();
-    let e2 = iaplan::report::runs::write_e2(&a.seeds, a.jobs, &a.out, &opts, &progress)?;
+    let kind = iaplan::report::PlannerKind::parse(&a.planner).map_err(anyhow::Error::msg)?;
+    let traffic = a.traffic.parse().map_err(anyhow::Error::msg)?;
+    let e2 = iaplan::report::runs::write_e2_with(
+        &kind, traffic, &a.seeds, a.jobs, &a.out, &opts, &progress,
+    )?;
     if a.json {
         println!("{}", e2.json);
         return Ok(());
