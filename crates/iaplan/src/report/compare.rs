@@ -265,10 +265,22 @@ pub fn write_comparison(
         Ok(())
     };
     write("compare_per_seed.csv", cmp.csv().as_bytes())?;
-    let mut table = format!(
-        "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
-        cfg.seeds
-    );
+    let mut table = match &cfg.planners {
+        None => format!(
+            "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
+            cfg.seeds
+        ),
+        Some(_) => format!(
+            "## Planners on identical E2 traffic ({}), seeds {}\n\n",
+            cfg.traffic, cfg.seeds
+        ),
+    };
+    if cfg.planners.is_none() && cfg.traffic != crate::sim::traffic_model::TrafficModel::Paper {
+        table = format!(
+            "## IA planner vs Werling + MPDM on E2 ({}), seeds {}\n\n",
+            cfg.traffic, cfg.seeds
+        );
+    }
     table.push_str(&cmp.markdown());
     let ablation_aggs = match &ablation {
         Some(r) => {
