@@ -215,6 +215,8 @@ pub enum FallbackReason {
     /// The solver refused the problem it was given (a bug in the formulation, not a failed
     /// solve).
     SolverInput(OptimError),
+    /// A planner in another process failed or fell back (SPEC §12), in its words.
+    External(String),
 }
 
 /// The fallback that was returned, and why.
@@ -368,6 +370,29 @@ struct Memory {
 pub trait MotionPlanner {
     /// Plans one cycle.
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError>;
+
+    /// The vehicles perceived at `t`, before the cycle's [`MotionPlanner::plan`] of the same
+    /// `t` (a planner that predicts for itself, e.g. one in another process, wants them; ours
+    /// plan from the predictions in the scene).
+    fn observe(&mut self, _t: f64, _vehicles: &[crate::scene::ObservedVehicle]) {}
+
+    /// What a planner in another process reported over the run (SPEC §12), if it is one.
+    fn peer_summary(&self) -> Option<PeerSummary> {
+        None
+    }
+}
+
+/// What a planner in another process reported over a run.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PeerSummary {
+    /// Its self-description (package, version, settings), as it sent it.
+    pub peer: Option<serde_json::Value>,
+    /// Its own planning time per answered cycle \[ms\] (`core_ms`).
+    pub core_ms: Vec<f64>,
+    /// Request to parsed answer per answered cycle \[ms\].
+    pub round_trip_ms: Vec<f64>,
+    /// Cycles whose answer was late, malformed, an error, or missing.
+    pub failures: usize,
 }
 
 impl MotionPlanner for Planner {

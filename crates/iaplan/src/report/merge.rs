@@ -176,11 +176,11 @@ pub fn merge_dirs(dirs: &[PathBuf], out: &Path) -> Result<E2Output, ReportError>
         }
     }
     let merged = merge_parts(&parts)?;
-    let runs = merged
+    let (name, runs) = merged
         .planners
         .into_iter()
         .next()
-        .map(|p| p.runs)
-        .unwrap_or_default();
-    write_e2_files(out, &merged.seeds, None, runs)
+        .map(|p| (p.planner, p.runs))
+        .unwrap_or_else(|| ("iaplan".into(), Vec::new()));
+    write_e2_files(out, &name, &merged.seeds, None, runs)
 }

@@ -9,7 +9,7 @@ use crate::sim::batch::{
     aggregate, parse_seeds, per_seed_csv, run_seed_list_with, Aggregate, Shard, Stat,
 };
 use crate::sim::metrics::Metrics;
-use crate::sim::run::{ia_planner, RunOptions, RunResult};
+use crate::sim::run::{RunOptions, RunResult};
 use crate::sim::scenario::Scenario;
 
 /// Writes one run's `summary.json` (SPEC §8 metrics), `scenario.toml` and, when kept,
@@ -44,12 +44,24 @@ pub fn write_e2(
     opts: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
-    write_e2_shard(seeds, Shard::WHOLE, jobs, out, opts, progress)
+    write_e2_with(
+        &super::PlannerKind::Ia,
+        crate::sim::traffic_model::TrafficModel::Paper,
+        seeds,
+        Shard::WHOLE,
+        jobs,
+        out,
+        opts,
+        progress,
+    )
 }
 
-/// [`write_e2`] over one shard of the range: every `shard.count`-th seed from the
-/// `shard.index`-th (`iaplan e2 --shard K/N`); `iaplan merge` combines the shards' folders.
-pub fn write_e2_shard(
+/// [`write_e2`] with the planner `kind` on the traffic model `traffic`, over one shard of the
+/// range: every `shard.count`-th seed from the `shard.index`-th (`iaplan e2 --shard K/N`);
+/// `iaplan merge` combines the shards' folders.
+pub fn write_e2_with(
+    kind: &super::PlannerKind,
+    traffic: crate::sim::traffic_model::TrafficModel,
     seeds: &str,
     shard: Shard,
     jobs: usize,
@@ -58,31 +70,35 @@ pub fn write_e2_shard(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
     let list = shard.seeds(parse_seeds(seeds)?)?;
-    let metrics = run_seed_list_with(&ia_planner, &list, &Scenario::e2, opts, jobs, progress)?;
+    let scenario = move |seed: u64| traffic.e2(seed);
+    let make = |o: &RunOptions| kind.planner(o);
+    let metrics = run_seed_list_with(&make, &list, &scenario, opts, jobs, progress)?;
     let shard = (shard != Shard::WHOLE).then(|| shard.to_string());
-    write_e2_files(out, seeds, shard, metrics)
+    write_e2_files(out, &kind.name(), seeds, shard, metrics)
 }
 
-/// Writes the files of an E2 batch over `metrics` (one per seed, in seed order) into `out`:
-/// `e2_per_seed.csv`, `e2_summary.json` (`{"planners": [aggregate]}`, also what `e2 --json`
-/// prints) and `e2_per_seed.json`, the exact per-seed metrics `iaplan merge` reads back.
+/// Writes the files of an E2 batch of the planner `name` over `metrics` (one per seed, in seed
+/// order) into `out`: `e2_per_seed.csv`, `e2_summary.json` (`{"planners": [aggregate]}`, also
+/// what `e2 --json` prints) and `e2_per_seed.json`, the exact per-seed metrics `iaplan merge`
+/// reads back.
 pub fn write_e2_files(
     out: &Path,
+    name: &str,
     seeds: &str,
     shard: Option<String>,
     metrics: Vec<Metrics>,
 ) -> Result<E2Output, ReportError> {
-    let agg = aggregate("iaplan", &metrics);
+    let agg = aggregate(name, &metrics);
     write_file(
         &out.join("e2_per_seed.csv"),
-        per_seed_csv("iaplan", &metrics).as_bytes(),
+        per_seed_csv(name, &metrics).as_bytes(),
     )?;
     let runs = PerSeedRuns {
         command: "e2".into(),
         seeds: seeds.into(),
         shard,
         planners: vec![PlannerRuns {
-            planner: "iaplan".into(),
+            planner: name.into(),
             runs: metrics,
         }],
     };

@@ -467,6 +467,7 @@ pub fn describe(r: &FallbackReason) -> String {
         ),
         FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
         FallbackReason::SolverInput(e) => format!("the solver refused the problem: {e}"),
+        FallbackReason::External(why) => format!("the external planner: {why}"),
     }
 }
 

@@ -2,9 +2,12 @@
 //! planner and tracking at their rates, ground-truth metrics and the trace.
 
 pub mod batch;
+pub mod courtesy;
+pub mod external;
 pub mod metrics;
 pub mod plant;
 pub mod run;
 pub mod scenario;
 pub mod trace;
 pub mod traffic;
+pub mod traffic_model;
