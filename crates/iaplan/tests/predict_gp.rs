@@ -321,67 +321,74 @@ fn mixed_traffic_95_percent_ellipses_cover_at_least_90_percent() {
     }
 }
 
-#[test]
-fn constant_velocity_traffic_is_predicted_within_half_a_metre_at_5_s() {
-    let mut rng = SplitMix64(0xC0_FFEE);
-    for noise in [0.0, 1.0] {
-        let mut pred = Predictor::new(GpParams::default());
-        let cars: Vec<(f64, f64, f64)> = (0..200)
-            .map(|_| {
-                (
-                    rng.uniform(-50.0, 250.0),
-                    if rng.next_u64() % 2 == 0 { 2.0 } else { 6.0 },
-                    rng.uniform(15.0, 35.0),
-                )
+/// Mean position error at 5 s of the GP's prediction of 200 seeded constant-velocity cars
+/// observed for 4 s at 10 Hz, exactly (`noise` 0) or with the simulator's perception noise
+/// scaled by `noise` (1 = 3 cm, 5 cm/s, 2 mrad).
+fn constant_velocity_mean_error_at_5_s(seed: u64, noise: f64) -> f64 {
+    let mut rng = SplitMix64(seed);
+    let mut pred = Predictor::new(GpParams::default());
+    let cars: Vec<(f64, f64, f64)> = (0..200)
+        .map(|_| {
+            (
+                rng.uniform(-50.0, 250.0),
+                if rng.next_u64() % 2 == 0 { 2.0 } else { 6.0 },
+                rng.uniform(15.0, 35.0),
+            )
+        })
+        .collect();
+    let mut t = 0.0;
+    for i in 0..=40 {
+        t = 0.1 * i as f64;
+        let obs: Vec<ObservedVehicle> = cars
+            .iter()
+            .enumerate()
+            .map(|(id, &(x0, y, v))| {
+                let c = SimCar {
+                    id: id as u64,
+                    kind: Kind::Cruiser {
+                        lc_start: None,
+                        y0: y,
+                        dy: 0.0,
+                    },
+                    x: x0 + v * t,
+                    y,
+                    v,
+                    a: 0.0,
+                    vy: 0.0,
+                };
+                observe_car(&c, noise, &mut rng)
             })
             .collect();
-        let mut t = 0.0;
-        for i in 0..=40 {
-            t = 0.1 * i as f64;
-            let obs: Vec<ObservedVehicle> = cars
-                .iter()
-                .enumerate()
-                .map(|(id, &(x0, y, v))| {
-                    let c = SimCar {
-                        id: id as u64,
-                        kind: Kind::Cruiser {
-                            lc_start: None,
-                            y0: y,
-                            dy: 0.0,
-                        },
-                        x: x0 + v * t,
-                        y,
-                        v,
-                        a: 0.0,
-                        vy: 0.0,
-                    };
-                    observe_car(&c, noise, &mut rng)
-                })
-                .collect();
-            pred.observe(t, &obs);
-        }
-        let preds = pred.predict(N, DT);
-        assert_eq!(preds.len(), cars.len());
-        let mut err = 0.0;
-        for (p, &(x0, y, v)) in preds.iter().zip(&cars) {
-            assert_valid(p, N);
-            let tk = t + 5.0;
-            err += (p.poses[10][0] - (x0 + v * tk)).hypot(p.poses[10][1] - y);
-            eprintln!(
-                "dbg ex {:.3} ey {:.3}",
-                p.poses[10][0] - (x0 + v * tk),
-                p.poses[10][1] - y
-            );
-            assert!(p.poses[10][2].abs() < 0.01, "heading {}", p.poses[10][2]);
-        }
-        err /= cars.len() as f64;
-        println!("constant velocity, noise {noise}: mean position error at 5 s {err:.3} m");
-        // Exact observations (the simulator's perception): the criterion. With perception
-        // noise (3 cm, 5 cm/s, 2 mrad) the GP cannot tell a cruiser from a car accelerating
-        // at a few cm/s² within 3 s and the error is the price of calibrated IDM predictions.
-        let bound = if noise == 0.0 { 0.5 } else { 0.8 };
-        assert!(err < bound, "mean error {err} (noise {noise})");
+        pred.observe(t, &obs);
     }
+    let preds = pred.predict(N, DT);
+    assert_eq!(preds.len(), cars.len());
+    let mut err = 0.0;
+    for (p, &(x0, y, v)) in preds.iter().zip(&cars) {
+        assert_valid(p, N);
+        let tk = t + 5.0;
+        err += (p.poses[10][0] - (x0 + v * tk)).hypot(p.poses[10][1] - y);
+        assert!(p.poses[10][2].abs() < 0.01, "heading {}", p.poses[10][2]);
+    }
+    err / cars.len() as f64
+}
+
+/// Exact observations (the simulator's perception): the criterion.
+#[test]
+fn constant_velocity_traffic_is_predicted_within_half_a_metre_at_5_s() {
+    let err = constant_velocity_mean_error_at_5_s(0xC0_FFEE, 0.0);
+    println!("constant velocity, exact observations: mean position error at 5 s {err:.3} m");
+    assert!(err < 0.5, "mean error {err} m");
+}
+
+/// With perception noise (3 cm, 5 cm/s, 2 mrad) the GP cannot tell a cruiser from a car
+/// accelerating at a few cm/s² within 3 s, and the error is the price of calibrated IDM
+/// predictions: the bound is 0.8 m, not half a metre.
+#[test]
+fn constant_velocity_traffic_with_perception_noise_is_predicted_within_0_8_m_at_5_s() {
+    let err = constant_velocity_mean_error_at_5_s(0xC0_FFEE, 1.0);
+    println!("constant velocity, perception noise: mean position error at 5 s {err:.3} m");
+    assert!(err < 0.8, "mean error {err} m");
 }
 
 #[test]

@@ -232,7 +232,15 @@ fn unescape_html(s: &str) -> String {
 #[ignore = "needs IAPLAN_CHROMIUM=/path/to/chromium (see .ci/chromium-test.sh)"]
 fn the_page_runs_in_headless_chromium_without_errors() {
     let Some(bin) = std::env::var_os("IAPLAN_CHROMIUM") else {
-        eprintln!("IAPLAN_CHROMIUM is not set: skipped");
+        // Rust's harness has no "skipped" outcome; say so where it cannot be missed: straight
+        // to the process's stderr, past the harness's output capture.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED the_page_runs_in_headless_chromium_without_errors: IAPLAN_CHROMIUM is not set \
+             (run `sh .ci/chromium-test.sh`, which installs Chromium and sets it); \
+             the page was NOT tested in a browser"
+        );
         return;
     };
     let bin = bin.into_string().expect("a UTF-8 path");
