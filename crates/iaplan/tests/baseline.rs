@@ -490,20 +490,25 @@ fn s1_closed_loop_with_the_plant_is_collision_free_and_takes_the_exit_lane() {
     assert_eq!(m.lane_changes, 1, "one merge into the route's lane");
 }
 
-/// E2 (SPEC §7) with the baseline, a few seeds: the metrics the paper compares.
+/// E2 (SPEC §7) with the baseline in closed loop (the simulator's plant, tracker and
+/// traffic; constant-velocity prediction), four seeds sized for CI: every run collision-free,
+/// on the road, reaching x = 3000 m, and every returned plan finite (checked in
+/// `run_baseline`). The 50-seed comparison is `iaplan compare` (README); `tests/compare.rs`
+/// asserts its claims on a CI-sized seed range.
 #[test]
-#[ignore = "long; run with --ignored --nocapture"]
-fn e2_closed_loop() {
+fn e2_closed_loop_is_collision_free_on_the_road_and_reaches_the_end() {
+    let mut failures = Vec::new();
     for seed in 0..4 {
         let (m, log) = run_baseline(&Scenario::e2(seed));
         let fallbacks = log.iter().filter(|l| l.2 == PlanStatus::Fallback).count();
         println!(
-            "seed {seed}: travel {:?} s, mean speed {:.2} m/s, lane changes {}, decision switches {}, collisions {}, min gap {:?} m, min TTC {:?} s, fallbacks {fallbacks}/{}, rms jerk {:.2}, max |a| {:.2}, plan p50 {:.3} ms p99 {:.3} ms",
+            "seed {seed}: travel {:?} s, mean speed {:.2} m/s, lane changes {}, decision switches {}, collisions {}, off-road {:.2} s, min gap {:?} m, min TTC {:?} s, fallbacks {fallbacks}/{}, rms jerk {:.2}, max |a| {:.2}, plan p50 {:.3} ms p99 {:.3} ms",
             m.travel_time_s,
             m.mean_speed,
             m.lane_changes,
             m.decision_switches,
             m.collisions,
+            m.offroad_s,
             m.min_gap_m,
             m.min_ttc_s,
             log.len(),
@@ -512,5 +517,12 @@ fn e2_closed_loop() {
             m.plan_p50_ms,
             m.plan_p99_ms,
         );
+        if m.collisions != 0 || m.offroad_s != 0.0 || !m.reached_end {
+            failures.push(format!(
+                "seed {seed}: collisions {}, off-road {} s, reached the end {}",
+                m.collisions, m.offroad_s, m.reached_end
+            ));
+        }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
