@@ -18,6 +18,15 @@
 //! State between requests: the planner's warm start and held lane, and each vehicle's
 //! observed history (by `id`) for the Gaussian-process prediction. `reset: true`, a request
 //! whose `t` does not increase, or a different ego size start a new episode.
+//!
+//! Bounded work per request: vehicle ids must be unique within a request (a repeated id is an
+//! error naming both entries: the history kept by id could not tell the entries apart, and
+//! dropping either could drop a real car). Of each lane's vehicles (a vehicle belongs to the
+//! lane whose centre is nearest to its `y`) only the [`MAX_VEHICLES_PER_LANE`] nearest to the
+//! ego along the road are predicted and planned around; the response says how many were
+//! (`vehicles_considered`) and warns when some were left out.
+
+use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -192,7 +201,16 @@ pub struct Response {
     /// Ignored request fields and other remarks.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// How many of the request's vehicles were predicted and planned around (at most
+    /// [`MAX_VEHICLES_PER_LANE`] per lane, nearest first).
+    #[serde(default)]
+    pub vehicles_considered: usize,
 }
+
+/// The most vehicles per lane a request's plan considers: the nearest to the ego along the
+/// road. Dense traffic in a 300 m perception range holds about a dozen cars per lane; a car
+/// beyond the sixteenth nearest in its lane is shielded by the ones before it.
+pub const MAX_VEHICLES_PER_LANE: usize = 16;
 
 /// Why a request was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -297,7 +315,50 @@ impl Request {
             }
         }
         check_finite("desired_speed", self.desired_speed)?;
+        let mut first: HashMap<u64, usize> = HashMap::with_capacity(self.vehicles.len());
+        for (i, v) in self.vehicles.iter().enumerate() {
+            if let Some(&j) = first.get(&v.id) {
+                return Err(RequestError::Invalid {
+                    field: format!("vehicles[{i}].id"),
+                    value: v.id as f64,
+                    requirement: format!(
+                        "repeats vehicles[{j}].id (ids must be unique within a request)"
+                    ),
+                });
+            }
+            first.insert(v.id, i);
+        }
         Ok(())
+    }
+
+    /// The vehicles the plan considers: per lane (the lane whose centre is nearest to the
+    /// vehicle's `y`) the `cap` nearest to the ego by |Δx| (ties by position in the request),
+    /// in the request's order; and how many were left out.
+    pub fn considered(&self, cap: usize) -> (Vec<ObservedVehicle>, usize) {
+        let road = self.road();
+        let mut by_lane: Vec<Vec<(f64, usize)>> = vec![Vec::new(); road.lanes.len()];
+        for (i, v) in self.vehicles.iter().enumerate() {
+            by_lane[road.nearest_lane(v.y)].push(((v.x - self.ego.x).abs(), i));
+        }
+        let mut keep = vec![false; self.vehicles.len()];
+        for lane in &mut by_lane {
+            if lane.len() > cap {
+                lane.select_nth_unstable_by(cap, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                lane.truncate(cap);
+            }
+            for &(_, i) in lane.iter() {
+                keep[i] = true;
+            }
+        }
+        let all = self.observed();
+        let kept: Vec<ObservedVehicle> = all
+            .into_iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(v, _)| v)
+            .collect();
+        let left_out = self.vehicles.len() - kept.len();
+        (kept, left_out)
     }
 
     /// The road.
@@ -451,6 +512,7 @@ impl Response {
                 })
                 .collect(),
             warnings,
+            vehicles_considered: plan.predictions.len(),
         }
     }
 }
@@ -530,7 +592,7 @@ impl Service {
         self.last_t = Some(req.t);
         let road = req.road();
         let fs = &self.settings.formulation;
-        let observed = req.observed();
+        let (observed, left_out) = req.considered(MAX_VEHICLES_PER_LANE);
         self.predictor.observe(req.t, &observed);
         let mut preds = self.predictor.predict(fs.n, fs.dt);
         if preds.len() != observed.len() {
@@ -554,12 +616,20 @@ impl Service {
             route_lane: req.target_lane,
         };
         let plan = self.planner.plan(&scene)?;
-        let warnings = req
+        let mut warnings: Vec<String> = req
             .extra
             .keys()
             .map(|k| format!("unknown field `{k}` ignored"))
             .collect();
-        Ok((Response::from_plan(&plan, &p, warnings), plan))
+        if left_out > 0 {
+            warnings.push(format!(
+                "{left_out} of the {} vehicles were not considered: at most {MAX_VEHICLES_PER_LANE} per lane, the nearest to the ego",
+                req.vehicles.len()
+            ));
+        }
+        let mut response = Response::from_plan(&plan, &p, warnings);
+        response.vehicles_considered = observed.len();
+        Ok((response, plan))
     }
 
     /// Answers one line of the protocol with one line (no trailing newline): the response,
