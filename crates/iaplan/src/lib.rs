@@ -5,6 +5,7 @@ pub mod baseline;
 pub mod bench;
 pub mod demo;
 pub mod formulation;
+pub mod fuzz;
 pub mod geometry;
 pub mod heuristic;
 pub mod io;
