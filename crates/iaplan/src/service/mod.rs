@@ -17,7 +17,8 @@
 //!
 //! State between requests: the planner's warm start and held lane, and each vehicle's
 //! observed history (by `id`) for the Gaussian-process prediction. `reset: true`, a request
-//! whose `t` does not increase, or a different ego size start a new episode.
+//! whose `t` does not increase, a different ego size or a road with another number of lanes
+//! (the held lane would index the old road) start a new episode.
 //!
 //! Bounded work per request: vehicle ids must be unique within a request (a repeated id is an
 //! error naming both entries: the history kept by id could not tell the entries apart, and
@@ -249,6 +250,24 @@ fn check_finite(field: &str, v: f64) -> Result<(), RequestError> {
     }
 }
 
+/// Largest |x|, |y| of a position or lane centre \[m\] (map coordinates such as UTM fit; the
+/// differences the planner takes cannot overflow).
+pub const MAX_POSITION: f64 = 1e7;
+
+/// `v` finite with |v| ≤ `max`.
+fn check_within(field: &str, v: f64, max: f64, unit: &str) -> Result<(), RequestError> {
+    check_finite(field, v)?;
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err(invalid(
+            field.into(),
+            v,
+            &format!("must lie within ±{max:e} {unit}"),
+        ))
+    }
+}
+
 impl Request {
     /// Parses one JSON line.
     pub fn parse(line: &str) -> Result<Self, RequestError> {
@@ -257,14 +276,19 @@ impl Request {
 
     /// Checks what the planner does not: sizes and speeds of the vehicles.
     pub fn validate(&self) -> Result<(), RequestError> {
-        check_finite("t", self.t)?;
+        check_within("t", self.t, 1e9, "s")?;
         if self.road.lanes.is_empty() {
             return Err(RequestError::Malformed(
                 "road.lanes is empty: a road needs at least one lane".into(),
             ));
         }
         for (i, l) in self.road.lanes.iter().enumerate() {
-            check_finite(&format!("road.lanes[{i}].center"), l.center)?;
+            check_within(
+                &format!("road.lanes[{i}].center"),
+                l.center,
+                MAX_POSITION,
+                "m",
+            )?;
             if !(l.width > 0.0 && l.width < 20.0) {
                 return Err(invalid(
                     format!("road.lanes[{i}].width"),
@@ -274,18 +298,20 @@ impl Request {
             }
         }
         let e = &self.ego;
-        for (name, v) in [
-            ("x", e.x),
-            ("y", e.y),
-            ("heading", e.heading),
-            ("vx", e.vx),
-            ("vy", e.vy),
-            ("yaw_rate", e.yaw_rate),
-            ("steer", e.steer),
-            ("accel", e.accel),
+        // Bounds far beyond any car's, so that every later step stays finite (a steering
+        // angle of 1e19 rad is finite, and made the emergency stop's states NaN).
+        for (name, v, max, unit) in [
+            ("x", e.x, MAX_POSITION, "m"),
+            ("y", e.y, MAX_POSITION, "m"),
+            ("heading", e.heading, 1e3, "rad"),
+            ("vy", e.vy, 50.0, "m/s"),
+            ("yaw_rate", e.yaw_rate, 10.0, "rad/s"),
+            ("steer", e.steer, std::f64::consts::FRAC_PI_2, "rad"),
+            ("accel", e.accel, 100.0, "m/s²"),
         ] {
-            check_finite(&format!("ego.{name}"), v)?;
+            check_within(&format!("ego.{name}"), v, max, unit)?;
         }
+        check_finite("ego.vx", e.vx)?;
         for (name, v) in [("length", e.length), ("width", e.width)] {
             if let Some(v) = v {
                 if !(v > 0.5 && v < 30.0) {
@@ -294,8 +320,12 @@ impl Request {
             }
         }
         for (i, v) in self.vehicles.iter().enumerate() {
-            for (name, x) in [("x", v.x), ("y", v.y), ("heading", v.heading)] {
-                check_finite(&format!("vehicles[{i}].{name}"), x)?;
+            for (name, x, max, unit) in [
+                ("x", v.x, MAX_POSITION, "m"),
+                ("y", v.y, MAX_POSITION, "m"),
+                ("heading", v.heading, 1e3, "rad"),
+            ] {
+                check_within(&format!("vehicles[{i}].{name}"), x, max, unit)?;
             }
             if !(v.speed >= 0.0 && v.speed < 100.0) {
                 return Err(invalid(
@@ -549,6 +579,7 @@ pub struct Service {
     planner: Planner,
     predictor: crate::predict::Predictor,
     last_t: Option<f64>,
+    last_lanes: usize,
 }
 
 impl Service {
@@ -564,6 +595,7 @@ impl Service {
             planner,
             predictor: crate::predict::Predictor::new(crate::predict::GpParams::default()),
             last_t: None,
+            last_lanes: 0,
         })
     }
 
@@ -585,11 +617,15 @@ impl Service {
         if p != *self.planner.params() {
             self.planner = Planner::new(p, self.settings.clone())?;
             self.predictor.reset();
-        } else if req.reset || self.last_t.is_some_and(|t| req.t <= t) {
+        } else if req.reset
+            || self.last_t.is_some_and(|t| req.t <= t)
+            || req.road.lanes.len() != self.last_lanes
+        {
             self.planner.reset();
             self.predictor.reset();
         }
         self.last_t = Some(req.t);
+        self.last_lanes = req.road.lanes.len();
         let road = req.road();
         let fs = &self.settings.formulation;
         let (observed, left_out) = req.considered(MAX_VEHICLES_PER_LANE);
