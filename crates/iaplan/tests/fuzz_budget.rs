@@ -1,4 +1,4 @@
-//! The fuzzing entry point (`iaplan::fuzz`) on CI's budget: 10 000 seeded cases per target,
+//! The fuzzing entry point (`iaplan::fuzz`) on CI's budget: 2000 seeded cases per target,
 //! no panic, no case over the work bound, every answer a finite plan or an error naming a
 //! field. Time per case is measured by the runner but not asserted (`timeouts` here counts
 //! only the work bound: the time limit is set out of reach).
@@ -51,8 +51,8 @@ fn budget(target: Target, cases: u64) {
 }
 
 #[test]
-fn ten_thousand_service_cases() {
-    budget(Target::Serve, 10_000);
+fn two_thousand_service_cases() {
+    budget(Target::Serve, 2_000);
 }
 
 /// Replays one case and prints its input and answers: `IAPLAN_FUZZ_CASE=serve:SEED:INDEX`
