@@ -466,6 +466,15 @@ impl Scenario {
             ));
         }
         speed("ego.speed", e.speed)?;
+        let vx_max = crate::vehicle::VehicleParams::default().vx_max;
+        if e.speed > vx_max {
+            // the planner refuses a faster ego: the run would stop at its first cycle
+            return Err(invalid(
+                "ego.speed",
+                e.speed,
+                &format!("must be at most the planner's vx_max = {vx_max} m/s"),
+            ));
+        }
         let t = &self.traffic;
         positive("traffic.following_range_m", t.following_range_m)?;
         for (f, v) in t.idm.fields() {
@@ -482,11 +491,21 @@ impl Scenario {
         positive("sim.step_s", s.step_s)?;
         positive("sim.control_step_s", s.control_step_s)?;
         positive("sim.replan_period_s", s.replan_period_s)?;
-        if s.step_s > 1.0 {
-            return Err(invalid("sim.step_s", s.step_s, "must be at most 1 s"));
+        // Bounded work: at most 3600 s / 1 ms steps and 10 plant steps of at least 0.1 ms
+        // each per millisecond. Without the lower bounds a control step of 5e-324 s passed
+        // (the ratio below was infinite, and the whole-steps test NaN) and the run never ended.
+        if !(1e-3..=1.0).contains(&s.step_s) {
+            return Err(invalid("sim.step_s", s.step_s, "must lie in [0.001, 1] s"));
+        }
+        if s.control_step_s < 1e-4 {
+            return Err(invalid(
+                "sim.control_step_s",
+                s.control_step_s,
+                "must be at least 0.0001 s",
+            ));
         }
         let ratio = s.step_s / s.control_step_s;
-        if s.control_step_s > s.step_s || (ratio - ratio.round()).abs() > 1e-9 {
+        if s.control_step_s > s.step_s || !((ratio - ratio.round()).abs() <= 1e-9) {
             return Err(invalid(
                 "sim.control_step_s",
                 s.control_step_s,
@@ -494,7 +513,7 @@ impl Scenario {
             ));
         }
         let ratio = s.replan_period_s / s.step_s;
-        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 {
+        if !(ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() <= 1e-9) {
             return Err(invalid(
                 "sim.replan_period_s",
                 s.replan_period_s,
