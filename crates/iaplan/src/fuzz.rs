@@ -79,6 +79,8 @@ pub struct FuzzSettings {
     pub cases: u64,
     /// Seed of the cases (case `i` is a function of `(seed, i)`).
     pub seed: u64,
+    /// Index of the first case (cases `first..first + cases` are run).
+    pub first: u64,
     /// A case slower than this counts as a timeout \[ms\] (measured, reported).
     pub timeout_ms: f64,
     /// Most plant steps a valid scenario may need for [`SCENARIO_RUN_S`].
@@ -93,6 +95,7 @@ impl Default for FuzzSettings {
             target: Target::Serve,
             cases: 10_000,
             seed: 0,
+            first: 0,
             timeout_ms: 1000.0,
             max_control_steps: 10_000,
             jobs: 0,
@@ -141,7 +144,7 @@ pub struct FuzzReport {
     pub slowest_ms: f64,
     /// The slowest case's index.
     pub slowest_case: u64,
-    /// The first failures (index and what), at most 20.
+    /// Failures (index and what): panics and violations first seen, a few overruns.
     pub failures: Vec<(u64, String)>,
 }
 
@@ -161,6 +164,7 @@ pub fn run_fuzz(settings: &FuzzSettings, progress: &(dyn Fn(&FuzzReport) + Sync)
         (0..chunks).into_par_iter().for_each(|c| {
             let mut r = empty_report(settings);
             let (lo, hi) = (c * chunk, ((c + 1) * chunk).min(settings.cases));
+            let (lo, hi) = (settings.first + lo, settings.first + hi);
             for i in lo..hi {
                 let start = Instant::now();
                 let verdict = run_case(settings, i);
@@ -193,7 +197,8 @@ fn merge(total: &mut FuzzReport, p: FuzzReport) {
         total.slowest_case = p.slowest_case;
     }
     for f in p.failures {
-        if total.failures.len() < 20 {
+        let overrun = f.1.starts_with("took ") || f.1.starts_with("valid scenario asks");
+        if total.failures.len() < if overrun { 20 } else { 60 } {
             total.failures.push(f);
         }
     }
@@ -221,8 +226,16 @@ fn record(r: &mut FuzzReport, i: u64, v: Verdict, ms: f64, timeout_ms: f64) {
         r.slowest_ms = ms;
         r.slowest_case = i;
     }
+    // Panics and violations are always listed (up to 20 of each kind in a chunk), time and
+    // work overruns only the first few, so that a rare panic is not hidden behind them.
     let fail = |r: &mut FuzzReport, what: String| {
-        if r.failures.len() < 20 {
+        let overrun = what.starts_with("took ") || what.starts_with("valid scenario asks");
+        let overruns = r
+            .failures
+            .iter()
+            .filter(|f| f.1.starts_with("took ") || f.1.starts_with("valid scenario asks"))
+            .count();
+        if (overrun && overruns < 3) || (!overrun && r.failures.len() < 40) {
             r.failures.push((i, what));
         }
     };

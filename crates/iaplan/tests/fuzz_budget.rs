@@ -55,6 +55,11 @@ fn two_thousand_service_cases() {
     budget(Target::Serve, 2_000);
 }
 
+#[test]
+fn two_thousand_scenario_cases() {
+    budget(Target::Scenario, 2_000);
+}
+
 /// Replays one case and prints its input and answers: `IAPLAN_FUZZ_CASE=serve:SEED:INDEX`
 /// (or `scenario:SEED:INDEX`) `cargo test --release -p iaplan --test fuzz_budget -- --ignored
 /// --nocapture replay`.

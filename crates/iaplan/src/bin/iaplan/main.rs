@@ -66,6 +66,39 @@ enum Command {
         after_help = "Examples:\n  iaplan bench --quick\n  iaplan bench --mode converged\n  iaplan bench --solver all --json > bench.json\n  iaplan bench --obstacles 20 --sequences 20 --cycles 60"
     )]
     Bench(BenchArgs),
+    /// Hostile input at scale: seeded request lines or scenario files, every answer checked.
+    #[command(
+        after_help = "Examples:\n  iaplan fuzz --cases 10000\n  iaplan fuzz --cases 1000000 --target scenario --jobs 2\n  iaplan fuzz --cases 1 --first 7596 --show\n\nPrints cases, plans, errors, panics, timeouts (slower than --timeout-ms, or a valid scenario\nasking for more plant steps than the bound), violations (a non-finite number in a plan, an\nerror naming no field) and the slowest case; exits non-zero on a panic or violation.\nCase i of a seed is always the same input: --first i --cases 1 --show prints it."
+    )]
+    Fuzz(FuzzArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct FuzzArgs {
+    /// Number of cases.
+    #[arg(long, default_value_t = 10_000)]
+    cases: u64,
+    /// What to fuzz: serve (request lines) or scenario (TOML and JSON files).
+    #[arg(long, default_value = "serve")]
+    target: String,
+    /// Seed of the cases.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Index of the first case (to replay one: --first I --cases 1).
+    #[arg(long, default_value_t = 0)]
+    first: u64,
+    /// A case slower than this counts as a timeout [ms].
+    #[arg(long, default_value_t = 1000.0)]
+    timeout_ms: f64,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Print each case's input before running it (with --cases 1 to replay one).
+    #[arg(long)]
+    show: bool,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -289,6 +322,7 @@ fn main() {
         Command::Compare(a) => cmd_compare(a),
         Command::E2(a) => cmd_e2(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Fuzz(a) => cmd_fuzz(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -587,6 +621,60 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", iaplan::report::bench::bench_table(&report.rows));
+    }
+    Ok(())
+}
+
+fn cmd_fuzz(a: FuzzArgs) -> Result<()> {
+    use iaplan::fuzz::{case_input, run_fuzz, FuzzSettings, Target};
+    let target = Target::parse(&a.target).map_err(anyhow::Error::msg)?;
+    let settings = FuzzSettings {
+        target,
+        cases: a.cases,
+        seed: a.seed,
+        first: a.first,
+        timeout_ms: a.timeout_ms,
+        jobs: a.jobs,
+        ..FuzzSettings::default()
+    };
+    if a.show {
+        for i in a.first..a.first + a.cases.min(100) {
+            println!("case {i}:\n{}", case_input(&settings, i));
+        }
+    }
+    let start = std::time::Instant::now();
+    let line = |r: &iaplan::fuzz::FuzzReport| {
+        format!(
+            "{} (seed {}): {} cases, {} plans, {} errors, {} panics, {} timeouts, {} violations, slowest case {} ({:.1} ms), {:.0} s",
+            r.target.name(),
+            r.seed,
+            r.cases,
+            r.plans,
+            r.errors,
+            r.panics,
+            r.timeouts,
+            r.violations,
+            r.slowest_case,
+            r.slowest_ms,
+            start.elapsed().as_secs_f64()
+        )
+    };
+    let r = run_fuzz(&settings, &|r| {
+        if r.cases % 10_000 == 0 {
+            eprintln!("{}", line(r));
+        }
+    });
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("{}", line(&r));
+        for (i, what) in &r.failures {
+            let cut: String = what.chars().take(300).collect();
+            println!("  case {i}: {cut}");
+        }
+    }
+    if r.panics + r.violations > 0 {
+        bail!("{} panics, {} violations", r.panics, r.violations);
     }
     Ok(())
 }
