@@ -3,8 +3,8 @@
 //! the IA planner and the Werling+MPDM baseline on identical traffic, in the same closed loop
 //! with the same options as `compare`.
 
-use iaplan::report::PlannerKind;
 use iaplan::report::compare::compare;
+use iaplan::report::PlannerKind;
 use iaplan::sim::run::RunOptions;
 use iaplan::sim::scenario::Scenario;
 

@@ -8,8 +8,11 @@
 //! than "both feasible" exist and are counted, not hidden. Asserted, per scene:
 //!
 //! * our status is usable;
-//! * (a) where both are feasible, our objective ≤ IPOPT's·(1 + 1e-3) + 1e-6, whatever IPOPT's
-//!   status (a `Failed`/`MaxIterations` IPOPT point is still a point of the same NLP);
+//! * (a) where both are feasible, our objective at most 1e-5 (relative) above IPOPT's,
+//!   whatever IPOPT's status (a `Failed`/`MaxIterations` IPOPT point is still a point of the
+//!   same NLP). Measured: at most 1.4e-6 above (seed 35) and up to 1.6e-3 below (seed 17) —
+//!   both solvers stop at their own convergence tolerances, so agreement to 1e-9 does not hold;
+//!   the bound is the measurement rounded up to the next decade, the README states the same;
 //! * (b) every solution (either solver) that is feasible by its own measure passes a checker
 //!   written here from the trajectory alone, independent of both solvers and of the
 //!   formulation's row code: dynamics through `vehicle::step`, slip and lateral acceleration
@@ -47,6 +50,9 @@ use iaplan_optim::{evaluate, Ocp, SolveReport, SqpSettings, SqpSolver, Trajector
 const TOL: f64 = 1e-4;
 /// Soft violation above which a solver is said to have given up a soft row.
 const SOFT_TOL: f64 = 1e-4;
+/// Largest relative objective gap (ours − IPOPT)/|IPOPT| allowed where both are feasible
+/// (the README's claim).
+const MAX_REL_GAP: f64 = 1e-5;
 /// Obstacle counts the scenes cycle through.
 const COUNTS: [usize; 5] = [4, 8, 12, 16, 20];
 
@@ -411,7 +417,7 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
             if !r.theirs.status.is_usable() {
                 compared_unusable += 1;
             }
-            if r.obj_ours > r.obj_theirs * (1.0 + 1e-3) + 1e-6 {
+            if gap > MAX_REL_GAP {
                 failures.push(format!(
                     "{tag}: (a) both feasible, our objective {:.9} > IPOPT's {:.9} (relative gap {gap:.3e}; ours {}, IPOPT {}{}; max |a_y| / max |y − y_target|: ours {:.3} m/s² / {:.3} m, IPOPT {:.3} m/s² / {:.3} m)",
                     r.obj_ours,

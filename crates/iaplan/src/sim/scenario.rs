@@ -505,7 +505,8 @@ impl Scenario {
             ));
         }
         let ratio = s.step_s / s.control_step_s;
-        if s.control_step_s > s.step_s || !((ratio - ratio.round()).abs() <= 1e-9) {
+        let whole = (ratio - ratio.round()).abs() <= 1e-9; // false for NaN
+        if s.control_step_s > s.step_s || !whole {
             return Err(invalid(
                 "sim.control_step_s",
                 s.control_step_s,
@@ -513,7 +514,8 @@ impl Scenario {
             ));
         }
         let ratio = s.replan_period_s / s.step_s;
-        if !(ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() <= 1e-9) {
+        let whole = ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() <= 1e-9;
+        if !whole {
             return Err(invalid(
                 "sim.replan_period_s",
                 s.replan_period_s,
