@@ -6,6 +6,7 @@ pub mod bench;
 pub mod commonroad;
 pub mod demo;
 pub mod formulation;
+pub mod fuzz;
 pub mod geometry;
 pub mod heuristic;
 pub mod io;

@@ -20,7 +20,7 @@ const LEVELS: &[&[&str]] = &[
     &["baseline"],
     &["service"],
     &["sim"],
-    &["commonroad", "sumo", "bench"],
+    &["commonroad", "sumo", "bench", "fuzz"],
     &["plot", "replay"],
     &["demo", "report", "cli", "python", "bin"],
 ];

@@ -17,7 +17,17 @@
 //!
 //! State between requests: the planner's warm start and held lane, and each vehicle's
 //! observed history (by `id`) for the Gaussian-process prediction. `reset: true`, a request
-//! whose `t` does not increase, or a different ego size start a new episode.
+//! whose `t` does not increase, a different ego size or a road with another number of lanes
+//! (the held lane would index the old road) start a new episode.
+//!
+//! Bounded work per request: vehicle ids must be unique within a request (a repeated id is an
+//! error naming both entries: the history kept by id could not tell the entries apart, and
+//! dropping either could drop a real car). Of each lane's vehicles (a vehicle belongs to the
+//! lane whose centre is nearest to its `y`) only the [`MAX_VEHICLES_PER_LANE`] nearest to the
+//! ego along the road are predicted and planned around; the response says how many were
+//! (`vehicles_considered`) and warns when some were left out.
+
+use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -192,7 +202,16 @@ pub struct Response {
     /// Ignored request fields and other remarks.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// How many of the request's vehicles were predicted and planned around (at most
+    /// [`MAX_VEHICLES_PER_LANE`] per lane, nearest first).
+    #[serde(default)]
+    pub vehicles_considered: usize,
 }
+
+/// The most vehicles per lane a request's plan considers: the nearest to the ego along the
+/// road. Dense traffic in a 300 m perception range holds about a dozen cars per lane; a car
+/// beyond the sixteenth nearest in its lane is shielded by the ones before it.
+pub const MAX_VEHICLES_PER_LANE: usize = 16;
 
 /// Why a request was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -231,6 +250,24 @@ fn check_finite(field: &str, v: f64) -> Result<(), RequestError> {
     }
 }
 
+/// Largest |x|, |y| of a position or lane centre \[m\] (map coordinates such as UTM fit; the
+/// differences the planner takes cannot overflow).
+pub const MAX_POSITION: f64 = 1e7;
+
+/// `v` finite with |v| ≤ `max`.
+fn check_within(field: &str, v: f64, max: f64, unit: &str) -> Result<(), RequestError> {
+    check_finite(field, v)?;
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err(invalid(
+            field.into(),
+            v,
+            &format!("must lie within ±{max:e} {unit}"),
+        ))
+    }
+}
+
 impl Request {
     /// Parses one JSON line.
     pub fn parse(line: &str) -> Result<Self, RequestError> {
@@ -239,14 +276,19 @@ impl Request {
 
     /// Checks what the planner does not: sizes and speeds of the vehicles.
     pub fn validate(&self) -> Result<(), RequestError> {
-        check_finite("t", self.t)?;
+        check_within("t", self.t, 1e9, "s")?;
         if self.road.lanes.is_empty() {
             return Err(RequestError::Malformed(
                 "road.lanes is empty: a road needs at least one lane".into(),
             ));
         }
         for (i, l) in self.road.lanes.iter().enumerate() {
-            check_finite(&format!("road.lanes[{i}].center"), l.center)?;
+            check_within(
+                &format!("road.lanes[{i}].center"),
+                l.center,
+                MAX_POSITION,
+                "m",
+            )?;
             if !(l.width > 0.0 && l.width < 20.0) {
                 return Err(invalid(
                     format!("road.lanes[{i}].width"),
@@ -256,18 +298,20 @@ impl Request {
             }
         }
         let e = &self.ego;
-        for (name, v) in [
-            ("x", e.x),
-            ("y", e.y),
-            ("heading", e.heading),
-            ("vx", e.vx),
-            ("vy", e.vy),
-            ("yaw_rate", e.yaw_rate),
-            ("steer", e.steer),
-            ("accel", e.accel),
+        // Bounds far beyond any car's, so that every later step stays finite (a steering
+        // angle of 1e19 rad is finite, and made the emergency stop's states NaN).
+        for (name, v, max, unit) in [
+            ("x", e.x, MAX_POSITION, "m"),
+            ("y", e.y, MAX_POSITION, "m"),
+            ("heading", e.heading, 1e3, "rad"),
+            ("vy", e.vy, 50.0, "m/s"),
+            ("yaw_rate", e.yaw_rate, 10.0, "rad/s"),
+            ("steer", e.steer, std::f64::consts::FRAC_PI_2, "rad"),
+            ("accel", e.accel, 100.0, "m/s²"),
         ] {
-            check_finite(&format!("ego.{name}"), v)?;
+            check_within(&format!("ego.{name}"), v, max, unit)?;
         }
+        check_finite("ego.vx", e.vx)?;
         for (name, v) in [("length", e.length), ("width", e.width)] {
             if let Some(v) = v {
                 if !(v > 0.5 && v < 30.0) {
@@ -276,8 +320,12 @@ impl Request {
             }
         }
         for (i, v) in self.vehicles.iter().enumerate() {
-            for (name, x) in [("x", v.x), ("y", v.y), ("heading", v.heading)] {
-                check_finite(&format!("vehicles[{i}].{name}"), x)?;
+            for (name, x, max, unit) in [
+                ("x", v.x, MAX_POSITION, "m"),
+                ("y", v.y, MAX_POSITION, "m"),
+                ("heading", v.heading, 1e3, "rad"),
+            ] {
+                check_within(&format!("vehicles[{i}].{name}"), x, max, unit)?;
             }
             if !(v.speed >= 0.0 && v.speed < 100.0) {
                 return Err(invalid(
@@ -297,7 +345,50 @@ impl Request {
             }
         }
         check_finite("desired_speed", self.desired_speed)?;
+        let mut first: HashMap<u64, usize> = HashMap::with_capacity(self.vehicles.len());
+        for (i, v) in self.vehicles.iter().enumerate() {
+            if let Some(&j) = first.get(&v.id) {
+                return Err(RequestError::Invalid {
+                    field: format!("vehicles[{i}].id"),
+                    value: v.id as f64,
+                    requirement: format!(
+                        "repeats vehicles[{j}].id (ids must be unique within a request)"
+                    ),
+                });
+            }
+            first.insert(v.id, i);
+        }
         Ok(())
+    }
+
+    /// The vehicles the plan considers: per lane (the lane whose centre is nearest to the
+    /// vehicle's `y`) the `cap` nearest to the ego by |Δx| (ties by position in the request),
+    /// in the request's order; and how many were left out.
+    pub fn considered(&self, cap: usize) -> (Vec<ObservedVehicle>, usize) {
+        let road = self.road();
+        let mut by_lane: Vec<Vec<(f64, usize)>> = vec![Vec::new(); road.lanes.len()];
+        for (i, v) in self.vehicles.iter().enumerate() {
+            by_lane[road.nearest_lane(v.y)].push(((v.x - self.ego.x).abs(), i));
+        }
+        let mut keep = vec![false; self.vehicles.len()];
+        for lane in &mut by_lane {
+            if lane.len() > cap {
+                lane.select_nth_unstable_by(cap, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                lane.truncate(cap);
+            }
+            for &(_, i) in lane.iter() {
+                keep[i] = true;
+            }
+        }
+        let all = self.observed();
+        let kept: Vec<ObservedVehicle> = all
+            .into_iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(v, _)| v)
+            .collect();
+        let left_out = self.vehicles.len() - kept.len();
+        (kept, left_out)
     }
 
     /// The road.
@@ -451,6 +542,7 @@ impl Response {
                 })
                 .collect(),
             warnings,
+            vehicles_considered: plan.predictions.len(),
         }
     }
 }
@@ -500,6 +592,7 @@ pub struct Service {
     planner: Planner,
     predictor: crate::predict::Predictor,
     last_t: Option<f64>,
+    last_lanes: usize,
 }
 
 impl Service {
@@ -515,6 +608,7 @@ impl Service {
             planner,
             predictor: crate::predict::Predictor::new(crate::predict::GpParams::default())?,
             last_t: None,
+            last_lanes: 0,
         })
     }
 
@@ -536,14 +630,18 @@ impl Service {
         if p != *self.planner.params() {
             self.planner = Planner::new(p, self.settings.clone())?;
             self.predictor.reset();
-        } else if req.reset || self.last_t.is_some_and(|t| req.t <= t) {
+        } else if req.reset
+            || self.last_t.is_some_and(|t| req.t <= t)
+            || req.road.lanes.len() != self.last_lanes
+        {
             self.planner.reset();
             self.predictor.reset();
         }
         self.last_t = Some(req.t);
+        self.last_lanes = req.road.lanes.len();
         let road = req.road();
         let fs = &self.settings.formulation;
-        let observed = req.observed();
+        let (observed, left_out) = req.considered(MAX_VEHICLES_PER_LANE);
         self.predictor.observe(req.t, &observed);
         let mut preds = self.predictor.predict(fs.n, fs.dt);
         if preds.len() != observed.len() {
@@ -567,12 +665,20 @@ impl Service {
             route_lane: req.target_lane,
         };
         let plan = self.planner.plan(&scene)?;
-        let warnings = req
+        let mut warnings: Vec<String> = req
             .extra
             .keys()
             .map(|k| format!("unknown field `{k}` ignored"))
             .collect();
-        Ok((Response::from_plan(&plan, &p, warnings), plan))
+        if left_out > 0 {
+            warnings.push(format!(
+                "{left_out} of the {} vehicles were not considered: at most {MAX_VEHICLES_PER_LANE} per lane, the nearest to the ego",
+                req.vehicles.len()
+            ));
+        }
+        let mut response = Response::from_plan(&plan, &p, warnings);
+        response.vehicles_considered = observed.len();
+        Ok((response, plan))
     }
 
     /// Answers one line of the protocol with one line (no trailing newline): the response,
