@@ -278,6 +278,18 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
 /// One sequence driven by the planner: every cycle predicts the traffic at constant velocity
 /// and calls [`Planner::plan`]; the ego moves to the plan's next state.
 fn run_planner_sequence(cfg: &BenchConfig, seed: u64, count: usize, samples: &mut Samples) {
+    run_planner_cycles(cfg, seed, count, samples, &mut |_, _, _| {});
+}
+
+/// [`run_planner_sequence`], handing each cycle's prediction time, whole-cycle time and
+/// plan (when there is one) to `each`.
+fn run_planner_cycles(
+    cfg: &BenchConfig,
+    seed: u64,
+    count: usize,
+    samples: &mut Samples,
+    each: &mut dyn FnMut(f64, f64, Option<&crate::planner::Plan>),
+) {
     let params = VehicleParams::default();
     let settings = PlannerSettings {
         formulation: cfg.formulation.clone(),
@@ -301,6 +313,7 @@ fn run_planner_sequence(cfg: &BenchConfig, seed: u64, count: usize, samples: &mu
             .iter()
             .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
             .collect();
+        let pred_ms = start.elapsed().as_secs_f64() * 1e3;
         let plan = planner.plan(&Scene {
             t: cycle as f64 * dt,
             road: &scene.road,
@@ -310,7 +323,9 @@ fn run_planner_sequence(cfg: &BenchConfig, seed: u64, count: usize, samples: &mu
             desired_speed: scene.desired_speed,
             route_lane: None,
         });
-        samples.ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        samples.ms.push(ms);
+        each(pred_ms, ms, plan.as_ref().ok());
         let Ok(plan) = plan else {
             samples.failures += 1;
             continue;
@@ -332,6 +347,144 @@ fn run_planner_sequence(cfg: &BenchConfig, seed: u64, count: usize, samples: &mu
         a_prev = plan.inputs[0][vehicle::ACCEL];
         advance_traffic(&mut scene, &desired, &ego, dt);
     }
+}
+
+/// One stage's times over a profile's cycles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageStat {
+    /// What was timed.
+    pub stage: String,
+    /// Cycles in which the stage ran.
+    pub samples: usize,
+    /// Median \[ms\].
+    pub p50_ms: f64,
+    /// 99th percentile \[ms\].
+    pub p99_ms: f64,
+}
+
+/// The stage times of the planner's cycles at one obstacle count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileRow {
+    /// Obstacles in range.
+    pub obstacles: usize,
+    /// Stages in pipeline order; SQP iterations by number.
+    pub stages: Vec<StageStat>,
+}
+
+/// Samples per stage; the key orders the stages as the pipeline runs them.
+#[derive(Default)]
+struct StageSamples {
+    stages: Vec<(usize, String, Vec<f64>)>,
+}
+
+impl StageSamples {
+    fn push(&mut self, key: usize, stage: &str, ms: f64) {
+        match self.stages.iter_mut().find(|s| s.0 == key) {
+            Some(s) => s.2.push(ms),
+            None => self.stages.push((key, stage.to_string(), vec![ms])),
+        }
+    }
+
+    fn row(mut self, obstacles: usize) -> ProfileRow {
+        self.stages.sort_by_key(|s| s.0);
+        let stages = self
+            .stages
+            .into_iter()
+            .map(|(_, stage, mut ms)| {
+                ms.sort_by(f64::total_cmp);
+                StageStat {
+                    stage,
+                    samples: ms.len(),
+                    p50_ms: percentile(&ms, 0.5),
+                    p99_ms: percentile(&ms, 0.99),
+                }
+            })
+            .collect();
+        ProfileRow { obstacles, stages }
+    }
+}
+
+/// Times the stages of the planner's cycles on the benchmark's sequences (those of the
+/// `iaplan-planner` rows): the constant-velocity prediction, the X–T searches with the lane
+/// choice, building the NLP and its warm start, the solve (its setup, each SQP iteration split
+/// into sensitivities, QP and line search, and its finish), the check (with the fallback in
+/// the cycles that needed one) and the whole cycle. `progress(done, total)` is called after
+/// every sequence.
+pub fn profile(cfg: &BenchConfig, progress: &mut dyn FnMut(usize, usize)) -> Vec<ProfileRow> {
+    let total = cfg.obstacles.len() * cfg.sequences;
+    let mut done = 0;
+    let mut rows = Vec::new();
+    for &count in &cfg.obstacles {
+        let mut st = StageSamples::default();
+        for seq in 0..cfg.sequences {
+            let mut samples = Samples::default();
+            run_planner_cycles(
+                cfg,
+                cfg.seed + seq as u64,
+                count,
+                &mut samples,
+                &mut |pred_ms, total_ms, plan| {
+                    st.push(0, "prediction", pred_ms);
+                    let Some(plan) = plan else { return };
+                    let t = &plan.timings;
+                    st.push(10, "X–T searches + lane choice", t.heuristic_ms);
+                    st.push(20, "NLP build + warm start", t.formulation_ms);
+                    st.push(30, "solve", t.solve_ms);
+                    if let Some(r) = plan.solver {
+                        let tm = &r.timings;
+                        st.push(31, "  solve setup", tm.setup_s * 1e3);
+                        let timed = r.iterations.min(iaplan_optim::TIMED_ITERATIONS);
+                        for (i, it) in tm.iterations[..timed].iter().enumerate() {
+                            st.push(
+                                40 + 3 * i,
+                                &format!("  SQP {} sensitivities", i + 1),
+                                it.sensitivities_s * 1e3,
+                            );
+                            st.push(41 + 3 * i, &format!("  SQP {} QP", i + 1), it.qp_s * 1e3);
+                            st.push(
+                                42 + 3 * i,
+                                &format!("  SQP {} line search", i + 1),
+                                it.line_search_s * 1e3,
+                            );
+                        }
+                        st.push(900, "  solve finish", tm.finish_s * 1e3);
+                    }
+                    if plan.fallback.is_some() {
+                        st.push(911, "check + fallback", t.check_ms);
+                    } else {
+                        st.push(910, "check", t.check_ms);
+                    }
+                    st.push(1000, "whole cycle", total_ms);
+                },
+            );
+            done += 1;
+            progress(done, total);
+        }
+        rows.push(st.row(count));
+    }
+    rows
+}
+
+/// The profile as a table, one block per obstacle count.
+pub fn format_profile(rows: &[ProfileRow]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    for r in rows {
+        let _ = writeln!(out, "{} obstacles", r.obstacles);
+        let _ = writeln!(
+            out,
+            "  {:<34} {:>7} {:>9} {:>9}",
+            "stage", "cycles", "p50 ms", "p99 ms"
+        );
+        for s in &r.stages {
+            let _ = writeln!(
+                out,
+                "  {:<34} {:>7} {:>9.4} {:>9.4}",
+                s.stage, s.samples, s.p50_ms, s.p99_ms
+            );
+        }
+    }
+    out
 }
 
 /// Keeps the traffic within −60 … +250 m of the ego at `ego_x`: a car that leaves the window
@@ -480,5 +633,37 @@ mod tests {
             assert_eq!(r.failures, 0, "{r:?}");
             assert!(r.p50_ms <= r.p95_ms && r.p95_ms <= r.p99_ms && r.p99_ms <= r.max_ms);
         }
+    }
+
+    #[test]
+    fn the_profile_times_every_stage_of_every_cycle() {
+        let cfg = BenchConfig {
+            obstacles: vec![6],
+            sequences: 1,
+            cycles: 5,
+            ..BenchConfig::default()
+        };
+        let rows = profile(&cfg, &mut |_, _| {});
+        assert_eq!(rows.len(), 1);
+        let stage = |name: &str| rows[0].stages.iter().find(|s| s.stage == name);
+        for name in [
+            "prediction",
+            "X–T searches + lane choice",
+            "NLP build + warm start",
+            "solve",
+            "  SQP 1 sensitivities",
+            "  SQP 1 QP",
+            "  SQP 1 line search",
+            "whole cycle",
+        ] {
+            let s = stage(name).unwrap_or_else(|| panic!("no stage {name}: {rows:?}"));
+            assert!(s.p50_ms >= 0.0 && s.p50_ms <= s.p99_ms, "{s:?}");
+        }
+        assert_eq!(stage("whole cycle").unwrap().samples, 5);
+        let text = format_profile(&rows);
+        assert!(
+            text.starts_with("6 obstacles") && text.contains("SQP 1 QP"),
+            "{text}"
+        );
     }
 }

@@ -213,6 +213,7 @@ pub fn solve_detailed<P: Ocp + ?Sized>(
             max_violation: ev.max_violation(),
             max_soft_violation: ev.max_soft,
             solve_time_s: start.elapsed().as_secs_f64(),
+            timings: Default::default(),
         },
         slacks,
         ipopt_objective,

@@ -35,4 +35,4 @@ pub use error::OptimError;
 pub use problem::{evaluate, Evaluation, Ocp, OcpDims, RowBounds, Trajectory};
 pub use settings::SqpSettings;
 pub use sqp::SqpSolver;
-pub use status::{SolveReport, SolveStatus};
+pub use status::{IterationTiming, SolveReport, SolveStatus, SolveTimings, TIMED_ITERATIONS};

@@ -15,7 +15,8 @@ use std::time::Instant;
 use crate::dense::{dot, matmul_tn_add, matvec_t_add, norm_inf};
 use crate::ipm::{Ipm, IpmSettings, QpData, QpStatus};
 use crate::{
-    Ocp, OcpDims, OptimError, RowBounds, SolveReport, SolveStatus, SqpSettings, Trajectory,
+    IterationTiming, Ocp, OcpDims, OptimError, RowBounds, SolveReport, SolveStatus, SolveTimings,
+    SqpSettings, Trajectory,
 };
 
 /// The default solver: Gauss–Newton SQP with a Riccati interior-point QP solver.
@@ -207,12 +208,86 @@ impl SqpSolver {
     /// Solves from the initial guess in `traj` (for receding horizon: the previous solution
     /// after [`Trajectory::shift`]) and leaves the best point found there. `x_0` is set to the
     /// problem's initial state and the guess is projected into the box bounds first.
+    ///
+    /// Each iteration is two stages: [`Self::direction`] (linearise, build and solve the QP)
+    /// and [`Self::line_search`] (convergence test, backtracking on the merit function); the
+    /// report's [`SolveTimings`] times each.
     pub fn solve<P: Ocp + ?Sized>(
         &mut self,
         p: &P,
         traj: &mut Trajectory,
     ) -> Result<SolveReport, OptimError> {
         let start = Instant::now();
+        self.load_guess(p, traj)?;
+        let st = &self.settings;
+        let ipm_st = IpmSettings {
+            max_iter: st.max_qp_iter,
+            tol: st.tol_qp,
+            warm_floor: st.warm_qp_floor,
+        };
+        let (max_iter, max_time_s, tol_feas_approx) =
+            (st.max_iter, st.max_time_s, st.tol_feas_approx);
+        let mut pr = Progress {
+            cur: merit(p, &mut self.ws, false),
+            damping: 0.0,
+            use_curvature: st.quasi_newton,
+            iters: 0,
+            qp_iters: 0,
+        };
+        let mut timings = SolveTimings {
+            setup_s: start.elapsed().as_secs_f64(),
+            ..SolveTimings::default()
+        };
+        let mut status = None;
+        while pr.iters < max_iter {
+            let mut it = IterationTiming::default();
+            let stop = match self.direction(p, &mut pr, ipm_st, &mut it) {
+                Err(s) => Some(s),
+                Ok(()) => {
+                    let t = Instant::now();
+                    let stop = self.line_search(p, &mut pr, ipm_st);
+                    it.line_search_s = t.elapsed().as_secs_f64();
+                    stop
+                }
+            };
+            timings.record(pr.iters, &it);
+            if stop.is_some() {
+                status = stop;
+                break;
+            }
+            if start.elapsed().as_secs_f64() > max_time_s {
+                status = Some(if pr.cur.max_hard <= tol_feas_approx {
+                    SolveStatus::Approximate
+                } else {
+                    SolveStatus::MaxTime
+                });
+                break;
+            }
+        }
+        let t = Instant::now();
+        let status = status.unwrap_or(if pr.cur.max_hard <= tol_feas_approx {
+            SolveStatus::Approximate
+        } else {
+            SolveStatus::MaxIterations
+        });
+        let (status, cur) = self.finish(p, traj, status, pr.cur);
+        timings.finish_s = t.elapsed().as_secs_f64();
+        let max_box = box_violation(&self.ws, p.dims().nx);
+        Ok(SolveReport {
+            status,
+            iterations: pr.iters,
+            qp_iterations: pr.qp_iters,
+            objective: cur.cost + cur.penalty,
+            max_violation: cur.max_hard.max(max_box),
+            max_soft_violation: cur.max_soft,
+            solve_time_s: start.elapsed().as_secs_f64(),
+            timings,
+        })
+    }
+
+    /// Checks the problem and the guess, loads the guess into the iterate (with `x_0` the
+    /// problem's), reads the bounds and projects the iterate into its boxes.
+    fn load_guess<P: Ocp + ?Sized>(&mut self, p: &P, traj: &Trajectory) -> Result<(), OptimError> {
         let d = p.dims();
         d.validate()?;
         if !traj.matches(d) {
@@ -232,10 +307,7 @@ impl SqpSolver {
         self.ws.resize(d);
         let (n, nx, nu) = (d.n, d.nx, d.nu);
         let nz = nx + nu;
-        let st = self.settings.clone();
         let ws = &mut self.ws;
-
-        // Guess → z, checked for finiteness.
         for k in 0..=n {
             for (j, &v) in traj.xk(k).iter().enumerate() {
                 if !v.is_finite() {
@@ -276,28 +348,32 @@ impl SqpSolver {
                 *z = z.max(ws.blo[i]).min(ws.bhi[i]);
             }
         }
+        Ok(())
+    }
 
-        let ipm_st = IpmSettings {
-            max_iter: st.max_qp_iter,
-            tol: st.tol_qp,
-            warm_floor: st.warm_qp_floor,
-        };
-        let mut qp_iters = 0usize;
-        let mut status = None;
-        let mut iters = 0usize;
-        let mut cur = merit(p, ws, false);
-        // Levenberg–Marquardt damping of the Gauss–Newton Hessian: raised after a shortened
-        // step (the model overshot: curvature it does not see, e.g. of the dynamics weighted by
-        // their multipliers), lowered after a full one.
-        let mut damping = 0.0;
-        let mut use_curvature = st.quasi_newton;
-        while iters < st.max_iter {
-            if !linearize(p, ws, st.reg + damping) {
-                status = Some(SolveStatus::Failed);
-                break;
+    /// The step: linearises at the iterate, adds the curvature estimate, solves the QP (its
+    /// solution is left in the interior-point workspace) and counts the iteration. A QP that
+    /// fails with the curvature estimate is retried once without it, for the rest of the
+    /// solve; a QP that fails otherwise ends the solve.
+    fn direction<P: Ocp + ?Sized>(
+        &mut self,
+        p: &P,
+        pr: &mut Progress,
+        ipm_st: IpmSettings,
+        time: &mut IterationTiming,
+    ) -> Result<(), SolveStatus> {
+        let d = p.dims();
+        let (n, nx, nu) = (d.n, d.nx, d.nu);
+        let st = &self.settings;
+        let ws = &mut self.ws;
+        loop {
+            let t = Instant::now();
+            if !linearize(p, ws, st.reg + pr.damping) {
+                time.sensitivities_s += t.elapsed().as_secs_f64();
+                return Err(SolveStatus::Failed);
             }
-            if use_curvature {
-                if iters > 0 {
+            if pr.use_curvature {
+                if pr.iters > 0 {
                     update_curvature(ws, n, nx, nu);
                 }
                 for (h, b) in ws.h.iter_mut().zip(&ws.bq) {
@@ -305,169 +381,195 @@ impl SqpSolver {
                 }
             }
             load_rows(ws, n, nx, nu);
+            let t1 = Instant::now();
+            time.sensitivities_s += (t1 - t).as_secs_f64();
             let qp = QpData {
                 h: &ws.h,
                 q: &ws.q,
                 ab: &ws.ab,
                 c: &ws.c,
             };
-            let (qs, it) = ws.ipm.solve(&qp, ipm_st, st.warm_qp && iters > 0);
-            qp_iters += it;
-            if qs == QpStatus::Failed {
-                if use_curvature && ws.bq.iter().any(|&b| b != 0.0) {
-                    // The curvature estimate may have spoilt the QP: forget it and retry
-                    // without it for the rest of this solve.
-                    ws.bq.fill(0.0);
-                    use_curvature = false;
-                    continue;
-                }
-                status = Some(SolveStatus::Failed);
+            let (qs, it) = ws.ipm.solve(&qp, ipm_st, st.warm_qp && pr.iters > 0);
+            time.qp_s += t1.elapsed().as_secs_f64();
+            pr.qp_iters += it;
+            if qs != QpStatus::Failed {
                 break;
             }
-            iters += 1;
-            if use_curvature {
-                // Remember the point, its Jacobians and the QP's multipliers for the secant pair.
-                ws.z_old.copy_from_slice(&ws.z);
-                ws.ab_old.copy_from_slice(&ws.ab);
-                ws.gmat_old.copy_from_slice(&ws.gmat);
-                ws.pi_old.copy_from_slice(&ws.ipm.pi);
-                ws.lam_old.fill(0.0);
-                for r in 0..ws.ipm.rows.len() {
-                    let i = ws.ipm.rows.src[r];
-                    if i != u32::MAX {
-                        let (lo, hi) = ws.ipm.multipliers(r);
-                        ws.lam_old[i as usize] = hi - lo;
-                    }
-                }
+            if pr.use_curvature && ws.bq.iter().any(|&b| b != 0.0) {
+                // The curvature estimate may have spoilt the QP: forget it and retry
+                // without it for the rest of this solve.
+                ws.bq.fill(0.0);
+                pr.use_curvature = false;
+                continue;
             }
-            let step = &ws.ipm.w;
-            let pnorm = norm_inf(step);
-            // Directional derivative estimate of the merit function.
-            let mut lam_hard: f64 = norm_inf(&ws.ipm.pi);
-            let mut soft_change = 0.0;
+            return Err(SolveStatus::Failed);
+        }
+        pr.iters += 1;
+        if pr.use_curvature {
+            // Remember the point, its Jacobians and the QP's multipliers for the secant pair.
+            let t = Instant::now();
+            ws.z_old.copy_from_slice(&ws.z);
+            ws.ab_old.copy_from_slice(&ws.ab);
+            ws.gmat_old.copy_from_slice(&ws.gmat);
+            ws.pi_old.copy_from_slice(&ws.ipm.pi);
+            ws.lam_old.fill(0.0);
             for r in 0..ws.ipm.rows.len() {
                 let i = ws.ipm.rows.src[r];
-                if i == u32::MAX {
-                    continue; // boxes stay satisfied: not part of the merit
-                }
-                let i = i as usize;
-                if ws.grho[i] > 0.0 {
-                    let viol = (ws.glo[i] - ws.g[i]).max(ws.g[i] - ws.ghi[i]).max(0.0);
-                    soft_change += ws.grho[i] * (ws.ipm.soft_slack(r) - viol);
-                } else {
-                    let (a, b) = ws.ipm.multipliers(r);
-                    lam_hard = lam_hard.max(a).max(b);
+                if i != u32::MAX {
+                    let (lo, hi) = ws.ipm.multipliers(r);
+                    ws.lam_old[i as usize] = hi - lo;
                 }
             }
-            let qp_lin = dot(&ws.q, step);
-            if !(pnorm.is_finite() && lam_hard.is_finite()) {
-                status = Some(SolveStatus::Failed);
-                break;
+            time.sensitivities_s += t.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    /// Judges the QP step in `ws.ipm.w`: converged (feasible, and the QP model predicts no
+    /// further decrease) ends the solve; otherwise a backtracking line search on the L1 merit
+    /// function moves the iterate, with one second-order correction when the full step is
+    /// rejected (Nocedal & Wright, Sec. 18.3), and the Levenberg–Marquardt damping follows
+    /// the step length. Returns the status when the solve ends here.
+    fn line_search<P: Ocp + ?Sized>(
+        &mut self,
+        p: &P,
+        pr: &mut Progress,
+        ipm_st: IpmSettings,
+    ) -> Option<SolveStatus> {
+        let st = &self.settings;
+        let ws = &mut self.ws;
+        let step = &ws.ipm.w;
+        let pnorm = norm_inf(step);
+        // Directional derivative estimate of the merit function.
+        let mut lam_hard: f64 = norm_inf(&ws.ipm.pi);
+        let mut soft_change = 0.0;
+        for r in 0..ws.ipm.rows.len() {
+            let i = ws.ipm.rows.src[r];
+            if i == u32::MAX {
+                continue; // boxes stay satisfied: not part of the merit
             }
-            // The penalty follows the current multipliers (not their running maximum): early
-            // iterates with violated soft rows have multipliers at the soft weights, and a
-            // penalty stuck there turns the merit into a pure feasibility measure that rejects
-            // full steps near the solution (the Maratos effect).
-            let nu_pen = 1.1 * lam_hard + 1e-3;
-            let phi0 = cur.phi(nu_pen);
-            let dphi = qp_lin + soft_change - nu_pen * cur.hard_l1;
-            let obj = cur.cost + cur.penalty;
-            let feasible = cur.max_hard <= st.tol_feas;
-            let zscale = 1.0 + norm_inf(&ws.z);
-            // Converged: feasible, and the QP model predicts no further objective decrease.
-            let model_decrease = -(qp_lin + soft_change);
-            if feasible
-                && (pnorm <= st.tol_step * zscale
-                    || model_decrease <= st.tol_obj * (1.0 + obj.abs()))
-            {
-                // Take the last (tiny) step too when it does not worsen the merit: it carries
-                // the QP's full accuracy at the cost of one evaluation.
-                for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
-                    *zt = z + s;
-                }
-                let trial = merit(p, ws, true);
-                if trial.phi(nu_pen) <= phi0 && trial.max_hard <= st.tol_feas {
-                    std::mem::swap(&mut ws.z, &mut ws.ztrial);
-                    cur = trial;
-                }
-                status = Some(SolveStatus::Converged);
-                break;
-            }
-            // Backtracking line search, with one second-order correction when the full step
-            // is rejected (Nocedal & Wright, Sec. 18.3): the QP again with the constraints'
-            // constants taken at the trial point, which bends the step back onto the curved
-            // constraints instead of shortening it.
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            for ls in 0..st.max_line_search {
-                if ls == 1 && st.second_order_correction {
-                    if let Some(trial) = second_order_correction(p, ws, ipm_st, &mut qp_iters) {
-                        if trial.phi(nu_pen) <= phi0 + st.armijo * dphi.min(0.0) {
-                            std::mem::swap(&mut ws.z, &mut ws.ztrial);
-                            cur = trial;
-                            accepted = true;
-                            alpha = 1.0;
-                            break;
-                        }
-                    }
-                }
-                for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
-                    *zt = z + alpha * s;
-                }
-                let trial = merit(p, ws, true);
-                let phi = trial.phi(nu_pen);
-                // Near a solution, rounding can make the predicted decrease vanish or change
-                // sign; a step that then restores feasibility without costing merit is taken.
-                let restores =
-                    trial.hard_l1 <= 0.5 * cur.hard_l1 && phi <= phi0 + 1e-9 * phi0.abs();
-                if phi.is_finite() && (phi <= phi0 + st.armijo * alpha * dphi.min(0.0) || restores)
-                {
-                    std::mem::swap(&mut ws.z, &mut ws.ztrial);
-                    cur = trial;
-                    accepted = true;
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            if accepted {
-                damping = if alpha >= 1.0 {
-                    damping * 0.25
-                } else {
-                    (damping * 4.0).max(st.lm_min)
-                }
-                .min(st.lm_max);
-                if damping < st.lm_min {
-                    damping = 0.0;
-                }
-            }
-            if start.elapsed().as_secs_f64() > st.max_time_s {
-                status = Some(if cur.max_hard <= st.tol_feas_approx {
-                    SolveStatus::Approximate
-                } else {
-                    SolveStatus::MaxTime
-                });
-                break;
+            let i = i as usize;
+            if ws.grho[i] > 0.0 {
+                let viol = (ws.glo[i] - ws.g[i]).max(ws.g[i] - ws.ghi[i]).max(0.0);
+                soft_change += ws.grho[i] * (ws.ipm.soft_slack(r) - viol);
+            } else {
+                let (a, b) = ws.ipm.multipliers(r);
+                lam_hard = lam_hard.max(a).max(b);
             }
         }
-        let mut status = status.unwrap_or(if cur.max_hard <= st.tol_feas_approx {
-            SolveStatus::Approximate
-        } else {
-            SolveStatus::MaxIterations
-        });
-        if st.rollout_on_stop && status != SolveStatus::Converged && status != SolveStatus::Failed {
+        let qp_lin = dot(&ws.q, step);
+        if !(pnorm.is_finite() && lam_hard.is_finite()) {
+            return Some(SolveStatus::Failed);
+        }
+        // The penalty follows the current multipliers (not their running maximum): early
+        // iterates with violated soft rows have multipliers at the soft weights, and a
+        // penalty stuck there turns the merit into a pure feasibility measure that rejects
+        // full steps near the solution (the Maratos effect).
+        let nu_pen = 1.1 * lam_hard + 1e-3;
+        let cur = pr.cur;
+        let phi0 = cur.phi(nu_pen);
+        let dphi = qp_lin + soft_change - nu_pen * cur.hard_l1;
+        let obj = cur.cost + cur.penalty;
+        let feasible = cur.max_hard <= st.tol_feas;
+        let zscale = 1.0 + norm_inf(&ws.z);
+        // Converged: feasible, and the QP model predicts no further objective decrease.
+        let model_decrease = -(qp_lin + soft_change);
+        if feasible
+            && (pnorm <= st.tol_step * zscale || model_decrease <= st.tol_obj * (1.0 + obj.abs()))
+        {
+            // Take the last (tiny) step too when it does not worsen the merit: it carries
+            // the QP's full accuracy at the cost of one evaluation.
+            for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
+                *zt = z + s;
+            }
+            let trial = merit(p, ws, true);
+            if trial.phi(nu_pen) <= phi0 && trial.max_hard <= st.tol_feas {
+                std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                pr.cur = trial;
+            }
+            return Some(SolveStatus::Converged);
+        }
+        // Backtracking, with one second-order correction when the full step is rejected:
+        // the QP again with the constraints' constants taken at the trial point, which bends
+        // the step back onto the curved constraints instead of shortening it.
+        let mut alpha = 1.0;
+        let mut accepted = false;
+        for ls in 0..st.max_line_search {
+            if ls == 1 && st.second_order_correction {
+                if let Some(trial) = second_order_correction(p, ws, ipm_st, &mut pr.qp_iters) {
+                    if trial.phi(nu_pen) <= phi0 + st.armijo * dphi.min(0.0) {
+                        std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                        pr.cur = trial;
+                        accepted = true;
+                        alpha = 1.0;
+                        break;
+                    }
+                }
+            }
+            for ((zt, z), s) in ws.ztrial.iter_mut().zip(&ws.z).zip(&ws.ipm.w) {
+                *zt = z + alpha * s;
+            }
+            let trial = merit(p, ws, true);
+            let phi = trial.phi(nu_pen);
+            // Near a solution, rounding can make the predicted decrease vanish or change
+            // sign; a step that then restores feasibility without costing merit is taken.
+            let restores = trial.hard_l1 <= 0.5 * cur.hard_l1 && phi <= phi0 + 1e-9 * phi0.abs();
+            if phi.is_finite() && (phi <= phi0 + st.armijo * alpha * dphi.min(0.0) || restores) {
+                std::mem::swap(&mut ws.z, &mut ws.ztrial);
+                pr.cur = trial;
+                accepted = true;
+                break;
+            }
+            alpha *= 0.5;
+        }
+        if accepted {
+            // Raised after a shortened step (the model overshot: curvature it does not see,
+            // e.g. of the dynamics weighted by their multipliers), lowered after a full one.
+            let mut damping = if alpha >= 1.0 {
+                pr.damping * 0.25
+            } else {
+                (pr.damping * 4.0).max(st.lm_min)
+            }
+            .min(st.lm_max);
+            if damping < st.lm_min {
+                damping = 0.0;
+            }
+            pr.damping = damping;
+        }
+        None
+    }
+
+    /// Ends the solve: a solve stopped early returns its inputs with the states they
+    /// produce (see [`SqpSettings::rollout_on_stop`]); the iterate is copied into `traj`.
+    /// Returns the final status and merit.
+    fn finish<P: Ocp + ?Sized>(
+        &mut self,
+        p: &P,
+        traj: &mut Trajectory,
+        status: SolveStatus,
+        cur: Merit,
+    ) -> (SolveStatus, Merit) {
+        let d = p.dims();
+        let (n, nx, nu) = (d.n, d.nx, d.nu);
+        let nz = nx + nu;
+        let ws = &mut self.ws;
+        let (mut status, mut cur) = (status, cur);
+        if self.settings.rollout_on_stop
+            && status != SolveStatus::Converged
+            && status != SolveStatus::Failed
+        {
             // Stopped early (iteration or time limit): the inputs are the plan, so return the
             // states they actually produce, simulated from x̄_0 — with their true violations —
             // rather than an iterate whose shooting nodes do not join up.
             rollout(p, ws, n, nx, nu);
             std::mem::swap(&mut ws.z, &mut ws.ztrial);
             cur = merit(p, ws, false);
-            status = if cur.max_hard.max(box_violation(ws, nx)) <= st.tol_feas_approx {
+            status = if cur.max_hard.max(box_violation(ws, nx)) <= self.settings.tol_feas_approx {
                 SolveStatus::Approximate
             } else {
                 SolveStatus::MaxIterations
             };
         }
-        // z → trajectory
         for k in 0..=n {
             traj.xk_mut(k).copy_from_slice(&ws.z[k * nz..k * nz + nx]);
             if k < n {
@@ -475,16 +577,35 @@ impl SqpSolver {
                     .copy_from_slice(&ws.z[k * nz + nx..(k + 1) * nz]);
             }
         }
-        let max_box = box_violation(ws, nx);
-        Ok(SolveReport {
-            status,
-            iterations: iters,
-            qp_iterations: qp_iters,
-            objective: cur.cost + cur.penalty,
-            max_violation: cur.max_hard.max(max_box),
-            max_soft_violation: cur.max_soft,
-            solve_time_s: start.elapsed().as_secs_f64(),
-        })
+        (status, cur)
+    }
+}
+
+/// What a solve carries from one iteration to the next.
+struct Progress {
+    /// Merit ingredients at the iterate.
+    cur: Merit,
+    /// Levenberg–Marquardt damping of the Gauss–Newton Hessian.
+    damping: f64,
+    /// Whether the curvature estimate is still in use.
+    use_curvature: bool,
+    /// SQP iterations so far.
+    iters: usize,
+    /// Interior-point iterations so far.
+    qp_iters: usize,
+}
+
+impl SolveTimings {
+    /// Adds iteration `i`'s (1-based: the count after it) stage times.
+    fn record(&mut self, i: usize, t: &IterationTiming) {
+        if let Some(slot) = i.checked_sub(1).and_then(|j| self.iterations.get_mut(j)) {
+            slot.sensitivities_s += t.sensitivities_s;
+            slot.qp_s += t.qp_s;
+            slot.line_search_s += t.line_search_s;
+        }
+        self.total.sensitivities_s += t.sensitivities_s;
+        self.total.qp_s += t.qp_s;
+        self.total.line_search_s += t.line_search_s;
     }
 }
 

@@ -59,4 +59,35 @@ pub struct SolveReport {
     pub max_soft_violation: f64,
     /// Wall-clock time of the solve in seconds.
     pub solve_time_s: f64,
+    /// The solve's time by stage (all zero for solvers that do not measure it).
+    pub timings: SolveTimings,
+}
+
+/// Iterations whose stage times [`SolveTimings`] keeps one by one; later ones are only summed.
+pub const TIMED_ITERATIONS: usize = 12;
+
+/// Wall-clock time of one SQP iteration's stages \[s\].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IterationTiming {
+    /// Evaluating the functions and their Jacobians (the dynamics' sensitivities), the
+    /// curvature update and listing the QP's rows.
+    pub sensitivities_s: f64,
+    /// The interior-point solve of the QP.
+    pub qp_s: f64,
+    /// The line search (merit evaluations, second-order correction).
+    pub line_search_s: f64,
+}
+
+/// Where a solve's time went \[s\].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SolveTimings {
+    /// Reading and checking the guess and the bounds, and the first merit evaluation.
+    pub setup_s: f64,
+    /// The first [`TIMED_ITERATIONS`] iterations, stage by stage (zero past
+    /// [`SolveReport::iterations`]; a QP retried without curvature counts in its iteration).
+    pub iterations: [IterationTiming; TIMED_ITERATIONS],
+    /// All iterations' stages summed.
+    pub total: IterationTiming,
+    /// The rollout of a stopped solve and copying the result out.
+    pub finish_s: f64,
 }
