@@ -145,6 +145,64 @@ fn discrete_map_matches_fine_reference_within_1cm() {
 }
 
 #[test]
+fn nlp_map_with_substeps_from_each_interval_start_matches_fine_reference_within_1cm() {
+    // The formulation picks each interval's substeps from the speed it starts at
+    // (`IaProblem::discretisation_at`), not from the lowest speed reachable from x_0. Braking
+    // from each speed at up to 1.8 m/s² (to the 5 m/s floor) through the two lane changes
+    // crosses every substep count on the way down.
+    use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest, RoadEdges, NX as NNX};
+    use iaplan_optim::Ocp;
+    let p = VehicleParams::default();
+    for vx0 in [12.0, 20.0, 30.0, 40.0] {
+        let fs = FormulationSettings::default();
+        let v_pre = vec![vx0; N + 1];
+        let problem = IaProblem::new(
+            &p,
+            &fs,
+            &PlanRequest {
+                x0: initial(vx0),
+                a_prev: 0.0,
+                v_pre: &v_pre,
+                y_target: 0.0,
+                road: RoadEdges {
+                    y_min: -10.0,
+                    y_max: 10.0,
+                },
+                obstacles: &[],
+            },
+        )
+        .unwrap();
+        let mut us = manoeuvre(&p, vx0);
+        let (mut xd, mut xr) = ([0.0; NNX], initial(vx0));
+        xd[..7].copy_from_slice(&xr);
+        let (mut worst, mut fewer) = (0.0f64, false);
+        for (k, u) in us.iter_mut().enumerate() {
+            let t = k as f64 * DT;
+            u[1] = if xr[VX] > p.vx_min + 1.0 {
+                -1.2 - accel_at(t).abs()
+            } else {
+                0.0
+            };
+            let used = problem.discretisation_at(k, xd[VX]).substeps;
+            let bound = problem.discretisation(k).substeps;
+            assert!(used <= bound, "vx0 {vx0}, k {k}: {used} > {bound}");
+            fewer |= used < bound;
+            let mut next = [0.0; NNX];
+            problem.dynamics(k, &xd, u, &mut next, None);
+            xd = next;
+            xr = integrate_fine(&p, &xr, u, DT, H_REF);
+            worst = worst.max((xd[X] - xr[X]).hypot(xd[Y] - xr[Y]));
+        }
+        assert!(worst < 0.01, "vx0 {vx0}: max position error {worst} m");
+        assert!(fewer, "vx0 {vx0}: never fewer substeps than from x_0");
+        println!(
+            "vx0 {vx0}: end speed {:.1} m/s, max position error {worst:.2e} m",
+            xr[VX]
+        );
+    }
+}
+
+#[test]
 fn one_rk4_step_per_interval_fails_the_accuracy_target() {
     // Guards the test itself: the manoeuvre must be demanding enough to reject a naive
     // discretisation at low and medium speed.

@@ -16,7 +16,7 @@ pub(super) fn step(
     let mut xv = [0.0; VNX];
     xv.copy_from_slice(&x[..VNX]);
     let uv = [u[0], u[1]];
-    let d = &p.disc[k];
+    let d = &p.discretisation_at(k, x[vehicle::VX]);
     match jac {
         None => {
             let next = vehicle::step(&p.params, d, &xv, &uv);

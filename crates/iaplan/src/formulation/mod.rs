@@ -19,8 +19,9 @@
 //! * Every constraint that can make a subproblem infeasible (slip, rollover, road, jerk,
 //!   collision) is soft with an exact L1 penalty; bounds on inputs, steering angle and speed
 //!   are hard boxes. The speed's lower box at step k is `max(vx_min, vx₀ + a_min·t_k − 1)`,
-//!   which the acceleration bound implies anyway; it tells the discretisation the lowest speed
-//!   in each interval, so each interval gets just the RK4 substeps it needs to be stable.
+//!   which the acceleration bound implies anyway. Each interval's RK4 substeps are chosen
+//!   from the lowest speed it can reach from its own initial speed
+//!   ([`IaProblem::discretisation_at`]), so each gets just the substeps it needs to be stable.
 //! * Rows that only depend on the fixed initial state are left out (they are constants).
 
 pub mod collision;
@@ -442,9 +443,23 @@ impl IaProblem {
         (&self.ego_offsets, self.ego_radius)
     }
 
-    /// The discretisation of interval `k`.
+    /// The discretisation of interval `k` at its lowest reachable speed: the most substeps
+    /// the interval ever takes.
     pub fn discretisation(&self, k: usize) -> Discretisation {
         self.disc[k]
+    }
+
+    /// The discretisation the dynamics use for interval `k` when it starts at speed `vx`:
+    /// the substeps [`vehicle::substeps_for`] asks for at the lowest speed the interval can
+    /// reach from `vx` (braking at `a_min` for `Δt`, less 1 m/s for the tyre forces' share,
+    /// as [`Self::discretisation`] assumes from `x_0`), and never below the interval's lowest
+    /// reachable speed. Once the planned speed is known this is far fewer substeps than
+    /// [`Self::discretisation`] late in the horizon, whose lowest speed assumes braking flat
+    /// out from the start.
+    pub fn discretisation_at(&self, k: usize, vx: f64) -> Discretisation {
+        let dt = self.settings.dt;
+        let lowest = (vx + self.params.a_min * dt - 1.0).max(self.vx_low[k + 1]);
+        Discretisation::for_speed(&self.params, lowest, dt)
     }
 
     /// The previous cycle's solution as this cycle's initial guess (paper Sec. V-D): shifted
