@@ -2,6 +2,7 @@
 //! columns), so plain loops beat calling into a general library, and nothing allocates.
 
 /// `c = a · b` with `a` `m×k`, `b` `k×n`, `c` `m×n`.
+#[inline(always)]
 pub(crate) fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n: usize) {
     for i in 0..m {
         let ci = &mut c[i * n..(i + 1) * n];
@@ -16,6 +17,7 @@ pub(crate) fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n:
 }
 
 /// `c += aᵀ · b` with `a` `k×m`, `b` `k×n`, `c` `m×n`.
+#[inline(always)]
 pub(crate) fn matmul_tn_add(a: &[f64], b: &[f64], c: &mut [f64], k: usize, m: usize, n: usize) {
     for l in 0..k {
         let al = &a[l * m..(l + 1) * m];
@@ -30,6 +32,7 @@ pub(crate) fn matmul_tn_add(a: &[f64], b: &[f64], c: &mut [f64], k: usize, m: us
 }
 
 /// `y = a · x` (`a` `m×n`).
+#[inline(always)]
 pub(crate) fn matvec(a: &[f64], x: &[f64], y: &mut [f64], m: usize, n: usize) {
     for i in 0..m {
         y[i] = dot(&a[i * n..(i + 1) * n], &x[..n]);
@@ -37,6 +40,7 @@ pub(crate) fn matvec(a: &[f64], x: &[f64], y: &mut [f64], m: usize, n: usize) {
 }
 
 /// `y += aᵀ · x` (`a` `m×n`, `x` of length `m`, `y` of length `n`).
+#[inline(always)]
 pub(crate) fn matvec_t_add(a: &[f64], x: &[f64], y: &mut [f64], m: usize, n: usize) {
     for i in 0..m {
         let xi = x[i];
@@ -49,12 +53,14 @@ pub(crate) fn matvec_t_add(a: &[f64], x: &[f64], y: &mut [f64], m: usize, n: usi
 }
 
 /// `Σ a_i · b_i`.
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// In-place Cholesky `a = L Lᵀ` of the `n×n` symmetric matrix `a` (lower triangle written,
 /// upper triangle zeroed). Returns `false` if `a` is not numerically positive definite.
+#[inline(always)]
 pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = a[j * n + j];
@@ -81,6 +87,7 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves `L Lᵀ x = b` in place (`b` becomes `x`), `l` from [`cholesky`].
+#[inline(always)]
 pub(crate) fn cholesky_solve(l: &[f64], b: &mut [f64], n: usize) {
     for i in 0..n {
         let mut s = b[i];

@@ -12,6 +12,44 @@
 
 use crate::dense::{cholesky, cholesky_solve, matmul, matmul_tn_add, matvec, matvec_t_add};
 
+/// Stage dimensions, known at compile time for the common sizes (the loops over them then
+/// unroll and lose their bounds checks) or at run time. The arithmetic is the same, in the
+/// same order, either way.
+pub(crate) trait Dims: Copy {
+    fn nx(self) -> usize;
+    fn nu(self) -> usize;
+}
+
+/// Dimensions fixed at compile time.
+#[derive(Clone, Copy)]
+pub(crate) struct Fixed<const NX: usize, const NU: usize>;
+
+impl<const NX: usize, const NU: usize> Dims for Fixed<NX, NU> {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        NX
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        NU
+    }
+}
+
+/// Dimensions known at run time.
+#[derive(Clone, Copy)]
+pub(crate) struct Runtime(pub usize, pub usize);
+
+impl Dims for Runtime {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        self.0
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        self.1
+    }
+}
+
 /// Workspace of the recursion; sized by [`Riccati::resize`].
 #[derive(Debug, Default)]
 pub(crate) struct Riccati {
@@ -58,7 +96,15 @@ impl Riccati {
     /// are ignored), `ab` holds `n` blocks `[Aₖ Bₖ]` of `nx·nz`. Returns `false` if some `R̃ₖ`
     /// is not positive definite.
     pub(crate) fn factor(&mut self, h: &[f64], ab: &[f64]) -> bool {
-        let (n, nx, nu) = (self.n, self.nx, self.nu);
+        match (self.nx, self.nu) {
+            (8, 2) => self.factor_in(Fixed::<8, 2>, h, ab),
+            (nx, nu) => self.factor_in(Runtime(nx, nu), h, ab),
+        }
+    }
+
+    #[inline(always)]
+    fn factor_in<D: Dims>(&mut self, dims: D, h: &[f64], ab: &[f64]) -> bool {
+        let (n, nx, nu) = (self.n, dims.nx(), dims.nu());
         let nz = nx + nu;
         // P_N = Q_N
         {
@@ -152,7 +198,23 @@ impl Riccati {
         dw: &mut [f64],
         pi: &mut [f64],
     ) {
-        let (n, nx, nu) = (self.n, self.nx, self.nu);
+        match (self.nx, self.nu) {
+            (8, 2) => self.solve_in(Fixed::<8, 2>, ab, g, b, dw, pi),
+            (nx, nu) => self.solve_in(Runtime(nx, nu), ab, g, b, dw, pi),
+        }
+    }
+
+    #[inline(always)]
+    fn solve_in<D: Dims>(
+        &mut self,
+        dims: D,
+        ab: &[f64],
+        g: &[f64],
+        b: &[f64],
+        dw: &mut [f64],
+        pi: &mut [f64],
+    ) {
+        let (n, nx, nu) = (self.n, dims.nx(), dims.nu());
         let nz = nx + nu;
         self.p_vec[n * nx..(n + 1) * nx].copy_from_slice(&g[n * nz..n * nz + nx]);
         for k in (0..n).rev() {
