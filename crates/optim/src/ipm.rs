@@ -22,7 +22,7 @@
 //! caller lists only rows with a finite bound; the row list keeps its capacity across solves.
 
 use crate::dense::{dot, norm_inf};
-use crate::riccati::Riccati;
+use crate::riccati::{Dims, Fixed, Riccati, Runtime};
 
 /// Stage data of one QP, borrowed from the SQP workspace.
 pub(crate) struct QpData<'a> {
@@ -310,7 +310,21 @@ impl Ipm {
         st: IpmSettings,
         warm: bool,
     ) -> (QpStatus, usize) {
-        let (n, nx, nu) = (self.n, self.nx, self.nu);
+        match (self.nx, self.nu) {
+            (8, 2) => self.solve_in(Fixed::<8, 2>, qp, st, warm),
+            (nx, nu) => self.solve_in(Runtime(nx, nu), qp, st, warm),
+        }
+    }
+
+    #[inline(always)]
+    fn solve_in<D: Dims>(
+        &mut self,
+        dims: D,
+        qp: &QpData<'_>,
+        st: IpmSettings,
+        warm: bool,
+    ) -> (QpStatus, usize) {
+        let (n, nx, nu) = (self.n, dims.nx(), dims.nu());
         let nz = nx + nu;
         let m = self.rows.len();
         let warm = warm && self.st.t_lo.len() == m && self.solved_rows == m;

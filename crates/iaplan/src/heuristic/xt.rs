@@ -764,6 +764,15 @@ impl Search<'_> {
     /// comfort-band depth)`.
     #[inline]
     fn step(&self, k: usize, s: f64, v: f64, a: f64) -> (f64, f64, f64, f64, f64) {
+        let (s1, v1, a) = self.motion(s, v, a);
+        let (pen, soft) = self.occ.step_depth(k, self.dt, s, v, a, s1, v1);
+        (s1, v1, a, pen, soft)
+    }
+
+    /// The motion of one step from `(s, v)` with `a`, shortened at the speed bounds:
+    /// `(s', v', a_eff)`.
+    #[inline]
+    fn motion(&self, s: f64, v: f64, a: f64) -> (f64, f64, f64) {
         let dt = self.dt;
         let mut a = a;
         let v1 = v + a * dt;
@@ -775,8 +784,7 @@ impl Search<'_> {
         }
         let v1 = (v + a * dt).clamp(0.0, cap);
         let s1 = s + v * dt + 0.5 * a * dt * dt;
-        let (pen, soft) = self.occ.step_depth(k, dt, s, v, a, s1, v1);
-        (s1, v1, a, pen, soft)
+        (s1, v1, a)
     }
 
     fn stage_cost(
@@ -946,18 +954,26 @@ pub fn search_lane(
         let k = node.k as usize;
         let mut last_a = f64::NAN;
         for &a in &actions {
-            let (s1, v1, a_eff, pen, soft) = sr.step(k, node.s, node.v, a);
+            let (s1, v1, a_eff) = sr.motion(node.s, node.v, a);
             if a_eff == last_a {
                 continue;
             }
             last_a = a_eff;
+            // The cell's verdict before the penetration is evaluated: a closed cell, or one
+            // holding a node no dearer than this motion's collision-free cost (penetration,
+            // comfort band and tail only add to it), rejects the child whatever it costs.
+            let key = sr.cell(k + 1, s1, v1);
+            let e = cells.get(key);
+            let free = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, 0.0, 0.0);
+            if e != EMPTY && (e & CLOSED != 0 || nodes[e as usize].g <= free) {
+                continue;
+            }
+            let (pen, soft) = occ.step_depth(k, dt, node.s, node.v, a_eff, s1, v1);
             let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen, soft);
             if k + 1 == n {
                 g += sr.terminal(s1, v1);
             }
-            let key = sr.cell(k + 1, s1, v1);
-            let e = cells.get(key);
-            if e != EMPTY && (e & CLOSED != 0 || nodes[e as usize].g <= g) {
+            if e != EMPTY && nodes[e as usize].g <= g {
                 continue;
             }
             let f = g + sr.heuristic(k + 1, s1, v1);
