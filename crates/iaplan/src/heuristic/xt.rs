@@ -367,6 +367,27 @@ fn validate(
     Ok(())
 }
 
+/// `max(a, b)` for values that are never NaN (the occupancy's edges and the ego's motion are
+/// finite): a compare and select, without `f64::max`'s NaN handling.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `min(a, b)` for values that are never NaN (see [`fmax`]).
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// Slack of the per-step candidate test in [`Occupancy::step_depth`] \[m\]: far above the
 /// rounding of the check positions, far below any distance that matters.
 const BOUND_SLACK: f64 = 1e-6;
@@ -393,6 +414,8 @@ struct Occupancy {
     /// Tail check `q` owns `tail[tail_start[q]..tail_start[q + 1]]`.
     tail: Vec<[f64; 2]>,
     tail_start: Vec<usize>,
+    /// Time of check `j` within a step, `Δt·j/m`, `j = 1..=m` (index `j − 1`).
+    taus: Vec<f64>,
 }
 
 impl Occupancy {
@@ -476,6 +499,7 @@ impl Occupancy {
             edges,
             tail,
             tail_start,
+            taus: (1..=m).map(|j| dt * j as f64 / m as f64).collect(),
         }
     }
 
@@ -548,8 +572,8 @@ impl Occupancy {
         let (first, last) = (self.step[k], self.step[k + 1]);
         for (i, e) in self.ends[first..last].iter().enumerate() {
             // Into the span from behind: s − (base − T·v); from ahead: upper − s.
-            let behind = (s - e[0] + t * v).max(s1 - e[1] + t * v1) + na;
-            let ahead = (e[2] - s).max(e[3] - s1) + pa;
+            let behind = fmax(s - e[0] + t * v, s1 - e[1] + t * v1) + na;
+            let ahead = fmax(e[2] - s, e[3] - s1) + pa;
             if behind > -BOUND_SLACK && ahead > -BOUND_SLACK {
                 if nc == MAX_CAND {
                     nc = usize::MAX;
@@ -565,23 +589,23 @@ impl Occupancy {
         let m = self.m;
         let band = self.comfort_headway - self.headway;
         let (mut pen, mut soft) = (0.0, 0.0);
-        for j in 1..=m {
-            let tau = dt * j as f64 / m as f64;
+        // `taus` holds `Δt·j/m` for the search's Δt, the `dt` passed here.
+        for (j, &tau) in (1..=m).zip(&self.taus) {
             let sj = s + v * tau + 0.5 * a * tau * tau;
             let vj = v + a * tau;
+            let w = fmax(band * vj, 1.0);
             let (mut d, mut c) = (0.0, 0.0);
             let mut add = |i: usize| {
                 let e = self.edges[i * m + j - 1];
                 let lo = e[0] - self.headway * vj;
                 if sj > lo && sj < e[1] {
-                    d += (sj - lo).min(e[1] - sj);
+                    d += fmin(sj - lo, e[1] - sj);
                 }
                 let lo_c = e[0] - self.comfort_headway * vj;
                 if sj > lo_c && sj < e[1] {
                     // Quadratic in the depth (a spring towards the comfortable gap), so the
                     // approach is one smooth deceleration rather than brake, recover, brake.
-                    let w = (band * vj).max(1.0);
-                    let d = (sj - lo_c).min(w);
+                    let d = fmin(sj - lo_c, w);
                     c += d * d / w;
                 }
             };
