@@ -278,19 +278,6 @@ impl Ipm {
         self.nx + self.nu
     }
 
-    /// `Gᵢ · v_{k(i)}`.
-    #[inline]
-    fn row_dot(&self, i: usize, v: &[f64]) -> f64 {
-        let r = &self.rows;
-        let base = r.stage[i] as usize * self.nz();
-        let (a, b) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
-        let mut acc = 0.0;
-        for p in a..b {
-            acc += r.vals[p] * v[base + r.cols[p] as usize];
-        }
-        acc
-    }
-
     /// `y_{k(i)} += a · Gᵢᵀ`.
     #[inline]
     fn add_row_t(rows: &Rows, nz: usize, i: usize, a: f64, y: &mut [f64]) {
@@ -407,46 +394,74 @@ impl Ipm {
                 *r = a + b;
             }
             self.htil.copy_from_slice(qp.h);
-            for i in 0..m {
-                let l = self.rows.g0[i] + self.row_dot(i, &self.w);
-                let (r, s) = (&self.rows, &mut self.st);
-                let sv = s.s[i];
-                let (mut dlo, mut dhi) = (0.0, 0.0);
-                if r.has_lo[i] {
-                    s.e_lo[i] = s.t_lo[i] - (l - r.lo[i] + sv);
-                    res = res.max(s.e_lo[i].abs());
-                    mu += s.t_lo[i] * s.l_lo[i];
-                    dlo = s.l_lo[i] / s.t_lo[i];
-                    s.dlo[i] = dlo;
-                }
-                if r.has_hi[i] {
-                    s.e_hi[i] = s.t_hi[i] - (r.hi[i] - l + sv);
-                    res = res.max(s.e_hi[i].abs());
-                    mu += s.t_hi[i] * s.l_hi[i];
-                    dhi = s.l_hi[i] / s.t_hi[i];
-                    s.dhi[i] = dhi;
-                }
-                let sigma = if r.rho[i] > 0.0 {
-                    s.r_s[i] = r.rho[i] - s.l_lo[i] - s.l_hi[i] - s.l_s[i];
-                    res = res.max(s.r_s[i].abs() * scale / r.rho[i].max(1.0));
-                    mu += sv * s.l_s[i];
-                    let ds = s.l_s[i] / sv;
-                    s.ds[i] = ds;
-                    dlo + dhi - (dlo - dhi) * (dlo - dhi) / (dlo + dhi + ds)
-                } else {
-                    dlo + dhi
-                };
-                let lam = s.l_hi[i] - s.l_lo[i];
-                let base = r.stage[i] as usize;
-                let (pa, pb) = (r.ptr[i] as usize, r.ptr[i + 1] as usize);
-                let hk = &mut self.htil[base * nz * nz..(base + 1) * nz * nz];
-                let gk = &mut self.gtil[base * nz..(base + 1) * nz];
-                for p in pa..pb {
-                    let (ca, va) = (r.cols[p] as usize, r.vals[p]);
-                    gk[ca] += lam * va;
-                    let sva = sigma * va;
-                    for q in pa..pb {
-                        hk[ca * nz + r.cols[q] as usize] += sva * r.vals[q];
+            {
+                // Every per-row array sliced to the row count once, so that the loop indexes
+                // without bounds checks.
+                let r = &self.rows;
+                let s = &mut self.st;
+                let (stage, ptr, cols, vals) =
+                    (&r.stage[..m], &r.ptr[..=m], &r.cols[..], &r.vals[..]);
+                let (g0, lo, hi, rho) = (&r.g0[..m], &r.lo[..m], &r.hi[..m], &r.rho[..m]);
+                let (has_lo, has_hi) = (&r.has_lo[..m], &r.has_hi[..m]);
+                let (t_lo, t_hi, l_lo, l_hi, sv_, l_s) = (
+                    &s.t_lo[..m],
+                    &s.t_hi[..m],
+                    &s.l_lo[..m],
+                    &s.l_hi[..m],
+                    &s.s[..m],
+                    &s.l_s[..m],
+                );
+                let (e_lo, e_hi, r_s) = (&mut s.e_lo[..m], &mut s.e_hi[..m], &mut s.r_s[..m]);
+                let (dlo_, dhi_, ds_) = (&mut s.dlo[..m], &mut s.dhi[..m], &mut s.ds[..m]);
+                let w = &self.w[..];
+                let (htil, gtil) = (&mut self.htil[..], &mut self.gtil[..]);
+                for i in 0..m {
+                    let base = stage[i] as usize;
+                    let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
+                    let (rc, rv) = (&cols[pa..pb], &vals[pa..pb]);
+                    let wk = &w[base * nz..(base + 1) * nz];
+                    let mut acc = 0.0;
+                    for (&c, &v) in rc.iter().zip(rv) {
+                        acc += v * wk[c as usize];
+                    }
+                    let l = g0[i] + acc;
+                    let sv = sv_[i];
+                    let (mut dlo, mut dhi) = (0.0, 0.0);
+                    if has_lo[i] {
+                        e_lo[i] = t_lo[i] - (l - lo[i] + sv);
+                        res = res.max(e_lo[i].abs());
+                        mu += t_lo[i] * l_lo[i];
+                        dlo = l_lo[i] / t_lo[i];
+                        dlo_[i] = dlo;
+                    }
+                    if has_hi[i] {
+                        e_hi[i] = t_hi[i] - (hi[i] - l + sv);
+                        res = res.max(e_hi[i].abs());
+                        mu += t_hi[i] * l_hi[i];
+                        dhi = l_hi[i] / t_hi[i];
+                        dhi_[i] = dhi;
+                    }
+                    let sigma = if rho[i] > 0.0 {
+                        r_s[i] = rho[i] - l_lo[i] - l_hi[i] - l_s[i];
+                        res = res.max(r_s[i].abs() * scale / rho[i].max(1.0));
+                        mu += sv * l_s[i];
+                        let ds = l_s[i] / sv;
+                        ds_[i] = ds;
+                        dlo + dhi - (dlo - dhi) * (dlo - dhi) / (dlo + dhi + ds)
+                    } else {
+                        dlo + dhi
+                    };
+                    let lam = l_hi[i] - l_lo[i];
+                    let hk = &mut htil[base * nz * nz..(base + 1) * nz * nz];
+                    let gk = &mut gtil[base * nz..(base + 1) * nz];
+                    for (&ca, &va) in rc.iter().zip(rv) {
+                        let ca = ca as usize;
+                        gk[ca] += lam * va;
+                        let sva = sigma * va;
+                        let hrow = &mut hk[ca * nz..(ca + 1) * nz];
+                        for (&cb, &vb) in rc.iter().zip(rv) {
+                            hrow[cb as usize] += sva * vb;
+                        }
                     }
                 }
             }
@@ -653,32 +668,54 @@ impl Ipm {
             &mut self.dw,
             &mut self.pi_new,
         );
-        // Row deltas.
+        // Row deltas (every array sliced to the row count once: no bounds checks).
+        let (r, s) = (&self.rows, &mut self.st);
+        let (stage, ptr, cols, vals) = (&r.stage[..m], &r.ptr[..=m], &r.cols[..], &r.vals[..]);
+        let (rho, has_lo, has_hi) = (&r.rho[..m], &r.has_lo[..m], &r.has_hi[..m]);
+        let (dlo_, dhi_, ds_, beta) = (&s.dlo[..m], &s.dhi[..m], &s.ds[..m], &s.beta[..m]);
+        let (tg0, tg1, tg2) = (&s.tg0[..m], &s.tg1[..m], &s.tg2[..m]);
+        let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
+            &s.t_lo[..m],
+            &s.t_hi[..m],
+            &s.l_lo[..m],
+            &s.l_hi[..m],
+            &s.s[..m],
+            &s.l_s[..m],
+        );
+        let (e_lo, e_hi) = (&s.e_lo[..m], &s.e_hi[..m]);
+        let (d_s, d_ls) = (&mut s.d_s[..m], &mut s.d_ls[..m]);
+        let (d_tlo, d_llo) = (&mut s.d_tlo[..m], &mut s.d_llo[..m]);
+        let (d_thi, d_lhi) = (&mut s.d_thi[..m], &mut s.d_lhi[..m]);
+        let dw = &self.dw[..];
         for i in 0..m {
-            let dl = self.row_dot(i, &self.dw);
-            let (rows, s) = (&self.rows, &mut self.st);
-            let (dlo, dhi) = (s.dlo[i], s.dhi[i]);
-            let soft = rows.rho[i] > 0.0;
-            let dsv = if soft {
-                (s.beta[i] + (dhi - dlo) * dl) / (dlo + dhi + s.ds[i])
-            } else {
-                0.0
-            };
-            s.d_s[i] = dsv;
-            s.d_ls[i] = if soft {
-                (s.tg2[i] - s.l_s[i] * dsv) / s.s[i]
-            } else {
-                0.0
-            };
-            if rows.has_lo[i] {
-                let dt = dl + dsv - s.e_lo[i];
-                s.d_tlo[i] = dt;
-                s.d_llo[i] = (s.tg0[i] - s.l_lo[i] * dt) / s.t_lo[i];
+            let base = stage[i] as usize * nz;
+            let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
+            let mut dl = 0.0;
+            for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
+                dl += v * dw[base + c as usize];
             }
-            if rows.has_hi[i] {
-                let dt = -dl + dsv - s.e_hi[i];
-                s.d_thi[i] = dt;
-                s.d_lhi[i] = (s.tg1[i] - s.l_hi[i] * dt) / s.t_hi[i];
+            let (dlo, dhi) = (dlo_[i], dhi_[i]);
+            let soft = rho[i] > 0.0;
+            let dsv = if soft {
+                (beta[i] + (dhi - dlo) * dl) / (dlo + dhi + ds_[i])
+            } else {
+                0.0
+            };
+            d_s[i] = dsv;
+            d_ls[i] = if soft {
+                (tg2[i] - l_s[i] * dsv) / sv[i]
+            } else {
+                0.0
+            };
+            if has_lo[i] {
+                let dt = dl + dsv - e_lo[i];
+                d_tlo[i] = dt;
+                d_llo[i] = (tg0[i] - l_lo[i] * dt) / t_lo[i];
+            }
+            if has_hi[i] {
+                let dt = -dl + dsv - e_hi[i];
+                d_thi[i] = dt;
+                d_lhi[i] = (tg1[i] - l_hi[i] * dt) / t_hi[i];
             }
         }
     }
