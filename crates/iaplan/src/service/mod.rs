@@ -22,9 +22,9 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::formulation::ObstaclePrediction;
 use crate::geometry::ego_centre_offset;
 use crate::planner::{FallbackKind, FallbackReason, Plan, PlanError, Planner, Scene};
+use crate::predict::ObstaclePrediction;
 use crate::predict::{constant_velocity, CvNoise};
 use crate::scene::{Lane, ObservedVehicle, Road};
 use crate::vehicle::{self, State, VehicleParams};
@@ -466,6 +466,7 @@ pub fn describe(r: &FallbackReason) -> String {
             c.min_gap, c.road_margin, c.slip_ratio, c.rollover_ratio
         ),
         FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
+        FallbackReason::SolverInput(e) => format!("the solver refused the problem: {e}"),
     }
 }
 
@@ -475,6 +476,17 @@ pub fn predict(vehicles: &[ObservedVehicle], n: usize, dt: f64) -> Vec<ObstacleP
         .iter()
         .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
         .collect()
+}
+
+/// Why a [`Service`] could not be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServiceError {
+    /// The planner refused the vehicle or its settings.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// The predictor refused its settings.
+    #[error(transparent)]
+    Prediction(#[from] crate::predict::GpParamsError),
 }
 
 /// The planning service: one planner and one predictor kept across the requests of an
@@ -494,13 +506,13 @@ impl Service {
     pub fn new(
         params: VehicleParams,
         settings: crate::planner::PlannerSettings,
-    ) -> Result<Self, PlanError> {
+    ) -> Result<Self, ServiceError> {
         let planner = Planner::new(params, settings.clone())?;
         Ok(Self {
             base: params,
             settings,
             planner,
-            predictor: crate::predict::Predictor::new(crate::predict::GpParams::default()),
+            predictor: crate::predict::Predictor::new(crate::predict::GpParams::default())?,
             last_t: None,
         })
     }
