@@ -124,3 +124,52 @@ fn bench_times_the_whole_planning_cycle() {
         "the heuristic is part of the cycle: {h} of {p50}"
     );
 }
+
+#[test]
+fn bench_profile_prints_every_stage_per_obstacle_count() {
+    let out = iaplan([
+        "bench",
+        "--profile",
+        "--obstacles",
+        "0,6",
+        "--sequences",
+        "1",
+        "--cycles",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    for block in ["0 obstacles", "6 obstacles"] {
+        assert!(text.contains(block), "{text}");
+    }
+    for stage in [
+        "prediction",
+        "X–T searches + lane choice",
+        "NLP build + warm start",
+        "SQP 1 sensitivities",
+        "SQP 1 QP",
+        "SQP 1 line search",
+        "check",
+        "whole cycle",
+    ] {
+        // once per block ("check" also heads "check + fallback" when a fallback happened)
+        let lines = text.lines().filter(|l| l.trim_start().starts_with(stage));
+        assert!(lines.count() >= 2, "{stage}: {text}");
+    }
+    // p50 and p99 are numbers, p50 ≤ p99.
+    for line in text.lines().filter(|l| l.contains("whole cycle")) {
+        let f: Vec<f64> = line
+            .split_whitespace()
+            .rev()
+            .take(2)
+            .map(|v| v.parse().expect("a number"))
+            .collect();
+        assert!(f[1] <= f[0], "{line}");
+    }
+    let both = iaplan(["bench", "--profile", "--json"]);
+    assert!(!both.status.success());
+}

@@ -122,6 +122,11 @@ struct BenchArgs {
     /// Also write the JSON object to this file (written atomically).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Instead of the table, the planner's stage times per obstacle count (median and 99th
+    /// percentile of the prediction, X-T searches with lane choice, NLP build, each SQP
+    /// iteration's sensitivities, QP and line search, check and fallback).
+    #[arg(long, conflicts_with_all = ["json", "out"])]
+    profile: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -579,6 +584,13 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         SolverArg::All => cfg.solvers,
     };
     let mut progress = |done: usize, total: usize| progress_bar("", done, total, "sequences");
+    if a.profile {
+        print!(
+            "{}",
+            bench::format_profile(&bench::profile(&cfg, &mut progress))
+        );
+        return Ok(());
+    }
     let report = bench::BenchReport::new(&cfg, bench::run(&cfg, &mut progress));
     if let Some(path) = &a.out {
         iaplan::report::write_file(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
