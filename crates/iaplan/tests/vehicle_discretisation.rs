@@ -150,7 +150,8 @@ fn nlp_map_with_substeps_from_each_interval_start_matches_fine_reference_within_
     // (`IaProblem::discretisation_at`), not from the lowest speed reachable from x_0. Braking
     // from each speed at up to 1.8 m/s² (to the 5 m/s floor) through the two lane changes
     // crosses every substep count on the way down.
-    use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest, RoadEdges, NX as NNX};
+    use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest, NX as NNX};
+    use iaplan::scene::RoadEdges;
     use iaplan_optim::Ocp;
     let p = VehicleParams::default();
     for vx0 in [12.0, 20.0, 30.0, 40.0] {
