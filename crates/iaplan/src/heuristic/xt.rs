@@ -394,6 +394,27 @@ fn validate(
     Ok(())
 }
 
+/// `max(a, b)` for values that are never NaN (the occupancy's edges and the ego's motion are
+/// finite): a compare and select, without `f64::max`'s NaN handling.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `min(a, b)` for values that are never NaN (see [`fmax`]).
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// Slack of the per-step candidate test in [`Occupancy::step_depth`] \[m\]: far above the
 /// rounding of the check positions, far below any distance that matters.
 const BOUND_SLACK: f64 = 1e-6;
@@ -420,6 +441,8 @@ struct Occupancy {
     /// Tail check `q` owns `tail[tail_start[q]..tail_start[q + 1]]`.
     tail: Vec<[f64; 2]>,
     tail_start: Vec<usize>,
+    /// Time of check `j` within a step, `Δt·j/m`, `j = 1..=m` (index `j − 1`).
+    taus: Vec<f64>,
 }
 
 impl Occupancy {
@@ -504,6 +527,7 @@ impl Occupancy {
             edges,
             tail,
             tail_start,
+            taus: (1..=m).map(|j| dt * j as f64 / m as f64).collect(),
         }
     }
 
@@ -576,8 +600,8 @@ impl Occupancy {
         let (first, last) = (self.step[k], self.step[k + 1]);
         for (i, e) in self.ends[first..last].iter().enumerate() {
             // Into the span from behind: s − (base − T·v); from ahead: upper − s.
-            let behind = (s - e[0] + t * v).max(s1 - e[1] + t * v1) + na;
-            let ahead = (e[2] - s).max(e[3] - s1) + pa;
+            let behind = fmax(s - e[0] + t * v, s1 - e[1] + t * v1) + na;
+            let ahead = fmax(e[2] - s, e[3] - s1) + pa;
             if behind > -BOUND_SLACK && ahead > -BOUND_SLACK {
                 if nc == MAX_CAND {
                     nc = usize::MAX;
@@ -593,23 +617,23 @@ impl Occupancy {
         let m = self.m;
         let band = self.comfort_headway - self.headway;
         let (mut pen, mut soft) = (0.0, 0.0);
-        for j in 1..=m {
-            let tau = dt * j as f64 / m as f64;
+        // `taus` holds `Δt·j/m` for the search's Δt, the `dt` passed here.
+        for (j, &tau) in (1..=m).zip(&self.taus) {
             let sj = s + v * tau + 0.5 * a * tau * tau;
             let vj = v + a * tau;
+            let w = fmax(band * vj, 1.0);
             let (mut d, mut c) = (0.0, 0.0);
             let mut add = |i: usize| {
                 let e = self.edges[i * m + j - 1];
                 let lo = e[0] - self.headway * vj;
                 if sj > lo && sj < e[1] {
-                    d += (sj - lo).min(e[1] - sj);
+                    d += fmin(sj - lo, e[1] - sj);
                 }
                 let lo_c = e[0] - self.comfort_headway * vj;
                 if sj > lo_c && sj < e[1] {
                     // Quadratic in the depth (a spring towards the comfortable gap), so the
                     // approach is one smooth deceleration rather than brake, recover, brake.
-                    let w = (band * vj).max(1.0);
-                    let d = (sj - lo_c).min(w);
+                    let d = fmin(sj - lo_c, w);
                     c += d * d / w;
                 }
             };
@@ -793,6 +817,15 @@ impl Search<'_> {
     /// comfort-band depth)`.
     #[inline]
     fn step(&self, k: usize, s: f64, v: f64, a: f64) -> (f64, f64, f64, f64, f64) {
+        let (s1, v1, a) = self.motion(s, v, a);
+        let (pen, soft) = self.occ.step_depth(k, self.dt, s, v, a, s1, v1);
+        (s1, v1, a, pen, soft)
+    }
+
+    /// The motion of one step from `(s, v)` with `a`, shortened at the speed bounds:
+    /// `(s', v', a_eff)`.
+    #[inline]
+    fn motion(&self, s: f64, v: f64, a: f64) -> (f64, f64, f64) {
         let dt = self.dt;
         let mut a = a;
         let v1 = v + a * dt;
@@ -804,8 +837,7 @@ impl Search<'_> {
         }
         let v1 = (v + a * dt).clamp(0.0, cap);
         let s1 = s + v * dt + 0.5 * a * dt * dt;
-        let (pen, soft) = self.occ.step_depth(k, dt, s, v, a, s1, v1);
-        (s1, v1, a, pen, soft)
+        (s1, v1, a)
     }
 
     fn stage_cost(
@@ -979,18 +1011,26 @@ pub fn search_lane(
         let k = node.k as usize;
         let mut last_a = f64::NAN;
         for &a in &actions {
-            let (s1, v1, a_eff, pen, soft) = sr.step(k, node.s, node.v, a);
+            let (s1, v1, a_eff) = sr.motion(node.s, node.v, a);
             if a_eff == last_a {
                 continue;
             }
             last_a = a_eff;
+            // The cell's verdict before the penetration is evaluated: a closed cell, or one
+            // holding a node no dearer than this motion's collision-free cost (penetration,
+            // comfort band and tail only add to it), rejects the child whatever it costs.
+            let key = sr.cell(k + 1, s1, v1);
+            let e = cells.get(key);
+            let free = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, 0.0, 0.0);
+            if e != EMPTY && (e & CLOSED != 0 || nodes[e as usize].g <= free) {
+                continue;
+            }
+            let (pen, soft) = occ.step_depth(k, dt, node.s, node.v, a_eff, s1, v1);
             let mut g = node.g + sr.stage_cost(node.s, s1, v1, a_eff, node.a, pen, soft);
             if k + 1 == n {
                 g += sr.terminal(s1, v1);
             }
-            let key = sr.cell(k + 1, s1, v1);
-            let e = cells.get(key);
-            if e != EMPTY && (e & CLOSED != 0 || nodes[e as usize].g <= g) {
+            if e != EMPTY && nodes[e as usize].g <= g {
                 continue;
             }
             let f = g + sr.heuristic(k + 1, s1, v1);
