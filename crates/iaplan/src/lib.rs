@@ -3,6 +3,7 @@
 
 pub mod baseline;
 pub mod bench;
+pub mod commonroad;
 pub mod demo;
 pub mod formulation;
 pub mod geometry;
@@ -13,6 +14,7 @@ pub mod plot;
 pub mod predict;
 pub mod replay;
 pub mod report;
+pub mod road;
 pub mod scene;
 pub mod service;
 pub mod sim;
