@@ -497,6 +497,7 @@ impl ExternalPlanner {
             max_violation: f64::NAN,
             max_soft_violation: f64::NAN,
             solve_time_s: 0.0,
+            timings: Default::default(),
         };
         if let Some(last) = &self.last_good {
             let end = last.t + last.dt * last.inputs.len() as f64;
