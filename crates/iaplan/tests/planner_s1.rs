@@ -62,8 +62,7 @@ fn s1_merges_right_between_car1_and_car2() {
     // 25 to within the solver's convergence (measured 25 ± 3e-8). The bound admits that
     // 1e-6 of convergence, no more, and the reason is asserted beside it: the reference ends
     // at car2's speed, the plan ends on the reference, and the ego is not closing on car2
-    // (at 10 s, at least the X–T search's hard time headway of 1.5 s to it, and 1 s to car1
-    // behind).
+    // (a time gap of at least 2 s to it, and 1 s to car1 behind, at 10 s).
     let v_end = end[VX];
     assert!((23.0..=25.0 + 1e-6).contains(&v_end), "v(10 s) = {v_end}");
     let v_ref = *plan.v_pre.last().unwrap();
@@ -77,7 +76,7 @@ fn s1_merges_right_between_car1_and_car2() {
     let car1_front = CARS[0].0 + CARS[0].2 * t_end + 2.4;
     let (ego_front, ego_rear) = (end_rect.cx + 2.4, end_rect.cx - 2.4);
     assert!(
-        car2_rear - ego_front >= iaplan::heuristic::XtParams::default().headway * v_end,
+        car2_rear - ego_front >= 2.0 * v_end,
         "gap to car2 at 10 s {:.2} m at {v_end:.2} m/s",
         car2_rear - ego_front
     );

@@ -85,11 +85,13 @@ pub struct Weights {
     /// lateral term, so without it the car drifts). Default 2.
     pub lane: f64,
     /// Jerk `(a_k − a_{k−1})²` per step (our extension: keeps the acceleration continuous
-    /// across steps and cycles). Default 10000. The first step's change is from the
-    /// acceleration being driven, and replanned at 10 Hz only the first 0.1 s of each plan is
-    /// driven: with 20, each new plan started up to a few tenths of m/s² away from the last
-    /// (E2, 10 seeds: RMS jerk 3.3 m/s³ at the control rate); with 10000 the plan's changes
-    /// spread over its steps (0.52 m/s³) and the travel time stays within 0.2 s.
+    /// across steps and cycles). Default 20. The first step's change is from the acceleration
+    /// being driven; replanned at 10 Hz, only the first 0.1 s of each plan is driven, and with
+    /// 20 each new plan may start a few tenths of m/s² away from the last (E2, 10 seeds: RMS
+    /// jerk 3.3 m/s³ at the control rate). 10000 spreads those changes over the plan's steps
+    /// (0.52 m/s³, travel time within 0.2 s), but on one of the 50 IPOPT agreement scenes
+    /// (seed 21) it makes a lane change a cheaper local minimum that our SQP does not reach
+    /// (0.84 % above IPOPT's), so it is not the default.
     pub jerk: f64,
     /// Lateral acceleration `a_y²` per step (our extension: comfort; without it the model's
     /// coupling of lateral and longitudinal motion lets the optimiser weave at the rollover
@@ -117,7 +119,7 @@ impl Default for Weights {
             steer_rate: 100.0,
             speed: 10.0,
             lane: 2.0,
-            jerk: 10_000.0,
+            jerk: 20.0,
             lateral_accel: 20.0,
             terminal_lane: 20.0,
             terminal_heading: 200.0,
