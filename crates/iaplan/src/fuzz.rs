@@ -148,6 +148,26 @@ pub struct FuzzReport {
     pub failures: Vec<(u64, String)>,
 }
 
+impl FuzzReport {
+    /// One line of counts, the slowest case and `elapsed_s`, for progress and the final report.
+    pub fn summary_line(&self, elapsed_s: f64) -> String {
+        format!(
+            "{} (seed {}): {} cases, {} plans, {} errors, {} panics, {} timeouts, {} violations, slowest case {} ({:.1} ms), {:.0} s",
+            self.target.name(),
+            self.seed,
+            self.cases,
+            self.plans,
+            self.errors,
+            self.panics,
+            self.timeouts,
+            self.violations,
+            self.slowest_case,
+            self.slowest_ms,
+            elapsed_s
+        )
+    }
+}
+
 /// Runs `settings.cases` cases; `progress(&so_far)` is called after every 1000 cases with
 /// the totals so far (so a long run that is stopped still has its figures).
 pub fn run_fuzz(settings: &FuzzSettings, progress: &(dyn Fn(&FuzzReport) + Sync)) -> FuzzReport {

@@ -110,22 +110,7 @@ fn at_scale() {
         ..FuzzSettings::default()
     };
     let start = std::time::Instant::now();
-    let line = |r: &iaplan::fuzz::FuzzReport| {
-        format!(
-            "{} seed {}: {} cases, {} plans, {} errors, {} panics, {} timeouts, {} violations, slowest case {} ({:.1} ms), {:.0} s",
-            r.target.name(),
-            r.seed,
-            r.cases,
-            r.plans,
-            r.errors,
-            r.panics,
-            r.timeouts,
-            r.violations,
-            r.slowest_case,
-            r.slowest_ms,
-            start.elapsed().as_secs_f64()
-        )
-    };
+    let line = |r: &iaplan::fuzz::FuzzReport| r.summary_line(start.elapsed().as_secs_f64());
     let r = run_fuzz(&settings, &|r| {
         if r.cases % 10_000 == 0 {
             println!("{}", line(r));

@@ -271,19 +271,7 @@ pub fn run_with(
                 status: Some(current.status.as_str()),
             });
             for c in &traffic.cars {
-                tr.push(&Row {
-                    t,
-                    id: c.id,
-                    x: c.x,
-                    y: c.y,
-                    heading: c.heading(),
-                    speed: c.speed,
-                    length: c.length,
-                    width: c.width,
-                    accel: c.accel,
-                    target_lane: None,
-                    status: None,
-                });
+                tr.push(&Row::traffic(t, c));
             }
         }
         ego_log.push(EgoSample {

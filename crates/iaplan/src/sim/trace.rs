@@ -37,6 +37,25 @@ pub struct Row<'a> {
     pub status: Option<&'a str>,
 }
 
+impl Row<'_> {
+    /// The row of traffic car `c` at time `t` (no target lane or status: those are the ego's).
+    pub fn traffic(t: f64, c: &crate::sim::traffic::Car) -> Self {
+        Row {
+            t,
+            id: c.id,
+            x: c.x,
+            y: c.y,
+            heading: c.heading(),
+            speed: c.speed,
+            length: c.length,
+            width: c.width,
+            accel: c.accel,
+            target_lane: None,
+            status: None,
+        }
+    }
+}
+
 /// A trace kept in memory and written atomically at the end.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {

@@ -934,19 +934,7 @@ pub fn run_episode(
             status,
         });
         for c in &cars {
-            trace.push(&Row {
-                t,
-                id: c.id,
-                x: c.x,
-                y: c.y,
-                heading: c.heading(),
-                speed: c.speed,
-                length: c.length,
-                width: c.width,
-                accel: c.accel,
-                target_lane: None,
-                status: None,
-            });
+            trace.push(&Row::traffic(t, c));
         }
         if ended || i == total {
             break;
