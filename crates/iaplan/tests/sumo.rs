@@ -535,15 +535,23 @@ fn a_sixty_second_episode_in_sumo() {
     }
     assert_eq!(n, 600);
     // No ghost braking: every traffic car behind the ego (within 150 m, where a shadow of the
-    // ego would be ahead of it) that brakes harder than SUMO's dawdling (σ·accel = 1.3 m/s²
-    // for cars) has a vehicle ahead within 100 m in its lane, or is itself between lanes.
+    // ego would be ahead of it) that brakes harder than 1.5 m/s² for three steps in a row
+    // (0.3 s) has a vehicle ahead within 100 m in its lane, or is itself between lanes. A
+    // phantom leader holds a car's braking; SUMO's dawdling (σ = 0.5) does not: it draws each
+    // step's speed anew, and single steps of it reach 2 m/s² (seen here: −1.74, then +0.83).
+    let accel_at: std::collections::HashMap<(u64, i64), f64> = by_t
+        .iter()
+        .flat_map(|(&k, rs)| rs.iter().map(move |r| ((r.id, k), r.accel)))
+        .collect();
+    let held =
+        |id: u64, k: i64| (0..3).all(|d| accel_at.get(&(id, k - d)).is_some_and(|&a| a < -1.5));
     let lanes = [2.0, 6.0, 10.0];
     let mut hard = 0;
-    for rs in by_t.values() {
+    for (&k, rs) in &by_t {
         let ex = rs.iter().find(|r| r.id == 0).unwrap().x;
         for c in rs
             .iter()
-            .filter(|r| r.id != 0 && r.accel < -1.5 && r.x < ex && ex - r.x < 150.0)
+            .filter(|r| r.id != 0 && r.x < ex && ex - r.x < 150.0 && held(r.id, k))
         {
             hard += 1;
             let lane = lanes
@@ -566,7 +574,9 @@ fn a_sixty_second_episode_in_sumo() {
             );
         }
     }
-    eprintln!("{hard} follower rows braking harder than 1.5 m/s², each for a real vehicle");
+    eprintln!(
+        "{hard} follower rows braking harder than 1.5 m/s² for 0.3 s, each for a real vehicle"
+    );
     // Same seed, same SUMO: the byte-identical trace.
     let (out2, _) = run("episode-again");
     assert_eq!(
