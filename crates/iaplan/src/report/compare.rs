@@ -2,18 +2,33 @@
 //! same E2 scenario per seed for every planner, the metrics of SPEC §8 per seed and
 //! aggregated, the pictures for one seed and the distributions over all seeds, and the
 //! ablation of instantaneous against swept collision rows.
+//!
+//! A comparison can run as shards (`iaplan compare --shard K/N`, the convention of
+//! `iaplan e2 --shard`): shard K runs the seeds at positions K, K + N, … of `--seeds` for every
+//! planner, and of `--ablation-seeds` for the ablation (positions in that range, so a shard may
+//! have no ablation seed). Every comparison writes its exact per-seed metrics
+//! (`compare_per_seed.json`) and the ego samples of `--plot-seed` when it ran that seed
+//! (`compare_plot_seed.json`; the shard that runs it, or shard 0 when it is outside `--seeds`);
+//! `iaplan merge` reads them back ([`super::merge`]) and [`write_compare_files`] writes what one
+//! run over all the seeds writes.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use super::merge::{AblationRuns, MergeError, PerSeedRuns, PlannerRuns, COMPARE_FILE, PLOT_FILE};
 use super::{run_figure, write_file, PlannerKind, ReportError};
 use crate::plot::{Distribution, RunSeries};
-use crate::sim::batch::{aggregate, parse_seeds, per_seed_csv, run_seeds_with, Aggregate, Stat};
+use crate::sim::batch::{
+    aggregate, parse_seeds, per_seed_csv, run_seed_list_inspect, run_seeds_with, Aggregate, Shard,
+    Stat,
+};
 use crate::sim::metrics::Metrics;
 use crate::sim::run::{run_with, RunOptions, RunResult, SimError};
 use crate::sim::scenario::Scenario;
+use crate::sim::traffic_model::TrafficModel;
 
 /// Every planner's per-seed metrics.
 #[derive(Debug, Clone)]
@@ -155,6 +170,52 @@ fn behaviour(r: &RunResult, road: &crate::scene::Road) -> Vec<String> {
         .collect()
 }
 
+/// One planner's run of `scenario` as Fig. 13 and 14 draw it: the ego's rectangle centre,
+/// speed and behaviour at every step.
+fn series(label: String, r: &RunResult, scenario: &Scenario, opts: &RunOptions) -> RunSeries {
+    let road = scenario.road();
+    let rects: Vec<_> = r
+        .ego
+        .iter()
+        .map(|e| crate::geometry::Rect::ego(&opts.vehicle, &e.state))
+        .collect();
+    RunSeries {
+        label,
+        t: r.ego.iter().map(|e| e.t).collect(),
+        x: rects.iter().map(|q| q.cx).collect(),
+        y: rects.iter().map(|q| q.cy).collect(),
+        speed: r.ego.iter().map(|e| e.state[crate::vehicle::VX]).collect(),
+        behaviour: behaviour(r, &road),
+    }
+}
+
+/// Runs `kind` on `scenario` as a batch does and returns its Fig. 13/14 series.
+fn seed_series(
+    kind: &PlannerKind,
+    scenario: &Scenario,
+    opts: &RunOptions,
+) -> Result<RunSeries, ReportError> {
+    let mut o = opts.clone();
+    o.trace = false;
+    let mut planner = kind.planner(&o)?;
+    let r = run_with(scenario, &o, planner.as_mut(), &mut |_| {})?;
+    Ok(series(kind.name(), &r, scenario, &o))
+}
+
+/// Fig. 13 and 14 of the runs `runs` of `scenario`, into `dir`.
+fn write_series_figures(
+    dir: &Path,
+    scenario: &Scenario,
+    runs: Vec<RunSeries>,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let fig = run_figure(
+        format!("{} (seed {})", scenario.name, scenario.seed),
+        &scenario.road(),
+        runs,
+    );
+    Ok(crate::plot::write_run_figures(dir, &fig)?)
+}
+
 /// Runs every planner on one scenario with its ego sampled for Fig. 13 and 14, and writes
 /// them into `dir`.
 pub fn write_seed_figures(
@@ -163,34 +224,64 @@ pub fn write_seed_figures(
     scenario: &Scenario,
     opts: &RunOptions,
 ) -> Result<Vec<PathBuf>, ReportError> {
-    let road = scenario.road();
-    let p = opts.vehicle;
-    let mut runs = Vec::new();
-    for k in kinds {
-        let mut o = opts.clone();
-        o.trace = false;
-        let mut planner = k.planner(&o)?;
-        let r = run_with(scenario, &o, planner.as_mut(), &mut |_| {})?;
-        let rects: Vec<_> = r
-            .ego
-            .iter()
-            .map(|e| crate::geometry::Rect::ego(&p, &e.state))
-            .collect();
-        runs.push(RunSeries {
-            label: k.name().to_string(),
-            t: r.ego.iter().map(|e| e.t).collect(),
-            x: rects.iter().map(|q| q.cx).collect(),
-            y: rects.iter().map(|q| q.cy).collect(),
-            speed: r.ego.iter().map(|e| e.state[crate::vehicle::VX]).collect(),
-            behaviour: behaviour(&r, &road),
-        });
+    let runs = kinds
+        .iter()
+        .map(|k| seed_series(k, scenario, opts))
+        .collect::<Result<Vec<_>, _>>()?;
+    write_series_figures(dir, scenario, runs)
+}
+
+/// One planner's Fig. 13/14 series as `compare_plot_seed.json` holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeriesRecord {
+    /// The planner's report name.
+    pub label: String,
+    /// Sample times \[s\].
+    pub t: Vec<f64>,
+    /// Rectangle centre along the road \[m\].
+    pub x: Vec<f64>,
+    /// Rectangle centre across the road \[m\].
+    pub y: Vec<f64>,
+    /// Speed \[m/s\].
+    pub speed: Vec<f64>,
+    /// Keep lane / change left / change right, per sample.
+    pub behaviour: Vec<String>,
+}
+
+impl From<RunSeries> for SeriesRecord {
+    fn from(r: RunSeries) -> Self {
+        Self {
+            label: r.label,
+            t: r.t,
+            x: r.x,
+            y: r.y,
+            speed: r.speed,
+            behaviour: r.behaviour,
+        }
     }
-    let fig = run_figure(
-        format!("{} (seed {})", scenario.name, scenario.seed),
-        &road,
-        runs,
-    );
-    Ok(crate::plot::write_run_figures(dir, &fig)?)
+}
+
+impl From<SeriesRecord> for RunSeries {
+    fn from(r: SeriesRecord) -> Self {
+        Self {
+            label: r.label,
+            t: r.t,
+            x: r.x,
+            y: r.y,
+            speed: r.speed,
+            behaviour: r.behaviour,
+        }
+    }
+}
+
+/// `compare_plot_seed.json`: every planner's run of the plot seed, exactly, so that a merge
+/// draws Fig. 13 and 14 without running anything.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlotRuns {
+    /// The seed drawn.
+    pub seed: u64,
+    /// Per planner, in table order.
+    pub runs: Vec<SeriesRecord>,
 }
 
 /// The JSON object of `compare --json`.
@@ -203,6 +294,9 @@ pub struct CompareReport {
     pub ablation: Option<Vec<Aggregate>>,
     /// The traffic model (`e2`, the paper's, or `interactive`).
     pub traffic: String,
+    /// The shard (`K/N`) when this is one; absent for a whole run or a merge.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
 }
 
 /// What `iaplan compare` runs: seed ranges as typed (they title the tables), the seed drawn
@@ -222,7 +316,10 @@ pub struct CompareConfig {
     /// The planners, in table order; `None` is the IA planner and the baseline.
     pub planners: Option<Vec<PlannerKind>>,
     /// The traffic model.
-    pub traffic: crate::sim::traffic_model::TrafficModel,
+    pub traffic: TrafficModel,
+    /// The part of the seeds (and of the ablation seeds) to run: [`Shard::WHOLE`], or one
+    /// shard of a job array (`--shard K/N`).
+    pub shard: Shard,
 }
 
 /// What [`write_comparison`] made.
@@ -236,19 +333,46 @@ pub struct CompareOutput {
     pub files: Vec<PathBuf>,
 }
 
-/// The IA planner against the baseline on identical E2 traffic, and the swept-rows ablation:
-/// runs them and writes compare_per_seed.csv, compare_table.md, compare_summary.json, the
+/// The seeds of a shard of the ablation range: the same K/N by position in that range, and
+/// possibly none (a short ablation range over many shards).
+fn ablation_shard_seeds(shard: Shard, range: Range<u64>) -> Vec<u64> {
+    shard.seeds(range).unwrap_or_default()
+}
+
+/// The planners named in a per-seed file, as [`PlannerKind`]s.
+fn kinds_of(runs: &[PlannerRuns]) -> Result<Vec<(PlannerKind, Vec<Metrics>)>, MergeError> {
+    runs.iter()
+        .enumerate()
+        .map(|(i, p)| {
+            PlannerKind::parse(&p.planner)
+                .map(|k| (k, p.runs.clone()))
+                .map_err(|message| MergeError::Field {
+                    field: format!("planners[{i}].planner"),
+                    message,
+                })
+        })
+        .collect()
+}
+
+/// The planners on identical traffic, and the swept-rows ablation: runs them (all of
+/// `cfg.seeds`, or one shard's part of them) and writes compare_per_seed.csv, compare_table.md,
+/// compare_summary.json, compare_per_seed.json (the exact per-seed metrics),
+/// compare_plot_seed.json (when this run holds the plot seed) and, for a whole run, the
 /// distributions over all seeds and Fig. 13/14 of `plot_seed` into `cfg.out`.
 pub fn write_comparison(
     cfg: &CompareConfig,
     opts: &RunOptions,
     progress: &(dyn Fn(&PlannerKind, usize, usize) + Sync),
 ) -> Result<CompareOutput, ReportError> {
-    let seeds = parse_seeds(&cfg.seeds)?;
+    let range = parse_seeds(&cfg.seeds)?;
+    let seeds = cfg.shard.seeds(range.clone())?;
     let ablation = if cfg.ablation_seeds.trim().is_empty() {
         None
     } else {
-        Some(parse_seeds(&cfg.ablation_seeds)?)
+        Some(ablation_shard_seeds(
+            cfg.shard,
+            parse_seeds(&cfg.ablation_seeds)?,
+        ))
     };
     let kinds = cfg
         .planners
@@ -256,66 +380,187 @@ pub fn write_comparison(
         .unwrap_or_else(|| vec![PlannerKind::Ia, PlannerKind::Baseline]);
     let traffic = cfg.traffic;
     let scenario = move |seed: u64| traffic.e2(seed);
-    let cmp = compare(&kinds, seeds, &scenario, opts, cfg.jobs, progress)?;
+    let plot_scenario = scenario(cfg.plot_seed);
+    // The plot seed's runs: kept from the batch when this part runs that seed, run on their
+    // own by shard 0 (and by a whole run) when the seed is outside the range.
+    let holds_plot =
+        seeds.contains(&cfg.plot_seed) || (!range.contains(&cfg.plot_seed) && cfg.shard.index == 0);
+    let mut planners = Vec::new();
+    let mut plot = Vec::new();
+    for k in &kinds {
+        let make = |o: &RunOptions| k.planner(o);
+        let kept: Mutex<Option<RunSeries>> = Mutex::new(None);
+        let keep = |r: &RunResult| {
+            if r.metrics.seed == cfg.plot_seed {
+                let s = series(k.name(), r, &plot_scenario, opts);
+                *kept.lock().unwrap_or_else(|e| e.into_inner()) = Some(s);
+            }
+        };
+        let m = run_seed_list_inspect(
+            &make,
+            &seeds,
+            &scenario,
+            opts,
+            cfg.jobs,
+            &|d, t| progress(k, d, t),
+            &keep,
+        )?;
+        planners.push(PlannerRuns {
+            planner: k.name(),
+            runs: m,
+        });
+        if holds_plot {
+            let s = kept.into_inner().unwrap_or_else(|e| e.into_inner());
+            plot.push(match s {
+                Some(s) => s,
+                None => seed_series(k, &plot_scenario, opts)?,
+            });
+        }
+    }
+    let ablation = match ablation {
+        Some(list) => {
+            // The instantaneous rows: the IA planner's runs of the comparison where it has
+            // them, the others run here.
+            let have: Vec<Metrics> = planners
+                .iter()
+                .zip(&kinds)
+                .find(|(_, k)| **k == PlannerKind::Ia)
+                .map(|(p, _)| {
+                    p.runs
+                        .iter()
+                        .filter(|m| list.contains(&m.seed))
+                        .cloned()
+                        .collect()
+                })
+                .unwrap_or_default();
+            let rest: Vec<u64> = list
+                .iter()
+                .copied()
+                .filter(|s| !have.iter().any(|m| m.seed == *s))
+                .collect();
+            let mut inst = have;
+            if !rest.is_empty() {
+                let make = |o: &RunOptions| PlannerKind::Ia.planner(o);
+                inst.extend(run_seed_list_inspect(
+                    &make,
+                    &rest,
+                    &scenario,
+                    opts,
+                    cfg.jobs,
+                    &|d, t| progress(&PlannerKind::Ia, d, t),
+                    &|_| {},
+                )?);
+                inst.sort_by_key(|m| m.seed);
+            }
+            let make = |o: &RunOptions| PlannerKind::IaSwept.planner(o);
+            let swept = run_seed_list_inspect(
+                &make,
+                &list,
+                &scenario,
+                opts,
+                cfg.jobs,
+                &|d, t| progress(&PlannerKind::IaSwept, d, t),
+                &|_| {},
+            )?;
+            Some(AblationRuns {
+                seeds: cfg.ablation_seeds.clone(),
+                planners: vec![
+                    PlannerRuns {
+                        planner: PlannerKind::Ia.name(),
+                        runs: inst,
+                    },
+                    PlannerRuns {
+                        planner: PlannerKind::IaSwept.name(),
+                        runs: swept,
+                    },
+                ],
+            })
+        }
+        None => None,
+    };
+    let record = PerSeedRuns {
+        command: "compare".into(),
+        seeds: cfg.seeds.clone(),
+        shard: (cfg.shard != Shard::WHOLE).then(|| cfg.shard.to_string()),
+        traffic: Some(traffic.as_str().to_string()),
+        planners,
+        ablation,
+        plot_seed: Some(cfg.plot_seed),
+    };
+    let plot = holds_plot.then(|| PlotRuns {
+        seed: cfg.plot_seed,
+        runs: plot.into_iter().map(SeriesRecord::from).collect(),
+    });
+    write_compare_files(&cfg.out, &record, plot.as_ref())
+}
+
+/// Writes the files of a comparison from its per-seed record (a run's, a shard's or a
+/// merge's) into `out`: compare_per_seed.csv, compare_table.md, compare_summary.json,
+/// compare_per_seed.json and, with `plot`, compare_plot_seed.json; unless it is a shard, also
+/// the distributions and Fig. 13/14 of the plot seed (which needs `plot`). The same record
+/// gives the same files.
+pub fn write_compare_files(
+    out: &Path,
+    record: &PerSeedRuns,
+    plot: Option<&PlotRuns>,
+) -> Result<CompareOutput, ReportError> {
+    let traffic: TrafficModel =
+        record
+            .traffic
+            .as_deref()
+            .unwrap_or("e2")
+            .parse()
+            .map_err(|message| MergeError::Field {
+                field: "traffic".into(),
+                message,
+            })?;
+    let cmp = Comparison {
+        planners: kinds_of(&record.planners)?,
+    };
     let mut files = Vec::new();
     let mut write = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
-        let path = cfg.out.join(name);
+        let path = out.join(name);
         write_file(&path, bytes)?;
         files.push(path);
         Ok(())
     };
     write("compare_per_seed.csv", cmp.csv().as_bytes())?;
-    let mut table = match &cfg.planners {
-        None => format!(
-            "## IA planner vs Werling + MPDM on E2, seeds {}\n\n",
-            cfg.seeds
+    let names: Vec<String> = cmp.planners.iter().map(|(k, _)| k.name()).collect();
+    let default = names == [PlannerKind::Ia.name(), PlannerKind::Baseline.name()];
+    let shard = record
+        .shard
+        .as_ref()
+        .map_or(String::new(), |s| format!(" (shard {s})"));
+    let mut table = match (default, traffic) {
+        (true, TrafficModel::Paper) => format!(
+            "## IA planner vs Werling + MPDM on E2, seeds {}{shard}\n\n",
+            record.seeds
         ),
-        Some(_) => format!(
-            "## Planners on identical E2 traffic ({}), seeds {}\n\n",
-            cfg.traffic, cfg.seeds
+        (true, _) => format!(
+            "## IA planner vs Werling + MPDM on E2 ({traffic}), seeds {}{shard}\n\n",
+            record.seeds
+        ),
+        (false, _) => format!(
+            "## Planners on identical E2 traffic ({traffic}), seeds {}{shard}\n\n",
+            record.seeds
         ),
     };
-    if cfg.planners.is_none() && cfg.traffic != crate::sim::traffic_model::TrafficModel::Paper {
-        table = format!(
-            "## IA planner vs Werling + MPDM on E2 ({}), seeds {}\n\n",
-            cfg.traffic, cfg.seeds
-        );
-    }
     table.push_str(&cmp.markdown());
-    let ablation_aggs = match &ablation {
-        Some(r) => {
-            let swept = compare(
-                &[PlannerKind::IaSwept],
-                r.clone(),
-                &scenario,
-                opts,
-                cfg.jobs,
-                progress,
-            )?
-            .planners
-            .remove(0)
-            .1;
-            let inst: Vec<_> = cmp.planners[0]
-                .1
-                .iter()
-                .filter(|m| r.contains(&m.seed))
-                .cloned()
-                .collect();
+    let ablation = record
+        .ablation
+        .as_ref()
+        .filter(|a| a.planners.iter().all(|p| !p.runs.is_empty()));
+    let ablation_aggs = match ablation {
+        Some(a) => {
             let abl = Comparison {
-                planners: vec![
-                    (PlannerKind::Ia, inst.clone()),
-                    (PlannerKind::IaSwept, swept.clone()),
-                ],
+                planners: kinds_of(&a.planners)?,
             };
             table.push_str(&format!(
-                "\n## Ablation: instantaneous vs swept collision rows, seeds {}\n\n",
-                cfg.ablation_seeds
+                "\n## Ablation: instantaneous vs swept collision rows, seeds {}{shard}\n\n",
+                a.seeds
             ));
             table.push_str(&abl.markdown());
-            Some(vec![
-                aggregate(&PlannerKind::Ia.name(), &inst),
-                aggregate(&PlannerKind::IaSwept.name(), &swept),
-            ])
+            Some(abl.aggregates())
         }
         None => None,
     };
@@ -323,23 +568,34 @@ pub fn write_comparison(
     let report = CompareReport {
         planners: cmp.aggregates(),
         ablation: ablation_aggs,
-        traffic: cfg.traffic.as_str().to_string(),
+        traffic: traffic.as_str().to_string(),
+        shard: record.shard.clone(),
     };
     write(
         "compare_summary.json",
         serde_json::to_string_pretty(&report)?.as_bytes(),
     )?;
-    files.extend(crate::plot::write_distributions(
-        &cfg.out,
-        "E2: IA planner vs Werling + MPDM, per seed",
-        &cmp.distributions(),
-    )?);
-    files.extend(write_seed_figures(
-        &cfg.out,
-        &kinds,
-        &Scenario::e2(cfg.plot_seed),
-        opts,
-    )?);
+    write(
+        COMPARE_FILE,
+        serde_json::to_string_pretty(record)?.as_bytes(),
+    )?;
+    if let Some(p) = plot {
+        write(PLOT_FILE, serde_json::to_string(p)?.as_bytes())?;
+    }
+    if record.shard.is_none() {
+        files.extend(crate::plot::write_distributions(
+            out,
+            "E2: IA planner vs Werling + MPDM, per seed",
+            &cmp.distributions(),
+        )?);
+        let seed = record.plot_seed.unwrap_or(0);
+        let p = plot.filter(|p| p.seed == seed).ok_or(MergeError::NoPlot {
+            seed,
+            file: PLOT_FILE,
+        })?;
+        let runs = p.runs.iter().cloned().map(RunSeries::from).collect();
+        files.extend(write_series_figures(out, &traffic.e2(seed), runs)?);
+    }
     Ok(CompareOutput {
         table,
         report,

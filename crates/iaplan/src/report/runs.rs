@@ -74,18 +74,20 @@ pub fn write_e2_with(
     let make = |o: &RunOptions| kind.planner(o);
     let metrics = run_seed_list_with(&make, &list, &scenario, opts, jobs, progress)?;
     let shard = (shard != Shard::WHOLE).then(|| shard.to_string());
-    write_e2_files(out, &kind.name(), seeds, shard, metrics)
+    let traffic = Some(traffic.as_str().to_string());
+    write_e2_files(out, &kind.name(), seeds, shard, traffic, metrics)
 }
 
 /// Writes the files of an E2 batch of the planner `name` over `metrics` (one per seed, in seed
-/// order) into `out`: `e2_per_seed.csv`, `e2_summary.json` (`{"planners": [aggregate]}`, also
-/// what `e2 --json` prints) and `e2_per_seed.json`, the exact per-seed metrics `iaplan merge`
-/// reads back.
+/// order) on the traffic model `traffic` into `out`: `e2_per_seed.csv`, `e2_summary.json`
+/// (`{"planners": [aggregate]}`, also what `e2 --json` prints) and `e2_per_seed.json`, the
+/// exact per-seed metrics `iaplan merge` reads back.
 pub fn write_e2_files(
     out: &Path,
     name: &str,
     seeds: &str,
     shard: Option<String>,
+    traffic: Option<String>,
     metrics: Vec<Metrics>,
 ) -> Result<E2Output, ReportError> {
     let agg = aggregate(name, &metrics);
@@ -97,10 +99,13 @@ pub fn write_e2_files(
         command: "e2".into(),
         seeds: seeds.into(),
         shard,
+        traffic,
         planners: vec![PlannerRuns {
             planner: name.into(),
             runs: metrics,
         }],
+        ablation: None,
+        plot_seed: None,
     };
     write_file(
         &out.join(E2_FILE),

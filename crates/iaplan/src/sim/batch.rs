@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::metrics::Metrics;
-use super::run::{ia_planner, run_with, RunOptions, SimError};
+use super::run::{ia_planner, run_with, RunOptions, RunResult, SimError};
 use crate::planner::MotionPlanner;
 
 use super::scenario::Scenario;
@@ -167,6 +167,21 @@ pub fn run_seed_list_with(
     jobs: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<Metrics>, SimError> {
+    run_seed_list_inspect(make, seeds, scenario, opts, jobs, progress, &|_| {})
+}
+
+/// [`run_seed_list_with`] that shows every run's whole result to `inspect` (on the worker that
+/// ran it, before only its metrics are kept): to keep one seed's ego samples for a figure
+/// without running that seed again.
+pub fn run_seed_list_inspect(
+    make: &PlannerFactory<'_>,
+    seeds: &[u64],
+    scenario: &(dyn Fn(u64) -> Scenario + Sync),
+    opts: &RunOptions,
+    jobs: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    inspect: &(dyn Fn(&RunResult) + Sync),
+) -> Result<Vec<Metrics>, SimError> {
     let total = seeds.len();
     let done = AtomicUsize::new(0);
     let work = || {
@@ -177,6 +192,9 @@ pub fn run_seed_list_with(
                 o.trace = false;
                 let r = make(&o)
                     .and_then(|mut p| run_with(&scenario(seed), &o, p.as_mut(), &mut |_| {}));
+                if let Ok(r) = &r {
+                    inspect(r);
+                }
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, total);
                 r.map(|r| r.metrics)
             })

@@ -45,10 +45,10 @@ enum Command {
         after_help = "Examples:\n  iaplan e2 --seeds 0..20\n  iaplan e2 --seeds 0..50 --jobs 2 --out out/e2 --json\n  iaplan e2 --seeds 0..1000 --shard 3/8 --out out/e2-3   # every 8th seed from the 4th; then iaplan merge"
     )]
     E2(E2Args),
-    /// Combine the output folders of `e2` shards (or of any e2 batches) into the files and
-    /// aggregate of one batch over all their seeds.
+    /// Combine the output folders of `e2` or `compare` shards (or of any e2 batches) into the
+    /// files and aggregate of one run over all their seeds.
     #[command(
-        after_help = "Examples:\n  iaplan merge out/e2-0 out/e2-1 out/e2-2 --out out/e2\n  iaplan merge out/e2-shards/*/ --out out/e2 --json\n\nReads each folder's e2_per_seed.json (exact per-seed metrics), puts them in seed order and\nwrites e2_per_seed.csv, e2_per_seed.json and e2_summary.json: the numbers one run over the\nsame seeds writes. A seed in two folders is an error."
+        after_help = "Examples:\n  iaplan merge out/e2-0 out/e2-1 out/e2-2 --out out/e2\n  iaplan merge out/e2-shards/*/ --out out/e2 --json\n  iaplan merge out/compare-0 out/compare-1 --out out/compare\n\nReads each folder's e2_per_seed.json or compare_per_seed.json (exact per-seed metrics), puts\nthem in seed order and writes what one run over the same seeds writes, with the same numbers:\ne2_per_seed.csv, e2_per_seed.json and e2_summary.json, or compare's table, JSON, per-seed\nfiles and figures. The folders must be parts of one batch (same command, planners, traffic,\nplot seed and ablation); a seed in two folders, or a seed of the range in none, is an error."
     )]
     Merge(MergeArgs),
     /// Draw the paper's figures from run outputs: Fig. 13/14 from traces, Fig. 15 from a
@@ -64,7 +64,7 @@ enum Command {
     Replay(ReplayArgs),
     /// The IA planner against the paper's baseline (Werling + MPDM) on identical E2 traffic.
     #[command(
-        after_help = "Examples:\n  iaplan compare --seeds 0..50 --out docs/compare\n  iaplan compare --seeds 0..10 --ablation-seeds 0..5 --json\n\nWrites compare_per_seed.csv, compare_summary.json, compare_table.md, Fig. 13/14 for --plot-seed\nand the distributions over all seeds into --out. The ablation runs the IA planner with swept\nspace-time collision rows on --ablation-seeds."
+        after_help = "Examples:\n  iaplan compare --seeds 0..50 --out docs/compare\n  iaplan compare --seeds 0..10 --ablation-seeds 0..5 --json\n  iaplan compare --seeds 0..50 --shard 1/4 --out out/compare-1   # then iaplan merge\n\nWrites compare_per_seed.csv, compare_summary.json, compare_table.md, compare_per_seed.json\n(exact per-seed metrics), Fig. 13/14 for --plot-seed and the distributions over all seeds into\n--out. The ablation runs the IA planner with swept space-time collision rows on\n--ablation-seeds. A shard writes the tables and per-seed files of its seeds (no figures);\n`iaplan merge` of all shards writes what the whole run writes."
     )]
     Compare(CompareArgs),
     /// Planning time per cycle versus obstacles in range (the paper's Fig. 15).
@@ -292,6 +292,12 @@ struct CompareArgs {
     /// 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// Run only shard K of N (K from 0): every N-th seed of --seeds from the K-th, for every
+    /// planner, and likewise of --ablation-seeds (a shard may have none of those); the plot
+    /// seed's runs go with the shard that runs it (shard 0 when it is outside --seeds).
+    /// `iaplan merge` combines the shards' folders.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -355,13 +361,13 @@ struct E2Args {
 
 #[derive(clap::Args, Debug)]
 struct MergeArgs {
-    /// Output folders of `iaplan e2` (shards or whole batches).
+    /// Output folders of `iaplan e2` or of `iaplan compare` (shards or whole runs).
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
-    /// Output folder of the merged batch.
-    #[arg(long, default_value = "out/e2")]
-    out: PathBuf,
-    /// Print the aggregate as one JSON object (as `e2 --json`).
+    /// Output folder of the merged batch (default out/e2, or out/compare for comparisons).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the aggregate as one JSON object (as `e2 --json` or `compare --json`).
     #[arg(long)]
     json: bool,
 }
@@ -453,6 +459,10 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
             .transpose()
             .map_err(anyhow::Error::msg)?,
         traffic: a.traffic.parse().map_err(anyhow::Error::msg)?,
+        shard: match &a.shard {
+            Some(s) => iaplan::sim::batch::Shard::parse(s)?,
+            None => iaplan::sim::batch::Shard::WHOLE,
+        },
     };
     let quiet = a.json;
     let progress = |k: &iaplan::report::PlannerKind, done: usize, total: usize| {
@@ -461,12 +471,16 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
         }
     };
     let out = write_comparison(&cfg, &iaplan::sim::run::RunOptions::default(), &progress)?;
-    if a.json {
+    print_compare(&out, a.json)
+}
+
+fn print_compare(out: &iaplan::report::compare::CompareOutput, json: bool) -> Result<()> {
+    if json {
         println!("{}", serde_json::to_string(&out.report)?);
         return Ok(());
     }
     println!("{}", out.table);
-    for f in out.files {
+    for f in &out.files {
         println!("wrote {}", f.display());
     }
     Ok(())
@@ -628,8 +642,16 @@ fn cmd_e2(a: E2Args) -> Result<()> {
 }
 
 fn cmd_merge(a: MergeArgs) -> Result<()> {
-    let e2 = iaplan::report::merge::merge_dirs(&a.dirs, &a.out)?;
-    print_e2(&e2, &a.out, a.json);
+    use iaplan::report::merge::{merge_read, read_parts, Merged};
+    let parts = read_parts(&a.dirs)?;
+    let out = a.out.unwrap_or_else(|| match parts[0].1.command.as_str() {
+        "compare" => PathBuf::from("out/compare"),
+        _ => PathBuf::from("out/e2"),
+    });
+    match merge_read(&parts, &out)? {
+        Merged::E2(e2) => print_e2(&e2, &out, a.json),
+        Merged::Compare(c) => print_compare(&c, a.json)?,
+    }
     Ok(())
 }
 
