@@ -262,7 +262,9 @@ pub fn merge_parts(parts: &[(PathBuf, PerSeedRuns)]) -> Result<PerSeedRuns, Merg
         ("command", &|p| format!("{:?}", p.command)),
         ("planners", &|p| names(&p.planners)),
         ("traffic", &|p| show(p.traffic.clone())),
-        ("plot_seed", &|p| show(p.plot_seed.map(|s| s.to_string()))),
+        ("plot_seed", &|p| {
+            p.plot_seed.map_or("absent".into(), |s| s.to_string())
+        }),
         ("ablation", &|p| {
             if p.ablation.is_some() {
                 "present".into()
