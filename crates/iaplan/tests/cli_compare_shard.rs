@@ -330,22 +330,18 @@ fn compare_shards_merge_into_the_outputs_of_one_run() {
 fn parts_of_different_comparisons_are_refused_by_folder_and_field() {
     let tmp = tempdir("bad");
     let dir = |name: &str| tmp.join(name);
+    // The cheapest comparison: the baseline alone, no ablation unless `extra` asks for one.
     let compare = |name: &str, extra: &[&str]| {
         let out = dir(name);
-        let mut a = vec![
-            "compare",
-            "--seeds",
-            "0..3",
-            "--planners",
-            "baseline",
-            "--ablation-seeds",
-            "",
-            "--jobs",
-            "1",
-            "--json",
-            "--out",
-            s(&out),
-        ];
+        let given = |flag: &str| extra.contains(&flag);
+        let mut a = vec!["compare", "--seeds", "0..3"];
+        if !given("--planners") {
+            a.extend(["--planners", "baseline"]);
+        }
+        if !given("--ablation-seeds") {
+            a.extend(["--ablation-seeds", ""]);
+        }
+        a.extend(["--jobs", "1", "--json", "--out", s(&out)]);
         a.extend_from_slice(extra);
         ok(&a);
         out
