@@ -429,6 +429,37 @@ fn parts_of_different_comparisons_are_refused_by_folder_and_field() {
     let k1_file = k[1].join("compare_per_seed.json");
     ok(&["merge", k0, s(&k1_file), k2, "--out", &m]);
 
+    // E2 batches are checked the same way: another traffic model, a missing shard.
+    let e2_shard = |name: &str, shard: &str, traffic: &str| {
+        let out = dir(name);
+        ok(&[
+            "e2",
+            "--seeds",
+            "0..2",
+            "--shard",
+            shard,
+            "--planner",
+            "baseline",
+            "--traffic",
+            traffic,
+            "--json",
+            "--out",
+            s(&out),
+        ]);
+        out
+    };
+    let (a, b) = (
+        e2_shard("a", "0/2", "e2"),
+        e2_shard("b", "1/2", "interactive"),
+    );
+    let e = fails(&["merge", s(&a), s(&b), "--out", &m]);
+    assert!(
+        e.contains(s(&b)) && e.contains("`traffic`") && e.contains("\"interactive\""),
+        "{e}"
+    );
+    let e = fails(&["merge", s(&a), "--out", &m]);
+    assert!(e.contains("seed 1 of 0..2"), "{e}");
+
     // --shard as `e2 --shard` takes it.
     for (shard, want) in [
         ("3/3", "K must be below N"),
