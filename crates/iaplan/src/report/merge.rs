@@ -438,3 +438,79 @@ pub fn merge_read(parts: &[(PathBuf, PerSeedRuns)], out: &Path) -> Result<Merged
         runs,
     )?)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(seed: u64) -> Metrics {
+        serde_json::from_value(serde_json::json!({
+            "scenario": "e2", "seed": seed, "reached_end": true, "travel_time_s": 100.0,
+            "duration_s": 100.0, "distance_m": 3000.0, "mean_speed": 30.0 + seed as f64,
+            "speed_std": 1.0, "lane_changes": 1, "decision_switches": 1, "rms_accel": 0.1,
+            "max_abs_accel": 1.0, "rms_jerk": 1.0, "max_abs_lat_accel": 0.5, "min_gap_m": 20.0,
+            "min_ttc_s": 10.0, "collisions": 0, "offroad_s": 0.0, "plans": 1000,
+            "plan_p50_ms": 1.0, "plan_p99_ms": 2.0, "plan_max_ms": 3.0, "solver_failures": 0,
+            "fallbacks": 0
+        }))
+        .unwrap()
+    }
+
+    fn part(
+        dir: &str,
+        seeds: &str,
+        runs: &[u64],
+        ablation: Option<(&str, &[u64])>,
+    ) -> (PathBuf, PerSeedRuns) {
+        let group = |name: &str, s: &[u64]| PlannerRuns {
+            planner: name.into(),
+            runs: s.iter().map(|&x| metrics(x)).collect(),
+        };
+        (
+            PathBuf::from(dir),
+            PerSeedRuns {
+                command: "compare".into(),
+                seeds: seeds.into(),
+                shard: None,
+                traffic: Some("e2".into()),
+                planners: vec![group("werling-mpdm", runs)],
+                ablation: ablation.map(|(r, s)| AblationRuns {
+                    seeds: r.into(),
+                    planners: vec![group("iaplan", s), group("iaplan-swept", s)],
+                }),
+                plot_seed: Some(0),
+            },
+        )
+    }
+
+    #[test]
+    fn merges_of_merges_keep_every_range_and_check_every_seed() {
+        let a = part("a", "0..2", &[0, 1], Some(("0..1", &[0])));
+        let b = part("b", "2..4", &[3, 2], Some(("2..3", &[2])));
+        let ab = merge_parts(&[b.clone(), a.clone()]).unwrap();
+        assert_eq!(ab.seeds, "2..4, 0..2");
+        let seeds: Vec<u64> = ab.planners[0].runs.iter().map(|m| m.seed).collect();
+        assert_eq!(seeds, [0, 1, 2, 3]);
+        let abl = ab.ablation.as_ref().unwrap();
+        assert_eq!(abl.seeds, "2..3, 0..1");
+        assert_eq!(abl.planners[1].runs.len(), 2);
+        // The merge's own `seeds` list reads back as the union of its ranges.
+        let c = part("c", "4", &[4], Some(("4", &[])));
+        let e = merge_parts(&[(PathBuf::from("ab"), ab.clone()), c]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("ablation iaplan: seed 4 of 2..3, 0..1, 4 is in none"),
+            "{e}"
+        );
+        let c = part("c", "4", &[4], Some(("4", &[4])));
+        let abc = merge_parts(&[(PathBuf::from("ab"), ab), c]).unwrap();
+        assert_eq!(abc.planners[0].runs.len(), 5);
+        // A seed of a range in no part, and a bad range, are named.
+        let short = part("d", "0..3", &[0, 1], None);
+        let e = merge_parts(&[short]).unwrap_err().to_string();
+        assert!(e.contains("werling-mpdm: seed 2 of 0..3"), "{e}");
+        let bad = part("e", "0..x", &[0], None);
+        let e = merge_parts(&[bad]).unwrap_err().to_string();
+        assert!(e.contains("e: field `seeds`") && e.contains("0..x"), "{e}");
+    }
+}
