@@ -23,11 +23,19 @@
 //! without one of its bounds, a reference to a lanelet that does not exist, a missing or
 //! malformed number.
 
+pub mod closed_loop;
+pub mod frame;
 pub mod join;
 mod parse;
+pub mod solution;
 
 pub use join::{join, JoinedRoad, RoadNetwork};
 pub use parse::parse;
+
+use crate::geometry::Rect;
+use closed_loop::{goal_holds, lanelet_polygon, on_road, LoopResult, LoopSettings};
+use frame::{LocalProjection, RoadFrame};
+use solution::{KsResimulation, KsVehicle};
 
 use std::path::Path;
 
@@ -363,4 +371,125 @@ impl Scenario {
     pub fn planning_problem(&self, id: u64) -> Option<&PlanningProblem> {
         self.planning_problems.iter().find(|p| p.id == id)
     }
+}
+
+/// The planner's frame for a planning problem: the road of the joined network whose lanes
+/// hold the ego's initial position, and the lane on it of the goal's first lanelet (a goal
+/// given as lanelets), if that lanelet is on the same road.
+///
+/// The frame is [`LocalProjection`] (the local Frenet projection, see [`frame`]).
+///
+/// # Errors
+/// The initial position on no road's lanes.
+pub fn planner_frame(
+    sc: &Scenario,
+    net: &RoadNetwork,
+    pp: &PlanningProblem,
+) -> Result<(Box<dyn RoadFrame>, Option<usize>), CommonRoadError> {
+    let start = pp.initial.position.center().unwrap_or([f64::NAN, f64::NAN]);
+    let on = |jr: &JoinedRoad| {
+        let f = jr.road.to_frenet(start);
+        jr.road.lane_at(f.s, f.d).is_some()
+    };
+    let from_lanelet = sc
+        .lanelets
+        .iter()
+        .find(|l| lanelet_polygon(l).contains(start))
+        .and_then(|l| net.lane_of(l.id))
+        .map(|(r, _)| r);
+    let road = from_lanelet
+        .or_else(|| net.roads.iter().position(on))
+        .ok_or_else(|| CommonRoadError::Element {
+            element: format!("planningProblem {} > initialState > position", pp.id),
+            line: pp.line,
+            message: format!(
+                "({}, {}) is on no lanelet and no lane of the joined roads",
+                start[0], start[1]
+            ),
+        })?;
+    let route = pp.goals.iter().find_map(|g| match &g.position {
+        Some(Position::Lanelets(ids)) => ids
+            .iter()
+            .find_map(|id| net.lane_of(*id).and_then(|(r, k)| (r == road).then_some(k))),
+        _ => None,
+    });
+    let frame: Box<dyn RoadFrame> = Box::new(LocalProjection::new(net.roads[road].road.clone()));
+    Ok((frame, route))
+}
+
+/// One planning problem run in closed loop, with its solution.
+#[derive(Debug, Clone)]
+pub struct ProblemRun {
+    /// The closed loop.
+    pub run: LoopResult,
+    /// The executed trajectory re-simulated on the KS model (the solution's inputs).
+    pub ks: KsResimulation,
+    /// Whether the re-simulated trajectory reaches the goal (as the checker tests it).
+    pub ks_goal_reached: bool,
+    /// Time steps at which the KS vehicle's rectangle overlaps a recorded obstacle.
+    pub ks_collision_steps: usize,
+    /// Time steps at which it is partly off the lanelets.
+    pub ks_offroad_steps: usize,
+}
+
+impl ProblemRun {
+    /// The run succeeded: goal reached in its time interval, no collision, never off the
+    /// lanelets, and the same for the re-simulated solution.
+    pub fn success(&self) -> bool {
+        self.run.goal_reached
+            && self.run.collisions == 0
+            && self.run.offroad_s == 0.0
+            && self.ks_goal_reached
+            && self.ks_collision_steps == 0
+            && self.ks_offroad_steps == 0
+    }
+}
+
+/// Runs planning problem `pp` of `sc` (lanelets joined by [`join`]) in closed loop and
+/// re-simulates it for the solution file.
+///
+/// # Errors
+/// As [`join`], [`planner_frame`] and [`closed_loop::run`].
+pub fn run_problem(
+    sc: &Scenario,
+    pp: &PlanningProblem,
+    st: &LoopSettings,
+) -> Result<ProblemRun, CommonRoadError> {
+    let net = join(sc)?;
+    let (frame, route) = planner_frame(sc, &net, pp)?;
+    let run = closed_loop::run(sc, pp, frame.as_ref(), route, st)?;
+    let vehicle = KsVehicle::BMW_320I;
+    let ks = solution::resimulate(&vehicle, &run.samples, sc.time_step);
+    let tracks = closed_loop::tracks(sc)?;
+    let polygons: Vec<Shape> = sc.lanelets.iter().map(lanelet_polygon).collect();
+    let k0 = pp.initial.time.nominal().round() as i64;
+    let (mut goal, mut coll, mut off) = (false, 0, 0);
+    for (j, (pos, heading, speed)) in ks.positions().into_iter().enumerate() {
+        let k = k0 + j as i64;
+        goal |= goal_holds(sc, pp, k, pos, heading, speed);
+        let r = Rect {
+            cx: pos[0],
+            cy: pos[1],
+            heading,
+            length: vehicle.length,
+            width: vehicle.width,
+        };
+        let t = k as f64 * sc.time_step;
+        if tracks
+            .iter()
+            .any(|tr| tr.rect(t).is_some_and(|o| r.overlaps(&o)))
+        {
+            coll += 1;
+        }
+        if !on_road(&polygons, &r) {
+            off += 1;
+        }
+    }
+    Ok(ProblemRun {
+        run,
+        ks,
+        ks_goal_reached: goal,
+        ks_collision_steps: coll,
+        ks_offroad_steps: off,
+    })
 }

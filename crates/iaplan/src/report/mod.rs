@@ -4,6 +4,7 @@
 //! ([`bench`]). This is the layer that writes files, so the figures are drawn from here.
 
 pub mod bench;
+pub mod commonroad;
 pub mod compare;
 pub mod merge;
 pub mod runs;

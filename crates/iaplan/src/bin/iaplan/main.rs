@@ -77,6 +77,12 @@ enum Command {
         after_help = "Examples:\n  iaplan sumo --seed 3 --out out/sumo-3\n  iaplan sumo --seeds 0..10 --out out/sumo\n  iaplan sumo --config my.sumocfg --route E1,E2"
     )]
     Sumo(iaplan::sumo::batch::SumoArgs),
+    /// A CommonRoad scenario's planning problem in closed loop, with its solution file
+    /// (check it: bash tools/commonroad/setup.sh, then tools/commonroad/check.py).
+    #[command(
+        after_help = "Examples:\n  iaplan commonroad crates/iaplan/tests/data/commonroad/USA_US101-3_3_T-1.xml --out out/us101\n  iaplan commonroad scenario.xml --problem 1 --json\n\nWrites trace.csv (SPEC §9), summary.json, solution.xml (CommonRoadSolution, KS model of\nvehicle type 2, input vector) and replay.html into --out."
+    )]
+    Commonroad(iaplan::report::commonroad::CommonRoadArgs),
     /// Hostile input at scale: seeded request lines or scenario files, every answer checked.
     #[command(
         after_help = "Examples:\n  iaplan fuzz --cases 10000\n  iaplan fuzz --cases 1000000 --target scenario --jobs 2\n  iaplan fuzz --cases 1 --first 7596 --show\n\nPrints cases, plans, errors, panics, timeouts (slower than --timeout-ms, or a valid scenario\nasking for more plant steps than the bound), violations (a non-finite number in a plan, an\nerror naming no field) and the slowest case; exits non-zero on a panic or violation.\nCase i of a seed is always the same input: --first i --cases 1 --show prints it."
@@ -380,6 +386,7 @@ fn main() {
         Command::Merge(a) => cmd_merge(a),
         Command::Bench(a) => cmd_bench(a),
         Command::Sumo(a) => iaplan::sumo::batch::command(&a).map(|s| println!("{s}")),
+        Command::Commonroad(a) => iaplan::report::commonroad::command(&a).map(|s| println!("{s}")),
         Command::Fuzz(a) => cmd_fuzz(a),
     };
     if let Err(e) = result {

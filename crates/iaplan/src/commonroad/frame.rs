@@ -1,0 +1,162 @@
+//! The planner's frame on a joined CommonRoad road.
+//!
+//! The planner plans on a straight road along +x with lanes at constant lateral offsets
+//! (`scene::Road`). On a lanelet road the closed loop hands it the scene in the road's frame
+//! and takes the plan back into the world through [`RoadFrame`], the only thing
+//! [`super::closed_loop`] knows about the conversion.
+//!
+//! [`LocalProjection`] is the conversion used until the planner works in the road's frame
+//! itself: a pose `(x, y, θ)` becomes `(s, d, θ − ψ_ref(s))` by the road's Frenet projection
+//! ([`Road::to_frenet`], [`Road::to_world`]), and the lanes the planner sees are the road's
+//! lanes present at the ego's station, with their centre offset and width there, held
+//! constant over the horizon. Speeds, yaw rate and steering are not changed, so the plan
+//! ignores the reference line's curvature: an arc of length `L` at offset `d` on a line of
+//! curvature `κ` is `L·(1 − κ·d)` long in the world, and the heading changes by `κ·L` more
+//! than planned. The closed loop measures the largest `|κ|` of the road it plans on
+//! (the shared NGSIM and A9 roads: see the README) and the tracker corrects the rest.
+
+use crate::road::{Frenet, Road};
+use crate::scene;
+
+/// A pose: position and heading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// x \[m\].
+    pub x: f64,
+    /// y \[m\].
+    pub y: f64,
+    /// Heading \[rad\].
+    pub heading: f64,
+}
+
+/// What the closed loop needs of the planner's frame.
+pub trait RoadFrame {
+    /// A world pose in the planner's frame.
+    fn to_planner(&self, p: Pose) -> Pose;
+    /// A pose of the planner's frame in the world.
+    fn to_world(&self, p: Pose) -> Pose;
+    /// The road the planner sees from planner-frame position `x` (lanes from the right) and,
+    /// for each of its lanes, the index of that lane on the joined road.
+    fn planner_road(&self, x: f64) -> (scene::Road, Vec<usize>);
+    /// Largest |curvature| of the frame's reference line over planner-frame `[x0, x1]`
+    /// \[1/m\] (what the conversion neglects).
+    fn max_curvature(&self, x0: f64, x1: f64) -> f64;
+}
+
+/// The local Frenet projection (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct LocalProjection {
+    road: Road,
+}
+
+impl LocalProjection {
+    /// The projection onto `road`.
+    pub fn new(road: Road) -> Self {
+        Self { road }
+    }
+
+    /// The road.
+    pub fn road(&self) -> &Road {
+        &self.road
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
+    if r.is_finite() {
+        r
+    } else {
+        a
+    }
+}
+
+impl RoadFrame for LocalProjection {
+    fn to_planner(&self, p: Pose) -> Pose {
+        let f = self.road.to_frenet([p.x, p.y]);
+        let psi = self.road.reference().point(f.s).heading;
+        Pose {
+            x: f.s,
+            y: f.d,
+            heading: wrap(p.heading - psi),
+        }
+    }
+
+    fn to_world(&self, p: Pose) -> Pose {
+        let w = self.road.to_world(Frenet { s: p.x, d: p.y });
+        let psi = self.road.reference().point(p.x).heading;
+        Pose {
+            x: w[0],
+            y: w[1],
+            heading: wrap(p.heading + psi),
+        }
+    }
+
+    fn planner_road(&self, x: f64) -> (scene::Road, Vec<usize>) {
+        let lanes = self.road.lanes();
+        let index: Vec<usize> = self.road.lanes_at(x).collect();
+        let road = scene::Road {
+            lanes: index
+                .iter()
+                .map(|&k| scene::Lane {
+                    center: lanes[k].center_at(x),
+                    width: lanes[k].width_at(x),
+                })
+                .collect(),
+        };
+        (road, index)
+    }
+
+    fn max_curvature(&self, x0: f64, x1: f64) -> f64 {
+        let line = self.road.reference();
+        let (a, b) = (x0.max(0.0), x1.min(line.length()));
+        let n = (((b - a) / 1.0).ceil() as usize).clamp(1, 100_000);
+        (0..=n)
+            .map(|i| {
+                line.point(a + (b - a) * i as f64 / n as f64)
+                    .curvature
+                    .abs()
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::road::{Lane, ReferenceLine};
+
+    #[test]
+    fn round_trip_on_a_bend() {
+        let pts: Vec<[f64; 2]> = (0..40)
+            .map(|i| {
+                let a = i as f64 * 0.02;
+                [500.0 * a.sin(), 500.0 * (1.0 - a.cos())]
+            })
+            .collect();
+        let road = Road::new(
+            ReferenceLine::through(&pts).unwrap(),
+            vec![Lane::constant(-2.0, 4.0), Lane::constant(2.0, 4.0)],
+        )
+        .unwrap();
+        let f = LocalProjection::new(road);
+        let p = Pose {
+            x: 200.0,
+            y: 45.0,
+            heading: 0.5,
+        };
+        let q = f.to_planner(p);
+        let r = f.to_world(q);
+        assert!(
+            (r.x - p.x).abs() < 1e-6 && (r.y - p.y).abs() < 1e-6,
+            "{r:?}"
+        );
+        assert!((r.heading - p.heading).abs() < 1e-9);
+        let (sr, idx) = f.planner_road(q.x);
+        assert_eq!(idx, vec![0, 1]);
+        assert_eq!(sr.lanes[1].center, 2.0);
+        // A 500 m radius.
+        let k = f.max_curvature(50.0, 300.0);
+        assert!((k - 1.0 / 500.0).abs() < 2e-4, "{k}");
+    }
+}
