@@ -30,6 +30,7 @@
 //! is an error naming the field and value, not a plan.
 
 mod fallback;
+pub mod frame;
 mod lane;
 
 use std::time::Instant;
