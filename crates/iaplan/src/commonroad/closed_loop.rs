@@ -378,6 +378,8 @@ pub struct LoopResult {
     pub low_speed_cycles: usize,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
+    /// Every fallback of the planner: time and reason (`Debug` form).
+    pub fallbacks: Vec<(f64, String)>,
     /// Largest |curvature| of the planner frame's line over the stations driven \[1/m\].
     pub max_curvature: f64,
     /// The desired speed used \[m/s\].
@@ -393,32 +395,6 @@ pub struct LoopResult {
     pub samples: Vec<Sample>,
     /// Plans, when kept.
     pub plans: Vec<WorldPlan>,
-}
-
-fn to_frame_state(frame: &dyn RoadFrame, x: &State) -> State {
-    let p = frame.to_planner(Pose {
-        x: x[vehicle::X],
-        y: x[vehicle::Y],
-        heading: x[vehicle::THETA],
-    });
-    let mut y = *x;
-    y[vehicle::X] = p.x;
-    y[vehicle::Y] = p.y;
-    y[vehicle::THETA] = p.heading;
-    y
-}
-
-fn to_world_state(frame: &dyn RoadFrame, x: &State) -> State {
-    let p = frame.to_world(Pose {
-        x: x[vehicle::X],
-        y: x[vehicle::Y],
-        heading: x[vehicle::THETA],
-    });
-    let mut y = *x;
-    y[vehicle::X] = p.x;
-    y[vehicle::Y] = p.y;
-    y[vehicle::THETA] = p.heading;
-    y
 }
 
 /// The desired speed of a problem: just inside the upper end of the goal's speed interval
@@ -578,6 +554,7 @@ pub fn run(
     let mut low = false;
     let mut low_cycles = 0;
     let mut estops = 0;
+    let mut fallbacks = Vec::new();
     let mut collisions = 0;
     let mut collided_with: Vec<u64> = Vec::new();
     let mut in_contact: Vec<u64> = Vec::new();
@@ -636,7 +613,7 @@ pub fn run(
         let offroad_now = !on_road(&polygons, &rect);
 
         // The planner's frame.
-        let xf = to_frame_state(frame, &x);
+        let xf = frame.state_to_planner(&p, &x);
         let ego_f = frame.to_planner(Pose {
             x: rect.cx,
             y: rect.cy,
@@ -733,12 +710,11 @@ pub fn run(
                 pl.status == PlanStatus::Fallback,
                 failed,
             );
-            if pl
-                .fallback
-                .as_ref()
-                .is_some_and(|f| f.kind == crate::planner::FallbackKind::EmergencyStop)
-            {
-                estops += 1;
+            if let Some(f) = &pl.fallback {
+                if f.kind == crate::planner::FallbackKind::EmergencyStop {
+                    estops += 1;
+                }
+                fallbacks.push((t, format!("{:?}: {:?}", f.kind, f.reason)));
             }
             (
                 Mode::Planner(pl.status),
@@ -761,10 +737,7 @@ pub fn run(
                 Vec::new(),
             )
         };
-        let world_states: Vec<State> = frame_states
-            .iter()
-            .map(|q| to_world_state(frame, q))
-            .collect();
+        let (world_states, inputs) = frame.plan_to_world(&p, &x, &frame_states, &inputs, dt_plan);
 
         trace.push(&Row {
             t,
@@ -880,6 +853,7 @@ pub fn run(
         min_distance_m: min_dist,
         low_speed_cycles: low_cycles,
         emergency_stops: estops,
+        fallbacks,
         max_curvature: max_kappa,
         desired_speed: desired,
         metrics: m,

@@ -5,8 +5,12 @@
 //! and takes the plan back into the world through [`RoadFrame`], the only thing
 //! [`super::closed_loop`] knows about the conversion.
 //!
-//! [`LocalProjection`] is the conversion used until the planner works in the road's frame
-//! itself: a pose `(x, y, θ)` becomes `(s, d, θ − ψ_ref(s))` by the road's Frenet projection
+//! Two frames implement it. The planner's own straightened Frenet frame
+//! (`planner::frame::RoadFrame`, with the station rate and the road's steady-state cornering
+//! mapped in both directions) is used wherever it accepts the road (radii of at least
+//! `planner::frame::MIN_RADIUS` = 250 m along the whole reference line). A road with a
+//! sharper bend somewhere (the joined A9 road has a 183 m radius at station 880, far from
+//! where its planning problem drives) gets [`LocalProjection`]: a pose `(x, y, θ)` becomes `(s, d, θ − ψ_ref(s))` by the road's Frenet projection
 //! ([`Road::to_frenet`], [`Road::to_world`]), and the lanes the planner sees are the road's
 //! lanes present at the ego's station, with their centre offset and width there, held
 //! constant over the horizon. Speeds, yaw rate and steering are not changed, so the plan
@@ -15,8 +19,10 @@
 //! than planned. The closed loop measures the largest `|κ|` of the road it plans on
 //! (the shared NGSIM and A9 roads: see the README) and the tracker corrects the rest.
 
+use crate::planner::frame::RoadFrame as StraightenedFrame;
 use crate::road::{Frenet, Road};
 use crate::scene;
+use crate::vehicle::{self, Input, State, VehicleParams};
 
 /// A pose: position and heading.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,8 +45,90 @@ pub trait RoadFrame {
     /// for each of its lanes, the index of that lane on the joined road.
     fn planner_road(&self, x: f64) -> (scene::Road, Vec<usize>);
     /// Largest |curvature| of the frame's reference line over planner-frame `[x0, x1]`
-    /// \[1/m\] (what the conversion neglects).
+    /// \[1/m\].
     fn max_curvature(&self, x0: f64, x1: f64) -> f64;
+    /// A world CG state in the planner's frame.
+    fn state_to_planner(&self, p: &VehicleParams, x: &State) -> State;
+    /// A planner-frame plan (CG states, inputs at steps of `dt`) in the world; `world_x0`
+    /// is the ego's world state at the plan's start.
+    fn plan_to_world(
+        &self,
+        p: &VehicleParams,
+        world_x0: &State,
+        states: &[State],
+        inputs: &[Input],
+        dt: f64,
+    ) -> (Vec<State>, Vec<Input>);
+    /// Its name in the summary.
+    fn name(&self) -> &'static str;
+}
+
+fn max_curvature_of(road: &Road, x0: f64, x1: f64) -> f64 {
+    let line = road.reference();
+    let (a, b) = (x0.max(0.0), x1.min(line.length()));
+    let n = (((b - a) / 1.0).ceil() as usize).clamp(1, 100_000);
+    (0..=n)
+        .map(|i| {
+            line.point(a + (b - a) * i as f64 / n as f64)
+                .curvature
+                .abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The road's straightened Frenet frame of the planner (`planner::frame::RoadFrame`: the
+/// station rate and the steady-state cornering mapped in both directions), for roads whose
+/// reference line it accepts (radii of at least `planner::frame::MIN_RADIUS`).
+impl RoadFrame for StraightenedFrame {
+    fn to_planner(&self, p: Pose) -> Pose {
+        let f = self.frenet([p.x, p.y], None);
+        let psi = self.road().reference().point(f.s).heading;
+        Pose {
+            x: f.s,
+            y: f.d,
+            heading: wrap(p.heading - psi),
+        }
+    }
+
+    fn to_world(&self, p: Pose) -> Pose {
+        let w = self.road().to_world(Frenet { s: p.x, d: p.y });
+        let psi = self.road().reference().point(p.x).heading;
+        Pose {
+            x: w[0],
+            y: w[1],
+            heading: wrap(p.heading + psi),
+        }
+    }
+
+    fn planner_road(&self, x: f64) -> (scene::Road, Vec<usize>) {
+        // Every lane of the road, so indices are the road's.
+        let road = self.straight_lanes(x);
+        let index = (0..road.lanes.len()).collect();
+        (road, index)
+    }
+
+    fn max_curvature(&self, x0: f64, x1: f64) -> f64 {
+        max_curvature_of(self.road(), x0, x1)
+    }
+
+    fn state_to_planner(&self, p: &VehicleParams, x: &State) -> State {
+        self.state_to_frame(p, x, None)
+    }
+
+    fn plan_to_world(
+        &self,
+        p: &VehicleParams,
+        world_x0: &State,
+        states: &[State],
+        inputs: &[Input],
+        dt: f64,
+    ) -> (Vec<State>, Vec<Input>) {
+        StraightenedFrame::plan_to_world(self, p, world_x0, states, inputs, dt)
+    }
+
+    fn name(&self) -> &'static str {
+        "straightened-frenet"
+    }
 }
 
 /// The local Frenet projection (see the module documentation).
@@ -108,16 +196,50 @@ impl RoadFrame for LocalProjection {
     }
 
     fn max_curvature(&self, x0: f64, x1: f64) -> f64 {
-        let line = self.road.reference();
-        let (a, b) = (x0.max(0.0), x1.min(line.length()));
-        let n = (((b - a) / 1.0).ceil() as usize).clamp(1, 100_000);
-        (0..=n)
-            .map(|i| {
-                line.point(a + (b - a) * i as f64 / n as f64)
-                    .curvature
-                    .abs()
+        max_curvature_of(&self.road, x0, x1)
+    }
+
+    fn state_to_planner(&self, _p: &VehicleParams, x: &State) -> State {
+        let q = self.to_planner(Pose {
+            x: x[vehicle::X],
+            y: x[vehicle::Y],
+            heading: x[vehicle::THETA],
+        });
+        let mut y = *x;
+        y[vehicle::X] = q.x;
+        y[vehicle::Y] = q.y;
+        y[vehicle::THETA] = q.heading;
+        y
+    }
+
+    fn plan_to_world(
+        &self,
+        _p: &VehicleParams,
+        _world_x0: &State,
+        states: &[State],
+        inputs: &[Input],
+        _dt: f64,
+    ) -> (Vec<State>, Vec<Input>) {
+        let ws = states
+            .iter()
+            .map(|x| {
+                let q = self.to_world(Pose {
+                    x: x[vehicle::X],
+                    y: x[vehicle::Y],
+                    heading: x[vehicle::THETA],
+                });
+                let mut y = *x;
+                y[vehicle::X] = q.x;
+                y[vehicle::Y] = q.y;
+                y[vehicle::THETA] = q.heading;
+                y
             })
-            .fold(0.0, f64::max)
+            .collect();
+        (ws, inputs.to_vec())
+    }
+
+    fn name(&self) -> &'static str {
+        "local-projection"
     }
 }
 

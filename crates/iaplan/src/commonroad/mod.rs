@@ -377,7 +377,8 @@ impl Scenario {
 /// hold the ego's initial position, and the lane on it of the goal's first lanelet (a goal
 /// given as lanelets), if that lanelet is on the same road.
 ///
-/// The frame is [`LocalProjection`] (the local Frenet projection, see [`frame`]).
+/// The frame is the planner's straightened Frenet frame (`planner::frame::RoadFrame`) when
+/// it accepts the road, else [`LocalProjection`] (see [`frame`]).
 ///
 /// # Errors
 /// The initial position on no road's lanes.
@@ -413,7 +414,11 @@ pub fn planner_frame(
             .find_map(|id| net.lane_of(*id).and_then(|(r, k)| (r == road).then_some(k))),
         _ => None,
     });
-    let frame: Box<dyn RoadFrame> = Box::new(LocalProjection::new(net.roads[road].road.clone()));
+    let road = net.roads[road].road.clone();
+    let frame: Box<dyn RoadFrame> = match crate::planner::frame::RoadFrame::new(road.clone()) {
+        Ok(f) => Box::new(f),
+        Err(_) => Box::new(LocalProjection::new(road)),
+    };
     Ok((frame, route))
 }
 
@@ -422,6 +427,8 @@ pub fn planner_frame(
 pub struct ProblemRun {
     /// The closed loop.
     pub run: LoopResult,
+    /// The planner's frame ([`RoadFrame::name`]).
+    pub frame: String,
     /// The executed trajectory re-simulated on the KS model (the solution's inputs).
     pub ks: KsResimulation,
     /// Whether the re-simulated trajectory reaches the goal (as the checker tests it).
@@ -487,6 +494,7 @@ pub fn run_problem(
     }
     Ok(ProblemRun {
         run,
+        frame: frame.name().to_string(),
         ks,
         ks_goal_reached: goal,
         ks_collision_steps: coll,

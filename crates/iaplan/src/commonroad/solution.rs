@@ -343,14 +343,16 @@ pub fn solution_xml(scenario_id: &str, version: Version, solutions: &[ProblemSol
     out
 }
 
-/// A solution file read back: the benchmark id and, per planning problem, its inputs
-/// `(time step, steering rate, acceleration)`.
+/// One input read back: `(time step, steering rate, acceleration)`.
+pub type ParsedInput = (i64, f64, f64);
+
+/// A solution file read back: the benchmark id and, per planning problem, its inputs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParsedSolution {
     /// `benchmark_id`.
     pub benchmark_id: String,
     /// Per `inputVector`: the planning problem id and its inputs.
-    pub problems: Vec<(u64, Vec<(i64, f64, f64)>)>,
+    pub problems: Vec<(u64, Vec<ParsedInput>)>,
 }
 
 /// Reads a solution file of the form [`solution_xml`] writes (input vectors only).
@@ -504,7 +506,11 @@ mod tests {
             initial_time_step: 0,
             ks,
         };
-        let xml = solution_xml("USA_US101-3_3_T-1", Version::V2018b, &[sol.clone()]);
+        let xml = solution_xml(
+            "USA_US101-3_3_T-1",
+            Version::V2018b,
+            std::slice::from_ref(&sol),
+        );
         let back = parse_solution(&xml).unwrap();
         assert_eq!(back.benchmark_id, "KS2:TR1:USA_US101-3_3_T-1:2018b");
         assert_eq!(back.problems.len(), 1);

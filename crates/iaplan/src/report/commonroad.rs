@@ -105,10 +105,13 @@ pub struct CommonRoadSummary {
     pub low_speed_cycles: usize,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
+    /// The planner's fallbacks: time and reason.
+    pub fallbacks: Vec<(f64, String)>,
     /// The desired speed \[m/s\].
     pub desired_speed: f64,
-    /// The planner's frame (`local-projection`: the Frenet projection of
-    /// `commonroad::frame`).
+    /// The planner's frame: `straightened-frenet` (the planner's own road frame) or
+    /// `local-projection` (`commonroad::frame::LocalProjection`, for roads with a bend
+    /// sharper than that frame accepts).
     pub frame: String,
     /// Largest |curvature| of the frame's reference line over the stations driven \[1/m\].
     pub max_curvature: f64,
@@ -137,8 +140,9 @@ impl CommonRoadSummary {
             min_distance_m: run.min_distance_m,
             low_speed_cycles: run.low_speed_cycles,
             emergency_stops: run.emergency_stops,
+            fallbacks: run.fallbacks.clone(),
             desired_speed: run.desired_speed,
-            frame: "local-projection".into(),
+            frame: r.frame.clone(),
             max_curvature: run.max_curvature,
             solution: SolutionSummary {
                 file: solution_file.into(),
@@ -166,10 +170,11 @@ impl CommonRoadSummary {
         let opt =
             |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |x| format!("{x:.2} {unit}"));
         format!(
-            "{} problem {}: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {}, emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
+            "{} problem {}: {}\n  frame: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {}, emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
             self.scenario,
             self.problem_id,
             if self.success { "success" } else { "FAILED" },
+            self.frame,
             self.goal_reached,
             self.goal_step.map_or("-".into(), |k| k.to_string()),
             self.last_step,

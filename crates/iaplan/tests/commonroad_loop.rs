@@ -1,0 +1,243 @@
+//! `iaplan commonroad` from the outside: both shared scenarios in closed loop (goal reached in
+//! its time interval, no collision, never off the lanelets, the solution file readable and
+//! complete, the run deterministic), errors, and — with `IAPLAN_COMMONROAD_CHECKER` set — the
+//! official CommonRoad checker's own verdict on both solutions.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use iaplan::commonroad::solution::parse_solution;
+use iaplan::commonroad::Scenario;
+
+const SCENARIOS: [&str; 2] = ["USA_US101-3_3_T-1", "DEU_A9-3_1_T-1"];
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/commonroad")
+        .join(format!("{name}.xml"))
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("iaplan-commonroad-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run(name: &str, out: &Path) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(data(name))
+        .arg("--out")
+        .arg(out)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn both_scenarios_reach_the_goal_without_collision() {
+    for name in SCENARIOS {
+        let out = out_dir(name);
+        let s = run(name, &out);
+        let sc = Scenario::load(&data(name)).unwrap();
+        let pp = &sc.planning_problems[0];
+        assert_eq!(s["scenario"], name);
+        assert_eq!(s["problem_id"], pp.id);
+        assert_eq!(s["goal_reached"], true, "{name}: {s}");
+        assert_eq!(s["collisions"], 0, "{name}: {s}");
+        assert_eq!(s["offroad_s"], 0.0, "{name}: {s}");
+        assert_eq!(s["success"], true, "{name}: {s}");
+        // The goal step lies in the goal's time interval.
+        let k = s["goal_step"].as_i64().unwrap();
+        assert!(
+            pp.goals.iter().any(|g| g.time.0 <= k && k <= g.time.1),
+            "{name}: goal step {k}"
+        );
+        // The re-simulated solution reaches it too, without collision or leaving the road.
+        let sol = &s["solution"];
+        assert_eq!(sol["goal_reached"], true, "{name}: {sol}");
+        assert_eq!(sol["collision_steps"], 0, "{name}: {sol}");
+        assert_eq!(sol["offroad_steps"], 0, "{name}: {sol}");
+        // Within the 0.13 m by which the planner's rectangle covers the checker's.
+        assert!(
+            sol["max_position_error_m"].as_f64().unwrap() < 0.13,
+            "{name}: {sol}"
+        );
+
+        // The files.
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary, s);
+        let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+        assert!(trace.starts_with("t,id,x,y,heading,speed,length,width"));
+        let ego_rows = trace
+            .lines()
+            .filter(|l| l.split(',').nth(1) == Some("0"))
+            .count();
+        let last = s["last_step"].as_i64().unwrap();
+        let steps = ((last as f64 * sc.time_step) / 0.1).round() as usize;
+        assert_eq!(ego_rows, steps + 1, "{name}: one ego row per 0.1 s");
+        let html = std::fs::read_to_string(out.join("replay.html")).unwrap();
+        assert!(html.contains("iaplan-replay/1"));
+
+        // The solution parses and has one input per step of the file from the initial one.
+        let xml = std::fs::read_to_string(out.join("solution.xml")).unwrap();
+        let parsed = parse_solution(&xml).unwrap();
+        let version = match sc.version {
+            iaplan::commonroad::Version::V2018b => "2018b",
+            iaplan::commonroad::Version::V2020a => "2020a",
+        };
+        assert_eq!(parsed.benchmark_id, format!("KS2:TR1:{name}:{version}"));
+        assert_eq!(parsed.problems.len(), 1);
+        let (id, inputs) = &parsed.problems[0];
+        assert_eq!(*id, pp.id);
+        let k0 = pp.initial.time.nominal() as i64;
+        assert_eq!(inputs.len() as i64, last - k0);
+        for (j, (t, sv, a)) in inputs.iter().enumerate() {
+            assert_eq!(*t, k0 + j as i64);
+            // Vehicle type 2's bounds, as the checker compares them.
+            assert!(sv.abs() <= 0.4 && a.abs() <= 11.5, "{name}: input {j}");
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
+
+#[test]
+fn the_same_file_gives_the_same_trace_and_solution() {
+    let name = SCENARIOS[0];
+    let (a, b) = (out_dir("det-a"), out_dir("det-b"));
+    run(name, &a);
+    run(name, &b);
+    for f in ["trace.csv", "solution.xml"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn errors_name_what_is_wrong() {
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(data(SCENARIOS[1]))
+        .args(["--problem", "999", "--out"])
+        .arg(out_dir("err"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("--problem 999") && e.contains("[1]"), "{e}");
+
+    let bad = std::env::temp_dir().join(format!("iaplan-cr-bad-{}.xml", std::process::id()));
+    std::fs::write(
+        &bad,
+        "<commonRoad commonRoadVersion=\"2018b\"><lanelet id=\"1\">",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("XML"), "{e}");
+    let _ = std::fs::remove_file(&bad);
+}
+
+/// The official checker (`valid_solution` of commonroad-drivability-checker 2025.4.0 with
+/// commonroad-io 2024.3) on both solutions. Needs `bash tools/commonroad/setup.sh`; runs when
+/// `IAPLAN_COMMONROAD_CHECKER` is set (`.ci/run` sets it after the setup).
+#[test]
+fn the_official_checker_accepts_both_solutions() {
+    if std::env::var_os("IAPLAN_COMMONROAD_CHECKER").is_none() {
+        eprintln!(
+            "SKIPPED: the official CommonRoad checker did not run (set IAPLAN_COMMONROAD_CHECKER=1 \
+             after bash tools/commonroad/setup.sh)"
+        );
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let python = root.join("tools/commonroad/.venv/bin/python");
+    assert!(
+        python.exists(),
+        "IAPLAN_COMMONROAD_CHECKER is set but {} is missing: run bash tools/commonroad/setup.sh",
+        python.display()
+    );
+    for name in SCENARIOS {
+        let out = out_dir(&format!("check-{name}"));
+        run(name, &out);
+        let o = Command::new(&python)
+            .arg(root.join("tools/commonroad/check.py"))
+            .arg(data(name))
+            .arg(out.join("solution.xml"))
+            .arg("--json")
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| {
+            panic!(
+                "{name}: checker output {text:?} ({e}); stderr {}",
+                String::from_utf8_lossy(&o.stderr)
+            )
+        });
+        eprintln!(
+            "{name}: the checker says {}",
+            if v["valid"] == true {
+                "VALID"
+            } else {
+                "INVALID"
+            }
+        );
+        assert_eq!(v["valid"], true, "{name}: {v}");
+        assert!(o.status.success());
+        for c in v["checks"].as_array().unwrap() {
+            assert_eq!(c["passed"], true, "{name}: {c}");
+        }
+        assert_eq!(v["versions"]["commonroad-drivability-checker"], "2025.4.0");
+        // The same solution steering hard left all the way leaves the road: the script
+        // reports the checker's rejection and exits 1.
+        let xml = std::fs::read_to_string(out.join("solution.xml")).unwrap();
+        let mut bent = String::new();
+        for l in xml.lines() {
+            if l.trim_start().starts_with("<steeringAngleSpeed>") {
+                bent.push_str("      <steeringAngleSpeed>0.39</steeringAngleSpeed>\n");
+            } else {
+                bent.push_str(l);
+                bent.push('\n');
+            }
+        }
+        std::fs::write(out.join("bent.xml"), bent).unwrap();
+        let o = Command::new(&python)
+            .arg(root.join("tools/commonroad/check.py"))
+            .arg(data(name))
+            .arg(out.join("bent.xml"))
+            .arg("--json")
+            .output()
+            .unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+        assert_eq!(v["valid"], false, "{name}: {v}");
+        assert_eq!(o.status.code(), Some(1));
+        let failed: Vec<&str> = v["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|c| c["passed"] == false)
+            .map(|c| c["name"].as_str().unwrap())
+            .collect();
+        assert!(failed.contains(&"boundary_collision"), "{name}: {v}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
