@@ -10,14 +10,15 @@
 //! mapped in both directions) is used wherever it accepts the road (radii of at least
 //! `planner::frame::MIN_RADIUS` = 250 m along the whole reference line). A road with a
 //! sharper bend somewhere (the joined A9 road has a 183 m radius at station 880, far from
-//! where its planning problem drives) gets [`LocalProjection`]: a pose `(x, y, θ)` becomes `(s, d, θ − ψ_ref(s))` by the road's Frenet projection
-//! ([`Road::to_frenet`], [`Road::to_world`]), and the lanes the planner sees are the road's
+//! where its planning problem drives) gets [`LocalProjection`]: a pose `(x, y, θ)` becomes
+//! `(s, d, θ − ψ_ref(s))` by the road's Frenet projection ([`Road::to_frenet`],
+//! [`Road::to_world`]), and the lanes the planner sees are the road's
 //! lanes present at the ego's station, with their centre offset and width there, held
 //! constant over the horizon. Speeds, yaw rate and steering are not changed, so the plan
 //! ignores the reference line's curvature: an arc of length `L` at offset `d` on a line of
 //! curvature `κ` is `L·(1 − κ·d)` long in the world, and the heading changes by `κ·L` more
-//! than planned. The closed loop measures the largest `|κ|` of the road it plans on
-//! (the shared NGSIM and A9 roads: see the README) and the tracker corrects the rest.
+//! than planned. The closed loop reports the largest `|κ|` over the stations it drove (the
+//! A9 problem: 0.0036 1/m, a 280 m radius) and the tracker corrects the rest.
 
 use crate::planner::frame::RoadFrame as StraightenedFrame;
 use crate::road::{Frenet, Road};
