@@ -241,3 +241,124 @@ fn the_official_checker_accepts_both_solutions() {
         let _ = std::fs::remove_dir_all(&out);
     }
 }
+
+fn point(x: f64, y: f64) -> String {
+    format!("<point><x>{x}</x><y>{y}</y></point>")
+}
+
+fn state(tag: &str, k: usize, x: f64, y: f64, v: f64) -> String {
+    format!(
+        "<{tag}><position>{}</position><orientation><exact>0</exact></orientation><time><exact>{k}</exact></time><velocity><exact>{v}</exact></velocity></{tag}>",
+        point(x, y)
+    )
+}
+
+/// A straight two-lane road (x from 0 to 800 m, lanes y ∈ [0, 4] and [4, 8]); a car 15 m
+/// ahead of the ego in its lane stands for 3 s, drives off at 1 m/s² to 12 m/s, brakes at
+/// 2 m/s² to a stop at t = 20 s, stands 3 s and drives off again; the ego starts at rest.
+fn stop_and_go_xml() -> String {
+    let dt = 0.1;
+    let bound = |y: f64| {
+        (0..=8)
+            .map(|i| point(100.0 * i as f64, y))
+            .collect::<String>()
+    };
+    let mut leader = Vec::new();
+    let (mut x, mut v) = (20.0_f64, 0.0_f64);
+    for k in 0..=300 {
+        let t = k as f64 * dt;
+        leader.push(state(
+            if k == 0 { "initialState" } else { "state" },
+            k,
+            x,
+            2.0,
+            v,
+        ));
+        let a: f64 = if t < 3.0 {
+            0.0
+        } else if t < 14.0 {
+            1.0
+        } else if t < 20.0 {
+            -2.0
+        } else if t < 23.0 {
+            0.0
+        } else {
+            1.0
+        };
+        let v1 = (v + a * dt).clamp(0.0, 12.0);
+        x += 0.5 * (v + v1) * dt;
+        v = v1;
+    }
+    let traj: String = leader[1..].concat();
+    format!(
+        r#"<commonRoad timeStepSize="{dt}" commonRoadVersion="2018b" benchmarkID="ZAM_StopAndGo-1_1_T-1">
+<lanelet id="1"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentLeft ref="2" drivingDir="same"/></lanelet>
+<lanelet id="2"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentRight ref="1" drivingDir="same"/></lanelet>
+<obstacle id="10"><role>dynamic</role><type>car</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>{}<trajectory>{traj}</trajectory></obstacle>
+<planningProblem id="1">{}<goalState><position><lanelet ref="1"/><lanelet ref="2"/></position><time><intervalStart>250</intervalStart><intervalEnd>300</intervalEnd></time></goalState></planningProblem>
+</commonRoad>"#,
+        bound(4.0),
+        bound(0.0),
+        bound(8.0),
+        bound(4.0),
+        leader[0],
+        state("initialState", 0, 2.5, 2.0, 0.0).replace(
+            "<time>",
+            "<yawRate><exact>0</exact></yawRate><slipAngle><exact>0</exact></slipAngle><time>"
+        ),
+    )
+}
+
+#[test]
+fn from_standstill_behind_a_queue_that_stops_and_starts() {
+    let dir = out_dir("stopgo");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("stop_and_go.xml");
+    std::fs::write(&file, stop_and_go_xml()).unwrap();
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(&file)
+        .args(["--desired-speed", "15", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["collisions"], 0, "{s}");
+    assert_eq!(s["offroad_s"], 0.0, "{s}");
+    assert_eq!(s["goal_reached"], true, "{s}");
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let ego: Vec<(f64, f64, String)> = trace
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("0"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[5].parse().unwrap(),
+                f[10].to_string(),
+            )
+        })
+        .collect();
+    // It starts in the low-speed mode, the planner takes over once the queue moves, and the
+    // low-speed mode drives again when it stops.
+    assert_eq!(ego[0].2, "low-speed");
+    let planner_at = ego.iter().position(|e| e.2 != "low-speed").unwrap();
+    assert!(ego[planner_at].1 > 6.0, "{:?}", ego[planner_at]);
+    assert!(ego[planner_at..].iter().any(|e| e.2 == "low-speed"));
+    let v_max = ego.iter().map(|e| e.1).fold(0.0, f64::max);
+    // The planner drives it beyond the hand-over speed (vx_min + 1.5 = 6.5 m/s); measured
+    // 8.87 m/s while the leader reaches 12 m/s.
+    assert!(v_max > 7.5, "the ego follows the queue up to {v_max} m/s");
+    // The planner never needs its emergency stop: the low-speed mode takes over when the
+    // queue ahead is predicted to slow below what the planner can drive.
+    assert_eq!(s["emergency_stops"], 0, "{s}");
+    let low = s["low_speed_cycles"].as_u64().unwrap();
+    eprintln!(
+        "stop-and-go: {low} low-speed cycles, {} emergency stops, fallbacks {}, min gap {}, top speed {v_max}",
+        s["emergency_stops"], s["fallbacks"], s["metrics"]["min_gap_m"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

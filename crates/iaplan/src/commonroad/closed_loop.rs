@@ -17,14 +17,16 @@
 //! rectangle overlaps with the recorded obstacles in the world; off-road is a corner or edge
 //! midpoint of the ego's rectangle outside every lanelet.
 //!
-//! **Low-speed mode.** The planner's dynamic model needs `vx ≥ vx_min` (5 m/s): below it
-//! the planner returns its emergency stop. Congested recordings start or stop below that.
-//! Below `vx_min + LowSpeed::enter_margin` (or whenever the planner answers `TooSlow`), the
-//! loop plans itself: IDM car following in the ego's lane (`heuristic::follow_lane`
-//! against the same GP predictions, the reference speeds of the X–T fallback) along the
-//! lane centre, kinematic (no slip, as the plant blends to below 3 m/s), and hands that to
-//! the same tracker; it gives the car back to the planner above
-//! `vx_min + LowSpeed::exit_margin`. Such cycles have status `low-speed` in the trace.
+//! **Low-speed mode.** The planner's dynamic model needs `vx ≥ vx_min` (5 m/s): it can
+//! neither start from rest nor stop behind a queue (below `vx_min` it returns its emergency
+//! stop). Every cycle the loop computes the IDM car-following speeds in the ego's lane against
+//! the same GP predictions (`heuristic::follow_lane`, the X–T fallback's reference, braking up
+//! to `a_brake_max` when the gap demands it). While the ego or that reference anywhere over
+//! the horizon is below `vx_min + LowSpeed::enter_margin`, the loop drives those speeds along
+//! the lane centre, kinematic (no slip, as the plant blends to below 3 m/s), through the same
+//! tracker; the planner takes over again when both are above `vx_min + LowSpeed::exit_margin`.
+//! An answer `TooSlow` of the planner also switches. Such cycles have status `low-speed` in
+//! the trace.
 
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::heuristic::{follow_lane, reference_idm};
@@ -411,19 +413,19 @@ pub fn desired_speed(sc: &Scenario, pp: &PlanningProblem, start_lanelet: Option<
         .unwrap_or(v0)
 }
 
-/// The low-speed mode's plan in the planner's frame: IDM speeds in the lane nearest the ego
-/// against the predictions, kinematic along the lane centre.
+/// The low-speed mode's reference in the planner's frame: the lane nearest the ego, its
+/// centre, and the IDM speeds at `k·dt` following the predicted leader in it (braking as
+/// hard as the vehicle's `a_brake_max` when the gap demands it).
 #[allow(clippy::too_many_arguments)]
-fn low_speed_plan(
+fn low_speed_reference(
     p: &VehicleParams,
-    ls: &LowSpeed,
     xf: &State,
     road: &scene::Road,
     preds: &[ObstaclePrediction],
     desired: f64,
     n: usize,
     dt: f64,
-) -> (Vec<State>, Vec<Input>, usize) {
+) -> (Vec<f64>, usize, f64) {
     let off = ego_centre_offset(p);
     let (sn, cs) = xf[vehicle::THETA].sin_cos();
     let cx = xf[vehicle::X] + off * cs;
@@ -440,9 +442,23 @@ fn low_speed_plan(
         preds,
         n,
         dt,
-        p.a_min,
+        -p.a_brake_max,
         &reference_idm(p.a_max),
     );
+    (v, lane, yc)
+}
+
+/// The low-speed mode's plan in the planner's frame: the reference speeds `v` along the lane
+/// centre `yc`, kinematic, the offset returning to the centre with time constant
+/// `LowSpeed::centring_s`.
+fn low_speed_plan(
+    ls: &LowSpeed,
+    xf: &State,
+    v: &[f64],
+    yc: f64,
+    dt: f64,
+) -> (Vec<State>, Vec<Input>) {
+    let n = v.len() - 1;
     let mut states = Vec::with_capacity(n + 1);
     let mut inputs = Vec::with_capacity(n);
     let (mut s, y0) = (xf[vehicle::X], xf[vehicle::Y]);
@@ -468,7 +484,7 @@ fn low_speed_plan(
             inputs.push([0.0, (v[k + 1] - v[k]) / dt]);
         }
     }
-    (states, inputs, lane)
+    (states, inputs)
 }
 
 /// Runs planning problem `pp` of `sc` with the planner's frame `frame`; `route_lane` is the
@@ -671,13 +687,20 @@ pub fn run(
         // Plan (every step: the planning period is the simulation step).
         let route_lane = route_lane.and_then(|k| lane_index.iter().position(|&j| j == k));
         let vx_min = p.vx_min;
-        if low && xf[vehicle::VX] > vx_min + st.low_speed.exit_margin {
+        let preds = gp.predict(n, dt_plan);
+        // The low-speed mode drives while the ego, or the traffic it follows over the
+        // horizon (the IDM reference), is slower than the planner can plan.
+        let ref_started = std::time::Instant::now();
+        let (v_ref, ref_lane, ref_yc) =
+            low_speed_reference(&p, &xf, &sroad, &preds, desired, n, dt_plan);
+        let ref_ms = ref_started.elapsed().as_secs_f64() * 1e3;
+        let slowest = v_ref.iter().copied().fold(xf[vehicle::VX], f64::min);
+        if low && slowest > vx_min + st.low_speed.exit_margin {
             low = false;
         }
-        if !low && xf[vehicle::VX] < vx_min + st.low_speed.enter_margin {
+        if !low && slowest < vx_min + st.low_speed.enter_margin {
             low = true;
         }
-        let preds = gp.predict(n, dt_plan);
         let mut plan: Option<Plan> = None;
         if !low {
             planner.observe(t, &observed);
@@ -725,9 +748,14 @@ pub fn run(
             )
         } else {
             let started = std::time::Instant::now();
-            let (s2, u2, lane) =
-                low_speed_plan(&p, &st.low_speed, &xf, &sroad, &preds, desired, n, dt_plan);
-            metrics.plan(started.elapsed().as_secs_f64() * 1e3, lane, false, false);
+            let (s2, u2) = low_speed_plan(&st.low_speed, &xf, &v_ref, ref_yc, dt_plan);
+            let lane = ref_lane;
+            metrics.plan(
+                ref_ms + started.elapsed().as_secs_f64() * 1e3,
+                lane,
+                false,
+                false,
+            );
             low_cycles += 1;
             (
                 Mode::LowSpeed,
