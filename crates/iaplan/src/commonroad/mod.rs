@@ -1,5 +1,7 @@
 //! CommonRoad scenarios (SPEC §15): reading the XML of the 2018b and 2020a formats into
-//! plain types ([`Scenario`]), and joining its lanelets into §14 roads ([`join`]).
+//! plain types ([`Scenario`]), joining its lanelets into §14 roads ([`join`]), running a
+//! planning problem in closed loop ([`run_problem`], [`closed_loop`], in the planner's frame
+//! of [`frame`]) and writing its solution ([`solution`]).
 //!
 //! What is read: the root's `commonRoadVersion` (`2018b` or `2020a`), `benchmarkID` and
 //! `timeStepSize`; every `lanelet` (left and right bound polylines, predecessors,
