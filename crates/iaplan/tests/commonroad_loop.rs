@@ -355,6 +355,12 @@ fn from_standstill_behind_a_queue_that_stops_and_starts() {
     // The planner never needs its emergency stop: the low-speed mode takes over when the
     // queue ahead is predicted to slow below what the planner can drive.
     assert_eq!(s["emergency_stops"], 0, "{s}");
+    // Measured, not asserted: the low-speed mode's plans are not checked, and here they
+    // come within -1.84 m of the predicted mean rectangles (an overlap) over their horizons.
+    eprintln!(
+        "stop-and-go: smallest planned gap of the low-speed mode {} m",
+        s["low_speed_min_planned_gap_m"]
+    );
     let low = s["low_speed_cycles"].as_u64().unwrap();
     eprintln!(
         "stop-and-go: {low} low-speed cycles, {} emergency stops, fallbacks {}, min gap {}, top speed {v_max}",

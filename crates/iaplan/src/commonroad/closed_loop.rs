@@ -378,6 +378,10 @@ pub struct LoopResult {
     pub min_distance_m: Option<f64>,
     /// Cycles in the low-speed mode.
     pub low_speed_cycles: usize,
+    /// Smallest gap between the low-speed mode's planned rectangles and the predicted mean
+    /// rectangles over its plans' horizons (every predicted car, a follower behind at its
+    /// own speed included) \[m\]; `None` without such cycles.
+    pub low_speed_min_planned_gap_m: Option<f64>,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
     /// Every fallback of the planner: time and reason (`Debug` form).
@@ -571,6 +575,7 @@ pub fn run(
     let mut low_cycles = 0;
     let mut estops = 0;
     let mut fallbacks = Vec::new();
+    let mut low_min_gap: Option<f64> = None;
     let mut collisions = 0;
     let mut collided_with: Vec<u64> = Vec::new();
     let mut in_contact: Vec<u64> = Vec::new();
@@ -750,6 +755,9 @@ pub fn run(
             let started = std::time::Instant::now();
             let (s2, u2) = low_speed_plan(&st.low_speed, &xf, &v_ref, ref_yc, dt_plan);
             let lane = ref_lane;
+            // Judged as the planner's plans are: rectangles against the predicted means.
+            let check = crate::planner::check_plan(&p, &s2, &u2, &preds, sroad.edges(), 1);
+            low_min_gap = Some(low_min_gap.map_or(check.min_gap, |g: f64| g.min(check.min_gap)));
             metrics.plan(
                 ref_ms + started.elapsed().as_secs_f64() * 1e3,
                 lane,
@@ -880,6 +888,7 @@ pub fn run(
         offroad_s,
         min_distance_m: min_dist,
         low_speed_cycles: low_cycles,
+        low_speed_min_planned_gap_m: low_min_gap,
         emergency_stops: estops,
         fallbacks,
         max_curvature: max_kappa,

@@ -103,6 +103,8 @@ pub struct CommonRoadSummary {
     pub min_distance_m: Option<f64>,
     /// Cycles of the low-speed mode.
     pub low_speed_cycles: usize,
+    /// Smallest gap of its plans to the predicted obstacles over their horizons \[m\].
+    pub low_speed_min_planned_gap_m: Option<f64>,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
     /// The planner's fallbacks: time and reason.
@@ -139,6 +141,7 @@ impl CommonRoadSummary {
             offroad_s: run.offroad_s,
             min_distance_m: run.min_distance_m,
             low_speed_cycles: run.low_speed_cycles,
+            low_speed_min_planned_gap_m: run.low_speed_min_planned_gap_m,
             emergency_stops: run.emergency_stops,
             fallbacks: run.fallbacks.clone(),
             desired_speed: run.desired_speed,
