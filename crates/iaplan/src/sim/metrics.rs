@@ -3,20 +3,37 @@
 //!
 //! * Collisions: events where the ego's rectangle starts to overlap a car's (one per car per
 //!   contact, however long it lasts). Off-road time: time with any ego corner beyond an edge.
+//!   Both are judged wherever [`MetricsRecorder::contact`] is called: every control step
+//!   (10 ms) in `sim::run`, with the cars moved along their traffic step; every simulation
+//!   step where only [`MetricsRecorder::step`] is called.
+//! * Each collision is classified when it starts: **not at fault** when the ego is hit from
+//!   behind by a car that did not brake — the car's front within [`REAR_CONTACT_M`] of the
+//!   ego's rear bumper (along the ego's heading), squarely behind (lateral overlap at least
+//!   half the narrower width), faster than the ego, and its acceleration above
+//!   −[`NOT_BRAKING_MPS2`]; **at fault** otherwise (the ego hits something ahead or beside
+//!   it, or moves into a car, or is hit by a car that was braking for it).
 //! * Gap and time-to-collision are measured to the cars *in the ego's lane* (laterally
 //!   overlapping the ego's rectangle): bumper-to-bumper gap ahead and behind, and
 //!   `gap / closing speed` when closing (ahead: the ego faster; behind: the follower faster).
 //! * A lane change is completed when the ego's centre settles within 1 m of another lane's
 //!   centre; a decision switch is a change of the planner's target lane between two plans.
 //! * Longitudinal acceleration and jerk are the plant's commanded acceleration and its rate
-//!   at the control step; lateral acceleration is the plant state's `a_y`.
+//!   at the control step; lateral acceleration is the plant's `a_y` from its own tyre model
+//!   ([`crate::sim::plant::Plant::lateral_accel`]).
 
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Rect;
 use crate::scene::Road;
+use crate::sim::faults::FaultCounts;
 use crate::sim::traffic::Car;
 use crate::stats::percentile;
+
+/// A car hitting the ego from behind has its front bumper within this distance of the ego's
+/// rear bumper at the first contact \[m\].
+pub const REAR_CONTACT_M: f64 = 1.0;
+/// A car decelerating less than this is not braking \[m/s²\].
+pub const NOT_BRAKING_MPS2: f64 = 1.0;
 
 /// The summary of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,8 +70,15 @@ pub struct Metrics {
     pub min_gap_m: Option<f64>,
     /// Smallest time-to-collision \[s\] (null: never closing on one).
     pub min_ttc_s: Option<f64>,
-    /// Collision events.
+    /// Collision events (at fault plus not at fault).
     pub collisions: usize,
+    /// … of them at fault: the ego hit something ahead or beside it, moved into a car, or
+    /// was hit by a car braking for it (module documentation).
+    #[serde(default)]
+    pub collisions_at_fault: usize,
+    /// … not at fault: hit from behind by a car that did not brake.
+    #[serde(default)]
+    pub collisions_not_at_fault: usize,
     /// Time with the ego partly off the road \[s\].
     pub offroad_s: f64,
     /// Planning calls.
@@ -87,6 +111,9 @@ pub struct Metrics {
     /// How often such a deceleration rose above 3 m/s².
     #[serde(default)]
     pub hard_brake_events: usize,
+    /// What the injected faults did (absent when none was on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultCounts>,
     /// A planner in another process: its self-description (package, version, settings).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peer: Option<serde_json::Value>,
@@ -112,7 +139,11 @@ pub struct MetricsRecorder {
     min_gap: Option<f64>,
     min_ttc: Option<f64>,
     in_contact: Vec<u64>,
+    contact_now: Vec<u64>,
     collisions: usize,
+    at_fault: usize,
+    not_at_fault: usize,
+    faults: Option<FaultCounts>,
     offroad_s: f64,
     settled_lane: Option<usize>,
     lane_changes: usize,
@@ -166,11 +197,60 @@ impl MetricsRecorder {
     }
 
     /// One simulation step at time `t` (after `dt` of motion): the ego's rectangle and
-    /// speed, and the cars.
+    /// speed, and the cars: [`MetricsRecorder::motion`] and [`MetricsRecorder::contact`].
     pub fn step(
         &mut self,
         t: f64,
         dt: f64,
+        ego: &Rect,
+        speed: f64,
+        cars: &[Car],
+        road: &Road,
+        end_x: Option<f64>,
+    ) {
+        self.motion(t, ego, speed, cars, road, end_x);
+        self.contact(dt, ego, speed, cars, road);
+    }
+
+    /// What the injected faults did (reported in the summary).
+    pub fn faults(&mut self, counts: FaultCounts) {
+        self.faults = Some(counts);
+    }
+
+    /// Collisions and off-road time over `dt` ending with the ego at `ego` (speed `speed`)
+    /// and the cars as given (call it at the rate they are to be judged).
+    pub fn contact(&mut self, dt: f64, ego: &Rect, speed: f64, cars: &[Car], road: &Road) {
+        let edges = road.edges();
+        if ego
+            .corners()
+            .iter()
+            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max)
+        {
+            self.offroad_s += dt;
+        }
+        self.contact_now.clear();
+        for c in cars {
+            if ego.overlaps(&c.rect()) {
+                self.contact_now.push(c.id);
+                if !self.in_contact.contains(&c.id) {
+                    self.collisions += 1;
+                    if rear_ended(ego, speed, c) {
+                        self.not_at_fault += 1;
+                    } else {
+                        self.at_fault += 1;
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut self.in_contact, &mut self.contact_now);
+    }
+
+    /// One simulation step at time `t`: distance, speed, travel time, gaps and time to
+    /// collision to the cars in the ego's lane, lane changes (no collisions or off-road time:
+    /// [`MetricsRecorder::contact`]).
+    pub fn motion(
+        &mut self,
+        t: f64,
         ego: &Rect,
         speed: f64,
         cars: &[Car],
@@ -188,24 +268,9 @@ impl MetricsRecorder {
                 self.travel_time = Some(t);
             }
         }
-        let edges = road.edges();
-        if ego
-            .corners()
-            .iter()
-            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max)
-        {
-            self.offroad_s += dt;
-        }
         let (lo, hi) = ego.y_extent();
-        let mut contact = Vec::new();
         for c in cars {
             let r = c.rect();
-            if ego.overlaps(&r) {
-                contact.push(c.id);
-                if !self.in_contact.contains(&c.id) {
-                    self.collisions += 1;
-                }
-            }
             let (clo, chi) = r.y_extent();
             if chi.min(hi) - clo.max(lo) <= 0.0 {
                 continue;
@@ -229,7 +294,6 @@ impl MetricsRecorder {
                 self.min_ttc = Some(self.min_ttc.map_or(ttc, |m| m.min(ttc)));
             }
         }
-        self.in_contact = contact;
         let lane = road.nearest_lane(ego.cy);
         if (ego.cy - road.lanes[lane].center).abs() < 1.0 {
             if self.settled_lane.is_some_and(|l| l != lane) {
@@ -264,6 +328,8 @@ impl MetricsRecorder {
             min_gap_m: self.min_gap,
             min_ttc_s: self.min_ttc,
             collisions: self.collisions,
+            collisions_at_fault: self.at_fault,
+            collisions_not_at_fault: self.not_at_fault,
             offroad_s: self.offroad_s,
             plans: self.plan_ms.len(),
             plan_p50_ms: percentile(&self.plan_ms, 0.5),
@@ -276,11 +342,28 @@ impl MetricsRecorder {
             plan_max_abs_jerk: self.plan_jerk.max_abs(),
             max_follower_brake_mps2: self.brakes.max_brake(),
             hard_brake_events: self.brakes.hard_events(),
+            faults: self.faults,
             peer: None,
             peer_core_p50_ms: None,
             round_trip_p50_ms: None,
         }
     }
+}
+
+/// Whether a contact with `car` that starts now is the ego hit from behind by a car that did
+/// not brake (module documentation).
+fn rear_ended(ego: &Rect, speed: f64, car: &Car) -> bool {
+    let (sn, cs) = ego.heading.sin_cos();
+    let (dx, dy) = (car.x - ego.cx, car.y - ego.cy);
+    let along = dx * cs + dy * sn;
+    let across = -dx * sn + dy * cs;
+    let front = along + 0.5 * car.length;
+    let rear = -0.5 * ego.length;
+    along < 0.0
+        && front <= rear + REAR_CONTACT_M
+        && across.abs() <= 0.5 * ego.width.max(car.width)
+        && car.speed > speed
+        && car.accel > -NOT_BRAKING_MPS2
 }
 
 #[cfg(test)]
@@ -302,6 +385,12 @@ mod tests {
             lane: 0,
             lateral_speed: 0.0,
             last_change: 0.0,
+        }
+    }
+
+    impl Car {
+        fn with_x(self, x: f64) -> Self {
+            Self { x, ..self }
         }
     }
 
@@ -389,6 +478,54 @@ mod tests {
             None,
         );
         assert!((ttc.finish("t", 0).min_ttc_s.unwrap() - 4.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn collisions_are_classified_at_fault_or_not() {
+        let road = Road::two_lane();
+        let class = |c: Car, ego_speed: f64| {
+            let mut m = MetricsRecorder::default();
+            m.contact(0.01, &ego(0.0, 2.0), ego_speed, &[c], &road);
+            let s = m.finish("t", 0);
+            assert_eq!(s.collisions, 1);
+            (s.collisions_at_fault, s.collisions_not_at_fault)
+        };
+        let behind = |accel: f64, speed: f64, y: f64| Car {
+            accel,
+            ..car(1, -4.7, y, speed)
+        };
+        // Hit squarely from behind by a faster car that did not brake: not at fault.
+        assert_eq!(class(behind(0.0, 30.0, 2.0), 20.0), (0, 1));
+        assert_eq!(class(behind(-0.9, 30.0, 2.5), 20.0), (0, 1));
+        // … by one that was braking (for the ego), or slower, or at the ego's side: at fault.
+        assert_eq!(class(behind(-3.0, 30.0, 2.0), 20.0), (1, 0));
+        assert_eq!(class(behind(0.0, 15.0, 2.0), 20.0), (1, 0));
+        assert_eq!(class(behind(0.0, 30.0, 3.8), 20.0), (1, 0));
+        // The ego's front into a car ahead, or a car beside it: at fault.
+        assert_eq!(class(car(1, 4.7, 2.0, 10.0), 20.0), (1, 0));
+        assert_eq!(class(car(1, 0.0, 3.8, 20.0), 20.0), (1, 0));
+        // A car deep alongside the ego's rear half (its front past the rear bumper by more than
+        // REAR_CONTACT_M): the ego moved into it.
+        assert_eq!(class(behind(0.0, 30.0, 2.0).with_x(-3.0), 20.0), (1, 0));
+    }
+
+    #[test]
+    fn contacts_are_judged_wherever_contact_is_called_and_counted_once() {
+        let road = Road::two_lane();
+        let mut m = MetricsRecorder::default();
+        // A 20 ms touch between two 0.1 s samples is still a collision at the control rate.
+        for k in 0..10 {
+            let x = if (4..6).contains(&k) { 4.7 } else { 6.0 };
+            m.contact(0.01, &ego(0.0, 2.0), 20.0, &[car(1, x, 2.0, 10.0)], &road);
+        }
+        // Off-road time at the control step: 3 of 10 steps with a corner over the edge.
+        for k in 0..10 {
+            let y = if k < 3 { 7.2 } else { 6.0 };
+            m.contact(0.01, &ego(100.0, y), 20.0, &[], &road);
+        }
+        let s = m.finish("t", 0);
+        assert_eq!((s.collisions, s.collisions_at_fault), (1, 1));
+        assert!((s.offroad_s - 0.03).abs() < 1e-12);
     }
 
     #[test]

@@ -4,10 +4,12 @@
 pub mod batch;
 pub mod courtesy;
 pub mod external;
+pub mod faults;
 pub mod metrics;
 pub mod plant;
 pub mod run;
 pub mod scenario;
+pub mod soak;
 pub mod trace;
 pub mod traffic;
 pub mod traffic_model;

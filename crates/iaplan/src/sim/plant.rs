@@ -318,6 +318,30 @@ impl Plant {
         out
     }
 
+    /// Lateral acceleration of the state `x` from the plant's own tyre forces,
+    /// `(F_yf·cos δ + F_yr) / m` \[m/s²\]: with [`TyreModel::Linear`] exactly
+    /// [`vehicle::lateral_accel`], with [`TyreModel::Fiala`] the saturating forces, so
+    /// `|a_y| ≤ μ·g`. The dynamic model's quantity: meaningful at and above
+    /// [`PlantSettings::v_dynamic`]; 0 at standstill.
+    pub fn lateral_accel(&self, x: &State) -> f64 {
+        let p = &self.p;
+        if x[VX] <= 0.0 {
+            return 0.0;
+        }
+        let inv_vx = 1.0 / x[VX];
+        let alpha_f = x[DELTA] - (x[VY] + p.l1 * x[R]) * inv_vx;
+        let alpha_r = (p.l2 * x[R] - x[VY]) * inv_vx;
+        let f_yf = self
+            .s
+            .tyre
+            .lateral_force(2.0 * p.c_af, self.fz_front, alpha_f);
+        let f_yr = self
+            .s
+            .tyre
+            .lateral_force(2.0 * p.c_ar, self.fz_rear, alpha_r);
+        (f_yf * x[DELTA].cos() + f_yr) / p.mass
+    }
+
     /// Time derivative of the true state (blended dynamic / kinematic model).
     pub fn derivative(&self, x: &State, u: &Input) -> State {
         let uc = self.clamp_input(u);
@@ -437,6 +461,37 @@ mod tests {
             let lam = vehicle::lateral_eigen_magnitude(&p, v.max(1.0));
             assert!(h * lam <= 2.0 + 1e-12, "{v}");
         }
+    }
+
+    #[test]
+    fn sim_lateral_accel_uses_the_plants_tyres() {
+        let p = VehicleParams::default();
+        let linear = Plant::new(p, PlantSettings::default()).unwrap();
+        let fiala = Plant::new(
+            p,
+            PlantSettings {
+                tyre: TyreModel::Fiala { mu: 0.5 },
+                ..PlantSettings::default()
+            },
+        )
+        .unwrap();
+        // Small slip: both equal the planner's formula (Fiala's slope at 0 is C).
+        let small = [0.0, 0.0, 0.0, 0.0002, 25.0, 0.0, 0.0];
+        let lin = vehicle::lateral_accel(&p, &small);
+        assert_eq!(linear.lateral_accel(&small), lin);
+        assert!(
+            (fiala.lateral_accel(&small) - lin).abs() < 0.02 * lin.abs(),
+            "{lin}"
+        );
+        // Large slip on both axles: the linear formula goes past μg, Fiala's forces saturate
+        // at μ·F_z per axle, so a_y = μ·g·(F_zf·cos δ + F_zr)/(m·g).
+        let big = [0.0, 0.0, 0.0, 0.2, 25.0, -3.0, 0.0];
+        assert!(vehicle::lateral_accel(&p, &big) > 20.0);
+        let [fzf, fzr] = fiala.axle_loads();
+        let want = 0.5 * (fzf * 0.2f64.cos() + fzr) / p.mass;
+        assert!((fiala.lateral_accel(&big) - want).abs() < 1e-9);
+        assert!(fiala.lateral_accel(&big) <= 0.5 * p.gravity + 1e-9);
+        assert_eq!(fiala.lateral_accel(&[0.0; 7]), 0.0);
     }
 
     #[test]

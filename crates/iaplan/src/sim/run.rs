@@ -10,12 +10,17 @@
 //!                      record   trace rows, metrics on the true states
 //! ```
 //!
-//! Perception is exact (the true rectangles of the cars in range); the ego's state estimate
-//! is its true state. The run ends at the scenario's duration or when the ego passes `end_x`.
+//! Perception is exact (the true rectangles of the cars in range) unless the scenario's
+//! `[faults]` say otherwise ([`crate::sim::faults`]: perception noise, dropouts, phantoms,
+//! late plans, skipped cycles, a cut-in, a braking leader, low friction); the ego's state
+//! estimate is its true state. Collisions and off-road time are judged at every control step,
+//! against the cars moved along their traffic step. The run ends at the scenario's duration
+//! or when the ego passes `end_x`.
 
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{MotionPlanner, Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
 use crate::predict::{constant_velocity, CvNoise, GpParams, GpParamsError, Predictor};
+use crate::sim::faults::{car_between, Faults};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
 use crate::sim::plant::{Plant, PlantError, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
@@ -171,10 +176,14 @@ pub fn run_with(
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
-    let tyre = match s.sim.tyre {
-        TyreSpec::Linear => TyreModel::Linear,
-        TyreSpec::Fiala => TyreModel::Fiala { mu: s.sim.mu },
+    let tyre = match (s.faults.mu(), s.sim.tyre) {
+        (Some(mu), _) => TyreModel::Fiala { mu },
+        (None, TyreSpec::Linear) => TyreModel::Linear,
+        (None, TyreSpec::Fiala) => TyreModel::Fiala { mu: s.sim.mu },
     };
+    let mut faults = Faults::new(&s.faults, s.seed);
+    let mut before_step: Vec<crate::sim::traffic::Car> = Vec::new();
+    let mut between: Vec<crate::sim::traffic::Car> = Vec::new();
     let plant = Plant::new(
         p,
         PlantSettings {
@@ -211,9 +220,10 @@ pub fn run_with(
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
-        if i % replan_every == 0 && i < total_steps {
-            let observed =
+        if i % replan_every == 0 && i < total_steps && !faults.skip_cycle(plan.is_none()) {
+            let mut observed =
                 traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
+            faults.perceive(t, &rect, x[vehicle::VX], &road, &mut observed);
             let preds: Vec<_> = match (&opts.prediction, gp.as_mut()) {
                 (_, Some(gp)) => {
                     gp.observe(t, &observed);
@@ -253,7 +263,13 @@ pub fn run_with(
             if opts.keep_plans {
                 plans.push(new.clone());
             }
-            plan = Some(new);
+            match faults.delay(t, plan.is_none()) {
+                Some(at) => faults.hold(at, new),
+                None => plan = Some(new),
+            }
+        }
+        if let Some(late) = faults.due(t) {
+            plan = Some(late);
         }
         let current = plan.as_ref().expect("planned at step 0");
         if let Some(tr) = trace.as_mut() {
@@ -290,16 +306,29 @@ pub fn run_with(
             rect,
             speed: x[vehicle::VX],
         };
-        let reference = Reference {
-            t0: current.t,
-            dt: current.dt,
-            states: &current.states,
-            inputs: &current.inputs,
-        };
         led.clear();
         crate::sim::courtesy::ego_followers(&road, &traffic.cars, &rect, &mut led);
+        // Traffic moves with the ego at the step's start; the ego's contacts are judged at
+        // every control step against the cars moved along that step.
+        faults.traffic_before(t, &ego_body, &road, &mut traffic.cars);
+        before_step.clear();
+        before_step.extend_from_slice(&traffic.cars);
+        traffic.step(t, step, &ego_body);
+        faults.traffic_after(t, step, &ego_body, &road, &before_step, &mut traffic.cars);
         for j in 0..substeps {
             let tc = t + j as f64 * h;
+            if j > 0 {
+                if let Some(late) = faults.due(tc) {
+                    plan = Some(late);
+                }
+            }
+            let current = plan.as_ref().expect("planned at step 0");
+            let reference = Reference {
+                t0: current.t,
+                dt: current.dt,
+                states: &current.states,
+                inputs: &current.inputs,
+            };
             if let Some(last) = current.inputs.len().checked_sub(1) {
                 let k =
                     (((tc - current.t) / current.dt + 1e-9).floor().max(0.0) as usize).min(last);
@@ -309,18 +338,24 @@ pub fn run_with(
             x = plant.step(&x, &u, h);
             a_cmd = u[vehicle::ACCEL];
             let ay = if x[vehicle::VX] > p.vx_min {
-                vehicle::lateral_accel(&p, &x)
+                plant.lateral_accel(&x)
             } else {
                 0.0
             };
             metrics.control(a_cmd, ay, h);
+            cars_between(
+                &before_step,
+                &traffic.cars,
+                (j + 1) as f64 * h,
+                step,
+                &mut between,
+            );
+            metrics.contact(h, &Rect::ego(&p, &x), x[vehicle::VX], &between, &road);
         }
-        traffic.step(t, step, &ego_body);
         metrics.followers(t, &led, &traffic.cars);
         let t1 = t + step;
-        metrics.step(
+        metrics.motion(
             t1,
-            step,
             &Rect::ego(&p, &x),
             x[vehicle::VX],
             &traffic.cars,
@@ -331,6 +366,9 @@ pub fn run_with(
             progress(t1);
             next_progress += 1.0;
         }
+    }
+    if faults.any() {
+        metrics.faults(faults.counts());
     }
     let mut metrics = metrics.finish(&s.name, s.seed);
     if let Some(peer) = planner.peer_summary() {
@@ -351,4 +389,23 @@ pub fn run_with(
         plans,
         fallbacks,
     })
+}
+
+/// The cars `tau` into a traffic step from `before` to `after` (the same cars in the same
+/// order, less the ones that left the road), into `out`.
+fn cars_between(
+    before: &[crate::sim::traffic::Car],
+    after: &[crate::sim::traffic::Car],
+    tau: f64,
+    dt: f64,
+    out: &mut Vec<crate::sim::traffic::Car>,
+) {
+    out.clear();
+    let mut k = 0;
+    for b in before {
+        if let Some(a) = after.get(k).filter(|a| a.id == b.id) {
+            out.push(car_between(b, a, tau, dt));
+            k += 1;
+        }
+    }
 }

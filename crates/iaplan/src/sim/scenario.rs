@@ -266,6 +266,12 @@ pub struct Scenario {
     /// Simulation settings.
     #[serde(default)]
     pub sim: SimSpec,
+    /// Injected faults ([`crate::sim::faults`]); none by default.
+    #[serde(
+        default,
+        skip_serializing_if = "crate::sim::faults::FaultSpec::is_empty"
+    )]
+    pub faults: crate::sim::faults::FaultSpec,
 }
 
 /// A scenario that cannot be run.
@@ -525,6 +531,7 @@ impl Scenario {
         positive("sim.perception_ahead_m", s.perception_ahead_m)?;
         positive("sim.perception_behind_m", s.perception_behind_m)?;
         positive("sim.mu", s.mu)?;
+        self.faults.validate()?;
 
         let road = self.road();
         let edges = road.edges();
@@ -618,6 +625,7 @@ impl Scenario {
             ],
             traffic: TrafficSpec::default(),
             sim: SimSpec::default(),
+            faults: Default::default(),
         }
     }
 
@@ -670,6 +678,7 @@ impl Scenario {
             vehicles,
             traffic: TrafficSpec::default(),
             sim: SimSpec::default(),
+            faults: Default::default(),
         }
     }
 }

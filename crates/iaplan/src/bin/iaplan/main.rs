@@ -82,6 +82,39 @@ enum Command {
         after_help = "Examples:\n  iaplan fuzz --cases 10000\n  iaplan fuzz --cases 1000000 --target scenario --jobs 2\n  iaplan fuzz --cases 1 --first 7596 --show\n\nPrints cases, plans, errors, panics, timeouts (slower than --timeout-ms, or a valid scenario\nasking for more plant steps than the bound), violations (a non-finite number in a plan, an\nerror naming no field) and the slowest case; exits non-zero on a panic or violation.\nCase i of a seed is always the same input: --first i --cases 1 --show prints it."
     )]
     Fuzz(FuzzArgs),
+    /// Many seeded dense short episodes with random faults, both traffic models, in parallel.
+    #[command(
+        after_help = "Examples:\n  iaplan soak --scenes 1000\n  iaplan soak --scenes 10000 --jobs 2 --json > soak.json\n  iaplan soak --first 17 --scenes 1 --out out/soak-scene-17   # one scene alone, with its files\n\nPrints collisions at fault and not at fault, panics, errors, off-road time, fallbacks, the\nworst min gap and every failed scene with the command that reruns it alone. Scene i of a seed\nis always the same scene; with --out, --scenes 1 writes its trace.csv, summary.json and\nscenario.toml (with its [faults]: `iaplan sim out/.../scenario.toml` runs it again).\nExits non-zero on an at-fault collision, a panic or an error."
+    )]
+    Soak(SoakArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct SoakArgs {
+    /// Number of scenes.
+    #[arg(long, default_value_t = 100)]
+    scenes: u64,
+    /// Seed of the scenes.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Index of the first scene (to rerun one: --first I --scenes 1).
+    #[arg(long, default_value_t = 0)]
+    first: u64,
+    /// Traffic model: e2, interactive, or both (e2 for even scenes, interactive for odd).
+    #[arg(long, default_value = "both")]
+    traffic: String,
+    /// Simulated time per scene [s].
+    #[arg(long, default_value_t = 15.0)]
+    duration: f64,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Output folder: soak.json, and with --scenes 1 the scene's run files.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -89,7 +122,8 @@ struct FuzzArgs {
     /// Number of cases.
     #[arg(long, default_value_t = 10_000)]
     cases: u64,
-    /// What to fuzz: serve (request lines) or scenario (TOML and JSON files).
+    /// What to fuzz: serve (request lines), scenario (TOML and JSON files) or faults
+    /// (scenario files with every injected fault on and its fields mutated).
     #[arg(long, default_value = "serve")]
     target: String,
     /// Seed of the cases.
@@ -262,6 +296,10 @@ struct SimArgs {
     /// changes, IDM time gap 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// Inject faults, a comma-separated list of presets: noise, dropout, phantom, latency,
+    /// skip, cut-in, brake, low-mu, or all (added to the scenario's [faults]).
+    #[arg(long)]
+    faults: Option<String>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -381,6 +419,7 @@ fn main() {
         Command::Bench(a) => cmd_bench(a),
         Command::Sumo(a) => iaplan::sumo::batch::command(&a).map(|s| println!("{s}")),
         Command::Fuzz(a) => cmd_fuzz(a),
+        Command::Soak(a) => cmd_soak(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -577,6 +616,11 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
             TyreArg::Fiala => TyreSpec::Fiala,
         };
     }
+    if let Some(list) = &a.faults {
+        let presets =
+            iaplan::sim::faults::FaultSpec::from_presets(list).map_err(anyhow::Error::msg)?;
+        scenario.faults.merge(&presets);
+    }
     if let Some(path) = &a.write_scenario {
         scenario.save(path)?;
         eprintln!("wrote {}", path.display());
@@ -758,6 +802,66 @@ fn cmd_fuzz(a: FuzzArgs) -> Result<()> {
     }
     if r.panics + r.violations > 0 {
         bail!("{} panics, {} violations", r.panics, r.violations);
+    }
+    Ok(())
+}
+
+fn cmd_soak(a: SoakArgs) -> Result<()> {
+    use iaplan::sim::soak::{run_soak, soak_scene, SoakSettings, SoakTraffic};
+    if !(a.duration > 0.0 && a.duration <= 3600.0) {
+        bail!(
+            "invalid --duration = {}: must lie in (0, 3600] s",
+            a.duration
+        );
+    }
+    let settings = SoakSettings {
+        scenes: a.scenes,
+        seed: a.seed,
+        first: a.first,
+        traffic: SoakTraffic::parse(&a.traffic).map_err(anyhow::Error::msg)?,
+        duration_s: a.duration,
+        jobs: a.jobs,
+    };
+    let quiet = a.json;
+    let progress = |done: usize, total: usize| {
+        if !quiet {
+            progress_bar("", done, total, "scenes");
+        }
+    };
+    let report = run_soak(&settings, &progress)?;
+    if let Some(out) = &a.out {
+        let text = serde_json::to_string_pretty(&report)?;
+        iaplan::io::write_atomic(&out.join("soak.json"), format!("{text}\n").as_bytes())
+            .with_context(|| format!("writing {}", out.join("soak.json").display()))?;
+        if a.scenes == 1 {
+            // The one scene again, with its trace (the same run: runs are deterministic).
+            let scene = soak_scene(&settings, a.first);
+            let opts = iaplan::sim::run::RunOptions::default();
+            let result = iaplan::sim::run::run(&scene, &opts, &mut |_| {})?;
+            iaplan::report::runs::write_run(out, &scene, &result)?;
+        }
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.summary(a.duration));
+        if let Some(out) = &a.out {
+            println!("wrote {}/soak.json", out.display());
+            if a.scenes == 1 {
+                println!(
+                    "wrote {}/{{trace.csv, summary.json, scenario.toml}}",
+                    out.display()
+                );
+            }
+        }
+    }
+    if report.collisions_at_fault + report.panics + report.errors > 0 {
+        bail!(
+            "{} at-fault collisions, {} panics, {} errors",
+            report.collisions_at_fault,
+            report.panics,
+            report.errors
+        );
     }
     Ok(())
 }
