@@ -49,6 +49,9 @@ pub enum Target {
     Serve,
     /// Scenario files (TOML or JSON): parsed, validated and, when valid, run briefly.
     Scenario,
+    /// Scenario files with every fault of `sim::faults` on (the cut-in and the braking
+    /// leader within the brief run) and their `[faults]` fields mutated.
+    Faults,
 }
 
 impl Target {
@@ -57,6 +60,7 @@ impl Target {
         match self {
             Self::Serve => "serve",
             Self::Scenario => "scenario",
+            Self::Faults => "faults",
         }
     }
 
@@ -65,7 +69,10 @@ impl Target {
         match s {
             "serve" => Ok(Self::Serve),
             "scenario" => Ok(Self::Scenario),
-            _ => Err(format!("unknown fuzz target {s:?}: serve or scenario")),
+            "faults" => Ok(Self::Faults),
+            _ => Err(format!(
+                "unknown fuzz target {s:?}: serve, scenario or faults"
+            )),
         }
     }
 }
@@ -289,6 +296,10 @@ pub fn run_case(settings: &FuzzSettings, index: u64) -> Verdict {
         Target::Serve => check_serve(&serve_case(settings.seed, index)),
         Target::Scenario => {
             let (text, json) = scenario_case(settings.seed, index);
+            check_scenario(&text, json, settings.max_control_steps)
+        }
+        Target::Faults => {
+            let (text, json) = faults_case(settings.seed, index);
             check_scenario(&text, json, settings.max_control_steps)
         }
     }));
@@ -766,6 +777,71 @@ pub fn scenario_case(seed: u64, index: u64) -> (String, bool) {
     (text, json_form)
 }
 
+/// The text of faults case `index` and whether it is JSON (else TOML): a scenario with every
+/// fault on (random parameters, the cut-in and the braking leader within the first
+/// [`SCENARIO_RUN_S`]), its `[faults]` fields and the rest mutated.
+pub fn faults_case(seed: u64, index: u64) -> (String, bool) {
+    let mut rng = case_rng(seed ^ 0xFA17_5000_0000_0000, index);
+    let mut base = if chance(&mut rng, 0.5) {
+        Scenario::s1()
+    } else {
+        let mut s = Scenario::e2(rng.next_u64() % 1000);
+        s.vehicles.truncate(below(&mut rng, 12));
+        s
+    };
+    base.faults = crate::sim::faults::FaultSpec::from_presets("all").unwrap_or_default();
+    base.faults.seed = rng.next_u64() >> 11;
+    let when = rng.uniform(0.0, SCENARIO_RUN_S);
+    if let Some(c) = base.faults.cut_in.as_mut() {
+        c.t_s = when;
+    }
+    if let Some(b) = base.faults.leader_brake.as_mut() {
+        b.t_s = when;
+    }
+    if let Some(p) = base.faults.phantom.as_mut() {
+        p.probability = rng.uniform(0.0, 1.0);
+    }
+    if let Some(d) = base.faults.dropout.as_mut() {
+        d.probability = rng.uniform(0.0, 1.0);
+    }
+    let mut v = serde_json::to_value(&base).unwrap_or(Value::Null);
+    for _ in 0..below(&mut rng, 4) {
+        if chance(&mut rng, 0.6) {
+            let Some(Value::Object(f)) = v.get_mut("faults") else {
+                break;
+            };
+            let keys: Vec<String> = f.keys().cloned().collect();
+            let Some(key) = keys.get(below(&mut rng, keys.len())).cloned() else {
+                break;
+            };
+            match f.get_mut(&key) {
+                Some(Value::Object(table)) => {
+                    let fields: Vec<String> = table.keys().cloned().collect();
+                    if let Some(field) = fields.get(below(&mut rng, fields.len())) {
+                        table.insert(field.clone(), extreme(&mut rng));
+                    }
+                }
+                Some(x) => *x = extreme(&mut rng),
+                None => {}
+            }
+        } else {
+            mutate(&mut rng, &mut v);
+        }
+    }
+    let json_form = chance(&mut rng, 0.5);
+    let text = if json_form {
+        v.to_string()
+    } else {
+        toml::to_string(&v).unwrap_or_else(|_| v.to_string())
+    };
+    let text = if chance(&mut rng, 0.2) {
+        mutate_text(&mut rng, &text)
+    } else {
+        text
+    };
+    (text, json_form)
+}
+
 /// Parses, validates and (when valid) briefly runs one scenario text.
 pub fn check_scenario(text: &str, json: bool, max_control_steps: u64) -> Verdict {
     let parsed = if json {
@@ -811,9 +887,7 @@ pub fn check_scenario(text: &str, json: bool, max_control_steps: u64) -> Verdict
             let m = serde_json::to_value(&r.metrics).unwrap_or(Value::Null);
             let mut check = m.clone();
             // optional metrics are null when there was nothing to measure
-            if let Value::Object(o) = &mut check {
-                o.retain(|_, x| !x.is_null());
-            }
+            strip_nulls(&mut check);
             match all_finite(&check, "metrics") {
                 Ok(()) => Verdict::Ok {
                     plans: 1,
@@ -826,10 +900,19 @@ pub fn check_scenario(text: &str, json: bool, max_control_steps: u64) -> Verdict
     }
 }
 
+/// Removes the null members of every object in `v`.
+fn strip_nulls(v: &mut Value) {
+    if let Value::Object(o) = v {
+        o.retain(|_, x| !x.is_null());
+        o.values_mut().for_each(strip_nulls);
+    }
+}
+
 /// The case's input as one would save it to replay it alone.
 pub fn case_input(settings: &FuzzSettings, index: u64) -> String {
     match settings.target {
         Target::Serve => serve_case(settings.seed, index).join("\n"),
         Target::Scenario => scenario_case(settings.seed, index).0,
+        Target::Faults => faults_case(settings.seed, index).0,
     }
 }

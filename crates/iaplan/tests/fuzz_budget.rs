@@ -60,6 +60,11 @@ fn two_thousand_scenario_cases() {
     budget(Target::Scenario, 2_000);
 }
 
+#[test]
+fn five_hundred_fault_injection_cases() {
+    budget(Target::Faults, 500);
+}
+
 /// Replays one case and prints its input and answers: `IAPLAN_FUZZ_CASE=serve:SEED:INDEX`
 /// (or `scenario:SEED:INDEX`) `cargo test --release -p iaplan --test fuzz_budget -- --ignored
 /// --nocapture replay`.
@@ -90,7 +95,7 @@ fn replay_one_case() {
                 println!("< {}", service.handle_line(&line));
             }
         }
-        Target::Scenario => println!("{}", case_input(&settings, index)),
+        Target::Scenario | Target::Faults => println!("{}", case_input(&settings, index)),
     }
     println!("{:?}", iaplan::fuzz::run_case(&settings, index));
 }
