@@ -19,7 +19,8 @@ use crate::vehicle::{self, Discretisation, Input, State, VehicleParams};
 pub struct FallbackSettings {
     /// Deceleration of the emergency stop, a positive magnitude \[m/s²\]. Default 4 (firm,
     /// well inside the default braking capability of 6 m/s²; must not exceed
-    /// [`VehicleParams::a_brake_max`]).
+    /// [`VehicleParams::a_brake_max`]). When the stop at this deceleration is not
+    /// collision-free, the stop at `a_brake_max` is used if it keeps a larger gap.
     pub decel: f64,
     /// Rate at which the deceleration builds up \[m/s³\]. Default 8.
     pub jerk: f64,
@@ -358,7 +359,8 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
 /// The fallback of every planner: the `previous` plan `(t, states, inputs)` resampled to the
 /// scene's time, if the ego is where it said (within the reuse tolerances) and it is still
 /// collision-free with its near-horizon limit ratio at most `lim`, else the lane-keeping
-/// emergency stop. Followers (when `followers_yield`) are checked at the candidate's own
+/// emergency stop at [`FallbackSettings::decel`] — or at the car's `a_brake_max` when the
+/// firm stop is not collision-free and the hard one keeps a larger gap. Followers (when `followers_yield`) are checked at the candidate's own
 /// speed. A scene already in collision or too slow for the model never reuses the previous
 /// plan. `grid` is `(n, dt, near_steps)`.
 #[allow(clippy::too_many_arguments)]
@@ -404,9 +406,26 @@ pub(crate) fn choose_fallback(
         Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
         None => {
             let lane_y = sc.road.lanes[current].center;
-            let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, fs);
-            let preds = against(&xs);
-            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+            let stop = |decel: f64| {
+                let settings = FallbackSettings { decel, ..*fs };
+                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, &settings);
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+                (xs, us, c, preds)
+            };
+            let firm = stop(fs.decel);
+            // The firm stop would hit something: brake at the car's limit instead, if that
+            // keeps a larger gap (a stopped car ahead needed 6 m/s² where 4 ran into it).
+            let (xs, us, c, preds) = if !firm.2.collision_free() && fs.decel < p.a_brake_max {
+                let hard = stop(p.a_brake_max);
+                if hard.2.min_gap > firm.2.min_gap {
+                    hard
+                } else {
+                    firm
+                }
+            } else {
+                firm
+            };
             (FallbackKind::EmergencyStop, xs, us, c, preds)
         }
     };
@@ -475,6 +494,52 @@ mod tests {
             c.collision_free() && c.slip_ratio <= 1.0 && c.rollover_ratio <= 1.0,
             "{c:?}"
         );
+    }
+
+    #[test]
+    fn the_emergency_stop_brakes_at_the_limit_when_the_firm_stop_would_hit() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.25);
+        let stopped = |x: f64| ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: vec![[x, 2.0, 0.0]; n + 1],
+            cov: vec![[0.0; 3]; n + 1],
+        };
+        let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        let choose = |obstacles: &[ObstaclePrediction]| {
+            let sc = Scene {
+                t: 0.0,
+                road: &road,
+                ego: ego(2.0, 20.0),
+                a_prev: 0.0,
+                obstacles,
+                desired_speed: 20.0,
+                route_lane: None,
+            };
+            choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0)
+        };
+        let min_accel = |c: &FallbackChoice| {
+            c.inputs
+                .iter()
+                .map(|u| u[vehicle::ACCEL])
+                .fold(f64::INFINITY, f64::min)
+        };
+        // Far ahead: the firm stop (4 m/s²) is collision-free and is kept.
+        let far = choose(&[stopped(90.0)]);
+        assert!(far.check.collision_free());
+        assert!((min_accel(&far) + fs.decel).abs() < 1e-9);
+        // 50 m ahead (centre): 4 m/s² from 20 m/s runs into it, a_brake_max stops short.
+        let firm = emergency_stop(&p, &ego(2.0, 20.0), 0.0, 2.0, n, dt, &fs);
+        let firm_check = check_plan(&p, &firm.0, &firm.1, &[stopped(50.0)], road.edges(), 4);
+        assert!(!firm_check.collision_free(), "the case needs the hard stop");
+        let near = choose(&[stopped(50.0)]);
+        assert_eq!(near.kind, FallbackKind::EmergencyStop);
+        assert!(near.check.collision_free(), "{:?}", near.check);
+        assert!((min_accel(&near) + p.a_brake_max).abs() < 1e-9);
     }
 
     #[test]
