@@ -60,6 +60,28 @@ fn two_thousand_scenario_cases() {
     budget(Target::Scenario, 2_000);
 }
 
+/// The three scenario cases of seed 0 that panicked in cases 20 000..50 000 (`planned at
+/// step 0`: a duration below half a step made the run plan nothing): each is now a run.
+#[test]
+fn the_scenario_cases_that_panicked_now_run() {
+    let settings = FuzzSettings {
+        target: Target::Scenario,
+        seed: 0,
+        ..FuzzSettings::default()
+    };
+    for index in [26_597, 33_638, 47_660] {
+        let v = iaplan::fuzz::run_case(&settings, index);
+        assert_eq!(
+            v,
+            iaplan::fuzz::Verdict::Ok {
+                plans: 1,
+                errors: 0
+            },
+            "case {index}"
+        );
+    }
+}
+
 #[test]
 fn five_hundred_fault_injection_cases() {
     budget(Target::Faults, 500);

@@ -220,7 +220,11 @@ pub fn run_with(
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
-        if i % replan_every == 0 && i < total_steps && !faults.skip_cycle(plan.is_none()) {
+        // Always a plan at step 0, even for a run shorter than half a step (total_steps = 0).
+        if i % replan_every == 0
+            && (i < total_steps || i == 0)
+            && !faults.skip_cycle(plan.is_none())
+        {
             let mut observed =
                 traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
             faults.perceive(t, &rect, x[vehicle::VX], &road, &mut observed);
