@@ -74,6 +74,8 @@ pub struct BenchConfig {
     pub formulation: FormulationSettings,
     /// Our solver's settings. Default: [`realtime_settings`]`(3)`.
     pub sqp: SqpSettings,
+    /// The planner rows' [`PlannerSettings::deadline_ms`]. Default `None`.
+    pub deadline_ms: Option<f64>,
 }
 
 impl Default for BenchConfig {
@@ -90,6 +92,7 @@ impl Default for BenchConfig {
             solvers,
             formulation: FormulationSettings::default(),
             sqp: realtime_settings(3),
+            deadline_ms: None,
         }
     }
 }
@@ -151,6 +154,15 @@ pub struct BenchRow {
     pub converged: usize,
     /// Median time of the X–T searches and lane choice \[ms\] (planner rows only).
     pub heuristic_p50_ms: Option<f64>,
+    /// Planner rows run with a deadline: cycles whose [`Planner::plan`] call took longer
+    /// than it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_deadline: Option<usize>,
+    /// Planner rows run with a deadline: cycles whose plan came from the deadline path
+    /// ([`crate::planner::Plan::deadline`] set: stopped between SQP iterations, or a
+    /// fallback at a stage boundary).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline_plans: Option<usize>,
 }
 
 #[derive(Default)]
@@ -161,6 +173,8 @@ struct Samples {
     failures: usize,
     soft_violations: usize,
     converged: usize,
+    /// With a deadline: (cycles over it, plans from the deadline path).
+    deadline: Option<(usize, usize)>,
 }
 
 impl Samples {
@@ -183,6 +197,8 @@ impl Samples {
                 self.heuristic_ms.sort_by(f64::total_cmp);
                 percentile(&self.heuristic_ms, 0.5)
             }),
+            over_deadline: self.deadline.map(|d| d.0),
+            deadline_plans: self.deadline.map(|d| d.1),
         }
     }
 }
@@ -204,6 +220,9 @@ pub struct BenchReport {
     pub horizon_steps: usize,
     /// Planning step \[s\].
     pub dt_s: f64,
+    /// The planner rows' deadline per cycle \[ms\], when one was set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline_ms: Option<f64>,
 }
 
 impl BenchReport {
@@ -217,6 +236,7 @@ impl BenchReport {
             max_sqp_iterations: cfg.sqp.max_iter,
             horizon_steps: cfg.formulation.n,
             dt_s: cfg.formulation.dt,
+            deadline_ms: cfg.deadline_ms,
         }
     }
 }
@@ -351,8 +371,12 @@ fn run_planner_cycles(
     let settings = PlannerSettings {
         formulation: cfg.formulation.clone(),
         solver: cfg.sqp.clone(),
+        deadline_ms: cfg.deadline_ms,
         ..PlannerSettings::default()
     };
+    if cfg.deadline_ms.is_some() {
+        samples.deadline.get_or_insert((0, 0));
+    }
     let Ok(mut planner) = Planner::new(params, settings) else {
         samples.failures += cfg.cycles;
         return;
@@ -371,6 +395,7 @@ fn run_planner_cycles(
             .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
             .collect();
         let pred_ms = start.elapsed().as_secs_f64() * 1e3;
+        let call = Instant::now();
         let plan = planner.plan(&Scene {
             t: cycle as f64 * dt,
             road: &scene.road,
@@ -380,9 +405,14 @@ fn run_planner_cycles(
             desired_speed: scene.desired_speed,
             route_lane: None,
         });
+        let call_ms = call.elapsed().as_secs_f64() * 1e3;
         let ms = start.elapsed().as_secs_f64() * 1e3;
         samples.ms.push(ms);
         each(pred_ms, ms, plan.as_ref().ok());
+        if let (Some(d), Some(limit)) = (samples.deadline.as_mut(), cfg.deadline_ms) {
+            d.0 += usize::from(call_ms > limit);
+            d.1 += usize::from(plan.as_ref().is_ok_and(|p| p.deadline.is_some()));
+        }
         let Ok(plan) = plan else {
             samples.failures += 1;
             continue;

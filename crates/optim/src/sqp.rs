@@ -217,6 +217,21 @@ impl SqpSolver {
         p: &P,
         traj: &mut Trajectory,
     ) -> Result<SolveReport, OptimError> {
+        self.solve_until(p, traj, None)
+    }
+
+    /// [`Self::solve`], stopping after the first iteration that ends at or after `deadline`
+    /// (the clock is read between iterations, so a solve overruns it by at most one
+    /// iteration and the finish). A solve stopped there ends as one stopped at the time
+    /// limit: [`SolveStatus::Approximate`] when feasible within
+    /// [`SqpSettings::tol_feas_approx`], else [`SolveStatus::MaxTime`]. `None` is
+    /// [`Self::solve`], bit for bit.
+    pub fn solve_until<P: Ocp + ?Sized>(
+        &mut self,
+        p: &P,
+        traj: &mut Trajectory,
+        deadline: Option<Instant>,
+    ) -> Result<SolveReport, OptimError> {
         let start = Instant::now();
         self.load_guess(p, traj)?;
         let st = &self.settings;
@@ -255,7 +270,9 @@ impl SqpSolver {
                 status = stop;
                 break;
             }
-            if start.elapsed().as_secs_f64() > max_time_s {
+            if start.elapsed().as_secs_f64() > max_time_s
+                || deadline.is_some_and(|d| Instant::now() >= d)
+            {
                 status = Some(if pr.cur.max_hard <= tol_feas_approx {
                     SolveStatus::Approximate
                 } else {

@@ -297,6 +297,50 @@ fn nonlinear_obstacle_problem_converges_to_a_kkt_point_that_finite_perturbations
 }
 
 #[test]
+fn a_deadline_already_passed_stops_after_one_iteration_and_none_changes_nothing() {
+    let n = 24;
+    let p = Unicycle {
+        dims: OcpDims {
+            n,
+            nx: 3,
+            nu: 1,
+            nr: vec![3; n + 1],
+            ng: vec![1; n + 1],
+        },
+        x0: [0.0, 0.0, 0.0],
+        obs: (3.0, 0.1, 0.8),
+    };
+    let run = |deadline: Option<std::time::Instant>| {
+        let mut s = SqpSolver::new(p.dims(), SqpSettings::default()).unwrap();
+        let mut t = Trajectory::zeros(p.dims());
+        let r = s.solve_until(&p, &mut t, deadline).unwrap();
+        (t, r)
+    };
+    let (free, rf) = {
+        let mut s = SqpSolver::new(p.dims(), SqpSettings::default()).unwrap();
+        let mut t = Trajectory::zeros(p.dims());
+        let r = s.solve(&p, &mut t).unwrap();
+        (t, r)
+    };
+    assert!(rf.iterations > 1, "{rf:?}");
+    // No deadline, or one no solve reaches: the same iterates bit for bit.
+    let far = std::time::Instant::now() + std::time::Duration::from_secs(1_000_000);
+    for d in [None, Some(far)] {
+        let (t, r) = run(d);
+        assert_eq!((t.x, t.u), (free.x.clone(), free.u.clone()));
+        assert_eq!(
+            (r.iterations, r.status, r.objective),
+            (rf.iterations, rf.status, rf.objective)
+        );
+    }
+    // A deadline already passed: the clock is read after the first iteration, which ends it.
+    let (t, r) = run(Some(std::time::Instant::now()));
+    assert_eq!(r.iterations, 1, "{r:?}");
+    assert_ne!(r.status, SolveStatus::Converged);
+    assert!(t.x.iter().chain(&t.u).all(|v| v.is_finite()));
+}
+
+#[test]
 fn warm_start_from_solution_converges_immediately() {
     let mut p = LinearOcp::double_integrator(20, 2.0);
     p.uhi = vec![0.8];

@@ -514,6 +514,7 @@ impl BaselinePlanner {
                     check,
                     predictions,
                     timings,
+                    deadline: None,
                 };
                 self.remember(plan)
             }

@@ -339,6 +339,7 @@ impl FallbackChoice {
             check: self.check,
             predictions: self.predictions,
             timings,
+            deadline: None,
         }
     }
 }

@@ -123,6 +123,17 @@ pub struct PlannerSettings {
     /// left out of the X–T searches and of the NLP's collision rows, and the independent check
     /// predicts them no faster than the checked plan's own speed. Default true.
     pub followers_yield: bool,
+    /// A time budget for one [`Planner::plan`] call \[ms\], if any. Default `None`: every
+    /// stage runs to its end. With a budget the clock is read at the stage boundaries (before
+    /// the X–T searches, before the NLP is built, before the solve) and between SQP
+    /// iterations; once it has passed, the call returns the best checked plan it has (a solve
+    /// stopped between iterations, if its point passes the check), else the previous plan
+    /// (the usual reuse rules), else the emergency stop, and [`Plan::deadline`] says where
+    /// the clock was found past it. A stage under way is finished first (one X–T search
+    /// round, one SQP iteration, the check), so the call overruns the budget by at most that.
+    /// Results then depend on the machine's speed and load: a run is reproducible bit for
+    /// bit only without a deadline (or with one that is never reached).
+    pub deadline_ms: Option<f64>,
 }
 
 impl Default for PlannerSettings {
@@ -143,6 +154,7 @@ impl Default for PlannerSettings {
             followers_yield: true,
             max_position_sigma: 3.0,
             max_lateral_sigma: 0.3,
+            deadline_ms: None,
         }
     }
 }
@@ -217,6 +229,35 @@ pub enum FallbackReason {
     SolverInput(OptimError),
     /// A planner in another process failed or fell back (SPEC §12), in its words.
     External(String),
+    /// [`PlannerSettings::deadline_ms`] had passed at this stage boundary, before the solver
+    /// gave a point to check.
+    Deadline(DeadlineStage),
+}
+
+/// Where a cycle found the clock past [`PlannerSettings::deadline_ms`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DeadlineStage {
+    /// Before the X–T searches (after the validation and the early exits).
+    BeforeHeuristic,
+    /// After the lane choice, before the NLP was built.
+    BeforeFormulation,
+    /// After the NLP was built, before the solve.
+    BeforeSolve,
+    /// When the solve returned: it was stopped between SQP iterations (or had just ended),
+    /// and its point went to the check like any other.
+    DuringSolve,
+}
+
+impl DeadlineStage {
+    /// The name used on the wire (`deadline` of a SPEC §10 response).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::BeforeHeuristic => "before_heuristic",
+            Self::BeforeFormulation => "before_formulation",
+            Self::BeforeSolve => "before_solve",
+            Self::DuringSolve => "during_solve",
+        }
+    }
 }
 
 /// The fallback that was returned, and why.
@@ -273,6 +314,10 @@ pub struct Plan {
     pub predictions: Vec<ObstaclePrediction>,
     /// Stage timings.
     pub timings: Timings,
+    /// Where the cycle found the clock past [`PlannerSettings::deadline_ms`], if it did. A
+    /// plan stopped during the solve may still be the optimiser's (checked, `approximate`);
+    /// one stopped before is a fallback with [`FallbackReason::Deadline`].
+    pub deadline: Option<DeadlineStage>,
 }
 
 impl Plan {
@@ -410,6 +455,9 @@ impl PlannerSettings {
             s.validate()?;
         }
         self.fallback.validate(params)?;
+        if let Some(d) = self.deadline_ms {
+            check_fields("", Allowed::Positive, &[("deadline_ms", d)])?;
+        }
         check_fields(
             "",
             Allowed::NonNegative,
@@ -523,9 +571,29 @@ impl Planner {
             .map(|(o, _)| o.clone())
             .collect();
 
+        let deadline = self
+            .settings
+            .deadline_ms
+            .map(|d| start + std::time::Duration::from_secs_f64(d * 1e-3));
+        let passed = || deadline.is_some_and(|d| Instant::now() >= d);
+        if passed() {
+            let lane = self.lanes.held().unwrap_or(current);
+            let stage = LaneStage {
+                target_lane: lane,
+                v_pre: Vec::new(),
+                options: Vec::new(),
+            };
+            let stop = DeadlineStage::BeforeHeuristic;
+            return Ok(self.deadline_fallback(sc, stop, stage, timings, start));
+        }
+
         let t0 = Instant::now();
         let choice = self.choose_lane(sc, current, &xt_obstacles)?;
         timings.heuristic_ms = ms(t0);
+        if passed() {
+            let stop = DeadlineStage::BeforeFormulation;
+            return Ok(self.deadline_fallback(sc, stop, choice, timings, start));
+        }
 
         let t1 = Instant::now();
         let (problem, mut traj, warm) = match self.formulate(sc, &choice, &xt_obstacles) {
@@ -542,12 +610,45 @@ impl Planner {
             }
         };
         timings.formulation_ms = ms(t1);
+        if passed() {
+            let stop = DeadlineStage::BeforeSolve;
+            return Ok(self.deadline_fallback(sc, stop, choice, timings, start));
+        }
 
         let t2 = Instant::now();
-        let report = self.solve(&problem, &mut traj, warm)?;
+        let report = self.solve(&problem, &mut traj, warm, deadline)?;
         timings.solve_ms = ms(t2);
+        let stopped = passed().then_some(DeadlineStage::DuringSolve);
 
-        Ok(self.check(sc, choice, &followers, traj, report, timings, start))
+        let mut plan = self.check(sc, choice, &followers, traj, report, timings, start);
+        plan.deadline = stopped;
+        Ok(plan)
+    }
+
+    /// The fallback of a cycle whose deadline passed at `stage`, before the solver gave a
+    /// point: the previous plan if it may be reused, else the emergency stop. The warm start
+    /// is kept as after any fallback to the previous plan.
+    fn deadline_fallback(
+        &mut self,
+        sc: &Scene<'_>,
+        stage: DeadlineStage,
+        choice: LaneStage,
+        timings: Timings,
+        start: Instant,
+    ) -> Plan {
+        let LaneStage {
+            target_lane,
+            v_pre,
+            options,
+        } = choice;
+        let reason = FallbackReason::Deadline(stage);
+        let mut plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
+        plan.timings = Timings {
+            total_ms: plan.timings.total_ms,
+            ..timings
+        };
+        plan.deadline = Some(stage);
+        self.remember_fallback(sc.t, plan)
     }
 
     /// The heuristic: the X–T search for the current and neighbouring lanes, then the held
@@ -650,6 +751,7 @@ impl Planner {
         problem: &IaProblem,
         traj: &mut Trajectory,
         warm: Option<f64>,
+        deadline: Option<Instant>,
     ) -> Result<Result<SolveReport, OptimError>, PlanError> {
         let n = self.settings.formulation.n;
         let cold = warm.is_none();
@@ -687,7 +789,7 @@ impl Planner {
         if solver.settings() != wanted {
             solver.set_settings(wanted.clone())?;
         }
-        Ok(solver.solve(problem, traj))
+        Ok(solver.solve_until(problem, traj, deadline))
     }
 
     /// The check: the solution against the predictions (followers at the plan's own speed),
@@ -754,6 +856,7 @@ impl Planner {
                     check,
                     predictions,
                     timings,
+                    deadline: None,
                 };
                 self.remember(sc.t, Some(traj), plan)
             }
@@ -764,20 +867,23 @@ impl Planner {
                 plan.timings.formulation_ms = timings.formulation_ms;
                 plan.timings.solve_ms = timings.solve_ms;
                 plan.timings.check_ms = ms(t3);
-                // A failed solve is not a warm start; a plan reused from before keeps its own.
-                let keep = match plan.fallback.as_ref().map(|f| f.kind) {
-                    Some(FallbackKind::PreviousPlan) => {
-                        self.memory.as_ref().and_then(|m| m.warm.clone())
-                    }
-                    _ => None,
-                };
-                let m = self.remember(sc.t, None, plan);
-                if let (Some(mem), Some(w)) = (self.memory.as_mut(), keep) {
-                    mem.warm = Some(w);
-                }
-                m
+                self.remember_fallback(sc.t, plan)
             }
         }
+    }
+
+    /// Remembers a fallback `plan`: a failed solve is not a warm start; a plan reused from
+    /// before keeps its own.
+    fn remember_fallback(&mut self, t: f64, plan: Plan) -> Plan {
+        let keep = match plan.fallback.as_ref().map(|f| f.kind) {
+            Some(FallbackKind::PreviousPlan) => self.memory.as_ref().and_then(|m| m.warm.clone()),
+            _ => None,
+        };
+        let m = self.remember(t, None, plan);
+        if let (Some(mem), Some(w)) = (self.memory.as_mut(), keep) {
+            mem.warm = Some(w);
+        }
+        m
     }
 
     /// The previous plan if it is still collision-free and the ego is where it said, else the

@@ -51,5 +51,13 @@ pub fn bench_table(rows: &[BenchRow]) -> String {
     s.push_str(
         "conv: cycles converged (planner: optimal); soft: cycles paying a soft violation; fail: unusable solves (planner: fallbacks)\n",
     );
+    for r in rows {
+        if let (Some(over), Some(plans)) = (r.over_deadline, r.deadline_plans) {
+            s.push_str(&format!(
+                "deadline, {} at {} obstacles: {over} of {} cycles over it, {plans} plans from the deadline path\n",
+                r.solver, r.obstacles, r.samples
+            ));
+        }
+    }
     s
 }

@@ -206,6 +206,11 @@ pub struct Response {
     /// [`MAX_VEHICLES_PER_LANE`] per lane, nearest first).
     #[serde(default)]
     pub vehicles_considered: usize,
+    /// Set when the planner's deadline (`iaplan serve --deadline-ms`) had passed: where the
+    /// cycle found it (`before_heuristic`, `before_formulation`, `before_solve` or
+    /// `during_solve`). Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline: Option<String>,
 }
 
 /// The most vehicles per lane a request's plan considers: the nearest to the ego along the
@@ -543,6 +548,7 @@ impl Response {
                 .collect(),
             warnings,
             vehicles_considered: plan.predictions.len(),
+            deadline: plan.deadline.map(|d| d.as_str().to_string()),
         }
     }
 }
@@ -560,6 +566,10 @@ pub fn describe(r: &FallbackReason) -> String {
         FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
         FallbackReason::SolverInput(e) => format!("the solver refused the problem: {e}"),
         FallbackReason::External(why) => format!("the external planner: {why}"),
+        FallbackReason::Deadline(stage) => format!(
+            "the planning deadline had passed {} (no solved plan to check)",
+            stage.as_str().replace('_', " ")
+        ),
     }
 }
 

@@ -479,6 +479,7 @@ impl ExternalPlanner {
             check: unchecked(),
             predictions: Vec::new(),
             timings: Timings::default(),
+            deadline: None,
         })
     }
 
@@ -541,6 +542,7 @@ impl ExternalPlanner {
             check: unchecked(),
             predictions: Vec::new(),
             timings: Timings::default(),
+            deadline: None,
         }
     }
 }

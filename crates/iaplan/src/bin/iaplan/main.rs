@@ -34,7 +34,7 @@ enum Command {
     #[command(
         after_help = "Examples:\n  iaplan serve < requests.jsonl > responses.jsonl\n  iaplan plan --s1 | tr -d '\\n' | iaplan serve\n\nState is kept between requests (histories for prediction, the warm start, the held lane);\n\"reset\": true starts a new episode. A line that cannot be used gets {\"error\": \"...\"}."
     )]
-    Serve,
+    Serve(ServeArgs),
     /// Run one closed-loop scenario (a scenario file, or the built-in s1 / e2).
     #[command(
         after_help = "Examples:\n  iaplan sim --builtin s1\n  iaplan sim --builtin e2 --seed 3 --out out/e2-3\n  iaplan sim my_scenario.toml --json\n  iaplan sim --builtin e2 --seed 3 --write-scenario e2-3.toml   # then: iaplan sim e2-3.toml\n\nWrites trace.csv (SPEC §9), summary.json (SPEC §8 metrics) and scenario.toml into --out."
@@ -171,6 +171,10 @@ struct BenchArgs {
     /// iteration's sensitivities, QP and line search, check and fallback).
     #[arg(long, conflicts_with_all = ["json", "out"])]
     profile: bool,
+    /// A time budget per planning cycle of the planner rows [ms]; the table then counts the
+    /// cycles over it and the plans that came from the deadline path.
+    #[arg(long, value_name = "MS")]
+    deadline_ms: Option<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -184,6 +188,15 @@ struct DemoArgs {
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct ServeArgs {
+    /// A time budget per planning cycle [ms]: the planner returns its best checked plan, the
+    /// previous plan or the emergency stop once it has passed (results then depend on the
+    /// machine; without it a run is reproducible bit for bit).
+    #[arg(long, value_name = "MS")]
+    deadline_ms: Option<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -262,6 +275,11 @@ struct SimArgs {
     /// changes, IDM time gap 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// A time budget per planning cycle [ms]: the planner returns its best checked plan, the
+    /// previous plan or the emergency stop once it has passed (results then depend on the
+    /// machine; without it a run is reproducible bit for bit).
+    #[arg(long, value_name = "MS")]
+    deadline_ms: Option<f64>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -292,6 +310,11 @@ struct CompareArgs {
     /// 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// A time budget per planning cycle [ms]: the planner returns its best checked plan, the
+    /// previous plan or the emergency stop once it has passed (results then depend on the
+    /// machine; without it a run is reproducible bit for bit).
+    #[arg(long, value_name = "MS")]
+    deadline_ms: Option<f64>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -348,6 +371,11 @@ struct E2Args {
     /// 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// A time budget per planning cycle [ms]: the planner returns its best checked plan, the
+    /// previous plan or the emergency stop once it has passed (results then depend on the
+    /// machine; without it a run is reproducible bit for bit).
+    #[arg(long, value_name = "MS")]
+    deadline_ms: Option<f64>,
     /// Print the aggregate as one JSON object.
     #[arg(long)]
     json: bool,
@@ -372,7 +400,7 @@ fn main() {
         Command::Demo(a) => cmd_demo(a),
         Command::Plan(a) => cmd_plan(a),
         Command::Sim(a) => cmd_sim(a),
-        Command::Serve => cmd_serve(),
+        Command::Serve(a) => cmd_serve(a),
         Command::Replay(a) => cmd_replay(a),
         Command::Plot(a) => cmd_plot(a),
         Command::Compare(a) => cmd_compare(a),
@@ -460,7 +488,7 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
             progress_bar(&format!("{:<14} ", k.name()), done, total, "seeds");
         }
     };
-    let out = write_comparison(&cfg, &iaplan::sim::run::RunOptions::default(), &progress)?;
+    let out = write_comparison(&cfg, &run_options(a.deadline_ms)?, &progress)?;
     if a.json {
         println!("{}", serde_json::to_string(&out.report)?);
         return Ok(());
@@ -531,11 +559,11 @@ fn cmd_replay(a: ReplayArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_serve() -> Result<()> {
+fn cmd_serve(a: ServeArgs) -> Result<()> {
     use std::io::{BufRead, Write};
     let mut service = iaplan::service::Service::new(
         iaplan::vehicle::VehicleParams::default(),
-        iaplan::planner::PlannerSettings::default(),
+        planner_settings(a.deadline_ms)?,
     )?;
     let stdin = std::io::stdin();
     let mut out = std::io::stdout().lock();
@@ -582,7 +610,7 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
-    let opts = iaplan::sim::run::RunOptions::default();
+    let opts = run_options(a.deadline_ms)?;
     let duration = scenario.duration_s;
     let quiet = a.json || !show_progress();
     let mut progress = |t: f64| {
@@ -613,7 +641,7 @@ fn cmd_e2(a: E2Args) -> Result<()> {
             progress_bar("", done, total, "seeds");
         }
     };
-    let opts = iaplan::sim::run::RunOptions::default();
+    let opts = run_options(a.deadline_ms)?;
     let shard = match &a.shard {
         Some(s) => iaplan::sim::batch::Shard::parse(s)?,
         None => iaplan::sim::batch::Shard::WHOLE,
@@ -648,6 +676,28 @@ fn print_e2(e2: &iaplan::report::runs::E2Output, out: &std::path::Path, json: bo
     );
 }
 
+/// The default planner settings with `--deadline-ms`, checked (a bad value is an error
+/// naming `deadline_ms`).
+fn planner_settings(deadline_ms: Option<f64>) -> Result<iaplan::planner::PlannerSettings> {
+    let s = iaplan::planner::PlannerSettings {
+        deadline_ms,
+        ..Default::default()
+    };
+    s.validate(&iaplan::vehicle::VehicleParams::default())
+        .context("--deadline-ms")?;
+    Ok(s)
+}
+
+/// The default run options with `--deadline-ms` in the planner's settings.
+fn run_options(deadline_ms: Option<f64>) -> Result<iaplan::sim::run::RunOptions> {
+    let mut opts = iaplan::sim::run::RunOptions::default();
+    opts.planner.deadline_ms = deadline_ms;
+    opts.planner
+        .validate(&opts.vehicle)
+        .context("--deadline-ms")?;
+    Ok(opts)
+}
+
 /// Whether progress is drawn: only when stderr is a terminal, so logs get no `\r` lines.
 fn show_progress() -> bool {
     std::io::stderr().is_terminal()
@@ -677,6 +727,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         sequences: a.sequences,
         cycles: a.cycles,
         seed: a.seed,
+        deadline_ms: a.deadline_ms,
         ..BenchConfig::default()
     };
     if a.max_iter == Some(0) {
