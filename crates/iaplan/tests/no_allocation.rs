@@ -1,10 +1,11 @@
 //! The planning loop allocates nothing per solver iteration: once a solver has seen a problem
 //! of a given size, solving it again (warm-started, as every receding-horizon cycle does)
 //! performs no heap allocation at all — neither in the solver nor in the formulation's
-//! evaluation. Counted with a global allocator that tallies every allocation.
+//! evaluation. The whole planning cycle is held at the allocations it was measured with.
+//! Counted with a global allocator that tallies every allocation.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use iaplan::bench::{cycle_inputs, realtime_settings};
 use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest};
@@ -12,15 +13,28 @@ use iaplan::scene::generate::dense_two_lane;
 use iaplan::vehicle::{self, VehicleParams};
 use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
+/// Allocations per steady planning cycle as measured (see
+/// `a_steady_planning_cycle_allocates_no_more_than_measured`).
+const S1_MEASURED: usize = 71;
+const DENSE_MEASURED: usize = 229;
+
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// This thread's allocations (per thread, so that tests running in parallel do not count
+    /// each other's; a `const` cell without destructor, so reading it never allocates).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: forwards to the system allocator; only counts.
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -29,7 +43,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -39,9 +53,9 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = ALLOCATIONS.with(Cell::get);
     f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    ALLOCATIONS.with(Cell::get) - before
 }
 
 #[test]
@@ -81,5 +95,129 @@ fn a_repeated_solve_allocates_nothing() {
             n, 0,
             "{n} allocations in a solve of {iterations} iterations"
         );
+    }
+}
+
+/// Allocations of each [`Planner::plan`] call of a warm-started closed loop on `scene` after
+/// `warm_up` cycles (the ego moved to each plan's next state, the traffic on at constant
+/// speed, as `iaplan bench` drives it).
+fn plan_allocations(
+    mut scene: iaplan::scene::generate::DenseScene,
+    warm_up: usize,
+    cycles: usize,
+) -> Vec<usize> {
+    use iaplan::bench::{advance_traffic, keep_in_window};
+    use iaplan::planner::{PlanStatus, Planner, PlannerSettings, Scene};
+    use iaplan::predict::{constant_velocity, CvNoise};
+    let params = VehicleParams::default();
+    let mut planner = Planner::new(params, PlannerSettings::default()).unwrap();
+    let (n, dt) = (
+        planner.settings().formulation.n,
+        planner.settings().formulation.dt,
+    );
+    let desired: Vec<f64> = scene.vehicles.iter().map(|v| v.speed).collect();
+    let (mut ego, mut a_prev) = (scene.ego, 0.0);
+    let mut counts = Vec::new();
+    for cycle in 0..warm_up + cycles {
+        keep_in_window(&mut scene, ego[vehicle::X]);
+        let preds: Vec<_> = scene
+            .vehicles
+            .iter()
+            .map(|v| constant_velocity(v, n, dt, CvNoise::default()))
+            .collect();
+        let sc = Scene {
+            t: cycle as f64 * dt,
+            road: &scene.road,
+            ego,
+            a_prev,
+            obstacles: &preds,
+            desired_speed: scene.desired_speed,
+            route_lane: None,
+        };
+        let mut plan = None;
+        let count = allocations_during(|| plan = Some(planner.plan(&sc).unwrap()));
+        let plan = plan.unwrap();
+        assert_ne!(plan.status, PlanStatus::Fallback, "cycle {cycle}");
+        if cycle >= warm_up {
+            counts.push(count);
+        }
+        ego = plan.states[1];
+        ego[vehicle::VX] = ego[vehicle::VX].clamp(params.vx_min, params.vx_max);
+        a_prev = plan.inputs[0][vehicle::ACCEL];
+        advance_traffic(&mut scene, &desired, &ego, dt);
+    }
+    counts
+}
+
+/// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars. The
+/// goal is none at all; what still allocates per cycle is the answer itself (`Plan`: states,
+/// inputs, `v_pre`, the scored lanes with their profiles, the checked predictions), the
+/// copies of the predictions (the capped spreads, the obstacles searched, the followers at
+/// the plan's speed), the X–T profiles, the NLP's own tables (`IaProblem::new`) and the
+/// warm start. The X–T search's working memory (node list, open list, cell table, occupied
+/// intervals) is kept per thread and no longer allocates. This test holds the count where it
+/// was measured, so that a new allocation in the loop is seen.
+#[test]
+fn a_steady_planning_cycle_allocates_no_more_than_measured() {
+    let params = VehicleParams::default();
+    let s1 = iaplan::scene::scenarios::s1(&params);
+    let s1 = iaplan::scene::generate::DenseScene {
+        road: s1.road,
+        ego: s1.ego,
+        vehicles: s1.vehicles,
+        desired_speed: s1.desired_speed,
+    };
+    for (name, scene, most) in [
+        ("S1", s1, S1_MEASURED),
+        ("20 cars", dense_two_lane(3, 20), DENSE_MEASURED),
+    ] {
+        let counts = plan_allocations(scene, 5, 15);
+        let worst = *counts.iter().max().unwrap();
+        eprintln!("{name}: allocations per cycle {counts:?}");
+        assert!(
+            worst <= most,
+            "{name}: {worst} allocations in a cycle, more than the {most} measured: {counts:?}"
+        );
+    }
+}
+
+/// The X–T search keeps its working memory per thread: searched again (the next cycle's
+/// traffic, the other lane), it allocates only the three vectors of the profile it returns.
+#[test]
+fn a_repeated_xt_search_allocates_only_its_profile() {
+    use iaplan::heuristic::{search_lane, XtEgo, XtParams};
+    let params = VehicleParams::default();
+    let fs = FormulationSettings::default();
+    let scene = dense_two_lane(3, 20);
+    let (preds, _) = cycle_inputs(&scene, &scene.ego, 0, &fs, &params);
+    let (ego, xt) = (XtEgo::of(&params), XtParams::default());
+    let search = |lane: usize, s0: f64| {
+        let l = scene.road.lanes[lane];
+        search_lane(
+            s0,
+            scene.ego[vehicle::VX],
+            0.0,
+            scene.desired_speed,
+            l.center,
+            l.width,
+            &preds,
+            fs.n,
+            fs.dt,
+            &ego,
+            &xt,
+        )
+        .unwrap()
+    };
+    let x0 = scene.ego[vehicle::X];
+    // Warm-up: each lane once (the buffers grow to what the searches need).
+    for lane in [0, 1] {
+        let first = search(lane, x0);
+        assert!(first.expansions > 10, "{}", first.expansions);
+    }
+    for (lane, s0) in [(0, x0), (1, x0), (0, x0 + 0.5), (1, x0 - 0.5)] {
+        let n = allocations_during(|| {
+            std::hint::black_box(search(lane, s0));
+        });
+        assert_eq!(n, 3, "lane {lane} from {s0}: {n} allocations");
     }
 }

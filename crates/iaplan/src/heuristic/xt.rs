@@ -419,6 +419,10 @@ fn fmin(a: f64, b: f64) -> f64 {
 /// rounding of the check positions, far below any distance that matters.
 const BOUND_SLACK: f64 = 1e-6;
 
+/// Extra room of the bisection bounds in [`Occupancy::step_depth`] over the exact test's
+/// (which rounds differently by far less) \[m\].
+const SCREEN_SLACK: f64 = 1e-6;
+
 /// Occupied intervals of the ego front station at every collision check.
 ///
 /// The checks inside step `k` are grouped per obstacle present in that step ("spans"): each
@@ -436,6 +440,14 @@ struct Occupancy {
     step: Vec<usize>,
     /// Per span: lower base and upper edge at `t_k` and at `t_{k+1}`.
     ends: Vec<[f64; 4]>,
+    /// The spans of step `k` (`step[k]..step[k + 1]`) by their lowest base
+    /// (`min(ends[·][0], ends[·][1])`), ascending: `order` holds span indices, `low` those
+    /// bases and `reach` the running maximum of the upper edges (`max(ends[·][2], ends[·][3])`)
+    /// along that order, so that [`Occupancy::step_depth`] finds the spans a motion can touch
+    /// by bisection instead of testing every span of the step.
+    order: Vec<u32>,
+    low: Vec<f64>,
+    reach: Vec<f64>,
     /// Per span, its `m` check intervals: span `i` owns `edges[i·m..(i + 1)·m]`.
     edges: Vec<[f64; 2]>,
     /// Tail check `q` owns `tail[tail_start[q]..tail_start[q + 1]]`.
@@ -446,6 +458,8 @@ struct Occupancy {
 }
 
 impl Occupancy {
+    /// The occupancy, built in the buffers of `ws` (their contents are replaced).
+    #[allow(clippy::too_many_arguments)]
     fn new(
         lane_y: f64,
         lane_w: f64,
@@ -454,9 +468,12 @@ impl Occupancy {
         dt: f64,
         ego: &XtEgo,
         p: &XtParams,
+        ws: &mut Workspace,
     ) -> Self {
         // Per obstacle and step: present, lower bound base, upper bound.
-        let mut per: Vec<(bool, f64, f64)> = Vec::with_capacity(obstacles.len() * (n + 1));
+        let per = &mut ws.per;
+        per.clear();
+        per.reserve(obstacles.len() * (n + 1));
         for o in obstacles {
             for k in 0..=n {
                 let [x, y, th] = o.poses[k];
@@ -472,16 +489,23 @@ impl Occupancy {
                 ));
             }
         }
+        let per = &ws.per;
         let at = |i: usize, k: usize| per[i * (n + 1) + k];
         let m = p.substeps;
-        let init = (0..obstacles.len())
-            .map(|i| at(i, 0))
-            .filter(|e| e.0)
-            .map(|e| [e.1, e.2])
-            .collect();
-        let mut step = Vec::with_capacity(n + 1);
-        let mut ends = Vec::new();
-        let mut edges = Vec::new();
+        let mut init = std::mem::take(&mut ws.init);
+        init.clear();
+        init.extend(
+            (0..obstacles.len())
+                .map(|i| at(i, 0))
+                .filter(|e| e.0)
+                .map(|e| [e.1, e.2]),
+        );
+        let mut step = std::mem::take(&mut ws.step);
+        let mut ends = std::mem::take(&mut ws.ends);
+        let mut edges = std::mem::take(&mut ws.edges);
+        step.clear();
+        ends.clear();
+        edges.clear();
         step.push(0);
         for k in 0..n {
             for i in 0..obstacles.len() {
@@ -497,9 +521,37 @@ impl Occupancy {
             }
             step.push(ends.len());
         }
+        let (mut order, mut low, mut reach) = (
+            std::mem::take(&mut ws.order),
+            std::mem::take(&mut ws.low),
+            std::mem::take(&mut ws.reach),
+        );
+        order.clear();
+        low.clear();
+        reach.clear();
+        order.extend(0..ends.len() as u32);
+        let base = |e: &[f64; 4]| fmin(e[0], e[1]);
+        for k in 0..n {
+            let seg = &mut order[step[k]..step[k + 1]];
+            seg.sort_unstable_by(|&a, &b| {
+                base(&ends[a as usize])
+                    .total_cmp(&base(&ends[b as usize]))
+                    .then(a.cmp(&b))
+            });
+            let mut top = f64::NEG_INFINITY;
+            for &i in seg.iter() {
+                let e = &ends[i as usize];
+                low.push(base(e));
+                top = fmax(top, fmax(e[2], e[3]));
+                reach.push(top);
+            }
+        }
         // Terminal tail: the obstacles present at t_n continue at their last velocity.
-        let mut tail = Vec::new();
-        let mut tail_start = vec![0];
+        let mut tail = std::mem::take(&mut ws.tail);
+        let mut tail_start = std::mem::take(&mut ws.tail_start);
+        tail.clear();
+        tail_start.clear();
+        tail_start.push(0);
         if p.tail_time > 0.0 {
             for q in 1..=p.tail_checks {
                 let tau = p.tail_time * q as f64 / p.tail_checks as f64;
@@ -524,11 +576,33 @@ impl Occupancy {
             init,
             step,
             ends,
+            order,
+            low,
+            reach,
             edges,
             tail,
             tail_start,
-            taus: (1..=m).map(|j| dt * j as f64 / m as f64).collect(),
+            taus: {
+                let mut taus = std::mem::take(&mut ws.taus);
+                taus.clear();
+                taus.extend((1..=m).map(|j| dt * j as f64 / m as f64));
+                taus
+            },
         }
+    }
+
+    /// Hands the buffers back to `ws` for the next search.
+    fn recycle(self, ws: &mut Workspace) {
+        ws.init = self.init;
+        ws.step = self.step;
+        ws.ends = self.ends;
+        ws.order = self.order;
+        ws.low = self.low;
+        ws.reach = self.reach;
+        ws.edges = self.edges;
+        ws.tail = self.tail;
+        ws.tail_start = self.tail_start;
+        ws.taus = self.taus;
     }
 
     /// Summed penetration depth of front station `s` at speed `v` into `intervals`.
@@ -598,7 +672,17 @@ impl Occupancy {
         let mut cand = [0u32; MAX_CAND];
         let mut nc = 0;
         let (first, last) = (self.step[k], self.step[k + 1]);
-        for (i, e) in self.ends[first..last].iter().enumerate() {
+        // Only a span whose lowest base lies below `s_max + T·v_max + na` and whose highest
+        // upper edge lies above `s_min − pa` (each with room for rounding) can pass the test
+        // below: the first are a prefix of the step's spans by base, and walking that prefix
+        // down stops where the running maximum of the upper edges falls short.
+        let above = fmax(s + t * v, s1 + t * v1) + na + BOUND_SLACK + SCREEN_SLACK;
+        let below = fmin(s, s1) - pa - BOUND_SLACK - SCREEN_SLACK;
+        let mut j = first + self.low[first..last].partition_point(|&b| b <= above);
+        while j > first && self.reach[j - 1] >= below {
+            j -= 1;
+            let i = self.order[j];
+            let e = &self.ends[i as usize];
             // Into the span from behind: s − (base − T·v); from ahead: upper − s.
             let behind = fmax(s - e[0] + t * v, s1 - e[1] + t * v1) + na;
             let ahead = fmax(e[2] - s, e[3] - s1) + pa;
@@ -607,12 +691,16 @@ impl Occupancy {
                     nc = usize::MAX;
                     break;
                 }
-                cand[nc] = (first + i) as u32;
+                cand[nc] = i;
                 nc += 1;
             }
         }
         if nc == 0 {
             return (0.0, 0.0);
+        }
+        if nc != usize::MAX {
+            // In span order, so that the depths add up in the same order as over all spans.
+            cand[..nc].sort_unstable();
         }
         let m = self.m;
         let band = self.comfort_headway - self.headway;
@@ -725,9 +813,20 @@ struct Cells {
 }
 
 impl Cells {
-    fn new(v0: f64, v_des: f64, n: usize, dt: f64, ego: &XtEgo, p: &XtParams) -> Self {
+    /// The table, in the buffers of `ws` (their contents are replaced).
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        v0: f64,
+        v_des: f64,
+        n: usize,
+        dt: f64,
+        ego: &XtEgo,
+        p: &XtParams,
+        ws: &mut Workspace,
+    ) -> Self {
         let cap = v0.max(v_des);
-        let mut layout = Vec::with_capacity(n + 1);
+        let mut layout = std::mem::take(&mut ws.layout);
+        layout.clear();
         let mut size = 0usize;
         for k in 0..=n {
             let t = k as f64 * dt;
@@ -748,17 +847,27 @@ impl Cells {
             layout.push((sb0, ns, vb0, nv, size));
             size = size.saturating_add((ns as usize).saturating_mul(nv as usize));
         }
-        let dense = if size <= MAX_DENSE {
-            vec![EMPTY; size]
+        let mut dense = std::mem::take(&mut ws.dense);
+        dense.clear();
+        if size <= MAX_DENSE {
+            dense.resize(size, EMPTY);
         } else {
             layout.iter_mut().for_each(|l| (l.1, l.3) = (0, 0));
-            Vec::new()
-        };
+        }
+        let mut sparse = std::mem::take(&mut ws.sparse);
+        sparse.clear();
         Self {
             layout,
             dense,
-            sparse: HashMap::default(),
+            sparse,
         }
+    }
+
+    /// Hands the buffers back to `ws` for the next search.
+    fn recycle(self, ws: &mut Workspace) {
+        ws.layout = self.layout;
+        ws.dense = self.dense;
+        ws.sparse = self.sparse;
     }
 
     #[inline]
@@ -789,6 +898,34 @@ impl Cells {
             }
         }
     }
+}
+
+/// The buffers of one search, kept per thread between searches so that a search in steady
+/// state (same horizon, similar traffic) allocates nothing but its result.
+#[derive(Default)]
+struct Workspace {
+    per: Vec<(bool, f64, f64)>,
+    init: Vec<[f64; 2]>,
+    step: Vec<usize>,
+    ends: Vec<[f64; 4]>,
+    order: Vec<u32>,
+    low: Vec<f64>,
+    reach: Vec<f64>,
+    edges: Vec<[f64; 2]>,
+    tail: Vec<[f64; 2]>,
+    tail_start: Vec<usize>,
+    taus: Vec<f64>,
+    actions: Vec<f64>,
+    nodes: Vec<Node>,
+    heap: BinaryHeap<Open>,
+    layout: Vec<(i64, i64, i64, i64, usize)>,
+    dense: Vec<u32>,
+    sparse: HashMap<CellKey, u32, BuildHasherDefault<CellHasher>>,
+}
+
+thread_local! {
+    /// This thread's search buffers (taken for the length of a search, then put back).
+    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
 }
 
 /// `⌊x⌋` as an integer (`f64::floor` is a library call on the baseline target).
@@ -949,7 +1086,8 @@ pub fn search_lane(
     validate(
         s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p,
     )?;
-    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, ego, p);
+    let mut ws = WORKSPACE.take();
+    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, ego, p, &mut ws);
     let sr = Search {
         occ: &occ,
         ego,
@@ -959,9 +1097,12 @@ pub fn search_lane(
         v_des: desired,
         s0,
     };
-    let actions: Vec<f64> = (0..p.n_actions)
-        .map(|i| ego.a_min + (ego.a_max - ego.a_min) * i as f64 / (p.n_actions - 1) as f64)
-        .collect();
+    let mut actions = std::mem::take(&mut ws.actions);
+    actions.clear();
+    actions.extend(
+        (0..p.n_actions)
+            .map(|i| ego.a_min + (ego.a_max - ego.a_min) * i as f64 / (p.n_actions - 1) as f64),
+    );
 
     let pen0 = occ.initial_depth(s0, v0);
     let g0 = p.w_collision * pen0;
@@ -975,11 +1116,15 @@ pub fn search_lane(
         k: 0,
         parent: u32::MAX,
     };
-    let mut nodes = Vec::with_capacity(4096);
+    let mut nodes = std::mem::take(&mut ws.nodes);
+    nodes.clear();
+    nodes.reserve(4096);
     nodes.push(root);
-    let mut cells = Cells::new(v0, desired, n, dt, ego, p);
+    let mut cells = Cells::new(v0, desired, n, dt, ego, p, &mut ws);
     cells.set(sr.cell(0, s0, v0), 0);
-    let mut heap = BinaryHeap::with_capacity(1024);
+    let mut heap = std::mem::take(&mut ws.heap);
+    heap.clear();
+    heap.reserve(1024);
     let mut seq = 0u32;
     heap.push(Open {
         f: root.f,
@@ -1104,6 +1249,12 @@ pub fn search_lane(
         cur = node.parent;
     }
     let last = nodes[end as usize];
+    ws.actions = actions;
+    ws.nodes = nodes;
+    ws.heap = heap;
+    cells.recycle(&mut ws);
+    occ.recycle(&mut ws);
+    WORKSPACE.set(ws);
     Ok(XtProfile {
         s,
         v,
