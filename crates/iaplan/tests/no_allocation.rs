@@ -15,8 +15,8 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
 /// Allocations per steady planning cycle as measured (see
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 71;
-const DENSE_MEASURED: usize = 229;
+const S1_MEASURED: usize = 64;
+const DENSE_MEASURED: usize = 207;
 
 struct Counting;
 
@@ -150,13 +150,14 @@ fn plan_allocations(
 }
 
 /// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars. The
-/// goal is none at all; what still allocates per cycle is the answer itself (`Plan`: states,
-/// inputs, `v_pre`, the scored lanes with their profiles, the checked predictions), the
-/// copies of the predictions (the capped spreads, the obstacles searched, the followers at
-/// the plan's speed), the X–T profiles, the NLP's own tables (`IaProblem::new`) and the
-/// warm start. The X–T search's working memory (node list, open list, cell table, occupied
-/// intervals) is kept per thread and no longer allocates. This test holds the count where it
-/// was measured, so that a new allocation in the loop is seen.
+/// goal is none at all. What still allocates per cycle (20 cars, 207): the planner's copies of
+/// the predictions (the capped spreads, the obstacles searched, the followers at the plan's
+/// speed for the check: two vectors per car each), the answer itself (`Plan`: states,
+/// inputs, `v_pre`, the scored lanes with their X–T profiles, the checked predictions), the
+/// remembered plan and warm start, and the NLP's own tables (`IaProblem::new`: its row list
+/// grows by doubling). The X–T search's working memory and the formulation's circle
+/// coverings no longer allocate. This test holds the count where it was measured, so that a
+/// new allocation in the loop is seen.
 #[test]
 fn a_steady_planning_cycle_allocates_no_more_than_measured() {
     let params = VehicleParams::default();

@@ -28,13 +28,24 @@
 /// Offsets (from the rectangle centre, along the heading) and common radius of an
 /// `m`-circle covering of an `length × width` rectangle.
 pub fn circle_covering(length: f64, width: f64, m: usize) -> (Vec<f64>, f64) {
-    let m = m.max(1);
+    let (offsets, count, radius) = covering_of(length, width, m);
+    (offsets[..count].to_vec(), radius)
+}
+
+/// The most circles [`covering_of`] places (the formulation allows 1 to 8).
+pub(crate) const MAX_CIRCLES: usize = 8;
+
+/// [`circle_covering`] without allocating: the offsets in the first `count` entries, the
+/// count (`m` within `1..=MAX_CIRCLES`) and the radius.
+pub(crate) fn covering_of(length: f64, width: f64, m: usize) -> ([f64; MAX_CIRCLES], usize, f64) {
+    let m = m.clamp(1, MAX_CIRCLES);
     let seg = length / m as f64;
-    let offsets = (0..m)
-        .map(|j| (j as f64 + 0.5) * seg - 0.5 * length)
-        .collect();
+    let mut offsets = [0.0; MAX_CIRCLES];
+    for (j, o) in offsets[..m].iter_mut().enumerate() {
+        *o = (j as f64 + 0.5) * seg - 0.5 * length;
+    }
     let radius = ((0.5 * seg).powi(2) + (0.5 * width).powi(2)).sqrt();
-    (offsets, radius)
+    (offsets, m, radius)
 }
 
 /// `Φ⁻¹(p)`, the standard normal quantile, for `p ∈ (0, 1)` (P. J. Acklam's rational

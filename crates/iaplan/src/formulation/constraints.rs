@@ -12,7 +12,7 @@
 //! All rows are soft (exact L1 penalty). Stage 0 has only the jerk row: the others depend on
 //! the fixed initial state alone.
 
-use super::collision::{circle_covering, ellipse_metric, normal_quantile, separation};
+use super::collision::{covering_of, ellipse_metric, normal_quantile, separation};
 use super::{CollisionMode, IaProblem, PlanRequest, A_PREV, NU, NX};
 use crate::vehicle::{self, ACCEL, THETA, X, Y};
 
@@ -84,14 +84,15 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
     let r_e = p.ego_radius;
     let max_off = p.ego_offsets.iter().fold(0.0f64, |m, o| m.max(o.abs()));
     let (x0, vx0) = (req.x0[vehicle::X], req.x0[vehicle::VX]);
-    let coverings: Vec<(Vec<f64>, f64)> = req
+    let coverings: Vec<_> = req
         .obstacles
         .iter()
-        .map(|o| circle_covering(o.length, o.width, s.obstacle_circles))
+        .map(|o| covering_of(o.length, o.width, s.obstacle_circles))
         .collect();
     let mut in_reach = vec![false; req.obstacles.len()];
     p.rows.clear();
     p.row_off.clear();
+    p.row_off.reserve(n + 2);
     let soft_row = |kind, lo, hi, soft| RowSpec { kind, lo, hi, soft };
     for k in 0..=n {
         p.row_off.push(p.rows.len());
@@ -133,7 +134,8 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
             CollisionMode::Swept => 0..=n,
         };
         for (oi, o) in req.obstacles.iter().enumerate() {
-            let (ref offs, r_o) = coverings[oi];
+            let (ref offs, count, r_o) = coverings[oi];
+            let offs = &offs[..count];
             let d = r_e + r_o + s.margin;
             for m in steps.clone() {
                 let [px, py, th] = o.poses[m];

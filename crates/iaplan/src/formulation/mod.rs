@@ -379,11 +379,11 @@ impl IaProblem {
         let disc = (0..n)
             .map(|k| Discretisation::for_speed(params, vx_low[k + 1], dt))
             .collect();
-        let (rect_offsets, ego_radius) =
-            collision::circle_covering(params.length, params.width, settings.ego_circles);
+        let (rect_offsets, count, ego_radius) =
+            collision::covering_of(params.length, params.width, settings.ego_circles);
         // Rectangle centre relative to the CG: midway between the axles (equal overhangs).
         let centre = 0.5 * (params.l1 - params.l2);
-        let ego_offsets: Vec<f64> = rect_offsets.iter().map(|o| o + centre).collect();
+        let ego_offsets: Vec<f64> = rect_offsets[..count].iter().map(|o| o + centre).collect();
         let mut p = Self {
             params: *params,
             settings: settings.clone(),
