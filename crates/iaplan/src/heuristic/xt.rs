@@ -705,6 +705,29 @@ impl Occupancy {
         let m = self.m;
         let band = self.comfort_headway - self.headway;
         let (mut pen, mut soft) = (0.0, 0.0);
+        if nc == 1 {
+            // The common case, one span: the loop below with its sums over one term, without
+            // the indirection.
+            let i = cand[0] as usize;
+            for (&tau, e) in self.taus.iter().zip(&self.edges[i * m..(i + 1) * m]) {
+                let sj = s + v * tau + 0.5 * a * tau * tau;
+                let vj = v + a * tau;
+                let w = fmax(band * vj, 1.0);
+                let (mut d, mut c) = (0.0, 0.0);
+                let lo = e[0] - self.headway * vj;
+                if sj > lo && sj < e[1] {
+                    d += fmin(sj - lo, e[1] - sj);
+                }
+                let lo_c = e[0] - self.comfort_headway * vj;
+                if sj > lo_c && sj < e[1] {
+                    let d = fmin(sj - lo_c, w);
+                    c += d * d / w;
+                }
+                pen += d;
+                soft += c;
+            }
+            return (pen, soft);
+        }
         // `taus` holds `Δt·j/m` for the search's Δt, the `dt` passed here.
         for (j, &tau) in (1..=m).zip(&self.taus) {
             let sj = s + v * tau + 0.5 * a * tau * tau;
