@@ -340,6 +340,7 @@ impl FallbackChoice {
             check: self.check,
             predictions: self.predictions,
             timings,
+            deadline: None,
         }
     }
 }
