@@ -17,7 +17,8 @@
 //! considers each neighbouring lane; it changes when its own acceleration gain plus
 //! `politeness` times the change for its old and new followers exceeds `threshold`, its own
 //! gain is positive (a car does not leave its lane only to make room), and the new follower
-//! would not have to brake harder than `safe_decel`. The change is a lateral move
+//! would not have to brake harder than `safe_decel` (the ego too, when it would be the new
+//! follower: judged as an IDM driver holding its speed). The change is a lateral move
 //! at constant lateral speed over [`LANE_CHANGE_S`] seconds.
 
 use super::scenario::{Behaviour, Scenario, TrafficSpec};
@@ -275,6 +276,30 @@ impl Traffic {
                 if !safe {
                     continue;
                 }
+                // The ego, when it is the nearest body behind in the new lane, is the new
+                // follower: the change must not make it brake harder than `safe_decel` either,
+                // judged as a driver holding its speed (IDM with v0 = its speed).
+                let (lo, hi) = ego.rect.y_extent();
+                if ego.rect.cx < c.x && in_lane(lo, hi, self.road.lanes[lane]) {
+                    let gap = (c.x - hl) - (ego.rect.cx + 0.5 * ego.rect.length);
+                    let nearest = self
+                        .behind(lane, c.x, hl, Some(i))
+                        .is_none_or(|(g, _)| gap < g);
+                    if nearest {
+                        if gap < 0.0 {
+                            continue;
+                        }
+                        let with = self
+                            .spec
+                            .idm
+                            .accel(ego.speed, ego.speed, Some((gap, c.speed)))
+                            .max(-MAX_DECEL);
+                        if with < -mp.safe_decel {
+                            continue;
+                        }
+                        d_new = with;
+                    }
+                }
                 // The old follower gains our leader.
                 let mut d_old = 0.0;
                 if let Some((gap, j)) = self.behind(c.lane, c.x, hl, Some(i)) {
@@ -417,5 +442,32 @@ mod tests {
             tr.step(i as f64 * 0.1, 0.1, &far_ego());
         }
         assert_eq!(tr.cars[0].lane, 0);
+    }
+
+    #[test]
+    fn mobil_does_not_cut_in_front_of_a_close_faster_ego() {
+        // Car 1 (30 m/s) behind a 20 m/s leader wants the left lane; the ego drives there
+        // 15 m behind it at 32 m/s: changing would make the ego brake far harder than 2 m/s².
+        let mut s = Scenario::s1();
+        s.road.length = 1e5;
+        s.vehicles = vec![spec(1, 0.0, 2.0, 30.0), spec(2, 40.0, 2.0, 20.0)];
+        s.traffic.mobil = true;
+        let ego_at = |cx: f64| EgoBody {
+            rect: Rect {
+                cx,
+                cy: 6.0,
+                heading: 0.0,
+                length: 4.8,
+                width: 1.875,
+            },
+            speed: 32.0,
+        };
+        let mut tr = Traffic::new(&s);
+        tr.step(0.0, 0.1, &ego_at(-20.0));
+        assert_eq!(tr.cars[0].lane, 0, "it stays in front of the ego's lane");
+        // With the ego far behind, the same change is taken.
+        let mut tr = Traffic::new(&s);
+        tr.step(0.0, 0.1, &ego_at(-400.0));
+        assert_eq!(tr.cars[0].lane, 1);
     }
 }
