@@ -135,7 +135,13 @@ fn independent_check(c: &Cycle, fs: &FormulationSettings, t: &Trajectory) -> Che
     for k in 0..n {
         let xk: vehicle::State = t.xk(k)[..vehicle::NX].try_into().unwrap();
         let uk: vehicle::Input = t.uk(k).try_into().unwrap();
-        let next = vehicle::step(&p, &problem.discretisation_at(k, xk[vehicle::VX]), &xk, &uk);
+        // the acceleration ramps from the 8th state to the input (`continuous_accel`)
+        let d = problem.discretisation_at(k, xk[vehicle::VX]);
+        let next = if fs.continuous_accel {
+            vehicle::step_ramp(&p, &d, &xk, &uk, t.xk(k)[A_PREV])
+        } else {
+            vehicle::step(&p, &d, &xk, &uk)
+        };
         let x1 = t.xk(k + 1);
         for i in 0..vehicle::NX {
             ck.dynamics = ck.dynamics.max((next[i] - x1[i]).abs());

@@ -10,7 +10,9 @@ use iaplan::scene::scenarios::s1;
 use iaplan::service::predict;
 use iaplan::sim::plant::{Plant, PlantSettings, TyreModel};
 use iaplan::tracking::{path, Reference, Tracker, TrackerSettings};
-use iaplan::vehicle::{integrate_fine, Input, State, VehicleParams, GAMMA, NX, THETA, VX, X, Y};
+use iaplan::vehicle::{
+    integrate_fine, AccelProfile, Input, State, VehicleParams, GAMMA, NX, THETA, VX, X, Y,
+};
 use std::time::Instant;
 
 const CONTROL_DT: f64 = 0.01;
@@ -34,7 +36,9 @@ fn s1_plan(p: &VehicleParams) -> Plan {
 }
 
 /// The plan as the car would drive it with the plan's own model: states every
-/// `dt / FINE_PER_INTERVAL`, from each knot with that interval's held input.
+/// `dt / FINE_PER_INTERVAL`, from each knot with that interval's input (the acceleration
+/// held, or, when the plan's ramps, its value at the middle of each fine step). `inputs`
+/// holds the acceleration at each fine state.
 struct Truth {
     t0: f64,
     h: f64,
@@ -49,14 +53,23 @@ impl Truth {
         let mut inputs = Vec::new();
         for (k, u) in plan.inputs.iter().enumerate() {
             let mut s = plan.states[k];
-            for _ in 0..FINE_PER_INTERVAL {
+            for j in 0..FINE_PER_INTERVAL {
+                let t = k as f64 * plan.dt + j as f64 * h;
                 states.push(s);
-                inputs.push(*u);
-                s = integrate_fine(p, &s, u, h, 1e-3);
+                inputs.push([u[GAMMA], plan.accel.at_time(&plan.inputs, plan.dt, t)]);
+                let mid = [
+                    u[GAMMA],
+                    plan.accel.at_time(&plan.inputs, plan.dt, t + 0.5 * h),
+                ];
+                s = integrate_fine(p, &s, &mid, h, 1e-3);
             }
         }
+        let n = plan.inputs.len();
         states.push(*plan.states.last().unwrap());
-        inputs.push(*plan.inputs.last().unwrap());
+        inputs.push([
+            plan.inputs[n - 1][GAMMA],
+            plan.accel.at_knot(&plan.inputs, n),
+        ]);
         Self {
             t0: plan.t,
             h,
@@ -149,6 +162,8 @@ fn run(
     let mut out = Run::default();
     let (mut rs, mut ri) = (plan.states.clone(), plan.inputs.clone());
     let mut r_t0 = plan.t;
+    let mut r_accel = plan.accel;
+    let mut r_dt = plan.dt;
     let mut spent = 0.0;
     for k in 0..=steps {
         let t = plan.t + k as f64 * CONTROL_DT;
@@ -166,24 +181,35 @@ fn run(
         }
         // (Replanned references keep at least one whole interval inside the plan's horizon.)
         if refs == Refs::Replaced && k % 10 == 0 && k > 0 && t + plan.dt <= t_end + 1e-9 {
-            // A newer plan that agrees with the old one: the same trajectory from now on.
+            // A newer plan that agrees with the old one: the same trajectory from now on, on
+            // knots 0.1 s apart, which include the old ones (so the acceleration's steps, or
+            // a ramping acceleration's kinks, stay where they were).
             r_t0 = t;
+            r_dt = plan.dt / 5.0;
             rs.clear();
             ri.clear();
             let mut j = 0;
-            while r_t0 + j as f64 * plan.dt <= t_end + 1e-9 {
-                let (s, u) = truth.at(r_t0 + j as f64 * plan.dt);
+            while r_t0 + j as f64 * r_dt <= t_end + 1e-9 {
+                let (s, u) = truth.at(r_t0 + j as f64 * r_dt);
                 rs.push(s);
                 ri.push(u);
                 j += 1;
+            }
+            if let AccelProfile::Ramp { .. } = plan.accel {
+                // Each knot's acceleration ends the interval before it.
+                r_accel = AccelProfile::Ramp { start: ri[0][1] };
+                for j in 0..ri.len() - 1 {
+                    ri[j][1] = ri[j + 1][1];
+                }
             }
             ri.truncate(rs.len() - 1);
         }
         let r = Reference {
             t0: r_t0,
-            dt: plan.dt,
+            dt: r_dt,
             states: &rs,
             inputs: &ri,
+            accel: r_accel,
         };
         let start = Instant::now();
         let u = tracker.command(t, &x, &r);
@@ -214,6 +240,7 @@ fn interpolated_reference_matches_the_plan_trajectory() {
         dt: plan.dt,
         states: &plan.states,
         inputs: &plan.inputs,
+        accel: plan.accel,
     };
     let mut worst: f64 = 0.0;
     let mut worst_v: f64 = 0.0;
@@ -338,6 +365,7 @@ fn reset_and_bad_settings() {
             dt: 0.5,
             states: &[],
             inputs: &[],
+            accel: AccelProfile::Held,
         },
     );
     assert_eq!(u, [0.0, p.a_min]);
@@ -352,6 +380,7 @@ fn reset_and_bad_settings() {
         dt: 0.5,
         states: &states,
         inputs: &inputs,
+        accel: AccelProfile::Held,
     };
     let first = tr.command(0.0, &x, &r);
     assert!(first[1] > 0.0 && first[1] < p.a_max, "{first:?}");

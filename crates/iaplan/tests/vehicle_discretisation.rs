@@ -189,9 +189,19 @@ fn nlp_map_with_substeps_from_each_interval_start_matches_fine_reference_within_
             assert!(used <= bound, "vx0 {vx0}, k {k}: {used} > {bound}");
             fewer |= used < bound;
             let mut next = [0.0; NNX];
+            // The NLP's acceleration ramps from the previous input's (`a_prev` = 0 first)
+            // to this one's (`FormulationSettings::continuous_accel`); so does the
+            // reference, held at its midpoint value over each of 200 pieces.
+            let a_start = xd[iaplan::formulation::A_PREV];
             problem.dynamics(k, &xd, u, &mut next, None);
             xd = next;
-            xr = integrate_fine(&p, &xr, u, DT, H_REF);
+            assert!(fs.continuous_accel);
+            const PIECES: usize = 200;
+            for q in 0..PIECES {
+                let w = (q as f64 + 0.5) / PIECES as f64;
+                let um = [u[0], a_start + (u[1] - a_start) * w];
+                xr = integrate_fine(&p, &xr, &um, DT / PIECES as f64, H_REF);
+            }
             worst = worst.max((xd[X] - xr[X]).hypot(xd[Y] - xr[Y]));
         }
         assert!(worst < 0.01, "vx0 {vx0}: max position error {worst} m");

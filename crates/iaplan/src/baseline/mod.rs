@@ -505,6 +505,7 @@ impl BaselinePlanner {
                     dt,
                     states,
                     inputs,
+                    accel: vehicle::AccelProfile::Held,
                     target_lane,
                     v_pre,
                     lanes,

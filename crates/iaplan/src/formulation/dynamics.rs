@@ -1,5 +1,7 @@
 //! Dynamics of the NLP: the vehicle's discrete map (paper Eq. 4–6, corrected, see
 //! [`crate::vehicle`]) on the first seven state entries, and `a_prev⁺ = a` on the eighth.
+//! With [`super::FormulationSettings::continuous_accel`] the acceleration ramps over the step
+//! from the eighth entry to the input ([`vehicle::step_ramp`]), so the map also depends on it.
 
 use super::{IaProblem, A_PREV, NU, NX};
 use crate::vehicle::{self, ACCEL, NX as VNX};
@@ -17,13 +19,23 @@ pub(super) fn step(
     xv.copy_from_slice(&x[..VNX]);
     let uv = [u[0], u[1]];
     let d = &p.discretisation_at(k, x[vehicle::VX]);
+    let ramp = p.settings.continuous_accel;
     match jac {
         None => {
-            let next = vehicle::step(&p.params, d, &xv, &uv);
+            let next = if ramp {
+                vehicle::step_ramp(&p.params, d, &xv, &uv, x[A_PREV])
+            } else {
+                vehicle::step(&p.params, d, &xv, &uv)
+            };
             f[..VNX].copy_from_slice(&next);
         }
         Some(j) => {
-            let (next, jv) = vehicle::step_jacobian(&p.params, d, &xv, &uv);
+            let (next, jv, j_start) = if ramp {
+                vehicle::step_jacobian_ramp(&p.params, d, &xv, &uv, x[A_PREV])
+            } else {
+                let (s, jv) = vehicle::step_jacobian(&p.params, d, &xv, &uv);
+                (s, jv, [0.0; VNX])
+            };
             f[..VNX].copy_from_slice(&next);
             j.fill(0.0);
             let nz = NX + NU;
@@ -31,6 +43,7 @@ pub(super) fn step(
                 // vehicle columns: 7 states then 2 inputs; ours: 8 states then 2 inputs
                 j[i * nz..i * nz + VNX].copy_from_slice(&row[..VNX]);
                 j[i * nz + NX..i * nz + NX + NU].copy_from_slice(&row[VNX..]);
+                j[i * nz + A_PREV] = j_start[i];
             }
             j[A_PREV * nz + NX + ACCEL] = 1.0;
         }

@@ -190,6 +190,14 @@ pub struct FormulationSettings {
     /// faster leaves a conflict the next cycles may no longer resolve comfortably. Always
     /// feasible: the reference is reachable within the acceleration bounds. Default true.
     pub terminal_speed_cap: bool,
+    /// The acceleration ramps linearly over each step from the previous step's value (the
+    /// state's `a_prev`; at the first step the acceleration being driven) to the step's input
+    /// (first-order hold, [`crate::vehicle::AccelProfile::Ramp`]), instead of being held over
+    /// the step (the paper's zero-order hold). The planned acceleration is then continuous,
+    /// also from one cycle's plan to the next, and its jerk is the jerk row's `Δa/Δt`, so the
+    /// car drives without the acceleration steps that replanning at 10 Hz would otherwise
+    /// turn into jerk spikes. Default true.
+    pub continuous_accel: bool,
 }
 
 impl Default for FormulationSettings {
@@ -207,6 +215,7 @@ impl Default for FormulationSettings {
             jerk_max: 4.0,
             filter_unreachable: true,
             terminal_speed_cap: true,
+            continuous_accel: true,
         }
     }
 }

@@ -327,6 +327,7 @@ impl FallbackChoice {
             dt,
             states: self.states,
             inputs: self.inputs,
+            accel: vehicle::AccelProfile::Held,
             target_lane,
             v_pre,
             lanes,

@@ -8,7 +8,7 @@
 //! score = J_xt                                   (progress, speed, comfort, collision depth)
 //!       + lane_change_cost · |lane − current|    (each lane change is a manoeuvre)
 //!       + route_cost · |lane − route|            (the route's demand, when it has one)
-//!       + risk_cost · [profile not safe]
+//!       + risk_cost · [profile not safe, or the merge not courteous]
 //! ```
 //!
 //! A profile is *safe* when its total penetration into the occupied regions is at most
@@ -18,6 +18,14 @@
 //!
 //! `J_xt` is the search's own cost ([`XtProfile::cost`]), comparable between lanes because
 //! every lane is searched with the same parameters from the same ego state.
+//!
+//! A merge is *courteous* when the nearest car behind the ego in the other lane could follow
+//! the ego braking at most [`LaneChoiceSettings::merge_follower_brake`]: MOBIL's safety
+//! criterion, with that car as an IDM driver ([`LaneChoiceSettings::follower_idm`]) holding
+//! its speed behind the ego, at the scene's start. The X–T search alone keeps only a fixed gap
+//! ahead of such a car and takes it at its predicted speed, so it would accept cutting in a few
+//! metres ahead of a car that must then brake hard. A lane whose merge is not courteous is not
+//! safe.
 //!
 //! A lane other than the current one is searched with the current lane's obstacles projected
 //! into it for the first [`LaneChoiceSettings::merge_window_s`] seconds: while the ego moves
@@ -36,7 +44,8 @@
 
 use crate::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
 use crate::predict::ObstaclePrediction;
-use crate::scene::Road;
+use crate::scene::idm::IdmParams;
+use crate::scene::{Lane, Road};
 
 /// How lanes are scored and how long a choice is held.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,6 +68,13 @@ pub struct LaneChoiceSettings {
     /// How long the current lane's obstacles also count in a neighbouring lane's search
     /// \[s\]. Default 4 (a lane change takes 3–5 s).
     pub merge_window_s: f64,
+    /// A merge is courteous when the nearest car behind in the other lane needs to brake at
+    /// most this much to follow the ego \[m/s²\] (see the module doc). Default 2 (MOBIL's
+    /// usual safe deceleration); infinity accepts every merge the X–T search accepts.
+    pub merge_follower_brake: f64,
+    /// How the planner expects a car behind to follow: IDM. Default [`IdmParams::default`]
+    /// (time gap 1.5 s, jam distance 2 m, a = 1 m/s², b = 2 m/s²).
+    pub follower_idm: IdmParams,
 }
 
 impl Default for LaneChoiceSettings {
@@ -71,6 +87,8 @@ impl Default for LaneChoiceSettings {
             switch_cost: 100.0,
             min_hold_s: 3.0,
             merge_window_s: 4.0,
+            merge_follower_brake: 2.0,
+            follower_idm: IdmParams::default(),
         }
     }
 }
@@ -151,7 +169,10 @@ pub(crate) fn evaluate_lanes(
         if let Some(r) = route_lane {
             score += s.route_cost * lane.abs_diff(r) as f64;
         }
-        let safe = profile.violation <= s.violation_tolerance;
+        let courteous = lane == current
+            || merge_follower_brake(l, ego, xt_ego.length, obstacles, dt, &s.follower_idm)
+                <= s.merge_follower_brake;
+        let safe = profile.violation <= s.violation_tolerance && courteous;
         if !safe {
             score += s.risk_cost;
         }
@@ -163,6 +184,45 @@ pub(crate) fn evaluate_lanes(
         });
     }
     Ok(out)
+}
+
+/// The deceleration \[m/s²\] that the nearest car behind the ego (`ego_length` long, its
+/// front at `ego.s0`) with its centre in `lane` at `t = 0` needs to follow the ego: IDM
+/// (`idm`) with the ego as its leader, its desired speed its own (so only the interaction
+/// term brakes it), its speed from its prediction's first step of `dt`. 0 without such a car;
+/// a car already level with the ego (no gap) needs the most the model gives.
+pub(crate) fn merge_follower_brake(
+    lane: Lane,
+    ego: EgoStation,
+    ego_length: f64,
+    obstacles: &[ObstaclePrediction],
+    dt: f64,
+    idm: &IdmParams,
+) -> f64 {
+    let rear = ego.s0 - ego_length;
+    let centre = ego.s0 - 0.5 * ego_length;
+    let mut nearest: Option<(f64, f64)> = None;
+    for o in obstacles {
+        let [x, y, _] = o.poses[0];
+        if (y - lane.center).abs() >= 0.5 * lane.width || x >= centre {
+            continue;
+        }
+        let gap = rear - (x + 0.5 * o.length);
+        let v = match o.poses.get(1) {
+            Some(q) if dt > 0.0 => (q[0] - x) / dt,
+            _ => 0.0,
+        };
+        if nearest.is_none_or(|b| gap < b.0) {
+            nearest = Some((gap, v));
+        }
+    }
+    match nearest {
+        None => 0.0,
+        Some((gap, v)) => {
+            let v = v.max(0.0);
+            (-idm.accel(v, v, Some((gap.max(0.0), ego.v0)))).max(0.0)
+        }
+    }
 }
 
 /// The lane held between cycles.
@@ -243,6 +303,46 @@ mod tests {
             score,
             safe: free,
         }
+    }
+
+    fn car(x: f64, y: f64, v: f64) -> ObstaclePrediction {
+        ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: (0..=2).map(|k| [x + v * 0.5 * k as f64, y, 0.0]).collect(),
+            cov: vec![[0.0, 0.0, 0.0]; 3],
+        }
+    }
+
+    #[test]
+    fn merge_follower_brake_is_idm_behind_the_ego() {
+        let idm = IdmParams::default();
+        let lane = Lane {
+            center: 6.0,
+            width: 4.0,
+        };
+        let ego = EgoStation {
+            s0: 100.0,
+            v0: 28.0,
+            a0: 0.0,
+            y: 2.0,
+        };
+        // A car 20 m behind the ego's rear (rear at 95.2, its front at 75.2) at 26 m/s:
+        // s* = 2 + 26·1.5 + 26·(26 − 28)/(2·√2) = 22.615, braking (s*/20)² = 1.2786.
+        let o = [car(72.8, 6.0, 26.0)];
+        let b = merge_follower_brake(lane, ego, 4.8, &o, 0.5, &idm);
+        let s_star: f64 = 2.0 + 26.0 * 1.5 + 26.0 * (26.0 - 28.0) / (2.0 * 2f64.sqrt());
+        assert!((b - (s_star / 20.0).powi(2)).abs() < 1e-9, "{b}");
+        // Closer, it needs far more; the nearest car counts; cars ahead or in other lanes not.
+        let o = [
+            car(72.8, 6.0, 26.0),
+            car(87.8, 6.0, 26.0),
+            car(150.0, 6.0, 10.0),
+        ];
+        assert!(merge_follower_brake(lane, ego, 4.8, &o, 0.5, &idm) > 8.0);
+        let o = [car(87.8, 2.0, 26.0), car(150.0, 6.0, 10.0)];
+        assert_eq!(merge_follower_brake(lane, ego, 4.8, &o, 0.5, &idm), 0.0);
     }
 
     #[test]

@@ -89,6 +89,11 @@ pub struct PlannerSettings {
     /// is far from the solution, and no earlier cycle has refined it.
     pub cold_solver: SqpSettings,
     /// The X–T search. Its acceleration limits and ego length are taken from the vehicle.
+    /// Default [`XtParams::default`] without the comfort band (`w_comfort = 0`): the plan's
+    /// continuous acceleration ([`FormulationSettings::continuous_accel`]) settles behind a
+    /// slower leader without it (S1 in closed loop: 26.1 m/s at 10 s, 24.9 m/s at 20 s behind
+    /// the 25 m/s car), and the band's 2.5 s gap cost about 2 s of travel over E2 (20 seeds:
+    /// 109.6 s with it, 107.6 s without; `iaplan e2 --seeds 0..20`).
     pub xt: XtParams,
     /// Lane scoring and hysteresis.
     pub lanes: LaneChoiceSettings,
@@ -134,7 +139,10 @@ impl Default for PlannerSettings {
                 max_iter: 10,
                 ..planner_settings()
             },
-            xt: XtParams::default(),
+            xt: XtParams {
+                w_comfort: 0.0,
+                ..XtParams::default()
+            },
             lanes: LaneChoiceSettings::default(),
             fallback: FallbackSettings::default(),
             limit_tolerance: 0.05,
@@ -252,8 +260,11 @@ pub struct Plan {
     pub dt: f64,
     /// CG states at `t + k·Δt`, `k = 0..=n`.
     pub states: Vec<State>,
-    /// Inputs held over `[t + k·Δt, t + (k+1)·Δt)`, `k = 0..n`.
+    /// Inputs over `[t + k·Δt, t + (k+1)·Δt)`, `k = 0..n`: the steering rate is held; the
+    /// acceleration is held or ramps to the input's value as [`Plan::accel`] says.
     pub inputs: Vec<Input>,
+    /// How the acceleration varies within each interval.
+    pub accel: vehicle::AccelProfile,
     /// Target lane handed to the NLP (index from the right).
     pub target_lane: usize,
     /// The reference speeds `v_pre` of the target lane.
@@ -281,9 +292,15 @@ impl Plan {
         self.states.iter().map(|x| x[vehicle::VX]).collect()
     }
 
-    /// Planned acceleration per interval \[m/s²\].
+    /// Planned acceleration per interval \[m/s²\]: held over it, or reached at its end when
+    /// it ramps ([`Plan::accel`]).
     pub fn accelerations(&self) -> Vec<f64> {
         self.inputs.iter().map(|u| u[vehicle::ACCEL]).collect()
+    }
+
+    /// Planned acceleration at time `t` (absolute, like [`Plan::t`]) \[m/s²\].
+    pub fn accel_at(&self, t: f64) -> f64 {
+        self.accel.at_time(&self.inputs, self.dt, t - self.t)
     }
 }
 
@@ -423,6 +440,19 @@ impl PlannerSettings {
                 ("lanes.switch_cost", self.lanes.switch_cost),
                 ("lanes.merge_window_s", self.lanes.merge_window_s),
             ],
+        )?;
+        let b = self.lanes.merge_follower_brake;
+        if b.is_nan() || b < 0.0 {
+            return Err(invalid(
+                "lanes.merge_follower_brake",
+                b,
+                "must be non-negative (infinity accepts every merge)",
+            ));
+        }
+        check_fields(
+            "lanes.follower_idm.",
+            Allowed::Positive,
+            &self.lanes.follower_idm.fields(),
         )
     }
 }
@@ -740,11 +770,19 @@ impl Planner {
                 };
                 timings.check_ms = ms(t3);
                 timings.total_ms = ms(start);
+                let accel = if self.settings.formulation.continuous_accel {
+                    vehicle::AccelProfile::Ramp {
+                        start: traj.xk(0)[A_PREV],
+                    }
+                } else {
+                    vehicle::AccelProfile::Held
+                };
                 let plan = Plan {
                     t: sc.t,
                     dt,
                     states,
                     inputs,
+                    accel,
                     target_lane,
                     v_pre,
                     lanes: options,

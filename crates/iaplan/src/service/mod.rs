@@ -7,7 +7,11 @@
 //! lanes listed from the right; `x`, `y` are rectangle centres for every vehicle, the ego
 //! included (the planner converts to its centre of gravity); trajectory times are relative to
 //! the request's `t`; `speed` is the speed along the body axis (`vx`), `accel` the planned
-//! acceleration held from that point, `steer` the front steering angle.
+//! acceleration held from that point, `steer` the front steering angle. A response with
+//! `"accel_continuous": true` (the IA planner's plans by default, see
+//! [`crate::formulation::FormulationSettings::continuous_accel`]) has a continuous
+//! acceleration instead: `accel` is its value at the point, and it changes linearly between
+//! points, so a client that interpolates drives what was planned.
 //!
 //! Fields beyond the minimum of SPEC §10 are allowed in both directions. A request field the
 //! service does not know is ignored and named in the response's `warnings`. The response adds
@@ -206,6 +210,10 @@ pub struct Response {
     /// [`MAX_VEHICLES_PER_LANE`] per lane, nearest first).
     #[serde(default)]
     pub vehicles_considered: usize,
+    /// The acceleration is continuous, linear between the points, and `accel` its value at
+    /// each point (otherwise it is held from each point). Absent = false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub accel_continuous: bool,
 }
 
 /// The most vehicles per lane a request's plan considers: the nearest to the ego along the
@@ -498,14 +506,21 @@ impl Response {
             .enumerate()
             .map(|(k, x)| {
                 let (s, c) = x[vehicle::THETA].sin_cos();
-                let u = plan.inputs.get(k).or(plan.inputs.last());
+                let accel = match plan.accel {
+                    vehicle::AccelProfile::Held => plan
+                        .inputs
+                        .get(k)
+                        .or(plan.inputs.last())
+                        .map_or(0.0, |u| u[vehicle::ACCEL]),
+                    ramp => ramp.at_knot(&plan.inputs, k),
+                };
                 TrajectoryPoint {
                     t: k as f64 * plan.dt,
                     x: x[vehicle::X] + off * c,
                     y: x[vehicle::Y] + off * s,
                     heading: x[vehicle::THETA],
                     speed: x[vehicle::VX],
-                    accel: u.map_or(0.0, |u| u[vehicle::ACCEL]),
+                    accel,
                     steer: x[vehicle::DELTA],
                 }
             })
@@ -543,6 +558,7 @@ impl Response {
                 .collect(),
             warnings,
             vehicles_considered: plan.predictions.len(),
+            accel_continuous: matches!(plan.accel, vehicle::AccelProfile::Ramp { .. }),
         }
     }
 }

@@ -295,15 +295,14 @@ pub fn run_with(
             dt: current.dt,
             states: &current.states,
             inputs: &current.inputs,
+            accel: current.accel,
         };
         led.clear();
         crate::sim::courtesy::ego_followers(&road, &traffic.cars, &rect, &mut led);
         for j in 0..substeps {
             let tc = t + j as f64 * h;
-            if let Some(last) = current.inputs.len().checked_sub(1) {
-                let k =
-                    (((tc - current.t) / current.dt + 1e-9).floor().max(0.0) as usize).min(last);
-                metrics.planned(current.inputs[k][vehicle::ACCEL], h);
+            if !current.inputs.is_empty() {
+                metrics.planned(current.accel_at(tc), h);
             }
             let u = tracker.command(tc, &x, &reference);
             x = plant.step(&x, &u, h);

@@ -900,9 +900,22 @@ pub fn run_episode(
                 plan.status == crate::planner::PlanStatus::Fallback,
                 failed,
             );
-            let u = plan.inputs[0];
             let disc = vehicle::Discretisation::for_speed(&p, xs[vehicle::VX], STEP_S);
-            let xn = vehicle::step(&p, &disc, &xs, &u);
+            // The plan's first STEP_S: its acceleration held, or ramping from the plan's
+            // start towards its first input (then the next request starts where this ends).
+            let (xn, u) = match plan.accel.ramp_start(&plan.inputs, 0) {
+                None => (
+                    vehicle::step(&p, &disc, &xs, &plan.inputs[0]),
+                    plan.inputs[0],
+                ),
+                Some(a0) => {
+                    let u = [
+                        plan.inputs[0][vehicle::GAMMA],
+                        plan.accel_at(plan.t + STEP_S),
+                    ];
+                    (vehicle::step_ramp(&p, &disc, &xs, &u, a0), u)
+                }
+            };
             a_cmd = u[vehicle::ACCEL];
             let ay = if xn[vehicle::VX] > p.vx_min {
                 vehicle::lateral_accel(&p, &xn)

@@ -53,13 +53,13 @@
 //! ```no_run
 //! use iaplan::sim::plant::{Plant, PlantSettings};
 //! use iaplan::tracking::{Reference, Tracker, TrackerSettings};
-//! use iaplan::vehicle::VehicleParams;
+//! use iaplan::vehicle::{AccelProfile, VehicleParams};
 //! # fn plan() -> (f64, f64, Vec<iaplan::vehicle::State>, Vec<iaplan::vehicle::Input>) { unimplemented!() }
 //! let p = VehicleParams::default();
 //! let plant = Plant::new(p, PlantSettings::default()).unwrap();
 //! let mut tracker = Tracker::new(&p, TrackerSettings::default()).unwrap();
 //! let (t0, dt, states, inputs) = plan();
-//! let r = Reference { t0, dt, states: &states, inputs: &inputs };
+//! let r = Reference { t0, dt, states: &states, inputs: &inputs, accel: AccelProfile::Held };
 //! let mut x = states[0];
 //! for k in 0..1000 {
 //!     let t = t0 + k as f64 * 0.01;
@@ -73,7 +73,7 @@ pub mod path;
 pub mod pid;
 
 use crate::vehicle::{
-    Input, State, VehicleError, VehicleParams, ACCEL, DELTA, R, THETA, VX, VY, X, Y,
+    AccelProfile, Input, State, VehicleError, VehicleParams, ACCEL, DELTA, R, THETA, VX, VY, X, Y,
 };
 use lqr::{GainTable, Vec5, NE};
 use pid::{Pid, PidGains};
@@ -87,9 +87,12 @@ pub struct Reference<'a> {
     pub dt: f64,
     /// CG states `[x, y, θ, δ, vx, vy, r]` at `t0 + k·dt`.
     pub states: &'a [State],
-    /// Inputs `[γ, a]` held over `[t0 + k·dt, t0 + (k+1)·dt)`; `states.len() − 1` of them
-    /// (missing ones repeat the last; none at all means zero).
+    /// Inputs `[γ, a]` over `[t0 + k·dt, t0 + (k+1)·dt)`; `states.len() − 1` of them
+    /// (missing ones repeat the last; none at all means zero). The steering rate is held; the
+    /// acceleration is held or ramps as `accel` says.
     pub inputs: &'a [Input],
+    /// How the acceleration varies within each interval (a plan says which).
+    pub accel: AccelProfile,
 }
 
 /// Gains and options of the [`Tracker`].

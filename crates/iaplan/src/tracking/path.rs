@@ -2,14 +2,16 @@
 //! in time, with the model's derivatives at the knots.
 //!
 //! On interval k the plan's state moves under the held input `u_k`, so the slopes at both
-//! ends are `f(x_k, u_k)` and `f(x_{k+1}, u_k)` ([`crate::vehicle::derivative`]). The
+//! ends are `f(x_k, u_k)` and `f(x_{k+1}, u_k)` ([`crate::vehicle::derivative`]); when the
+//! acceleration ramps ([`crate::vehicle::AccelProfile::Ramp`]) each end's slope takes the
+//! acceleration at that knot, and the input at τ the ramp's value. The
 //! interpolant is C¹ in position and heading and reproduces δ exactly (δ̇ = γ_k is constant
 //! on the interval). Interpolation error on the S1 plan (0.5 s knots), measured against the
 //! plan integrated finely with its held inputs: see `tests/tracking.rs`. Outside the plan's
 //! time span the position continues along the end's velocity and the other states are held.
 
 use super::Reference;
-use crate::vehicle::{derivative, Input, State, VehicleParams, NX, THETA, VX, X, Y};
+use crate::vehicle::{derivative, Input, State, VehicleParams, ACCEL, GAMMA, NX, THETA, VX, X, Y};
 
 /// The reference at one instant.
 #[derive(Debug, Clone, Copy)]
@@ -67,14 +69,27 @@ pub fn sample(p: &VehicleParams, r: &Reference<'_>, tau: f64) -> Sample {
     let f = (tau - r.t0) / r.dt;
     let k = (f.floor() as usize).min(n - 1);
     let s = f - k as f64;
-    let u = input(k);
+    let u_held = input(k);
+    // Inputs at both knots and at tau: the acceleration ramps within the interval when the
+    // plan says so (then vx is quadratic in time, which the cubic reproduces exactly).
+    let (u0, u1, u) = match r.accel.ramp_start(r.inputs, k) {
+        None => (u_held, u_held, u_held),
+        Some(a0) => {
+            let a1 = u_held[ACCEL];
+            (
+                [u_held[GAMMA], a0],
+                u_held,
+                [u_held[GAMMA], a0 + (a1 - a0) * (f - k as f64)],
+            )
+        }
+    };
     let x0 = r.states[k];
     let mut x1 = r.states[k + 1];
     // Keep the heading continuous across a ±π wrap.
     x1[THETA] = x0[THETA] + wrap(x1[THETA] - x0[THETA]);
     let h = r.dt;
     let (m0, m1) = if x0[VX].min(x1[VX]) >= SLOPE_MIN_SPEED {
-        (derivative(p, &x0, &u), derivative(p, &x1, &u))
+        (derivative(p, &x0, &u0), derivative(p, &x1, &u1))
     } else {
         let mut sec = [0.0; NX];
         for i in 0..NX {

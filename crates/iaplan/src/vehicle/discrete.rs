@@ -1,5 +1,6 @@
 //! Discrete-time vehicle map `x_{k+1} = F(x_k, u_k)` over one planning interval Δt, with the
-//! input held constant over the interval (zero-order hold).
+//! input held constant over the interval (zero-order hold), or with the acceleration ramping
+//! linearly from a given start value to `u_k`'s (first-order hold, [`step_ramp`]).
 //!
 //! The map is `substeps` equal steps of classic RK4. The lateral (vy, r) dynamics are stiff at
 //! low speed (|λ| ≈ 180 s⁻¹ at 5 m/s), so the number of substeps is chosen from the lowest
@@ -76,10 +77,44 @@ const B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
 
 /// Discrete map: the state after `d.dt` seconds from `x` with `u` held constant.
 pub fn step(p: &VehicleParams, d: &Discretisation, x: &State, u: &Input) -> State {
+    step_impl(p, d, x, u, None)
+}
+
+/// Discrete map with the acceleration ramping linearly from `a_start` at the interval's start
+/// to `u[ACCEL]` at its end (the steering rate is held): the state after `d.dt` seconds.
+/// With `a_start == u[ACCEL]` it is bit for bit [`step`].
+pub fn step_ramp(
+    p: &VehicleParams,
+    d: &Discretisation,
+    x: &State,
+    u: &Input,
+    a_start: f64,
+) -> State {
+    step_impl(p, d, x, u, Some(a_start))
+}
+
+/// The input at time `t` from the interval's start: `u`, with the acceleration
+/// `a0 + (a1 − a0)·t/Δt` when ramping from `a0`.
+#[inline(always)]
+fn input_at(u: &Input, ramp: Option<f64>, t: f64, dt: f64) -> Input {
+    match ramp {
+        None => *u,
+        Some(a0) => [u[GAMMA], a0 + (u[ACCEL] - a0) * (t / dt)],
+    }
+}
+
+fn step_impl(
+    p: &VehicleParams,
+    d: &Discretisation,
+    x: &State,
+    u: &Input,
+    ramp: Option<f64>,
+) -> State {
     let m = d.substeps.max(1);
     let h = d.dt / m as f64;
     let mut s = *x;
-    for _ in 0..m {
+    for sub in 0..m {
+        let t0 = sub as f64 * h;
         let mut acc = [0.0; NX];
         let mut k = [0.0; NX];
         for i in 0..4 {
@@ -87,7 +122,8 @@ pub fn step(p: &VehicleParams, d: &Discretisation, x: &State, u: &Input) -> Stat
             for n in 0..NX {
                 z[n] += C[i] * h * k[n];
             }
-            k = derivative(p, &z, u);
+            let uz = input_at(u, ramp, t0 + C[i] * h, d.dt);
+            k = derivative(p, &z, &uz);
             for n in 0..NX {
                 acc[n] += B[i] * k[n];
             }
@@ -112,6 +148,8 @@ const C_VY: usize = 3;
 const C_R: usize = 4;
 const C_G: usize = 5;
 const C_A: usize = 6;
+/// The ramp's start acceleration (first-order hold only).
+const C_A0: usize = 7;
 type Row = [f64; W];
 
 /// Sensitivity rows of the states that feed back into the dynamics.
@@ -148,14 +186,21 @@ fn add_scaled(acc: &mut Row, w: f64, r: &Row) {
 }
 
 /// Stage derivative of the sensitivities: `dk = J·S + ∂f/∂u`, for the state at time `t`
-/// from the start of the interval (for the closed-form δ row).
+/// from the start of the interval (for the closed-form δ row). `ramp_end` is the weight
+/// `t/Δt` of the end acceleration when the acceleration ramps (the start's is `1 − t/Δt`).
 #[inline(always)]
-fn stage_sens(j: &Partials, sz: &Dyn, t: f64) -> Full {
+fn stage_sens(j: &Partials, sz: &Dyn, t: f64, ramp_end: Option<f64>) -> Full {
     let x = lin3(j.x_th, &sz.th, j.x_vx, &sz.vx, j.x_vy, &sz.vy);
     let y = lin3(j.y_th, &sz.th, j.y_vx, &sz.vx, j.y_vy, &sz.vy);
     let th = sz.r;
     let mut vx = lin3(j.vx_vx, &sz.vx, j.vx_vy, &sz.vy, j.vx_r, &sz.r);
-    vx[C_A] += 1.0;
+    match ramp_end {
+        None => vx[C_A] += 1.0,
+        Some(w) => {
+            vx[C_A] += w;
+            vx[C_A0] += 1.0 - w;
+        }
+    }
     vx[C_D] += j.vx_d;
     vx[C_G] += j.vx_d * t;
     let mut vy = lin3(j.vy_vx, &sz.vx, j.vy_vy, &sz.vy, j.vy_r, &sz.r);
@@ -182,6 +227,30 @@ pub fn step_jacobian(
     x: &State,
     u: &Input,
 ) -> (State, DiscreteJacobian) {
+    let (s, j, _) = step_jacobian_impl(p, d, x, u, None);
+    (s, j)
+}
+
+/// [`step_ramp`] and its exact Jacobian: the columns of [`step_jacobian`] (the acceleration
+/// column is the derivative w.r.t. the end value `u[ACCEL]`) and, separately, the derivative
+/// w.r.t. the start value `a_start`. The returned state is bit for bit [`step_ramp`]'s.
+pub fn step_jacobian_ramp(
+    p: &VehicleParams,
+    d: &Discretisation,
+    x: &State,
+    u: &Input,
+    a_start: f64,
+) -> (State, DiscreteJacobian, State) {
+    step_jacobian_impl(p, d, x, u, Some(a_start))
+}
+
+fn step_jacobian_impl(
+    p: &VehicleParams,
+    d: &Discretisation,
+    x: &State,
+    u: &Input,
+    ramp: Option<f64>,
+) -> (State, DiscreteJacobian, State) {
     let m = d.substeps.max(1);
     let h = d.dt / m as f64;
     let mut s = *x;
@@ -227,9 +296,11 @@ pub fn step_jacobian(
             add_scaled(&mut sz.vx, ch, &dk.d.vx);
             add_scaled(&mut sz.vy, ch, &dk.d.vy);
             add_scaled(&mut sz.r, ch, &dk.d.r);
-            let (kz, jz) = derivative_partials(p, &z, u);
+            let ts = t0 + ch;
+            let uz = input_at(u, ramp, ts, d.dt);
+            let (kz, jz) = derivative_partials(p, &z, &uz);
             k = kz;
-            dk = stage_sens(&jz, &sz, t0 + ch);
+            dk = stage_sens(&jz, &sz, ts, ramp.map(|_| ts / d.dt));
             for n in 0..NX {
                 acc[n] += B[i] * k[n];
             }
@@ -271,7 +342,14 @@ pub fn step_jacobian(
     jac[Y][Y] += 1.0;
     jac[DELTA][DELTA] = 1.0;
     jac[DELTA][NX + GAMMA] = d.dt;
-    (s, jac)
+    let mut d_start = [0.0; NX];
+    d_start[X] = sn.x[C_A0];
+    d_start[Y] = sn.y[C_A0];
+    d_start[THETA] = sn.d.th[C_A0];
+    d_start[VX] = sn.d.vx[C_A0];
+    d_start[VY] = sn.d.vy[C_A0];
+    d_start[R] = sn.d.r[C_A0];
+    (s, jac, d_start)
 }
 
 #[cfg(test)]
@@ -331,6 +409,99 @@ mod tests {
                 assert!(mag < 0.7, "v = {v}, m = {m}, |R| = {mag}");
             }
             v += 0.5;
+        }
+    }
+
+    #[test]
+    fn ramp_without_change_is_the_held_step() {
+        let p = VehicleParams::default();
+        let d = Discretisation {
+            dt: 0.5,
+            substeps: 7,
+        };
+        let x = [1.0, 2.0, 0.2, 0.03, 25.0, 0.1, 0.05];
+        let u = [0.1, -1.0];
+        assert_eq!(step_ramp(&p, &d, &x, &u, -1.0), step(&p, &d, &x, &u));
+        let (s, j, _) = step_jacobian_ramp(&p, &d, &x, &u, -1.0);
+        assert_eq!(s, step(&p, &d, &x, &u));
+        assert_eq!(s, step_ramp(&p, &d, &x, &u, -1.0));
+        assert_eq!(j.len(), NX);
+    }
+
+    #[test]
+    fn ramp_speed_is_the_trapezoid_and_matches_a_fine_integration() {
+        // Straight driving: vx integrates the ramp exactly, v1 = v0 + (a0 + a1)/2·Δt.
+        let p = VehicleParams::default();
+        let d = Discretisation::for_speed(&p, 20.0, 0.5);
+        let x = [0.0, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0];
+        let s = step_ramp(&p, &d, &x, &[0.0, 1.0], -1.0);
+        assert!((s[VX] - 25.0).abs() < 1e-12, "{}", s[VX]);
+        // distance: v0·Δt + a0·Δt²/2 + (a1 − a0)·Δt²/6
+        let want = 25.0 * 0.5 - 0.125 + 2.0 * 0.25 / 6.0;
+        assert!((s[X] - want).abs() < 1e-12, "{} vs {want}", s[X]);
+        // A turning manoeuvre against the same ramp integrated with 40× finer held steps
+        // (each fine step holds the ramp's value at its midpoint).
+        let x = [1.0, 2.0, 0.2, 0.03, 22.0, 0.1, 0.05];
+        let u = [0.05, 1.5];
+        let coarse = step_ramp(&p, &d, &x, &u, -0.5);
+        let n = 40 * d.substeps;
+        let h = 0.5 / n as f64;
+        let mut f = x;
+        for i in 0..n {
+            let a = -0.5 + (1.5 + 0.5) * ((i as f64 + 0.5) * h / 0.5);
+            f = step(&p, &Discretisation { dt: h, substeps: 1 }, &f, &[u[0], a]);
+        }
+        // The same with the acceleration held, for scale: RK4's own truncation error.
+        let held = step(&p, &d, &x, &u);
+        let mut fh = x;
+        for _ in 0..n {
+            fh = step(&p, &Discretisation { dt: h, substeps: 1 }, &fh, &u);
+        }
+        for i in 0..NX {
+            let (e_ramp, e_held) = ((coarse[i] - f[i]).abs(), (held[i] - fh[i]).abs());
+            println!("state {i}: ramp error {e_ramp:.2e}, held error {e_held:.2e}");
+            assert!(
+                e_ramp <= 2.0 * e_held + 1e-9,
+                "state {i}: {e_ramp} vs held {e_held}"
+            );
+        }
+    }
+
+    #[test]
+    fn ramp_jacobian_matches_central_differences() {
+        let p = VehicleParams::default();
+        let d = Discretisation {
+            dt: 0.5,
+            substeps: 7,
+        };
+        let x = [1.0, 2.0, 0.2, 0.03, 25.0, 0.1, 0.05];
+        let u = [0.1, -1.0];
+        let a0 = 0.7;
+        let (_, j, ja0) = step_jacobian_ramp(&p, &d, &x, &u, a0);
+        let eps = 1e-6;
+        for c in 0..NX + NU + 1 {
+            let eval = |e: f64| {
+                let mut xx = x;
+                let mut uu = u;
+                let mut aa = a0;
+                if c < NX {
+                    xx[c] += e;
+                } else if c < NX + NU {
+                    uu[c - NX] += e;
+                } else {
+                    aa += e;
+                }
+                step_ramp(&p, &d, &xx, &uu, aa)
+            };
+            let (fp, fm) = (eval(eps), eval(-eps));
+            for i in 0..NX {
+                let fd = (fp[i] - fm[i]) / (2.0 * eps);
+                let an = if c < NX + NU { j[i][c] } else { ja0[i] };
+                assert!(
+                    (fd - an).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "∂{i}/∂{c}: {an} vs {fd}"
+                );
+            }
         }
     }
 

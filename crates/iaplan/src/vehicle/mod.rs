@@ -73,7 +73,8 @@ mod reference;
 mod state;
 
 pub use discrete::{
-    step, step_jacobian, substeps_for, DiscreteJacobian, Discretisation, MAX_STEP_EIGEN_PRODUCT,
+    step, step_jacobian, step_jacobian_ramp, step_ramp, substeps_for, DiscreteJacobian,
+    Discretisation, MAX_STEP_EIGEN_PRODUCT,
 };
 pub use dynamics::{
     derivative, derivative_jacobian, lateral_accel, lateral_accel_gradient,
@@ -81,4 +82,4 @@ pub use dynamics::{
 };
 pub use params::{VehicleError, VehicleParams};
 pub use reference::integrate_fine;
-pub use state::{Input, State, ACCEL, DELTA, GAMMA, NU, NX, R, THETA, VX, VY, X, Y};
+pub use state::{AccelProfile, Input, State, ACCEL, DELTA, GAMMA, NU, NX, R, THETA, VX, VY, X, Y};
