@@ -527,6 +527,7 @@ impl Planner {
             sc.obstacles,
             self.settings.max_position_sigma,
             self.settings.max_lateral_sigma,
+            sc.road,
         );
         let sc = &Scene {
             obstacles: &capped,
@@ -946,16 +947,32 @@ pub(crate) fn followers_of(
 
 /// The obstacles with each position covariance scaled down so that σx ≤ `cap_x` and
 /// σy ≤ `cap_y` (σxy scaled with them, so it stays positive semi-definite).
+///
+/// The lateral mean is also kept between the outer lanes' centres (or where the car is now,
+/// if it is further out): traffic ends its lane changes in a lane, and a prediction that
+/// carries a lane change's lateral speed on past the last lane's centre would put the car
+/// beside the road and push the plan off it (interactive E2 seed 4: a car cutting in from the
+/// left, predicted on towards the right edge, left the ego no room but the shoulder).
 fn cap_uncertainty(
     obstacles: &[ObstaclePrediction],
     cap_x: f64,
     cap_y: f64,
+    road: &Road,
 ) -> Vec<ObstaclePrediction> {
     let (cx2, cy2) = (cap_x * cap_x, cap_y * cap_y);
+    let centres = road.lanes.iter().map(|l| l.center);
+    let lo = centres.clone().fold(f64::INFINITY, f64::min);
+    let hi = centres.fold(f64::NEG_INFINITY, f64::max);
     obstacles
         .iter()
         .map(|o| {
             let mut o = o.clone();
+            if let Some(y0) = o.poses.first().map(|q| q[1]) {
+                let (lo, hi) = (lo.min(y0), hi.max(y0));
+                for q in &mut o.poses[1..] {
+                    q[1] = q[1].clamp(lo, hi);
+                }
+            }
             for c in &mut o.cov {
                 let (sx, sy) = (c[0].min(cx2), c[2].min(cy2));
                 let scale = if c[0] > 0.0 && c[2] > 0.0 {
