@@ -528,6 +528,7 @@ impl Planner {
             self.settings.max_position_sigma,
             self.settings.max_lateral_sigma,
             sc.road,
+            self.settings.formulation.dt,
         );
         let sc = &Scene {
             obstacles: &capped,
@@ -945,30 +946,40 @@ pub(crate) fn followers_of(
     interaction::followers(sc.obstacles, sc.road.lanes[lane], ego_x, enabled)
 }
 
+/// How far ahead a prediction's position decides the lane a car is going to \[s\] (see
+/// [`cap_uncertainty`]).
+pub const LANE_OF_ARRIVAL_S: f64 = 2.0;
+
 /// The obstacles with each position covariance scaled down so that σx ≤ `cap_x` and
 /// σy ≤ `cap_y` (σxy scaled with them, so it stays positive semi-definite).
 ///
-/// The lateral mean is also kept between the outer lanes' centres (or where the car is now,
-/// if it is further out): traffic ends its lane changes in a lane, and a prediction that
-/// carries a lane change's lateral speed on past the last lane's centre would put the car
-/// beside the road and push the plan off it (interactive E2 seed 4: a car cutting in from the
-/// left, predicted on towards the right edge, left the ego no room but the shoulder).
+/// The lateral mean is also kept between where the car is now and the centre of the lane it
+/// is predicted to be in [`LANE_OF_ARRIVAL_S`] from now: traffic ends its lane changes in a
+/// lane, and a prediction that carries a lateral speed on past that lane's centre puts the car
+/// in the next lane or beside the road. Two cases it fixes: a car cutting in from the left,
+/// predicted on towards the right edge, left the ego no room but the shoulder (interactive E2
+/// seed 4); a car finishing its change into the middle lane with its heading still 0.02 rad
+/// off was predicted on into the ego's lane behind it, and the plan swerved across two lanes
+/// to let it pass (SUMO seed 3). A car that starts a lane change is predicted into the new
+/// lane once its predicted position at that time is nearer to the new lane's centre.
 fn cap_uncertainty(
     obstacles: &[ObstaclePrediction],
     cap_x: f64,
     cap_y: f64,
     road: &Road,
+    dt: f64,
 ) -> Vec<ObstaclePrediction> {
     let (cx2, cy2) = (cap_x * cap_x, cap_y * cap_y);
-    let centres = road.lanes.iter().map(|l| l.center);
-    let lo = centres.clone().fold(f64::INFINITY, f64::min);
-    let hi = centres.fold(f64::NEG_INFINITY, f64::max);
     obstacles
         .iter()
         .map(|o| {
             let mut o = o.clone();
-            if let Some(y0) = o.poses.first().map(|q| q[1]) {
-                let (lo, hi) = (lo.min(y0), hi.max(y0));
+            let n = o.poses.len();
+            if n > 1 {
+                let y0 = o.poses[0][1];
+                let k = ((LANE_OF_ARRIVAL_S / dt).round() as usize).clamp(1, n - 1);
+                let c = road.lanes[road.nearest_lane(o.poses[k][1])].center;
+                let (lo, hi) = (y0.min(c), y0.max(c));
                 for q in &mut o.poses[1..] {
                     q[1] = q[1].clamp(lo, hi);
                 }
