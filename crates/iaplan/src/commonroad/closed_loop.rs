@@ -730,7 +730,9 @@ pub fn run(
                 plan = Some(new);
             }
         }
-        let (mode, target_lane, frame_states, inputs, checked) = if let Some(pl) = plan {
+        let (mode, target_lane, frame_states, inputs, checked, accel_profile) = if let Some(pl) =
+            plan
+        {
             let failed = pl.solver.is_some_and(|r| !r.status.is_usable());
             metrics.plan(
                 pl.timings.total_ms,
@@ -750,6 +752,7 @@ pub fn run(
                 pl.states,
                 pl.inputs,
                 pl.predictions,
+                pl.accel,
             )
         } else {
             let started = std::time::Instant::now();
@@ -771,6 +774,7 @@ pub fn run(
                 s2,
                 u2,
                 Vec::new(),
+                vehicle::AccelProfile::Held,
             )
         };
         let (world_states, inputs) = frame.plan_to_world(&p, &x, &frame_states, &inputs, dt_plan);
@@ -851,12 +855,12 @@ pub fn run(
             dt: dt_plan,
             states: &world_states,
             inputs: &inputs,
+            accel: accel_profile,
         };
         for j in 0..substeps {
             let tc = t + j as f64 * h;
-            if let Some(last) = inputs.len().checked_sub(1) {
-                let k = (((tc - t) / dt_plan + 1e-9).floor().max(0.0) as usize).min(last);
-                metrics.planned(inputs[k][vehicle::ACCEL], h);
+            if !inputs.is_empty() {
+                metrics.planned(accel_profile.at_time(&inputs, dt_plan, tc - t), h);
             }
             let u = tracker.command(tc, &x, &reference);
             x = plant.step(&x, &u, h);

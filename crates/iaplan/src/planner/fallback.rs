@@ -328,6 +328,7 @@ impl FallbackChoice {
             dt,
             states: self.states,
             inputs: self.inputs,
+            accel: vehicle::AccelProfile::Held,
             target_lane,
             v_pre,
             lanes,

@@ -90,6 +90,11 @@ pub struct PlannerSettings {
     /// is far from the solution, and no earlier cycle has refined it.
     pub cold_solver: SqpSettings,
     /// The X–T search. Its acceleration limits and ego length are taken from the vehicle.
+    /// Default [`XtParams::default`] without the comfort band (`w_comfort = 0`): the plan's
+    /// continuous acceleration ([`FormulationSettings::continuous_accel`]) settles behind a
+    /// slower leader without it (S1 in closed loop: 26.1 m/s at 10 s, 24.9 m/s at 20 s behind
+    /// the 25 m/s car), and the band's 2.5 s gap cost about 2 s of travel over E2 (20 seeds:
+    /// 109.6 s with it, 107.6 s without; `iaplan e2 --seeds 0..20`).
     pub xt: XtParams,
     /// Lane scoring and hysteresis.
     pub lanes: LaneChoiceSettings,
@@ -146,7 +151,10 @@ impl Default for PlannerSettings {
                 max_iter: 10,
                 ..planner_settings()
             },
-            xt: XtParams::default(),
+            xt: XtParams {
+                w_comfort: 0.0,
+                ..XtParams::default()
+            },
             lanes: LaneChoiceSettings::default(),
             fallback: FallbackSettings::default(),
             limit_tolerance: 0.05,
@@ -294,8 +302,11 @@ pub struct Plan {
     pub dt: f64,
     /// CG states at `t + k·Δt`, `k = 0..=n`.
     pub states: Vec<State>,
-    /// Inputs held over `[t + k·Δt, t + (k+1)·Δt)`, `k = 0..n`.
+    /// Inputs over `[t + k·Δt, t + (k+1)·Δt)`, `k = 0..n`: the steering rate is held; the
+    /// acceleration is held or ramps to the input's value as [`Plan::accel`] says.
     pub inputs: Vec<Input>,
+    /// How the acceleration varies within each interval.
+    pub accel: vehicle::AccelProfile,
     /// Target lane handed to the NLP (index from the right).
     pub target_lane: usize,
     /// The reference speeds `v_pre` of the target lane.
@@ -327,9 +338,15 @@ impl Plan {
         self.states.iter().map(|x| x[vehicle::VX]).collect()
     }
 
-    /// Planned acceleration per interval \[m/s²\].
+    /// Planned acceleration per interval \[m/s²\]: held over it, or reached at its end when
+    /// it ramps ([`Plan::accel`]).
     pub fn accelerations(&self) -> Vec<f64> {
         self.inputs.iter().map(|u| u[vehicle::ACCEL]).collect()
+    }
+
+    /// Planned acceleration at time `t` (absolute, like [`Plan::t`]) \[m/s²\].
+    pub fn accel_at(&self, t: f64) -> f64 {
+        self.accel.at_time(&self.inputs, self.dt, t - self.t)
     }
 }
 
@@ -472,6 +489,19 @@ impl PlannerSettings {
                 ("lanes.switch_cost", self.lanes.switch_cost),
                 ("lanes.merge_window_s", self.lanes.merge_window_s),
             ],
+        )?;
+        let b = self.lanes.merge_follower_brake;
+        if b.is_nan() || b < 0.0 {
+            return Err(invalid(
+                "lanes.merge_follower_brake",
+                b,
+                "must be non-negative (infinity accepts every merge)",
+            ));
+        }
+        check_fields(
+            "lanes.follower_idm.",
+            Allowed::Positive,
+            &self.lanes.follower_idm.fields(),
         )
     }
 }
@@ -546,6 +576,8 @@ impl Planner {
             sc.obstacles,
             self.settings.max_position_sigma,
             self.settings.max_lateral_sigma,
+            sc.road,
+            self.settings.formulation.dt,
         );
         let sc = &Scene {
             obstacles: &capped,
@@ -843,11 +875,19 @@ impl Planner {
                 };
                 timings.check_ms = ms(t3);
                 timings.total_ms = ms(start);
+                let accel = if self.settings.formulation.continuous_accel {
+                    vehicle::AccelProfile::Ramp {
+                        start: traj.xk(0)[A_PREV],
+                    }
+                } else {
+                    vehicle::AccelProfile::Held
+                };
                 let plan = Plan {
                     t: sc.t,
                     dt,
                     states,
                     inputs,
+                    accel,
                     target_lane,
                     v_pre,
                     lanes: options,
@@ -1013,18 +1053,44 @@ pub(crate) fn followers_of(
     interaction::followers(sc.obstacles, sc.road.lanes[lane], ego_x, enabled)
 }
 
+/// How far ahead a prediction's position decides the lane a car is going to \[s\] (see
+/// [`cap_uncertainty`]).
+pub const LANE_OF_ARRIVAL_S: f64 = 2.0;
+
 /// The obstacles with each position covariance scaled down so that σx ≤ `cap_x` and
 /// σy ≤ `cap_y` (σxy scaled with them, so it stays positive semi-definite).
+///
+/// The lateral mean is also kept between where the car is now and the centre of the lane it
+/// is predicted to be in [`LANE_OF_ARRIVAL_S`] from now: traffic ends its lane changes in a
+/// lane, and a prediction that carries a lateral speed on past that lane's centre puts the car
+/// in the next lane or beside the road. Two cases it fixes: a car cutting in from the left,
+/// predicted on towards the right edge, left the ego no room but the shoulder (interactive E2
+/// seed 4); a car finishing its change into the middle lane with its heading still 0.02 rad
+/// off was predicted on into the ego's lane behind it, and the plan swerved across two lanes
+/// to let it pass (SUMO seed 3). A car that starts a lane change is predicted into the new
+/// lane once its predicted position at that time is nearer to the new lane's centre.
 fn cap_uncertainty(
     obstacles: &[ObstaclePrediction],
     cap_x: f64,
     cap_y: f64,
+    road: &Road,
+    dt: f64,
 ) -> Vec<ObstaclePrediction> {
     let (cx2, cy2) = (cap_x * cap_x, cap_y * cap_y);
     obstacles
         .iter()
         .map(|o| {
             let mut o = o.clone();
+            let n = o.poses.len();
+            if n > 1 {
+                let y0 = o.poses[0][1];
+                let k = ((LANE_OF_ARRIVAL_S / dt).round() as usize).clamp(1, n - 1);
+                let c = road.lanes[road.nearest_lane(o.poses[k][1])].center;
+                let (lo, hi) = (y0.min(c), y0.max(c));
+                for q in &mut o.poses[1..] {
+                    q[1] = q[1].clamp(lo, hi);
+                }
+            }
             for c in &mut o.cov {
                 let (sx, sy) = (c[0].min(cx2), c[2].min(cy2));
                 let scale = if c[0] > 0.0 && c[2] > 0.0 {
