@@ -95,7 +95,12 @@ pub struct LoopSettings {
 impl Default for LoopSettings {
     fn default() -> Self {
         Self {
-            planner: PlannerSettings::default(),
+            // Recorded traffic follows its recording: a car behind the ego does not brake for
+            // it, so it is planned around like any other car, not as a follower that yields.
+            planner: PlannerSettings {
+                followers_yield: false,
+                ..PlannerSettings::default()
+            },
             vehicle: VehicleParams::default(),
             gp: GpParams::default(),
             tracking: TrackerSettings::default(),
