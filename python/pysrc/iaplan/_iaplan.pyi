@@ -13,7 +13,9 @@ length, width}]``, ``desired_speed``, ``target_lane`` (None or a lane index, 0 =
 Response = Dict[str, Any]
 """A SPEC §10 response: ``status`` (``optimal`` | ``approximate`` | ``fallback``),
 ``target_lane``, ``trajectory[{t, x, y, heading, speed, accel, steer}]`` (times relative to
-the request's ``t``), ``solve_ms``, plus ``fallback``, ``timings``, ``lanes``, ``warnings``."""
+the request's ``t``), ``solve_ms``, plus ``fallback``, ``timings``, ``lanes``, ``warnings``,
+``vehicles_considered``, ``accel_continuous`` (true: ``accel`` is the value at each point and
+changes linearly between points) and ``deadline`` (when a deadline was hit)."""
 
 Summary = Dict[str, Any]
 """One closed-loop run's metrics (SPEC §8), as ``iaplan sim --json`` prints them."""
