@@ -38,7 +38,12 @@ fn near(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
 }
 
 fn lane() -> impl Strategy<Value = LaneMsg> {
-    (near(-2.0, 14.0), near(2.5, 5.0)).prop_map(|(center, width)| LaneMsg { center, width })
+    (near(-2.0, 14.0), near(2.5, 5.0)).prop_map(|(center, width)| LaneMsg {
+        center,
+        width,
+        start: None,
+        end: None,
+    })
 }
 
 fn ego() -> impl Strategy<Value = EgoMsg> {
@@ -115,7 +120,11 @@ fn request() -> impl Strategy<Value = Request> {
                 Request {
                     t,
                     reset,
-                    road: RoadMsg { lanes },
+                    road: RoadMsg {
+                        lanes,
+                        reference: None,
+                        route: None,
+                    },
                     ego,
                     vehicles,
                     desired_speed,

@@ -54,12 +54,13 @@
 //! inner planner.
 
 use crate::geometry::Rect;
+use crate::planner::route::{self, RouteSettings};
 use crate::planner::{
     emergency_stop, FallbackInfo, FallbackKind, FallbackReason, FallbackSettings, MotionPlanner,
     PeerSummary, Plan, PlanCheck, PlanError, PlanStatus, PlannerSettings, Scene,
 };
 use crate::predict::ObstaclePrediction;
-use crate::road::{Frenet, Road};
+use crate::road::{Frenet, Road, RouteDemand};
 use crate::scene::{self, ObservedVehicle, RoadEdges};
 use crate::vehicle::{self, Input, State, VehicleParams};
 
@@ -468,6 +469,13 @@ pub struct InRoadFrame<P> {
     near: usize,
     /// The ego's station at the previous cycle (the projection's hint).
     last_s: Option<f64>,
+    /// The route demand, if any.
+    route: Option<RouteDemand>,
+    /// When the route and lane ends are acted on.
+    route_settings: RouteSettings,
+    /// Whether any lane begins or ends, or a route demand is set (else the scene's
+    /// `route_lane` is passed on unchanged and no lane walls are added).
+    lane_logic: bool,
 }
 
 impl<P: MotionPlanner> InRoadFrame<P> {
@@ -493,7 +501,37 @@ impl<P: MotionPlanner> InRoadFrame<P> {
             dt,
             near: ((settings.near_horizon_s / dt).round() as usize).max(1),
             last_s: None,
-        })
+            route: None,
+            route_settings: RouteSettings::default(),
+            lane_logic: false,
+        }
+        .with_lane_logic())
+    }
+
+    /// The same, with the route demand "lane k by station s" ([`super::route`]).
+    ///
+    /// # Errors
+    /// The lane or station is not on the road.
+    pub fn with_route(mut self, route: Option<RouteDemand>) -> Result<Self, PlanError> {
+        if let Some(r) = &route {
+            self.frame
+                .road
+                .check_route(r)
+                .map_err(|e| PlanError::Road(e.to_string()))?;
+        }
+        self.route = route;
+        Ok(self.with_lane_logic())
+    }
+
+    fn with_lane_logic(mut self) -> Self {
+        self.lane_logic = self.route.is_some()
+            || self
+                .frame
+                .road
+                .lanes()
+                .iter()
+                .any(|l| l.start.is_finite() || l.end.is_finite());
+        self
     }
 
     /// The frame.
@@ -581,9 +619,42 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
         let s0 = x0[vehicle::X];
         self.last_s = s0.is_finite().then_some(s0);
         let lanes = self.frame.straight_lanes(s0);
-        if self.frame.identity {
+        if self.frame.identity && !self.lane_logic {
             return self.inner.plan(&Scene {
                 road: &lanes,
+                ..*sc
+            });
+        }
+        // Routes and lane ends (`super::route`): the lane demanded now, the ends as walls.
+        let (route_lane, walls) = if self.lane_logic {
+            let front = s0 + crate::geometry::ego_centre_offset(&p) + 0.5 * p.length;
+            let lane = route::route_lane(
+                &self.frame.road,
+                front,
+                x0[vehicle::Y],
+                x0[vehicle::VX],
+                self.route,
+                sc.route_lane,
+                &self.route_settings,
+            );
+            let walls = route::lane_walls(
+                &self.frame.road,
+                s0,
+                self.route,
+                self.n,
+                &self.route_settings,
+            );
+            (lane, walls)
+        } else {
+            (sc.route_lane, Vec::new())
+        };
+        if self.frame.identity {
+            let obstacles: Vec<ObstaclePrediction> =
+                sc.obstacles.iter().cloned().chain(walls).collect();
+            return self.inner.plan(&Scene {
+                road: &lanes,
+                obstacles: &obstacles,
+                route_lane,
                 ..*sc
             });
         }
@@ -591,6 +662,7 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
             .obstacles
             .iter()
             .map(|o| self.frame.prediction_to_frame(o))
+            .chain(walls)
             .collect();
         let a_prev = self.frame.accel_to_frame(&p, &sc.ego, sc.a_prev, Some(s0));
         let plan = self.inner.plan(&Scene {
@@ -598,6 +670,7 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
             ego: x0,
             a_prev,
             obstacles: &obstacles,
+            route_lane,
             ..*sc
         })?;
         Ok(self.to_world(sc, &x0, a_prev, plan))

@@ -32,6 +32,7 @@
 mod fallback;
 pub mod frame;
 mod lane;
+pub mod route;
 
 use std::time::Instant;
 

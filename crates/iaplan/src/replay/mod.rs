@@ -107,13 +107,52 @@ pub struct ReplayData {
     pub plans: Vec<ReplayPlan>,
 }
 
-/// The road: straight along +x from x = 0.
+/// The road: straight along +x from x = 0, or (with `edges`) along a reference line.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReplayRoad {
     /// Length \[m\].
     pub length: f64,
-    /// Lanes, right to left.
+    /// Lanes, right to left (on a reference line: their offsets from it).
     pub lanes: Vec<ReplayLane>,
+    /// On a road with a reference line (SPEC §14): the lane edges as world polylines (every
+    /// 5 m, where the lane exists), the outer edges first (right, left), then the lines between
+    /// lanes; empty on the straight road, which is drawn from `lanes`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub edges: Vec<Vec<[f64; 2]>>,
+}
+
+/// The lane edges of a road with a reference line as world polylines, every 5 m where the
+/// lane exists: the road's right and left edge, then every lane's left edge but the leftmost.
+pub fn edge_polylines(road: &crate::road::Road, length: f64) -> Vec<Vec<[f64; 2]>> {
+    let m = |v: f64| (v * 1e2).round() / 1e2;
+    let steps = (length / 5.0).ceil().max(1.0) as usize;
+    let stations: Vec<f64> = (0..=steps)
+        .map(|i| length * i as f64 / steps as f64)
+        .collect();
+    let line = |d_at: &dyn Fn(f64) -> Option<f64>| -> Vec<[f64; 2]> {
+        stations
+            .iter()
+            .filter_map(|&s| {
+                d_at(s).map(|d| {
+                    let w = road.to_world(crate::road::Frenet { s, d });
+                    [m(w[0]), m(w[1])]
+                })
+            })
+            .collect()
+    };
+    let mut out = vec![
+        line(&|s| road.edges_at(s).map(|e| e.0)),
+        line(&|s| road.edges_at(s).map(|e| e.1)),
+    ];
+    let n = road.lanes().len();
+    for k in 0..n.saturating_sub(1) {
+        let lane = &road.lanes()[k];
+        out.push(line(&|s| {
+            let next = road.lanes().iter().skip(k + 1).any(|l| l.exists_at(s));
+            (lane.exists_at(s) && next).then(|| lane.edges_at(s).1)
+        }));
+    }
+    out
 }
 
 /// One lane.
@@ -398,6 +437,15 @@ pub fn replay_data(scenario: &Scenario, result: &RunResult, params: &VehiclePara
                     width: l.width,
                 })
                 .collect(),
+            edges: if scenario.road.is_plain() {
+                Vec::new()
+            } else {
+                scenario
+                    .road
+                    .geometry()
+                    .map(|(g, _)| edge_polylines(&g, scenario.road.length))
+                    .unwrap_or_default()
+            },
         },
         vehicles,
         frames,
@@ -506,6 +554,7 @@ mod tests {
             road: ReplayRoad {
                 length: 100.0,
                 lanes: vec![],
+                edges: vec![],
             },
             vehicles: vec![],
             frames: vec![],

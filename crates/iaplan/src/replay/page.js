@@ -42,6 +42,36 @@
     yMax = Math.max(yMax, l.center + l.width / 2);
   });
   if (!isFinite(yMin)) { yMin = -2; yMax = 2; }
+  // A road along a reference line (SPEC §14): its lane edges as world polylines, drawn as
+  // they are; the view follows the ego in x and y.
+  var edges = (D.road && D.road.edges) || [];
+  var curved = edges.length >= 2;
+  var bbox = { x0: Infinity, y0: Infinity, x1: -Infinity, y1: -Infinity };
+  edges.forEach(function (l) {
+    l.forEach(function (p) {
+      bbox.x0 = Math.min(bbox.x0, p[0]); bbox.x1 = Math.max(bbox.x1, p[0]);
+      bbox.y0 = Math.min(bbox.y0, p[1]); bbox.y1 = Math.max(bbox.y1, p[1]);
+    });
+  });
+  function drawEdges(g, sx, sy, width) {
+    // Asphalt between the outer edges, solid outer edges, dashed lines between lanes.
+    var r = edges[0], l = edges[1];
+    g.fillStyle = "#2f3b45";
+    g.beginPath();
+    r.forEach(function (p, i) { if (i === 0) g.moveTo(sx(p[0]), sy(p[1])); else g.lineTo(sx(p[0]), sy(p[1])); });
+    for (var i = l.length - 1; i >= 0; i--) g.lineTo(sx(l[i][0]), sy(l[i][1]));
+    g.closePath();
+    g.fill();
+    edges.forEach(function (line, k) {
+      g.strokeStyle = k < 2 ? "#e8edf1" : "rgba(232,237,241,0.7)";
+      g.lineWidth = width;
+      g.setLineDash(k < 2 ? [] : [3, 9].map(function (v) { return v * Math.max(width, 1); }));
+      g.beginPath();
+      line.forEach(function (p, i) { if (i === 0) g.moveTo(sx(p[0]), sy(p[1])); else g.lineTo(sx(p[0]), sy(p[1])); });
+      g.stroke();
+    });
+    g.setLineDash([]);
+  }
 
   // ---- state ----
   var S = {
@@ -141,6 +171,7 @@
   // the road do not overlap on screen).
   var view = null; // the map of the last drawing, for hover
   function lateralFactor(scale, H) {
+    if (curved) return 1;
     if (S.lateral > 0) return S.lateral;
     var k = 1;
     while (k < 2 && (yMax - yMin) * scale * (k + 1) <= 0.4 * H) k++;
@@ -175,7 +206,9 @@
     var k = lateralFactor(scale, H);
     var x0 = e[1] - 0.4 * S.window, x1 = x0 + S.window;
     var yC = 0.5 * (yMin + yMax);
-    if ((yMax - yMin) * scale * k > H - 60) {
+    if (curved) {
+      yC = e[2];
+    } else if ((yMax - yMin) * scale * k > H - 60) {
       var half = (H / 2 - 30) / (scale * k);
       yC = clamp(e[2], yMin + half, yMax - half);
     }
@@ -189,7 +222,11 @@
     var verge = Math.min(3 * scale * k, 40);
     g.fillStyle = "#16281f";
     g.fillRect(0, top - verge, W, bot - top + 2 * verge);
-    if (rb > ra) {
+    if (curved) {
+      g.fillStyle = "#16281f";
+      g.fillRect(0, 0, W, H);
+      drawEdges(g, sx, sy, clamp(0.15 * scale, 1, 3));
+    } else if (rb > ra) {
       g.fillStyle = "#2f3b45";
       g.fillRect(sx(ra), top, sx(rb) - sx(ra), bot - top);
     }
@@ -210,7 +247,7 @@
       g.fillText(gx.toFixed(0) + " m", px, labelY);
     }
     // Lane markings: solid edges, dashed separators (3 m dashes every 12 m, fixed to the road).
-    if (rb > ra) {
+    if (rb > ra && !curved) {
       g.strokeStyle = "#e8edf1";
       g.lineWidth = clamp(0.15 * scale * k, 1, 3);
       [yMin, yMax].forEach(function (y) {
@@ -382,8 +419,16 @@
     var pad = 16;
     var sx = function (x) { return pad + (x / roadLen) * (W - 2 * pad); };
     var sy = function (y) { return H - 6 - ((y - yMin) / Math.max(yMax - yMin, 1e-9)) * (H - 12); };
-    g.fillStyle = "#2a3641";
-    g.fillRect(sx(0), sy(yMax), sx(roadLen) - sx(0), sy(yMin) - sy(yMax));
+    if (curved) {
+      // The whole road to scale in both axes.
+      var sc = Math.min((W - 2 * pad) / Math.max(bbox.x1 - bbox.x0, 1), (H - 12) / Math.max(bbox.y1 - bbox.y0, 1));
+      sx = function (x) { return pad + (x - bbox.x0) * sc; };
+      sy = function (y) { return H - 6 - (y - bbox.y0) * sc; };
+      drawEdges(g, sx, sy, 1);
+    } else {
+      g.fillStyle = "#2a3641";
+      g.fillRect(sx(0), sy(yMax), sx(roadLen) - sx(0), sy(yMin) - sy(yMax));
+    }
     var x0 = e[1] - 0.4 * S.window;
     g.strokeStyle = "rgba(95,211,255,0.8)";
     g.lineWidth = 1;

@@ -223,6 +223,8 @@ pub struct CompareConfig {
     pub planners: Option<Vec<PlannerKind>>,
     /// The traffic model.
     pub traffic: crate::sim::traffic_model::TrafficModel,
+    /// The seeded built-in scenario (`e2`, `e2-curved`, `e2-3lane`, `exit`).
+    pub builtin: String,
 }
 
 /// What [`write_comparison`] made.
@@ -255,7 +257,8 @@ pub fn write_comparison(
         .clone()
         .unwrap_or_else(|| vec![PlannerKind::Ia, PlannerKind::Baseline]);
     let traffic = cfg.traffic;
-    let scenario = move |seed: u64| traffic.e2(seed);
+    let builtin = cfg.builtin.as_str();
+    let scenario = move |seed: u64| traffic.builtin(builtin, seed);
     let cmp = compare(&kinds, seeds, &scenario, opts, cfg.jobs, progress)?;
     let mut files = Vec::new();
     let mut write = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
@@ -337,7 +340,7 @@ pub fn write_comparison(
     files.extend(write_seed_figures(
         &cfg.out,
         &kinds,
-        &Scenario::e2(cfg.plot_seed),
+        &cfg.traffic.builtin(&cfg.builtin, cfg.plot_seed),
         opts,
     )?);
     Ok(CompareOutput {

@@ -69,8 +69,25 @@ pub fn write_e2_with(
     opts: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
+    write_builtin_with(kind, "e2", traffic, seeds, shard, jobs, out, opts, progress)
+}
+
+/// [`write_e2_with`] on the seeded built-in scenario `builtin` (`e2`, `e2-curved`,
+/// `e2-3lane`, `exit`; [`Scenario::builtin`]).
+#[allow(clippy::too_many_arguments)]
+pub fn write_builtin_with(
+    kind: &super::PlannerKind,
+    builtin: &str,
+    traffic: crate::sim::traffic_model::TrafficModel,
+    seeds: &str,
+    shard: Shard,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
     let list = shard.seeds(parse_seeds(seeds)?)?;
-    let scenario = move |seed: u64| traffic.e2(seed);
+    let scenario = move |seed: u64| traffic.builtin(builtin, seed);
     let make = |o: &RunOptions| kind.planner(o);
     let metrics = run_seed_list_with(&make, &list, &scenario, opts, jobs, progress)?;
     let shard = (shard != Shard::WHOLE).then(|| shard.to_string());

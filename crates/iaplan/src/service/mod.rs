@@ -42,10 +42,17 @@ use crate::vehicle::{self, State, VehicleParams};
 /// One lane of the request's road.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LaneMsg {
-    /// Lateral position of the centre line \[m\].
+    /// Lateral position of the centre line \[m\] (with `road.reference`: the offset to the
+    /// line's left).
     pub center: f64,
     /// Width \[m\].
     pub width: f64,
+    /// Station where the lane begins (SPEC §14); absent: before the road \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+    /// Station where the lane ends; absent: after the road \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<f64>,
 }
 
 /// The request's road.
@@ -53,6 +60,49 @@ pub struct LaneMsg {
 pub struct RoadMsg {
     /// Lanes from the right.
     pub lanes: Vec<LaneMsg>,
+    /// The reference line `[[x, y], ...]` (SPEC §14); absent: along +x through the origin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Vec<[f64; 2]>>,
+    /// A route demand `{"lane": k, "by_station": s}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<crate::road::spec::RouteDemandSpec>,
+}
+
+impl RoadMsg {
+    /// Whether this is the straight road of SPEC §10 (no reference, no lane ends, no route).
+    pub fn is_plain(&self) -> bool {
+        self.reference.is_none()
+            && self.route.is_none()
+            && self
+                .lanes
+                .iter()
+                .all(|l| l.start.is_none() && l.end.is_none())
+    }
+
+    /// The road model and the route demand.
+    ///
+    /// # Errors
+    /// An invalid field, named `road.…`.
+    pub fn geometry(
+        &self,
+    ) -> Result<(crate::road::Road, Option<crate::road::RouteDemand>), RequestError> {
+        let spec = crate::road::spec::RoadGeometrySpec {
+            reference: self.reference.clone(),
+            lanes: self
+                .lanes
+                .iter()
+                .map(|l| crate::road::spec::LaneGeometrySpec {
+                    center: l.center,
+                    width: l.width,
+                    start: l.start,
+                    end: l.end,
+                })
+                .collect(),
+            route: self.route,
+        };
+        spec.build("road", crate::road::builtin::LENGTH)
+            .map_err(|e| RequestError::Malformed(e.to_string()))
+    }
 }
 
 /// The ego as the request gives it.
@@ -453,8 +503,12 @@ impl Request {
                     .map(|l| LaneMsg {
                         center: l.center,
                         width: l.width,
+                        start: None,
+                        end: None,
                     })
                     .collect(),
+                reference: None,
+                route: None,
             },
             ego: EgoMsg {
                 x: s.ego[vehicle::X] + off * cs,
@@ -593,6 +647,12 @@ pub struct Service {
     predictor: crate::predict::Predictor,
     last_t: Option<f64>,
     last_lanes: usize,
+    /// The last request's road when it was not the plain one, and its frame and route.
+    road: Option<(
+        RoadMsg,
+        crate::planner::frame::RoadFrame,
+        Option<crate::road::RouteDemand>,
+    )>,
 }
 
 impl Service {
@@ -609,6 +669,7 @@ impl Service {
             predictor: crate::predict::Predictor::new(crate::predict::GpParams::default())?,
             last_t: None,
             last_lanes: 0,
+            road: None,
         })
     }
 
@@ -642,6 +703,21 @@ impl Service {
         let road = req.road();
         let fs = &self.settings.formulation;
         let (observed, left_out) = req.considered(MAX_VEHICLES_PER_LANE);
+        // A road with a reference line, lane ends or a route (SPEC §14): the vehicles are
+        // predicted in road coordinates and the planner plans in the road's frame.
+        if req.road.is_plain() {
+            self.road = None;
+        } else if self.road.as_ref().is_none_or(|r| r.0 != req.road) {
+            let (g, route) = req.road.geometry()?;
+            let frame = crate::planner::frame::RoadFrame::new(g)
+                .map_err(|e| RequestError::Malformed(e.to_string()))?;
+            self.road = Some((req.road.clone(), frame, route));
+        }
+        let frame = self.road.as_ref().map(|r| &r.1);
+        let observed = match frame {
+            None => observed,
+            Some(f) => observed.iter().map(|v| f.observed_to_frame(v)).collect(),
+        };
         self.predictor.observe(req.t, &observed);
         let mut preds = self.predictor.predict(fs.n, fs.dt);
         if preds.len() != observed.len() {
@@ -655,6 +731,9 @@ impl Service {
                 .collect();
             preds.extend(predict(&missing, fs.n, fs.dt));
         }
+        if let Some(f) = frame {
+            preds = preds.iter().map(|o| f.prediction_to_world(o)).collect();
+        }
         let scene = Scene {
             t: req.t,
             road: &road,
@@ -664,7 +743,17 @@ impl Service {
             desired_speed: req.desired_speed,
             route_lane: req.target_lane,
         };
-        let plan = self.planner.plan(&scene)?;
+        let plan = match &self.road {
+            None => self.planner.plan(&scene)?,
+            Some((_, frame, route)) => crate::planner::frame::InRoadFrame::new(
+                &mut self.planner,
+                frame.road().clone(),
+                p,
+                &self.settings,
+            )
+            .and_then(|f| f.with_route(*route))
+            .and_then(|mut f| crate::planner::MotionPlanner::plan(&mut f, &scene))?,
+        };
         let mut warnings: Vec<String> = req
             .extra
             .keys()

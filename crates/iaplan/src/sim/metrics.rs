@@ -177,6 +177,60 @@ impl MetricsRecorder {
         road: &Road,
         end_x: Option<f64>,
     ) {
+        let edges = road.edges();
+        let offroad = ego
+            .corners()
+            .iter()
+            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max);
+        self.record(t, dt, ego, speed, cars, road, end_x, offroad, &|_, c| {
+            ego.overlaps(&c.rect())
+        });
+    }
+
+    /// [`Self::step`] on a road with a reference line (SPEC §14): `ego` and `cars` in road
+    /// coordinates (station, offset, heading relative to the road; speeds as station rates)
+    /// for travel, gaps, time to collision and lane changes along the road; `offroad` and
+    /// `collides(i, car)` judged by the caller in the world (the true edges, the world
+    /// rectangles).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_on_road(
+        &mut self,
+        t: f64,
+        dt: f64,
+        ego: &Rect,
+        speed: f64,
+        cars: &[Car],
+        lanes: &Road,
+        end_station: Option<f64>,
+        offroad: bool,
+        collides: &dyn Fn(usize, &Car) -> bool,
+    ) {
+        self.record(
+            t,
+            dt,
+            ego,
+            speed,
+            cars,
+            lanes,
+            end_station,
+            offroad,
+            collides,
+        );
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        t: f64,
+        dt: f64,
+        ego: &Rect,
+        speed: f64,
+        cars: &[Car],
+        road: &Road,
+        end_x: Option<f64>,
+        offroad: bool,
+        collides: &dyn Fn(usize, &Car) -> bool,
+    ) {
         self.t = t;
         self.x0.get_or_insert(ego.cx);
         self.x_last = ego.cx;
@@ -188,19 +242,14 @@ impl MetricsRecorder {
                 self.travel_time = Some(t);
             }
         }
-        let edges = road.edges();
-        if ego
-            .corners()
-            .iter()
-            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max)
-        {
+        if offroad {
             self.offroad_s += dt;
         }
         let (lo, hi) = ego.y_extent();
         let mut contact = Vec::new();
-        for c in cars {
+        for (i, c) in cars.iter().enumerate() {
             let r = c.rect();
-            if ego.overlaps(&r) {
+            if collides(i, c) {
                 contact.push(c.id);
                 if !self.in_contact.contains(&c.id) {
                     self.collisions += 1;

@@ -5,6 +5,7 @@ pub mod batch;
 pub mod courtesy;
 pub mod external;
 pub mod metrics;
+pub mod on_road;
 pub mod plant;
 pub mod run;
 pub mod scenario;

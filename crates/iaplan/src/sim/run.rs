@@ -17,6 +17,7 @@ use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{MotionPlanner, Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
 use crate::predict::{constant_velocity, CvNoise, GpParams, GpParamsError, Predictor};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
+use crate::sim::on_road::{InRoadFrame, OnRoad};
 use crate::sim::plant::{Plant, PlantError, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
 use crate::sim::trace::{Row, Trace};
@@ -171,6 +172,19 @@ pub fn run_with(
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
+    // A road with a reference line, lane ends or a route (SPEC §14): `crate::sim::on_road`.
+    let on_road = OnRoad::of(s).map_err(SimError::Planner)?;
+    let mut framed;
+    let planner: &mut dyn MotionPlanner = match &on_road {
+        None => planner,
+        Some(o) => {
+            framed = InRoadFrame::new(planner, o.road().clone(), p, &opts.planner)
+                .and_then(|f| f.with_route(o.route()))
+                .map_err(SimError::Planner)?;
+            &mut framed
+        }
+    };
+    let mut ego_s: Option<f64> = None;
     let tyre = match s.sim.tyre {
         TyreSpec::Linear => TyreModel::Linear,
         TyreSpec::Fiala => TyreModel::Fiala { mu: s.sim.mu },
@@ -211,9 +225,12 @@ pub fn run_with(
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
+        let road_rect = on_road.as_ref().map(|o| o.rect_on_road(&rect, ego_s));
+        ego_s = road_rect.map(|r| r.cx);
         if i % replan_every == 0 && i < total_steps {
+            let along = road_rect.map_or(rect.cx, |r| r.cx);
             let observed =
-                traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
+                traffic.observe(along, s.sim.perception_ahead_m, s.sim.perception_behind_m);
             let preds: Vec<_> = match (&opts.prediction, gp.as_mut()) {
                 (_, Some(gp)) => {
                     gp.observe(t, &observed);
@@ -224,6 +241,13 @@ pub fn run_with(
                     .map(|v| constant_velocity(v, n, dt_plan, *noise))
                     .collect(),
                 (Prediction::GaussianProcess(_), None) => unreachable!("set up above"),
+            };
+            let (preds, observed) = match &on_road {
+                None => (preds, observed),
+                Some(o) => (
+                    o.predictions_to_world(&preds),
+                    o.observed_to_world(&observed),
+                ),
             };
             planner.observe(t, &observed);
             let new = planner
@@ -271,7 +295,7 @@ pub fn run_with(
                 status: Some(current.status.as_str()),
             });
             for c in &traffic.cars {
-                tr.push(&Row::traffic(t, c));
+                tr.push(&traffic.world_row(t, c));
             }
         }
         ego_log.push(EgoSample {
@@ -281,14 +305,22 @@ pub fn run_with(
             target_lane: current.target_lane,
             status: current.status,
         });
-        let ended = s.end_x.is_some_and(|e| rect.cx >= e);
+        let ended = s
+            .end_x
+            .is_some_and(|e| road_rect.map_or(rect.cx, |r| r.cx) >= e);
         if i == total_steps || ended {
             break;
         }
         // The ego follows the latest plan for one step.
-        let ego_body = EgoBody {
-            rect,
-            speed: x[vehicle::VX],
+        let ego_body = match (&on_road, road_rect) {
+            (Some(o), Some(r)) => EgoBody {
+                rect: r,
+                speed: o.station_rate(&x, &r),
+            },
+            _ => EgoBody {
+                rect,
+                speed: x[vehicle::VX],
+            },
         };
         let reference = Reference {
             t0: current.t,
@@ -297,7 +329,7 @@ pub fn run_with(
             inputs: &current.inputs,
         };
         led.clear();
-        crate::sim::courtesy::ego_followers(&road, &traffic.cars, &rect, &mut led);
+        crate::sim::courtesy::ego_followers(&road, &traffic.cars, &ego_body.rect, &mut led);
         for j in 0..substeps {
             let tc = t + j as f64 * h;
             if let Some(last) = current.inputs.len().checked_sub(1) {
@@ -318,15 +350,34 @@ pub fn run_with(
         traffic.step(t, step, &ego_body);
         metrics.followers(t, &led, &traffic.cars);
         let t1 = t + step;
-        metrics.step(
-            t1,
-            step,
-            &Rect::ego(&p, &x),
-            x[vehicle::VX],
-            &traffic.cars,
-            &road,
-            s.end_x,
-        );
+        match &on_road {
+            None => metrics.step(
+                t1,
+                step,
+                &Rect::ego(&p, &x),
+                x[vehicle::VX],
+                &traffic.cars,
+                &road,
+                s.end_x,
+            ),
+            Some(o) => {
+                let world = Rect::ego(&p, &x);
+                let r = o.rect_on_road(&world, ego_s);
+                let collides =
+                    |_: usize, c: &crate::sim::traffic::Car| world.overlaps(&traffic.world_rect(c));
+                metrics.step_on_road(
+                    t1,
+                    step,
+                    &r,
+                    o.station_rate(&x, &r),
+                    &traffic.cars,
+                    &road,
+                    s.end_x,
+                    o.offroad(&world, ego_s),
+                    &collides,
+                );
+            }
+        }
         if t1 >= next_progress {
             progress(t1);
             next_progress += 1.0;

@@ -8,10 +8,15 @@
 //! desired_speed = 30.0        # the ego's desired speed [m/s]
 //! route_lane = 0              # optional: the lane the route demands (index from the right)
 //! end_x = 3000.0              # optional: the run ends when the ego's centre passes this x [m]
+//!                             # (with a road.reference: this station)
 //!
-//! [road]                      # straight, along +x
+//! [road]                      # straight, along +x (without `reference`)
 //! length = 3000.0             # [m]; vehicles beyond it leave the simulation
 //! lanes = [{ center = 2.0, width = 4.0 }, { center = 6.0, width = 4.0 }]   # from the right
+//! # optional (SPEC §14): reference = [[0.0, 0.0], [1000.0, 0.0], [2000.0, 150.0], ...] is the
+//! # reference line (lane centres are then offsets to its left, `length` its length or less);
+//! # a lane may have `start` and `end` stations; route = { lane = 0, by_station = 2500.0 }
+//! # demands a lane by a station (an exit). Vehicle and ego x, y stay world coordinates.
 //!
 //! [ego]                       # rectangle centre, speed along the heading
 //! x = 20.0
@@ -60,20 +65,80 @@ use crate::scene::{Lane, Road};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaneSpec {
-    /// Centre line y \[m\].
+    /// Centre line y \[m\] (with a reference line: the offset to its left).
     pub center: f64,
     /// Width \[m\].
     pub width: f64,
+    /// Station where the lane begins; absent: before the road \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+    /// Station where the lane ends (an exit lane leaves the road there; its cars take the
+    /// exit); absent: after the road \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<f64>,
 }
 
-/// The road: straight along +x.
+/// The road: straight along +x, or along a reference line (SPEC §14).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RoadSpec {
-    /// Length \[m\].
+    /// Length \[m\] (with a reference line: stations beyond it leave the simulation).
     pub length: f64,
     /// Lanes from the right.
     pub lanes: Vec<LaneSpec>,
+    /// Points of the reference line `[[x, y], ...]`; absent: along +x through the origin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Vec<[f64; 2]>>,
+    /// A route demand "lane k by station s".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<crate::road::spec::RouteDemandSpec>,
+}
+
+impl RoadSpec {
+    /// Whether this is the straight road of the first round: no reference line, no lane
+    /// starts or ends, no route demand (run exactly as before).
+    pub fn is_plain(&self) -> bool {
+        self.reference.is_none()
+            && self.route.is_none()
+            && self
+                .lanes
+                .iter()
+                .all(|l| l.start.is_none() && l.end.is_none())
+    }
+
+    /// The road model and its route demand.
+    ///
+    /// # Errors
+    /// A field of the road, named `road.…`.
+    pub fn geometry(
+        &self,
+    ) -> Result<(crate::road::Road, Option<crate::road::RouteDemand>), ScenarioError> {
+        let spec = crate::road::spec::RoadGeometrySpec {
+            reference: self.reference.clone(),
+            lanes: self
+                .lanes
+                .iter()
+                .map(|l| crate::road::spec::LaneGeometrySpec {
+                    center: l.center,
+                    width: l.width,
+                    start: l.start,
+                    end: l.end,
+                })
+                .collect(),
+            route: self.route,
+        };
+        spec.build("road", self.length).map_err(|e| match e {
+            crate::road::RoadError::Invalid {
+                field,
+                value,
+                requirement,
+            } => ScenarioError::Road {
+                field,
+                value,
+                requirement,
+            },
+        })
+    }
 }
 
 /// The ego's initial state.
@@ -284,6 +349,16 @@ pub enum ScenarioError {
         /// What it must satisfy.
         requirement: String,
     },
+    /// The road's geometry is invalid.
+    #[error("invalid {field} = {value}: {requirement}")]
+    Road {
+        /// The field, e.g. `road.reference[3]`.
+        field: String,
+        /// Its value as written.
+        value: String,
+        /// What it must satisfy.
+        requirement: String,
+    },
     /// Two vehicles overlap at the start.
     #[error("{a} overlaps {b} at the start")]
     Overlap {
@@ -448,17 +523,30 @@ impl Scenario {
                 ));
             }
         }
-        if let Some(x) = self.end_x {
-            finite("end_x", x)?;
-            if x <= self.ego.x {
-                return Err(invalid("end_x", x, "must lie ahead of the ego"));
-            }
-        }
         let e = &self.ego;
         finite("ego.x", e.x)?;
         finite("ego.y", e.y)?;
+        let general = if self.road.is_plain() {
+            None
+        } else {
+            let (road, _) = self.road.geometry()?;
+            Some(road)
+        };
+        if let Some(x) = self.end_x {
+            finite("end_x", x)?;
+            let ego_s = general
+                .as_ref()
+                .map_or(self.ego.x, |r| r.to_frenet([e.x, e.y]).s);
+            if x <= ego_s {
+                return Err(invalid("end_x", x, "must lie ahead of the ego"));
+            }
+        }
         finite("ego.heading", e.heading)?;
-        if e.heading.abs() > 0.5 {
+        let rel_heading = general.as_ref().map_or(e.heading, |g| {
+            let psi = g.reference().point(g.to_frenet([e.x, e.y]).s).heading;
+            e.heading - psi
+        });
+        if rel_heading.abs() > 0.5 {
             return Err(invalid(
                 "ego.heading",
                 e.heading,
@@ -527,17 +615,37 @@ impl Scenario {
         positive("sim.mu", s.mu)?;
 
         let road = self.road();
-        let edges = road.edges();
+        let plain_edges = road.edges();
+        // The rectangle in road coordinates (the identity on the plain road; the heading
+        // relative to the road) and the edges at its station (NaN where no lane exists).
+        let on_road = |r: Rect| -> (Rect, f64, f64) {
+            match &general {
+                None => (r, plain_edges.y_min, plain_edges.y_max),
+                Some(g) => {
+                    let f = g.to_frenet([r.cx, r.cy]);
+                    let psi = g.reference().point(f.s).heading;
+                    let (lo, hi) = g.edges_at(f.s).unwrap_or((f64::NAN, f64::NAN));
+                    let rr = Rect {
+                        cx: f.s,
+                        cy: f.d,
+                        heading: r.heading - psi,
+                        ..r
+                    };
+                    (rr, lo, hi)
+                }
+            }
+        };
         let ego_size = crate::vehicle::VehicleParams::default();
-        let ego_rect = Rect {
+        let (ego_rect, y_min, y_max) = on_road(Rect {
             cx: e.x,
             cy: e.y,
             heading: e.heading,
             length: ego_size.length,
             width: ego_size.width,
-        };
+        });
         let (lo, hi) = ego_rect.y_extent();
-        if lo < edges.y_min || hi > edges.y_max {
+        // Written so that NaN edges fail too.
+        if !(lo >= y_min && hi <= y_max) {
             return Err(invalid("ego.y", e.y, "puts the ego off the road"));
         }
         let mut rects = vec![("the ego".to_string(), ego_rect)];
@@ -558,15 +666,17 @@ impl Scenario {
                     return Err(invalid(name(f), x, "must lie in (0.5, 30) m"));
                 }
             }
-            let r = Rect {
+            // Traffic drives along its lane: heading 0 relative to the road.
+            let (r, y_min, y_max) = on_road(Rect {
                 cx: v.x,
                 cy: v.y,
                 heading: 0.0,
                 length: v.length,
                 width: v.width,
-            };
+            });
+            let r = Rect { heading: 0.0, ..r };
             let (lo, hi) = r.y_extent();
-            if lo < edges.y_min || hi > edges.y_max {
+            if !(lo >= y_min && hi <= y_max) {
                 return Err(invalid(name("y"), v.y, "puts the vehicle off the road"));
             }
             rects.push((format!("vehicles[{i}] (id {})", v.id), r));
@@ -674,6 +784,150 @@ impl Scenario {
     }
 }
 
+/// The built-in scenarios' names (`--builtin`), SPEC §7 and §14.
+pub const BUILTIN_NAMES: [&str; 5] = ["s1", "e2", "e2-curved", "e2-3lane", "exit"];
+
+impl Scenario {
+    /// A built-in scenario by name ([`BUILTIN_NAMES`]; `s1` ignores the seed), or `None`.
+    pub fn builtin(name: &str, seed: u64) -> Option<Self> {
+        Some(match name {
+            "s1" => Self::s1(),
+            "e2" => Self::e2(seed),
+            "e2-curved" => Self::e2_curved(seed),
+            "e2-3lane" => Self::e2_3lane(seed),
+            "exit" => Self::exit(seed),
+            _ => return None,
+        })
+    }
+
+    /// `e2-curved` (SPEC §14): E2's road bent ([`crate::road::builtin::e2_curved`]: bends
+    /// down to 400 m radius, same length), E2's traffic generated along its lanes (the same
+    /// stations, offsets and speeds as E2 of the same seed), written in world coordinates;
+    /// the run ends at station 3000 m.
+    pub fn e2_curved(seed: u64) -> Self {
+        let mut s = Self::e2(seed);
+        s.name = format!("e2-curved-seed{seed}");
+        let points = crate::road::builtin::integrate_curve(
+            crate::road::builtin::e2_curved_curvature,
+            crate::road::builtin::LENGTH,
+            10.0,
+        );
+        // Millimetres, so the file loads back exactly.
+        let points: Vec<[f64; 2]> = points
+            .iter()
+            .map(|p| [(p[0] * 1e3).round() / 1e3, (p[1] * 1e3).round() / 1e3])
+            .collect();
+        s.road.reference = Some(points);
+        let (road, _) = s.road.geometry().expect("a valid built-in road");
+        place_on(&road, &mut s);
+        s
+    }
+
+    /// `e2-3lane` (SPEC §14): E2 on three 4 m lanes (centres y = 2, 6, 10), 20 cars per lane;
+    /// right lane 90–120 km/h, middle 70–100 km/h (E2's two lanes), the third (left)
+    /// 100–130 km/h.
+    pub fn e2_3lane(seed: u64) -> Self {
+        let kmh = 1.0 / 3.6;
+        let lanes = [(2.0, 90.0, 120.0), (6.0, 70.0, 100.0), (10.0, 100.0, 130.0)];
+        let mut s = Self::e2(seed);
+        s.name = format!("e2-3lane-seed{seed}");
+        s.road.lanes = lanes.iter().map(|&(c, _, _)| lane(c)).collect();
+        s.vehicles = generate_lanes(
+            SplitMix64(seed ^ 0xE2E3_0000),
+            &lanes.map(|(c, lo, hi)| (c, lo * kmh, hi * kmh, 20, 50.0, 150.0)),
+        );
+        s
+    }
+
+    /// `exit` (SPEC §14): three 4 m lanes along +x; the rightmost is an exit lane that leaves
+    /// the road at station 2700 m, and the route demands it by station 2500 m
+    /// ([`crate::road::builtin::exit`]). Dense traffic in it (30 cars 40–100 m apart, bumper
+    /// to bumper, 80–100 km/h: denser than E2's 50–150 m, but with gaps a planner that keeps
+    /// a time gap to both its new leader and follower can merge into; at 15–45 m the ego
+    /// found none in seed 0 and stayed in the middle lane), 20 cars in each other lane (middle 90–120 km/h, left
+    /// 100–130 km/h, 50–150 m apart). The ego starts in the left lane at 25 m/s, desired
+    /// speed 120 km/h; the run ends at station 2600 m.
+    pub fn exit(seed: u64) -> Self {
+        let kmh = 1.0 / 3.6;
+        let mut s = Self::e2(seed);
+        s.name = format!("exit-seed{seed}");
+        s.road.lanes = [2.0, 6.0, 10.0].map(lane).to_vec();
+        s.road.lanes[0].end = Some(crate::road::builtin::EXIT_LANE_END);
+        s.road.route = Some(crate::road::spec::RouteDemandSpec {
+            lane: 0,
+            by_station: crate::road::builtin::EXIT_STATION,
+        });
+        s.vehicles = generate_lanes(
+            SplitMix64(seed ^ 0xE717_0000),
+            &[
+                (2.0, 80.0 * kmh, 100.0 * kmh, 30, 40.0, 100.0),
+                (6.0, 90.0 * kmh, 120.0 * kmh, 20, 50.0, 150.0),
+                (10.0, 100.0 * kmh, 130.0 * kmh, 20, 50.0, 150.0),
+            ],
+        );
+        s.ego.y = 10.0;
+        s.end_x = Some(2600.0);
+        s
+    }
+}
+
+fn lane(center: f64) -> LaneSpec {
+    LaneSpec {
+        center,
+        width: 4.0,
+        start: None,
+        end: None,
+    }
+}
+
+/// Cars per lane `(centre, v_lo, v_hi, count, gap_lo, gap_hi)`: the first car's rear bumper
+/// a gap ahead of the ego's front bumper (the ego's centre at x = 0), gaps and speeds uniform,
+/// in millimetres and mm/s.
+fn generate_lanes(
+    mut rng: SplitMix64,
+    lanes: &[(f64, f64, f64, usize, f64, f64)],
+) -> Vec<VehicleSpec> {
+    let mut vehicles = Vec::new();
+    for &(y, lo, hi, count, g_lo, g_hi) in lanes {
+        let mut front = 2.4;
+        for _ in 0..count {
+            let gap = rng.uniform(g_lo, g_hi);
+            let x = ((front + gap + 2.4) * 1e3).round() / 1e3;
+            front = x + 2.4;
+            let speed = (rng.uniform(lo, hi) * 1e3).round() / 1e3;
+            vehicles.push(VehicleSpec {
+                id: vehicles.len() as u64 + 1,
+                x,
+                y,
+                speed,
+                desired_speed: None,
+                length: 4.8,
+                width: 1.9,
+                behaviour: Behaviour::Cruise,
+            });
+        }
+    }
+    vehicles
+}
+
+/// Moves the scenario's ego and vehicles, written as stations and offsets, to the world
+/// points of `road` (millimetres), heading along the road.
+fn place_on(road: &crate::road::Road, s: &mut Scenario) {
+    let world = |x: f64, y: f64| {
+        let w = road.to_world(crate::road::Frenet { s: x, d: y });
+        [(w[0] * 1e3).round() / 1e3, (w[1] * 1e3).round() / 1e3]
+    };
+    let e = world(s.ego.x, s.ego.y);
+    s.ego.heading = road.reference().point(s.ego.x).heading;
+    s.ego.x = e[0];
+    s.ego.y = e[1];
+    for v in &mut s.vehicles {
+        let w = world(v.x, v.y);
+        v.x = w[0];
+        v.y = w[1];
+    }
+}
+
 fn two_lane(length: f64) -> RoadSpec {
     RoadSpec {
         length,
@@ -681,12 +935,18 @@ fn two_lane(length: f64) -> RoadSpec {
             LaneSpec {
                 center: 2.0,
                 width: 4.0,
+                start: None,
+                end: None,
             },
             LaneSpec {
                 center: 6.0,
                 width: 4.0,
+                start: None,
+                end: None,
             },
         ],
+        reference: None,
+        route: None,
     }
 }
 

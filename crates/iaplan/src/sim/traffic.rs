@@ -13,6 +13,13 @@
 //! car's physical limit) and speeds never go negative. Integration: exact for constant
 //! acceleration over each step (`x += v·dt + a·dt²/2`, stopping at zero speed).
 //!
+//! On a road with a reference line (SPEC §14) the traffic lives in road coordinates: a car's
+//! `x` is its station, `y` its offset to the left of the line, `speed` its station rate, and
+//! it follows its lane's centre line; [`Traffic::world_rect`], [`Traffic::world_observed`] and
+//! [`Traffic::world_row`] give it in the world (on the plain road they are the identity). A
+//! car in a lane that ends takes the exit there (it leaves the simulation), and MOBIL changes
+//! only into lanes present at the car's station.
+//!
 //! MOBIL (optional): every step, a car whose last change is at least `min_interval_s` ago
 //! considers each neighbouring lane; it changes when its own acceleration gain plus
 //! `politeness` times the change for its old and new followers exceeds `threshold`, its own
@@ -111,6 +118,8 @@ pub struct Traffic {
     road: Road,
     length: f64,
     spec: TrafficSpec,
+    /// The road model, when it is not the plain straight road.
+    general: Option<crate::road::Road>,
 }
 
 /// A body ahead or behind: (bumper gap, its speed).
@@ -120,20 +129,32 @@ impl Traffic {
     /// The scenario's traffic at t = 0.
     pub fn new(s: &Scenario) -> Self {
         let road = s.road();
+        let general = if s.road.is_plain() {
+            None
+        } else {
+            s.road.geometry().ok().map(|g| g.0)
+        };
+        let at = |x: f64, y: f64| match &general {
+            None => (x, y),
+            Some(g) => {
+                let f = g.to_frenet([x, y]);
+                (f.s, f.d)
+            }
+        };
         let cars = s
             .vehicles
             .iter()
             .map(|v| Car {
                 id: v.id,
-                x: v.x,
-                y: v.y,
+                x: at(v.x, v.y).0,
+                y: at(v.x, v.y).1,
                 speed: v.speed,
                 accel: 0.0,
                 desired: v.desired_speed.unwrap_or(v.speed),
                 length: v.length,
                 width: v.width,
                 behaviour: v.behaviour,
-                lane: road.nearest_lane(v.y),
+                lane: road.nearest_lane(at(v.x, v.y).1),
                 lateral_speed: 0.0,
                 last_change: f64::NEG_INFINITY,
             })
@@ -143,7 +164,76 @@ impl Traffic {
             road,
             length: s.road.length,
             spec: s.traffic,
+            general,
         }
+    }
+
+    /// The road model, when the road is not the plain straight one.
+    pub fn general_road(&self) -> Option<&crate::road::Road> {
+        self.general.as_ref()
+    }
+
+    /// A car's rectangle in the world.
+    pub fn world_rect(&self, c: &Car) -> Rect {
+        match &self.general {
+            None => c.rect(),
+            Some(g) => {
+                let w = g.to_world(crate::road::Frenet { s: c.x, d: c.y });
+                Rect {
+                    cx: w[0],
+                    cy: w[1],
+                    heading: g.reference().point(c.x).heading + c.heading(),
+                    length: c.length,
+                    width: c.width,
+                }
+            }
+        }
+    }
+
+    /// A car's speed in the world: its station rate times `1 − κ·d` \[m/s\].
+    pub fn world_speed(&self, c: &Car) -> f64 {
+        match &self.general {
+            None => c.speed,
+            Some(g) => {
+                let k = g.reference().point(c.x).curvature;
+                c.speed * (1.0 - k * c.y)
+            }
+        }
+    }
+
+    /// A car as perception reports it, in the world.
+    pub fn world_observed(&self, c: &Car) -> ObservedVehicle {
+        if self.general.is_none() {
+            return c.observed();
+        }
+        let r = self.world_rect(c);
+        ObservedVehicle {
+            x: r.cx,
+            y: r.cy,
+            heading: r.heading,
+            speed: self.world_speed(c),
+            ..c.observed()
+        }
+    }
+
+    /// A car's trace row (SPEC §9: world x, y).
+    pub fn world_row(&self, t: f64, c: &Car) -> crate::sim::trace::Row<'static> {
+        let mut row = crate::sim::trace::Row::traffic(t, c);
+        if self.general.is_some() {
+            let r = self.world_rect(c);
+            row.x = r.cx;
+            row.y = r.cy;
+            row.heading = r.heading;
+            row.speed = self.world_speed(c);
+        }
+        row
+    }
+
+    /// Whether lane `lane` exists at station `s` (always on the plain road).
+    fn lane_exists(&self, lane: usize, s: f64) -> bool {
+        self.general
+            .as_ref()
+            .is_none_or(|g| g.lanes()[lane].exists_at(s))
     }
 
     /// IDM acceleration of a car at speed `v` (desired `v0`) behind `leader`.
@@ -243,6 +333,10 @@ impl Traffic {
         }
         let end = self.length;
         self.cars.retain(|c| c.x - 0.5 * c.length <= end);
+        if let Some(g) = &self.general {
+            // A car whose lane has ended took the exit.
+            self.cars.retain(|c| g.lanes()[c.lane].exists_at(c.x));
+        }
     }
 
     /// MOBIL decisions (at most one car starts a change per step, the first by index).
@@ -256,7 +350,7 @@ impl Traffic {
             let hl = 0.5 * c.length;
             let mut best: Option<(f64, usize)> = None;
             for lane in [c.lane.wrapping_sub(1), c.lane + 1] {
-                if lane >= self.road.lanes.len() {
+                if lane >= self.road.lanes.len() || !self.lane_exists(lane, c.x) {
                     continue;
                 }
                 let lead_new = self.ahead(lane, c.x, hl, Some(i), ego);

@@ -52,6 +52,14 @@ impl TrafficModel {
         self.apply(&mut s);
         s
     }
+
+    /// The seeded built-in scenario `name` ([`Scenario::builtin`]; E2 for an unknown name)
+    /// for `seed` under this model.
+    pub fn builtin(self, name: &str, seed: u64) -> Scenario {
+        let mut s = Scenario::builtin(name, seed).unwrap_or_else(|| Scenario::e2(seed));
+        self.apply(&mut s);
+        s
+    }
 }
 
 impl fmt::Display for TrafficModel {

@@ -783,8 +783,12 @@ pub fn run_episode(
             .map(|l| LaneMsg {
                 center: l.center,
                 width: l.width,
+                start: None,
+                end: None,
             })
             .collect(),
+        reference: None,
+        route: None,
     };
     let total = (opts.duration_s / STEP_S).round() as usize;
     for i in 0..=total {

@@ -205,6 +205,52 @@ enum BuiltinArg {
     S1,
     /// The paper's E2 dense traffic (3000 m), seeded by --seed.
     E2,
+    /// E2 on a road with bends down to 400 m radius (SPEC §14).
+    #[value(name = "e2-curved")]
+    E2Curved,
+    /// E2 on three lanes, the third at 100–130 km/h (SPEC §14).
+    #[value(name = "e2-3lane")]
+    E23lane,
+    /// Three lanes; the route demands the rightmost (an exit lane, dense) by station 2500 m.
+    Exit,
+}
+
+impl BuiltinArg {
+    fn name(self) -> &'static str {
+        match self {
+            Self::S1 => "s1",
+            Self::E2 => "e2",
+            Self::E2Curved => "e2-curved",
+            Self::E23lane => "e2-3lane",
+            Self::Exit => "exit",
+        }
+    }
+}
+
+/// The seeded built-in scenarios a batch (`e2`, `compare`) runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BatchBuiltinArg {
+    /// The paper's E2.
+    E2,
+    /// E2 with bends down to 400 m radius.
+    #[value(name = "e2-curved")]
+    E2Curved,
+    /// E2 on three lanes.
+    #[value(name = "e2-3lane")]
+    E23lane,
+    /// The exit: the rightmost lane by station 2500 m.
+    Exit,
+}
+
+impl BatchBuiltinArg {
+    fn name(self) -> &'static str {
+        match self {
+            Self::E2 => "e2",
+            Self::E2Curved => "e2-curved",
+            Self::E23lane => "e2-3lane",
+            Self::Exit => "exit",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -224,7 +270,7 @@ struct ScenarioArgs {
     /// A built-in scenario instead of a file.
     #[arg(long, value_enum)]
     builtin: Option<BuiltinArg>,
-    /// Seed of the built-in E2.
+    /// Seed of the built-in E2 (and of the other seeded built-ins).
     #[arg(long, default_value_t = 0)]
     seed: u64,
 }
@@ -234,9 +280,10 @@ impl ScenarioArgs {
         use iaplan::sim::scenario::Scenario;
         Ok(match (&self.scenario, self.builtin) {
             (Some(path), _) => Scenario::load(path)?,
-            (None, Some(BuiltinArg::S1)) => Scenario::s1(),
-            (None, Some(BuiltinArg::E2)) => Scenario::e2(self.seed),
-            (None, None) => bail!("give a scenario file or --builtin s1|e2"),
+            (None, Some(b)) => Scenario::builtin(b.name(), self.seed).expect("a built-in name"),
+            (None, None) => {
+                bail!("give a scenario file or --builtin s1|e2|e2-curved|e2-3lane|exit")
+            }
         })
     }
 }
@@ -292,6 +339,9 @@ struct CompareArgs {
     /// 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// The seeded built-in scenario: e2, e2-curved, e2-3lane or exit (SPEC §14).
+    #[arg(long, value_enum, default_value = "e2")]
+    builtin: BatchBuiltinArg,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -348,6 +398,9 @@ struct E2Args {
     /// 1.0 s).
     #[arg(long, default_value = "e2")]
     traffic: String,
+    /// The seeded built-in scenario: e2, e2-curved, e2-3lane or exit (SPEC §14).
+    #[arg(long, value_enum, default_value = "e2")]
+    builtin: BatchBuiltinArg,
     /// Print the aggregate as one JSON object.
     #[arg(long)]
     json: bool,
@@ -453,6 +506,7 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
             .transpose()
             .map_err(anyhow::Error::msg)?,
         traffic: a.traffic.parse().map_err(anyhow::Error::msg)?,
+        builtin: a.builtin.name().to_string(),
     };
     let quiet = a.json;
     let progress = |k: &iaplan::report::PlannerKind, done: usize, total: usize| {
@@ -568,7 +622,10 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
     let traffic: iaplan::sim::traffic_model::TrafficModel =
         a.traffic.parse().map_err(anyhow::Error::msg)?;
     let mut scenario = a.scenario.load()?;
-    if matches!(a.scenario.builtin, Some(BuiltinArg::E2)) {
+    if a.scenario
+        .builtin
+        .is_some_and(|b| !matches!(b, BuiltinArg::S1))
+    {
         traffic.apply(&mut scenario);
     }
     if let Some(t) = a.tyre {
@@ -620,8 +677,16 @@ fn cmd_e2(a: E2Args) -> Result<()> {
     };
     let kind = iaplan::report::PlannerKind::parse(&a.planner).map_err(anyhow::Error::msg)?;
     let traffic = a.traffic.parse().map_err(anyhow::Error::msg)?;
-    let e2 = iaplan::report::runs::write_e2_with(
-        &kind, traffic, &a.seeds, shard, a.jobs, &a.out, &opts, &progress,
+    let e2 = iaplan::report::runs::write_builtin_with(
+        &kind,
+        a.builtin.name(),
+        traffic,
+        &a.seeds,
+        shard,
+        a.jobs,
+        &a.out,
+        &opts,
+        &progress,
     )?;
     print_e2(&e2, &a.out, a.json);
     Ok(())

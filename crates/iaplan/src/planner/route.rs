@@ -1,0 +1,180 @@
+//! Routes and lanes that end (SPEC §14), for [`super::frame::InRoadFrame`]: which lane the
+//! route demands this cycle, and the ends of lanes as stationary obstacles.
+//!
+//! The lane choice itself is unchanged: it already weighs a demanded lane
+//! ([`super::LaneChoiceSettings::route_cost`] per lane of distance). This module only decides
+//! *when* a lane is demanded:
+//!
+//! * a route demand "lane k by station S" is passed on once the ego's front is within
+//!   [`RouteSettings::margin_m`] + [`RouteSettings::per_change_m`] · (lanes − 1) of S (so
+//!   there is room for every lane change the road may need; before that the ego drives as it
+//!   likes), and as long as lane k goes on;
+//! * a lane that ends ahead is left in time: when the lane the ego is in (or is demanded)
+//!   ends within `max(end_min_m, end_warning_s · v)` + `per_change_m`, the nearest lane that
+//!   goes on beyond the end is demanded instead — unless it is the route's own lane, which
+//!   leaves the road with the ego (an exit);
+//! * the end of a lane (other than the route's) and the part before a lane begins are
+//!   stationary obstacles in it ([`lane_walls`]), so the X–T search and the NLP stop short
+//!   of them if the ego cannot leave in time.
+
+use crate::predict::ObstaclePrediction;
+use crate::road::{Road, RouteDemand};
+
+/// When route demands and lane ends are acted on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RouteSettings {
+    /// Road per lane change that may be needed \[m\]. Default 500.
+    pub per_change_m: f64,
+    /// Road kept in reserve before the demanded station \[m\]. Default 500.
+    pub margin_m: f64,
+    /// A lane that ends within this time at the current speed is left \[s\]. Default 15.
+    pub end_warning_s: f64,
+    /// ... or within this distance \[m\]. Default 300.
+    pub end_min_m: f64,
+    /// Lane ends and starts this far ahead become obstacles \[m\]. Default 400.
+    pub wall_range_m: f64,
+}
+
+impl Default for RouteSettings {
+    fn default() -> Self {
+        Self {
+            per_change_m: 500.0,
+            margin_m: 500.0,
+            end_warning_s: 15.0,
+            end_min_m: 300.0,
+            wall_range_m: 400.0,
+        }
+    }
+}
+
+/// Ids of the lane-end obstacles: `WALL_ID_BASE − 2·lane` (end), `− 2·lane − 1` (start).
+pub const WALL_ID_BASE: u64 = u64::MAX;
+
+/// Whether an obstacle id is one of [`lane_walls`]'.
+pub fn is_wall(id: u64) -> bool {
+    id > WALL_ID_BASE - 1000
+}
+
+/// The lane the route demands this cycle, for an ego whose front is at station `s` at offset
+/// `d` and speed `v`; `given` is a demand of the scene itself (kept when nothing here applies).
+pub fn route_lane(
+    road: &Road,
+    s: f64,
+    d: f64,
+    v: f64,
+    demand: Option<RouteDemand>,
+    given: Option<usize>,
+    set: &RouteSettings,
+) -> Option<usize> {
+    let n = road.lanes().len();
+    let current = road.nearest_lane(s, d)?;
+    let mut want = given;
+    if let Some(dm) = demand {
+        let goes_on = dm.lane < n && s <= road.lanes()[dm.lane].end;
+        let reach = set.margin_m + set.per_change_m * (n.saturating_sub(1)) as f64;
+        if goes_on && dm.by_station - s <= reach {
+            want = Some(dm.lane);
+        }
+    }
+    let lane = want.unwrap_or(current);
+    let end = road.lanes()[lane].end;
+    let exits = demand.is_some_and(|dm| dm.lane == lane);
+    let warn = set.end_min_m.max(set.end_warning_s * v) + set.per_change_m;
+    if end.is_finite() && !exits && end - s <= warn {
+        // The nearest lane (to this one) that goes on beyond the end.
+        let beyond = end + 1.0;
+        let next = (0..n)
+            .filter(|&k| road.lanes()[k].exists_at(beyond))
+            .min_by_key(|&k| (k.abs_diff(lane), k));
+        if next.is_some() {
+            want = next;
+        }
+    }
+    want
+}
+
+/// Stationary obstacles (`n + 1` poses) at the ends of lanes that end within
+/// [`RouteSettings::wall_range_m`] ahead of station `s` (not the route's lane), and over the
+/// part before a lane begins: 20 m long at the end, up to 99 m before a start, 2 m wide on
+/// the lane's centre line.
+pub fn lane_walls(
+    road: &Road,
+    s: f64,
+    demand: Option<RouteDemand>,
+    n: usize,
+    set: &RouteSettings,
+) -> Vec<ObstaclePrediction> {
+    let mut out = Vec::new();
+    let wall = |id: u64, from: f64, to: f64, d: f64| ObstaclePrediction {
+        id,
+        length: to - from,
+        width: 2.0,
+        poses: vec![[0.5 * (from + to), d, 0.0]; n + 1],
+        cov: vec![[0.0, 0.0, 0.0]; n + 1],
+    };
+    for (k, lane) in road.lanes().iter().enumerate() {
+        let id = WALL_ID_BASE - 2 * k as u64;
+        let exits = demand.is_some_and(|dm| dm.lane == k);
+        let e = lane.end;
+        if e.is_finite() && !exits && e - s <= set.wall_range_m && e > s - 100.0 {
+            out.push(wall(id, e, e + 20.0, lane.center_at(e)));
+        }
+        let st = lane.start;
+        if st.is_finite() && st > s - 100.0 && st - s <= set.wall_range_m {
+            let from = (st - 99.0).max(s - 100.0);
+            if st - from > 1.0 {
+                out.push(wall(id - 1, from, st, lane.center_at(st)));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::road::builtin;
+
+    #[test]
+    fn the_exit_is_demanded_with_room_for_every_lane_change_and_kept() {
+        let (road, route) = builtin::exit();
+        let set = RouteSettings::default();
+        let at = |s: f64, d: f64| route_lane(&road, s, d, 30.0, Some(route), None, &set);
+        assert_eq!(
+            at(500.0, 10.0),
+            None,
+            "far from the exit the ego drives as it likes"
+        );
+        assert_eq!(
+            at(1001.0, 10.0),
+            Some(0),
+            "1500 m before the station: two changes"
+        );
+        assert_eq!(at(2600.0, 2.0), Some(0), "the exit lane is kept to its end");
+        // No walls for the route's own lane.
+        assert!(lane_walls(&road, 2500.0, Some(route), 20, &set).is_empty());
+    }
+
+    #[test]
+    fn a_lane_that_ends_is_left_in_time_and_walled() {
+        let (road, _) = builtin::exit();
+        let set = RouteSettings::default();
+        // Without the route, lane 0 is an ordinary lane that ends at 2700 m.
+        assert_eq!(route_lane(&road, 1000.0, 2.0, 30.0, None, None, &set), None);
+        let warn = 2700.0 - (15.0 * 30.0 + 500.0);
+        assert_eq!(
+            route_lane(&road, warn + 1.0, 2.0, 30.0, None, None, &set),
+            Some(1)
+        );
+        assert_eq!(
+            route_lane(&road, warn + 1.0, 2.0, 30.0, None, Some(0), &set),
+            Some(1),
+            "a scene's demand for the ending lane gives way"
+        );
+        let w = lane_walls(&road, 2400.0, None, 20, &set);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].poses[0], [2710.0, 2.0, 0.0]);
+        assert!(is_wall(w[0].id));
+        assert!(lane_walls(&road, 2200.0, None, 20, &set).is_empty());
+    }
+}
