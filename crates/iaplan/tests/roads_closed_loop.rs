@@ -186,3 +186,102 @@ fn sim_on_the_curved_road_writes_a_world_trace_on_the_road() {
     assert!(s.road.reference.is_some());
     assert_eq!(s, Scenario::e2_curved(1));
 }
+
+/// One `iaplan plan` request on the bent road (SPEC §10 with `road.reference`): the ego in
+/// the left lane of the first 400 m bend, a slower car ahead of it; the answer follows the
+/// bend in world coordinates and stays on the road.
+#[test]
+fn a_planning_request_on_the_curved_road_is_answered_along_the_road() {
+    let road = builtin::e2_curved();
+    let pts = builtin::integrate_curve(builtin::e2_curved_curvature, builtin::LENGTH, 10.0);
+    let at = |s: f64, d: f64| road.to_world(iaplan::road::Frenet { s, d });
+    let psi = |s: f64| road.reference().point(s).heading;
+    let (e, c) = (at(400.0, 6.0), at(440.0, 6.0));
+    let req = serde_json::json!({
+        "t": 0.0,
+        "road": {
+            "reference": pts,
+            "lanes": [{"center": 2.0, "width": 4.0}, {"center": 6.0, "width": 4.0}]
+        },
+        "ego": {"x": e[0], "y": e[1], "heading": psi(400.0), "vx": 28.0, "vy": 0.0,
+                "yaw_rate": 28.0 / 394.0, "steer": 0.0, "accel": 0.0},
+        "vehicles": [{"id": 1, "x": c[0], "y": c[1], "heading": psi(440.0), "speed": 22.0,
+                      "length": 4.8, "width": 1.9}],
+        "desired_speed": 30.0,
+        "target_lane": null
+    });
+    let dir = temp_dir("plan");
+    let file = dir.join("req.json");
+    std::fs::write(&file, req.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("plan")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_ne!(r["status"], "fallback", "{r}");
+    let traj = r["trajectory"].as_array().unwrap();
+    let last = &traj[traj.len() - 1];
+    let (x, y) = (last["x"].as_f64().unwrap(), last["y"].as_f64().unwrap());
+    let f = road.to_frenet([x, y]);
+    assert!(f.s > 550.0, "it went along the road: s = {}", f.s);
+    for p in traj {
+        let q = road.to_frenet([p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap()]);
+        assert!(q.d > 0.9 && q.d < 7.1, "off its lanes: {p}");
+        let h = p["heading"].as_f64().unwrap();
+        assert!(
+            (h - psi(q.s)).abs() < 0.1,
+            "heading {h} vs road {}",
+            psi(q.s)
+        );
+    }
+    // A bad reference is named.
+    let mut bad = req.clone();
+    bad["road"]["reference"] = serde_json::json!([[0.0, 0.0]]);
+    std::fs::write(&file, bad.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("plan")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(text.contains("road.reference"), "{text}");
+}
+
+#[test]
+fn scenario_road_fields_are_named_when_wrong() {
+    let base = Scenario::e2_curved(0);
+    let mut s = base.clone();
+    s.road.reference = Some(vec![[0.0, 0.0], [0.0, 0.0], [10.0, 0.0]]);
+    let e = s.validate().unwrap_err().to_string();
+    assert!(e.contains("road.reference[1]"), "{e}");
+    let mut s = base.clone();
+    s.road.lanes[0].start = Some(100.0);
+    s.road.lanes[0].end = Some(50.0);
+    let e = s.validate().unwrap_err().to_string();
+    assert!(e.contains("road.lanes[0].end"), "{e}");
+    let mut s = Scenario::exit(0);
+    s.road.route = Some(iaplan::road::spec::RouteDemandSpec {
+        lane: 0,
+        by_station: 2800.0,
+    });
+    let e = s.validate().unwrap_err().to_string();
+    assert!(e.contains("road.route.by_station"), "{e}");
+    // A road the planner's frame refuses (a 100 m radius) is an error of the run, not a panic.
+    let mut s = base;
+    let tight = builtin::integrate_curve(|x| if x > 100.0 { 0.01 } else { 0.0 }, 600.0, 5.0);
+    s.road.reference = Some(tight);
+    s.vehicles.clear();
+    s.end_x = Some(500.0);
+    let opts = RunOptions::default();
+    let e = iaplan::sim::run::run(&s, &opts, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("radius"), "{e}");
+}
