@@ -285,3 +285,33 @@ fn scenario_road_fields_are_named_when_wrong() {
         .to_string();
     assert!(e.contains("radius"), "{e}");
 }
+
+/// The right lane ends at 800 m (a merge; no route): the ego, starting in it, leaves it in
+/// time, behind or ahead of E2's left-lane traffic, and never leaves the road.
+#[test]
+fn a_lane_that_ends_is_left_in_time() {
+    let p = vehicle::VehicleParams::default();
+    let mut s = Scenario::e2(0);
+    s.name = "merge".into();
+    s.road.lanes[0].end = Some(800.0);
+    s.vehicles.retain(|v| v.y == 6.0);
+    s.end_x = Some(1200.0);
+    s.duration_s = 100.0;
+    for baseline in [false, true] {
+        let r = run(&s, baseline);
+        let m = &r.metrics;
+        assert_eq!(m.collisions, 0, "baseline {baseline}");
+        assert_eq!(m.offroad_s, 0.0, "baseline {baseline}");
+        assert!(m.reached_end, "baseline {baseline}");
+        let at = r
+            .ego
+            .iter()
+            .find(|e| Rect::ego(&p, &e.state).cx >= 780.0)
+            .unwrap();
+        let (lo, _) = Rect::ego(&p, &at.state).y_extent();
+        assert!(
+            lo >= 4.0,
+            "baseline {baseline}: at 780 m the ego is not in the left lane: {lo}"
+        );
+    }
+}

@@ -413,6 +413,18 @@ impl RoadFrame {
     /// The smallest distance of a corner of the ego's rectangle inside the road's true edges
     /// over steps 1..=n (negative: off the road; −∞ where no lane exists).
     pub fn road_margin(&self, p: &VehicleParams, world_states: &[State]) -> f64 {
+        self.road_margin_exiting(p, world_states, None)
+    }
+
+    /// [`Self::road_margin`], with lane `exit` (a route's exit lane, which leaves the road
+    /// with the ego) going on beyond its end at its offsets there.
+    pub fn road_margin_exiting(
+        &self,
+        p: &VehicleParams,
+        world_states: &[State],
+        exit: Option<usize>,
+    ) -> f64 {
+        let exit_lane = exit.and_then(|k| self.road.lanes().get(k));
         let mut m = f64::INFINITY;
         let mut hint = None;
         for x in world_states.iter().skip(1) {
@@ -421,7 +433,12 @@ impl RoadFrame {
             hint = Some(centre.s);
             for c in rect.corners() {
                 let f = self.frenet(c, hint);
-                m = m.min(match self.road.edges_at(f.s) {
+                let mut edges = self.road.edges_at(f.s);
+                if let Some(lane) = exit_lane.filter(|l| f.s > l.end) {
+                    let (r, l) = lane.edges_at(lane.end);
+                    edges = Some(edges.map_or((r, l), |(a, b)| (a.min(r), b.max(l))));
+                }
+                m = m.min(match edges {
                     Some((r, l)) => (f.d - r).min(l - f.d),
                     None => f64::NEG_INFINITY,
                 });
@@ -440,13 +457,27 @@ impl RoadFrame {
         predictions: &[ObstaclePrediction],
         near_steps: usize,
     ) -> PlanCheck {
+        self.check_world_exiting(p, states, inputs, predictions, near_steps, None)
+    }
+
+    /// [`Self::check_world`] with a route's exit lane going on beyond its end
+    /// ([`Self::road_margin_exiting`]).
+    pub fn check_world_exiting(
+        &self,
+        p: &VehicleParams,
+        states: &[State],
+        inputs: &[Input],
+        predictions: &[ObstaclePrediction],
+        near_steps: usize,
+        exit: Option<usize>,
+    ) -> PlanCheck {
         let open = RoadEdges {
             y_min: f64::NEG_INFINITY,
             y_max: f64::INFINITY,
         };
         let mut c = super::check_plan(p, states, inputs, predictions, open, near_steps);
         if c.finite {
-            c.road_margin = self.road_margin(p, states);
+            c.road_margin = self.road_margin_exiting(p, states, exit);
         }
         c
     }
@@ -567,9 +598,10 @@ impl<P: MotionPlanner> InRoadFrame<P> {
             .iter()
             .map(|o| self.frame.prediction_to_world(o))
             .collect();
-        let check = self
-            .frame
-            .check_world(&p, &states, &inputs, &predictions, self.near);
+        let exit = self.route.map(|r| r.lane);
+        let check =
+            self.frame
+                .check_world_exiting(&p, &states, &inputs, &predictions, self.near, exit);
         plan.states = states;
         plan.inputs = inputs;
         plan.predictions = predictions;
@@ -591,9 +623,9 @@ impl<P: MotionPlanner> InRoadFrame<P> {
                 &self.fallback,
             );
             let (ws, wu) = self.frame.plan_to_world(&p, &sc.ego, &fs, &fu, self.dt);
-            plan.check = self
-                .frame
-                .check_world(&p, &ws, &wu, &plan.predictions, self.near);
+            plan.check =
+                self.frame
+                    .check_world_exiting(&p, &ws, &wu, &plan.predictions, self.near, exit);
             plan.states = ws;
             plan.inputs = wu;
             plan.status = PlanStatus::Fallback;
@@ -651,12 +683,14 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
         if self.frame.identity {
             let obstacles: Vec<ObstaclePrediction> =
                 sc.obstacles.iter().cloned().chain(walls).collect();
-            return self.inner.plan(&Scene {
+            let plan = self.inner.plan(&Scene {
                 road: &lanes,
                 obstacles: &obstacles,
                 route_lane,
                 ..*sc
-            });
+            })?;
+            // The check against the true edges (lanes that have ended no longer count).
+            return Ok(self.to_world(sc, &x0, sc.a_prev, plan));
         }
         let obstacles: Vec<ObstaclePrediction> = sc
             .obstacles

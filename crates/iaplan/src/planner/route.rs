@@ -13,9 +13,11 @@
 //!   ends within `max(end_min_m, end_warning_s · v)` + `per_change_m`, the nearest lane that
 //!   goes on beyond the end is demanded instead — unless it is the route's own lane, which
 //!   leaves the road with the ego (an exit);
-//! * the end of a lane (other than the route's) and the part before a lane begins are
-//!   stationary obstacles in it ([`lane_walls`]), so the X–T search and the NLP stop short
-//!   of them if the ego cannot leave in time.
+//! * beside a lane that ends soon, has ended or has not begun, the ego's own lane is demanded
+//!   (it stays rather than move over into a lane that ends);
+//! * the end of a lane (other than the route's) and the start of one are stationary
+//!   car-sized obstacles in it ([`lane_walls`]), so the X–T search and the NLP stop short of
+//!   them if the ego cannot leave in time.
 
 use crate::predict::ObstaclePrediction;
 use crate::road::{Road, RouteDemand};
@@ -80,6 +82,18 @@ pub fn route_lane(
     let end = road.lanes()[lane].end;
     let exits = demand.is_some_and(|dm| dm.lane == lane);
     let warn = set.end_min_m.max(set.end_warning_s * v) + set.per_change_m;
+    let ends_soon = |k: usize| {
+        let (st, e) = (road.lanes()[k].start, road.lanes()[k].end);
+        (e.is_finite() && e - s <= warn && demand.is_none_or(|dm| dm.lane != k)) || st > s
+    };
+    if want.is_none() && !ends_soon(current) {
+        // In a lane that goes on beside one that ends soon, has ended or has not begun: stay,
+        // rather than move over for a speed gain that ends with the lane.
+        let beside = [current.wrapping_sub(1), current + 1];
+        if beside.iter().any(|&k| k < n && ends_soon(k)) {
+            want = Some(current);
+        }
+    }
     if end.is_finite() && !exits && end - s <= warn {
         // The nearest lane (to this one) that goes on beyond the end.
         let beyond = end + 1.0;
@@ -93,10 +107,14 @@ pub fn route_lane(
     want
 }
 
-/// Stationary obstacles (`n + 1` poses) at the ends of lanes that end within
-/// [`RouteSettings::wall_range_m`] ahead of station `s` (not the route's lane), and over the
-/// part before a lane begins: 20 m long at the end, up to 99 m before a start, 2 m wide on
-/// the lane's centre line.
+/// Stationary obstacles (`n + 1` poses), one car-sized block (5 m × 2 m on the lane's centre
+/// line) just beyond the end of each lane that ends within 50 m behind and
+/// [`RouteSettings::wall_range_m`] ahead of station `s` (not the route's lane, which leaves the
+/// road with the ego), and one just before the start of each lane that begins there. Short
+/// blocks, because the NLP covers every obstacle with a few circles: a long wall's circles
+/// would cover the neighbouring lanes too. Beyond the block, a lane that has ended is kept
+/// out of by [`route_lane`] (the ego stays in its lane beside it) and by the world check of
+/// the plan against the true edges.
 pub fn lane_walls(
     road: &Road,
     s: f64,
@@ -105,26 +123,24 @@ pub fn lane_walls(
     set: &RouteSettings,
 ) -> Vec<ObstaclePrediction> {
     let mut out = Vec::new();
-    let wall = |id: u64, from: f64, to: f64, d: f64| ObstaclePrediction {
+    let wall = |id: u64, from: f64, d: f64| ObstaclePrediction {
         id,
-        length: to - from,
+        length: 5.0,
         width: 2.0,
-        poses: vec![[0.5 * (from + to), d, 0.0]; n + 1],
+        poses: vec![[from + 2.5, d, 0.0]; n + 1],
         cov: vec![[0.0, 0.0, 0.0]; n + 1],
     };
+    let (lo, hi) = (s - 50.0, s + set.wall_range_m);
     for (k, lane) in road.lanes().iter().enumerate() {
         let id = WALL_ID_BASE - 2 * k as u64;
         let exits = demand.is_some_and(|dm| dm.lane == k);
         let e = lane.end;
-        if e.is_finite() && !exits && e - s <= set.wall_range_m && e > s - 100.0 {
-            out.push(wall(id, e, e + 20.0, lane.center_at(e)));
+        if e.is_finite() && !exits && (lo..=hi).contains(&e) {
+            out.push(wall(id, e, lane.center_at(e)));
         }
         let st = lane.start;
-        if st.is_finite() && st > s - 100.0 && st - s <= set.wall_range_m {
-            let from = (st - 99.0).max(s - 100.0);
-            if st - from > 1.0 {
-                out.push(wall(id - 1, from, st, lane.center_at(st)));
-            }
+        if st.is_finite() && (lo..=hi).contains(&st) {
+            out.push(wall(id - 1, st - 5.0, lane.center_at(st)));
         }
     }
     out
@@ -173,8 +189,14 @@ mod tests {
         );
         let w = lane_walls(&road, 2400.0, None, 20, &set);
         assert_eq!(w.len(), 1);
-        assert_eq!(w[0].poses[0], [2710.0, 2.0, 0.0]);
+        assert_eq!(w[0].poses[0], [2702.5, 2.0, 0.0]);
         assert!(is_wall(w[0].id));
         assert!(lane_walls(&road, 2200.0, None, 20, &set).is_empty());
+        // Past the end, the ego in the middle lane stays there (lane 0 has gone).
+        assert!(lane_walls(&road, 2800.0, None, 20, &set).is_empty());
+        assert_eq!(
+            route_lane(&road, 2800.0, 6.0, 30.0, None, None, &set),
+            Some(1)
+        );
     }
 }
