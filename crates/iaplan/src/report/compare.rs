@@ -294,6 +294,9 @@ pub struct CompareReport {
     pub ablation: Option<Vec<Aggregate>>,
     /// The traffic model (`e2`, the paper's, or `interactive`).
     pub traffic: String,
+    /// The seeded built-in scenario when it is not E2 (`--builtin`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub builtin: Option<String>,
     /// The shard (`K/N`) when this is one; absent for a whole run or a merge.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shard: Option<String>,
@@ -317,6 +320,8 @@ pub struct CompareConfig {
     pub planners: Option<Vec<PlannerKind>>,
     /// The traffic model.
     pub traffic: TrafficModel,
+    /// The seeded built-in scenario (`e2`, `e2-curved`, `e2-3lane`, `exit`).
+    pub builtin: String,
     /// The part of the seeds (and of the ablation seeds) to run: [`Shard::WHOLE`], or one
     /// shard of a job array (`--shard K/N`).
     pub shard: Shard,
@@ -379,7 +384,8 @@ pub fn write_comparison(
         .clone()
         .unwrap_or_else(|| vec![PlannerKind::Ia, PlannerKind::Baseline]);
     let traffic = cfg.traffic;
-    let scenario = move |seed: u64| traffic.e2(seed);
+    let builtin = cfg.builtin.as_str();
+    let scenario = move |seed: u64| traffic.builtin(builtin, seed);
     let plot_scenario = scenario(cfg.plot_seed);
     // The plot seed's runs: kept from the batch when this part runs that seed, run on their
     // own by shard 0 (and by a whole run) when the seed is outside the range.
@@ -483,6 +489,7 @@ pub fn write_comparison(
         seeds: cfg.seeds.clone(),
         shard: (cfg.shard != Shard::WHOLE).then(|| cfg.shard.to_string()),
         traffic: Some(traffic.as_str().to_string()),
+        builtin: (builtin != "e2").then(|| builtin.to_string()),
         planners,
         ablation,
         plot_seed: Some(cfg.plot_seed),
@@ -514,6 +521,18 @@ pub fn write_compare_files(
                 field: "traffic".into(),
                 message,
             })?;
+    let builtin = record.builtin.as_deref().unwrap_or("e2");
+    if builtin == "s1" || Scenario::builtin(builtin, 0).is_none() {
+        return Err(MergeError::Field {
+            field: "builtin".into(),
+            message: format!(
+                "{builtin:?} is not a seeded built-in scenario (e2, e2-curved, e2-3lane, exit)"
+            ),
+        }
+        .into());
+    }
+    // The scenario as the titles name it: E2, or the built-in's name.
+    let on = if builtin == "e2" { "E2" } else { builtin };
     let cmp = Comparison {
         planners: kinds_of(&record.planners)?,
     };
@@ -533,15 +552,15 @@ pub fn write_compare_files(
         .map_or(String::new(), |s| format!(" (shard {s})"));
     let mut table = match (default, traffic) {
         (true, TrafficModel::Paper) => format!(
-            "## IA planner vs Werling + MPDM on E2, seeds {}{shard}\n\n",
+            "## IA planner vs Werling + MPDM on {on}, seeds {}{shard}\n\n",
             record.seeds
         ),
         (true, _) => format!(
-            "## IA planner vs Werling + MPDM on E2 ({traffic}), seeds {}{shard}\n\n",
+            "## IA planner vs Werling + MPDM on {on} ({traffic}), seeds {}{shard}\n\n",
             record.seeds
         ),
         (false, _) => format!(
-            "## Planners on identical E2 traffic ({traffic}), seeds {}{shard}\n\n",
+            "## Planners on identical {on} traffic ({traffic}), seeds {}{shard}\n\n",
             record.seeds
         ),
     };
@@ -569,6 +588,7 @@ pub fn write_compare_files(
         planners: cmp.aggregates(),
         ablation: ablation_aggs,
         traffic: traffic.as_str().to_string(),
+        builtin: record.builtin.clone(),
         shard: record.shard.clone(),
     };
     write(
@@ -585,7 +605,7 @@ pub fn write_compare_files(
     if record.shard.is_none() {
         files.extend(crate::plot::write_distributions(
             out,
-            "E2: IA planner vs Werling + MPDM, per seed",
+            &format!("{on}: IA planner vs Werling + MPDM, per seed"),
             &cmp.distributions(),
         )?);
         let seed = record.plot_seed.unwrap_or(0);
@@ -594,7 +614,11 @@ pub fn write_compare_files(
             file: PLOT_FILE,
         })?;
         let runs = p.runs.iter().cloned().map(RunSeries::from).collect();
-        files.extend(write_series_figures(out, &traffic.e2(seed), runs)?);
+        files.extend(write_series_figures(
+            out,
+            &traffic.builtin(builtin, seed),
+            runs,
+        )?);
     }
     Ok(CompareOutput {
         table,

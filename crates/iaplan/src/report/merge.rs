@@ -3,7 +3,8 @@
 //! writes, beside its table files, its per-seed metrics exactly (`e2_per_seed.json`,
 //! `compare_per_seed.json`: every f64 as the shortest text that reads back to the same bits);
 //! `iaplan merge DIR...` reads them back, checks that the parts belong to one batch (same
-//! command, planners, traffic model, plot seed and ablation; no seed twice, none missing),
+//! command, planners, traffic model, built-in scenario, plot seed and ablation; no seed
+//! twice, none missing),
 //! puts them in seed order ([`crate::sim::batch::merge_seed_runs`]) and writes the files one
 //! run over all their seeds writes, with the same numbers.
 
@@ -58,6 +59,10 @@ pub struct PerSeedRuns {
     /// recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub traffic: Option<String>,
+    /// The seeded built-in scenario (`--builtin`: `e2-curved`, `e2-3lane`, `exit`); absent
+    /// for E2 (and in files written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub builtin: Option<String>,
     /// Per planner (one for `e2`).
     pub planners: Vec<PlannerRuns>,
     /// A comparison's ablation, when it was asked for.
@@ -249,7 +254,7 @@ type Field<'a> = (&'static str, &'a dyn Fn(&PerSeedRuns) -> String);
 
 /// Merges the parts of one batch (shards in any order) into the per-seed runs of one run over
 /// all their seeds: the parts must agree on the command, the planners, the traffic model, the
-/// plot seed and whether the ablation ran; no seed may be in two parts, and every seed of the
+/// built-in scenario, the plot seed and whether the ablation ran; no seed may be in two parts, and every seed of the
 /// parts' ranges must be in one.
 pub fn merge_parts(parts: &[(PathBuf, PerSeedRuns)]) -> Result<PerSeedRuns, MergeError> {
     let (first_dir, first) = parts.first().ok_or(MergeError::Empty)?;
@@ -258,10 +263,13 @@ pub fn merge_parts(parts: &[(PathBuf, PerSeedRuns)]) -> Result<PerSeedRuns, Merg
         format!("{v:?}")
     };
     let show = |v: Option<String>| v.map_or("absent".to_string(), |s| format!("{s:?}"));
-    let fields: [Field<'_>; 5] = [
+    let fields: [Field<'_>; 6] = [
         ("command", &|p| format!("{:?}", p.command)),
         ("planners", &|p| names(&p.planners)),
         ("traffic", &|p| show(p.traffic.clone())),
+        ("builtin", &|p| {
+            format!("{:?}", p.builtin.as_deref().unwrap_or("e2"))
+        }),
         ("plot_seed", &|p| {
             p.plot_seed.map_or("absent".into(), |s| s.to_string())
         }),
@@ -347,6 +355,7 @@ pub fn merge_parts(parts: &[(PathBuf, PerSeedRuns)]) -> Result<PerSeedRuns, Merg
         seeds,
         shard: None,
         traffic: first.traffic.clone(),
+        builtin: first.builtin.clone(),
         planners,
         ablation,
         plot_seed: first.plot_seed,
@@ -423,6 +432,7 @@ pub fn merge_read(parts: &[(PathBuf, PerSeedRuns)], out: &Path) -> Result<Merged
         )?));
     }
     let traffic = merged.traffic.clone();
+    let builtin = merged.builtin.clone();
     let (name, runs) = merged
         .planners
         .into_iter()
@@ -435,6 +445,7 @@ pub fn merge_read(parts: &[(PathBuf, PerSeedRuns)], out: &Path) -> Result<Merged
         &merged.seeds,
         None,
         traffic,
+        builtin,
         runs,
     )?)))
 }
@@ -473,6 +484,7 @@ mod tests {
                 seeds: seeds.into(),
                 shard: None,
                 traffic: Some("e2".into()),
+                builtin: None,
                 planners: vec![group("werling-mpdm", runs)],
                 ablation: ablation.map(|(r, s)| AblationRuns {
                     seeds: r.into(),
@@ -512,5 +524,24 @@ mod tests {
         let bad = part("e", "0..x", &[0], None);
         let e = merge_parts(&[bad]).unwrap_err().to_string();
         assert!(e.contains("e: field `seeds`") && e.contains("0..x"), "{e}");
+    }
+
+    #[test]
+    fn parts_on_different_builtin_scenarios_are_refused() {
+        let a = part("a", "0..2", &[0, 1], None);
+        let (dir, mut b) = part("b", "2..4", &[2, 3], None);
+        b.builtin = Some("e2-curved".into());
+        let e = merge_parts(&[a.clone(), (dir.clone(), b.clone())])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`builtin` is \"e2-curved\", but \"e2\" in a"),
+            "{e}"
+        );
+        // Two parts on the same built-in scenario merge, and the merge keeps it.
+        let (da, mut a) = a;
+        a.builtin = Some("e2-curved".into());
+        let ab = merge_parts(&[(da, a), (dir, b)]).unwrap();
+        assert_eq!(ab.builtin.as_deref(), Some("e2-curved"));
     }
 }

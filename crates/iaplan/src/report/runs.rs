@@ -69,17 +69,36 @@ pub fn write_e2_with(
     opts: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<E2Output, ReportError> {
+    write_builtin_with(kind, "e2", traffic, seeds, shard, jobs, out, opts, progress)
+}
+
+/// [`write_e2_with`] on the seeded built-in scenario `builtin` (`e2`, `e2-curved`,
+/// `e2-3lane`, `exit`; [`Scenario::builtin`]).
+#[allow(clippy::too_many_arguments)]
+pub fn write_builtin_with(
+    kind: &super::PlannerKind,
+    builtin: &str,
+    traffic: crate::sim::traffic_model::TrafficModel,
+    seeds: &str,
+    shard: Shard,
+    jobs: usize,
+    out: &Path,
+    opts: &RunOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<E2Output, ReportError> {
     let list = shard.seeds(parse_seeds(seeds)?)?;
-    let scenario = move |seed: u64| traffic.e2(seed);
+    let scenario = move |seed: u64| traffic.builtin(builtin, seed);
     let make = |o: &RunOptions| kind.planner(o);
     let metrics = run_seed_list_with(&make, &list, &scenario, opts, jobs, progress)?;
     let shard = (shard != Shard::WHOLE).then(|| shard.to_string());
     let traffic = Some(traffic.as_str().to_string());
-    write_e2_files(out, &kind.name(), seeds, shard, traffic, metrics)
+    let builtin = (builtin != "e2").then(|| builtin.to_string());
+    write_e2_files(out, &kind.name(), seeds, shard, traffic, builtin, metrics)
 }
 
 /// Writes the files of an E2 batch of the planner `name` over `metrics` (one per seed, in seed
-/// order) on the traffic model `traffic` into `out`: `e2_per_seed.csv`, `e2_summary.json`
+/// order) on the traffic model `traffic` and the built-in scenario `builtin` (`None`: E2)
+/// into `out`: `e2_per_seed.csv`, `e2_summary.json`
 /// (`{"planners": [aggregate]}`, also what `e2 --json` prints) and `e2_per_seed.json`, the
 /// exact per-seed metrics `iaplan merge` reads back.
 pub fn write_e2_files(
@@ -88,6 +107,7 @@ pub fn write_e2_files(
     seeds: &str,
     shard: Option<String>,
     traffic: Option<String>,
+    builtin: Option<String>,
     metrics: Vec<Metrics>,
 ) -> Result<E2Output, ReportError> {
     let agg = aggregate(name, &metrics);
@@ -100,6 +120,7 @@ pub fn write_e2_files(
         seeds: seeds.into(),
         shard,
         traffic,
+        builtin,
         planners: vec![PlannerRuns {
             planner: name.into(),
             runs: metrics,

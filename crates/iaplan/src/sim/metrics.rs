@@ -5,7 +5,9 @@
 //!   contact, however long it lasts). Off-road time: time with any ego corner beyond an edge.
 //!   Both are judged wherever [`MetricsRecorder::contact`] is called: every control step
 //!   (10 ms) in `sim::run`, with the cars moved along their traffic step; every simulation
-//!   step where only [`MetricsRecorder::step`] is called.
+//!   step where only [`MetricsRecorder::step`] is called. On a road with a reference line
+//!   (SPEC §14, [`MetricsRecorder::contact_on_road`]) they are the world rectangles' overlaps
+//!   and any corner outside the true edges at its station, at the same control step.
 //! * Each collision is classified when it starts: **not at fault** when the ego is hit from
 //!   behind by a car that did not brake — the car's front within [`REAR_CONTACT_M`] of the
 //!   ego's rear bumper (along the ego's heading), squarely behind (lateral overlap at least
@@ -221,16 +223,44 @@ impl MetricsRecorder {
     /// and the cars as given (call it at the rate they are to be judged).
     pub fn contact(&mut self, dt: f64, ego: &Rect, speed: f64, cars: &[Car], road: &Road) {
         let edges = road.edges();
-        if ego
+        let offroad = ego
             .corners()
             .iter()
-            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max)
-        {
+            .any(|c| c[1] < edges.y_min || c[1] > edges.y_max);
+        self.judge(dt, ego, speed, cars, offroad, &|c| ego.overlaps(&c.rect()));
+    }
+
+    /// [`Self::contact`] on a road with a reference line (SPEC §14): `ego` and `cars` in road
+    /// coordinates (station, offset, heading relative to the road; speeds as station rates)
+    /// for the at-fault classification; `offroad` and `collides(car)` judged by the caller in
+    /// the world (the true edges, the world rectangles).
+    pub fn contact_on_road(
+        &mut self,
+        dt: f64,
+        ego: &Rect,
+        speed: f64,
+        cars: &[Car],
+        offroad: bool,
+        collides: &dyn Fn(&Car) -> bool,
+    ) {
+        self.judge(dt, ego, speed, cars, offroad, collides);
+    }
+
+    fn judge(
+        &mut self,
+        dt: f64,
+        ego: &Rect,
+        speed: f64,
+        cars: &[Car],
+        offroad: bool,
+        collides: &dyn Fn(&Car) -> bool,
+    ) {
+        if offroad {
             self.offroad_s += dt;
         }
         self.contact_now.clear();
         for c in cars {
-            if ego.overlaps(&c.rect()) {
+            if collides(c) {
                 self.contact_now.push(c.id);
                 if !self.in_contact.contains(&c.id) {
                     self.collisions += 1;
@@ -522,6 +552,21 @@ mod tests {
         for k in 0..10 {
             let y = if k < 3 { 7.2 } else { 6.0 };
             m.contact(0.01, &ego(100.0, y), 20.0, &[], &road);
+        }
+        let s = m.finish("t", 0);
+        assert_eq!((s.collisions, s.collisions_at_fault), (1, 1));
+        assert!((s.offroad_s - 0.03).abs() < 1e-12);
+    }
+
+    #[test]
+    fn on_a_road_contacts_and_off_road_are_the_callers_world_judgement() {
+        let mut m = MetricsRecorder::default();
+        // Road coordinates 10 m apart, but the caller's world rectangles touch for 2 steps:
+        // one collision, classified in road coordinates (a car ahead: at fault).
+        let far = car(1, 10.0, 2.0, 10.0);
+        for k in 0..10 {
+            let touch = (4..6).contains(&k);
+            m.contact_on_road(0.01, &ego(0.0, 2.0), 20.0, &[far], k < 3, &|_| touch);
         }
         let s = m.finish("t", 0);
         assert_eq!((s.collisions, s.collisions_at_fault), (1, 1));

@@ -15,13 +15,16 @@
 //! late plans, skipped cycles, a cut-in, a braking leader, low friction); the ego's state
 //! estimate is its true state. Collisions and off-road time are judged at every control step,
 //! against the cars moved along their traffic step. The run ends at the scenario's duration
-//! or when the ego passes `end_x`.
+//! or when the ego passes `end_x`. On a road with a reference line, lanes that end or a route
+//! (SPEC §14) the traffic, perception, faults and metrics work along the road and the planner
+//! in the world: [`crate::sim::on_road`].
 
 use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{MotionPlanner, Plan, PlanError, PlanStatus, Planner, PlannerSettings, Scene};
 use crate::predict::{constant_velocity, CvNoise, GpParams, GpParamsError, Predictor};
 use crate::sim::faults::{car_between, Faults};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
+use crate::sim::on_road::{InRoadFrame, OnRoad};
 use crate::sim::plant::{Plant, PlantError, PlantSettings, TyreModel};
 use crate::sim::scenario::{Scenario, ScenarioError, TyreSpec};
 use crate::sim::trace::{Row, Trace};
@@ -176,6 +179,19 @@ pub fn run_with(
     s.validate()?;
     let p = opts.vehicle;
     let road = s.road();
+    // A road with a reference line, lane ends or a route (SPEC §14): `crate::sim::on_road`.
+    let on_road = OnRoad::of(s).map_err(SimError::Planner)?;
+    let mut framed;
+    let planner: &mut dyn MotionPlanner = match &on_road {
+        None => planner,
+        Some(o) => {
+            framed = InRoadFrame::new(planner, o.road().clone(), p, &opts.planner)
+                .and_then(|f| f.with_route(o.route()))
+                .map_err(SimError::Planner)?;
+            &mut framed
+        }
+    };
+    let mut ego_s: Option<f64> = None;
     let tyre = match (s.faults.mu(), s.sim.tyre) {
         (Some(mu), _) => TyreModel::Fiala { mu },
         (None, TyreSpec::Linear) => TyreModel::Linear,
@@ -220,14 +236,32 @@ pub fn run_with(
     for i in 0..=total_steps {
         let t = i as f64 * step;
         let rect = Rect::ego(&p, &x);
+        let road_rect = on_road.as_ref().map(|o| o.rect_on_road(&rect, ego_s));
+        ego_s = road_rect.map(|r| r.cx);
+        // The ego as traffic, perception and the metrics along the road see it: its rectangle
+        // in road coordinates and its station rate (the world rectangle and speed on the plain
+        // road).
+        let ego_body = match (&on_road, road_rect) {
+            (Some(o), Some(r)) => EgoBody {
+                rect: r,
+                speed: o.station_rate(&x, &r),
+            },
+            _ => EgoBody {
+                rect,
+                speed: x[vehicle::VX],
+            },
+        };
         // Always a plan at step 0, even for a run shorter than half a step (total_steps = 0).
         if i % replan_every == 0
             && (i < total_steps || i == 0)
             && !faults.skip_cycle(plan.is_none())
         {
-            let mut observed =
-                traffic.observe(rect.cx, s.sim.perception_ahead_m, s.sim.perception_behind_m);
-            faults.perceive(t, &rect, x[vehicle::VX], &road, &mut observed);
+            let mut observed = traffic.observe(
+                ego_body.rect.cx,
+                s.sim.perception_ahead_m,
+                s.sim.perception_behind_m,
+            );
+            faults.perceive(t, &ego_body.rect, ego_body.speed, &road, &mut observed);
             let preds: Vec<_> = match (&opts.prediction, gp.as_mut()) {
                 (_, Some(gp)) => {
                     gp.observe(t, &observed);
@@ -238,6 +272,13 @@ pub fn run_with(
                     .map(|v| constant_velocity(v, n, dt_plan, *noise))
                     .collect(),
                 (Prediction::GaussianProcess(_), None) => unreachable!("set up above"),
+            };
+            let (preds, observed) = match &on_road {
+                None => (preds, observed),
+                Some(o) => (
+                    o.predictions_to_world(&preds),
+                    o.observed_to_world(&observed),
+                ),
             };
             planner.observe(t, &observed);
             let new = planner
@@ -291,7 +332,7 @@ pub fn run_with(
                 status: Some(current.status.as_str()),
             });
             for c in &traffic.cars {
-                tr.push(&Row::traffic(t, c));
+                tr.push(&traffic.world_row(t, c));
             }
         }
         ego_log.push(EgoSample {
@@ -301,17 +342,13 @@ pub fn run_with(
             target_lane: current.target_lane,
             status: current.status,
         });
-        let ended = s.end_x.is_some_and(|e| rect.cx >= e);
+        let ended = s.end_x.is_some_and(|e| ego_body.rect.cx >= e);
         if i == total_steps || ended {
             break;
         }
         // The ego follows the latest plan for one step.
-        let ego_body = EgoBody {
-            rect,
-            speed: x[vehicle::VX],
-        };
         led.clear();
-        crate::sim::courtesy::ego_followers(&road, &traffic.cars, &rect, &mut led);
+        crate::sim::courtesy::ego_followers(&road, &traffic.cars, &ego_body.rect, &mut led);
         // Traffic moves with the ego at the step's start; the ego's contacts are judged at
         // every control step against the cars moved along that step.
         faults.traffic_before(t, &ego_body, &road, &mut traffic.cars);
@@ -353,18 +390,41 @@ pub fn run_with(
                 step,
                 &mut between,
             );
-            metrics.contact(h, &Rect::ego(&p, &x), x[vehicle::VX], &between, &road);
+            let world = Rect::ego(&p, &x);
+            match &on_road {
+                None => metrics.contact(h, &world, x[vehicle::VX], &between, &road),
+                Some(o) => {
+                    let r = o.rect_on_road(&world, ego_s);
+                    let collides =
+                        |c: &crate::sim::traffic::Car| world.overlaps(&traffic.world_rect(c));
+                    metrics.contact_on_road(
+                        h,
+                        &r,
+                        o.station_rate(&x, &r),
+                        &between,
+                        o.offroad(&world, ego_s),
+                        &collides,
+                    );
+                }
+            }
         }
         metrics.followers(t, &led, &traffic.cars);
         let t1 = t + step;
-        metrics.motion(
-            t1,
-            &Rect::ego(&p, &x),
-            x[vehicle::VX],
-            &traffic.cars,
-            &road,
-            s.end_x,
-        );
+        let world = Rect::ego(&p, &x);
+        match &on_road {
+            None => metrics.motion(t1, &world, x[vehicle::VX], &traffic.cars, &road, s.end_x),
+            Some(o) => {
+                let r = o.rect_on_road(&world, ego_s);
+                metrics.motion(
+                    t1,
+                    &r,
+                    o.station_rate(&x, &r),
+                    &traffic.cars,
+                    &road,
+                    s.end_x,
+                );
+            }
+        }
         if t1 >= next_progress {
             progress(t1);
             next_progress += 1.0;

@@ -281,10 +281,14 @@ pub fn soak_scene(settings: &SoakSettings, index: u64) -> Scenario {
         LaneSpec {
             center: 2.0,
             width: 4.0,
+            start: None,
+            end: None,
         },
         LaneSpec {
             center: 6.0,
             width: 4.0,
+            start: None,
+            end: None,
         },
     ];
     let ego_lane = usize::from(rng.uniform(0.0, 1.0) < 0.5);
@@ -336,6 +340,8 @@ pub fn soak_scene(settings: &SoakSettings, index: u64) -> Scenario {
         road: RoadSpec {
             length: 1500.0,
             lanes,
+            reference: None,
+            route: None,
         },
         ego,
         vehicles,
