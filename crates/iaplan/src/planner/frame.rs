@@ -54,12 +54,13 @@
 //! inner planner.
 
 use crate::geometry::Rect;
+use crate::planner::route::{self, RouteSettings};
 use crate::planner::{
     emergency_stop, FallbackInfo, FallbackKind, FallbackReason, FallbackSettings, MotionPlanner,
     PeerSummary, Plan, PlanCheck, PlanError, PlanStatus, PlannerSettings, Scene,
 };
 use crate::predict::ObstaclePrediction;
-use crate::road::{Frenet, Road};
+use crate::road::{Frenet, Road, RouteDemand};
 use crate::scene::{self, ObservedVehicle, RoadEdges};
 use crate::vehicle::{self, Input, State, VehicleParams};
 
@@ -412,6 +413,18 @@ impl RoadFrame {
     /// The smallest distance of a corner of the ego's rectangle inside the road's true edges
     /// over steps 1..=n (negative: off the road; −∞ where no lane exists).
     pub fn road_margin(&self, p: &VehicleParams, world_states: &[State]) -> f64 {
+        self.road_margin_exiting(p, world_states, None)
+    }
+
+    /// [`Self::road_margin`], with lane `exit` (a route's exit lane, which leaves the road
+    /// with the ego) going on beyond its end at its offsets there.
+    pub fn road_margin_exiting(
+        &self,
+        p: &VehicleParams,
+        world_states: &[State],
+        exit: Option<usize>,
+    ) -> f64 {
+        let exit_lane = exit.and_then(|k| self.road.lanes().get(k));
         let mut m = f64::INFINITY;
         let mut hint = None;
         for x in world_states.iter().skip(1) {
@@ -420,7 +433,12 @@ impl RoadFrame {
             hint = Some(centre.s);
             for c in rect.corners() {
                 let f = self.frenet(c, hint);
-                m = m.min(match self.road.edges_at(f.s) {
+                let mut edges = self.road.edges_at(f.s);
+                if let Some(lane) = exit_lane.filter(|l| f.s > l.end) {
+                    let (r, l) = lane.edges_at(lane.end);
+                    edges = Some(edges.map_or((r, l), |(a, b)| (a.min(r), b.max(l))));
+                }
+                m = m.min(match edges {
                     Some((r, l)) => (f.d - r).min(l - f.d),
                     None => f64::NEG_INFINITY,
                 });
@@ -439,13 +457,27 @@ impl RoadFrame {
         predictions: &[ObstaclePrediction],
         near_steps: usize,
     ) -> PlanCheck {
+        self.check_world_exiting(p, states, inputs, predictions, near_steps, None)
+    }
+
+    /// [`Self::check_world`] with a route's exit lane going on beyond its end
+    /// ([`Self::road_margin_exiting`]).
+    pub fn check_world_exiting(
+        &self,
+        p: &VehicleParams,
+        states: &[State],
+        inputs: &[Input],
+        predictions: &[ObstaclePrediction],
+        near_steps: usize,
+        exit: Option<usize>,
+    ) -> PlanCheck {
         let open = RoadEdges {
             y_min: f64::NEG_INFINITY,
             y_max: f64::INFINITY,
         };
         let mut c = super::check_plan(p, states, inputs, predictions, open, near_steps);
         if c.finite {
-            c.road_margin = self.road_margin(p, states);
+            c.road_margin = self.road_margin_exiting(p, states, exit);
         }
         c
     }
@@ -468,6 +500,13 @@ pub struct InRoadFrame<P> {
     near: usize,
     /// The ego's station at the previous cycle (the projection's hint).
     last_s: Option<f64>,
+    /// The route demand, if any.
+    route: Option<RouteDemand>,
+    /// When the route and lane ends are acted on.
+    route_settings: RouteSettings,
+    /// Whether any lane begins or ends, or a route demand is set (else the scene's
+    /// `route_lane` is passed on unchanged and no lane walls are added).
+    lane_logic: bool,
 }
 
 impl<P: MotionPlanner> InRoadFrame<P> {
@@ -493,7 +532,37 @@ impl<P: MotionPlanner> InRoadFrame<P> {
             dt,
             near: ((settings.near_horizon_s / dt).round() as usize).max(1),
             last_s: None,
-        })
+            route: None,
+            route_settings: RouteSettings::default(),
+            lane_logic: false,
+        }
+        .with_lane_logic())
+    }
+
+    /// The same, with the route demand "lane k by station s" ([`super::route`]).
+    ///
+    /// # Errors
+    /// The lane or station is not on the road.
+    pub fn with_route(mut self, route: Option<RouteDemand>) -> Result<Self, PlanError> {
+        if let Some(r) = &route {
+            self.frame
+                .road
+                .check_route(r)
+                .map_err(|e| PlanError::Road(e.to_string()))?;
+        }
+        self.route = route;
+        Ok(self.with_lane_logic())
+    }
+
+    fn with_lane_logic(mut self) -> Self {
+        self.lane_logic = self.route.is_some()
+            || self
+                .frame
+                .road
+                .lanes()
+                .iter()
+                .any(|l| l.start.is_finite() || l.end.is_finite());
+        self
     }
 
     /// The frame.
@@ -529,9 +598,10 @@ impl<P: MotionPlanner> InRoadFrame<P> {
             .iter()
             .map(|o| self.frame.prediction_to_world(o))
             .collect();
-        let check = self
-            .frame
-            .check_world(&p, &states, &inputs, &predictions, self.near);
+        let exit = self.route.map(|r| r.lane);
+        let check =
+            self.frame
+                .check_world_exiting(&p, &states, &inputs, &predictions, self.near, exit);
         plan.states = states;
         plan.inputs = inputs;
         plan.predictions = predictions;
@@ -553,9 +623,9 @@ impl<P: MotionPlanner> InRoadFrame<P> {
                 &self.fallback,
             );
             let (ws, wu) = self.frame.plan_to_world(&p, &sc.ego, &fs, &fu, self.dt);
-            plan.check = self
-                .frame
-                .check_world(&p, &ws, &wu, &plan.predictions, self.near);
+            plan.check =
+                self.frame
+                    .check_world_exiting(&p, &ws, &wu, &plan.predictions, self.near, exit);
             plan.states = ws;
             plan.inputs = wu;
             plan.status = PlanStatus::Fallback;
@@ -581,16 +651,52 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
         let s0 = x0[vehicle::X];
         self.last_s = s0.is_finite().then_some(s0);
         let lanes = self.frame.straight_lanes(s0);
-        if self.frame.identity {
+        if self.frame.identity && !self.lane_logic {
             return self.inner.plan(&Scene {
                 road: &lanes,
                 ..*sc
             });
         }
+        // Routes and lane ends (`super::route`): the lane demanded now, the ends as walls.
+        let (route_lane, walls) = if self.lane_logic {
+            let front = s0 + crate::geometry::ego_centre_offset(&p) + 0.5 * p.length;
+            let lane = route::route_lane(
+                &self.frame.road,
+                front,
+                x0[vehicle::Y],
+                x0[vehicle::VX],
+                self.route,
+                sc.route_lane,
+                &self.route_settings,
+            );
+            let walls = route::lane_walls(
+                &self.frame.road,
+                s0,
+                self.route,
+                self.n,
+                &self.route_settings,
+            );
+            (lane, walls)
+        } else {
+            (sc.route_lane, Vec::new())
+        };
+        if self.frame.identity {
+            let obstacles: Vec<ObstaclePrediction> =
+                sc.obstacles.iter().cloned().chain(walls).collect();
+            let plan = self.inner.plan(&Scene {
+                road: &lanes,
+                obstacles: &obstacles,
+                route_lane,
+                ..*sc
+            })?;
+            // The check against the true edges (lanes that have ended no longer count).
+            return Ok(self.to_world(sc, &x0, sc.a_prev, plan));
+        }
         let obstacles: Vec<ObstaclePrediction> = sc
             .obstacles
             .iter()
             .map(|o| self.frame.prediction_to_frame(o))
+            .chain(walls)
             .collect();
         let a_prev = self.frame.accel_to_frame(&p, &sc.ego, sc.a_prev, Some(s0));
         let plan = self.inner.plan(&Scene {
@@ -598,6 +704,7 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
             ego: x0,
             a_prev,
             obstacles: &obstacles,
+            route_lane,
             ..*sc
         })?;
         Ok(self.to_world(sc, &x0, a_prev, plan))

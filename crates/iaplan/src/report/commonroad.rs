@@ -342,6 +342,7 @@ pub fn replay_data(
                     width: l.width,
                 })
                 .collect(),
+            edges: Vec::new(),
         },
         vehicles,
         frames,

@@ -6,6 +6,7 @@ pub mod courtesy;
 pub mod external;
 pub mod faults;
 pub mod metrics;
+pub mod on_road;
 pub mod plant;
 pub mod run;
 pub mod scenario;
