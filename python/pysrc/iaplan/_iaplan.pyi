@@ -14,8 +14,8 @@ Response = Dict[str, Any]
 """A SPEC §10 response: ``status`` (``optimal`` | ``approximate`` | ``fallback``),
 ``target_lane``, ``trajectory[{t, x, y, heading, speed, accel, steer}]`` (times relative to
 the request's ``t``), ``solve_ms``, plus ``fallback``, ``timings``, ``lanes``, ``warnings``,
-``vehicles_considered``, ``accel_continuous`` (true: ``accel`` is the value at each point and
-changes linearly between points) and ``deadline`` (when a deadline was hit)."""
+``vehicles_considered`` and ``deadline`` (when a deadline was hit). ``accel`` is held from
+each point (for the IA planner's ramping acceleration, the mean over the interval)."""
 
 Summary = Dict[str, Any]
 """One closed-loop run's metrics (SPEC §8), as ``iaplan sim --json`` prints them."""

@@ -91,11 +91,10 @@ pub struct PlannerSettings {
     /// is far from the solution, and no earlier cycle has refined it.
     pub cold_solver: SqpSettings,
     /// The X–T search. Its acceleration limits and ego length are taken from the vehicle.
-    /// Default [`XtParams::default`] without the comfort band (`w_comfort = 0`): the plan's
-    /// continuous acceleration ([`FormulationSettings::continuous_accel`]) settles behind a
-    /// slower leader without it (S1 in closed loop: 26.1 m/s at 10 s, 24.9 m/s at 20 s behind
-    /// the 25 m/s car), and the band's 2.5 s gap cost about 2 s of travel over E2 (20 seeds:
-    /// 109.6 s with it, 107.6 s without; `iaplan e2 --seeds 0..20`).
+    /// Default [`XtParams::default`]. Without its comfort band (`w_comfort = 0`) E2 takes
+    /// about 2 s less (seeds 0..20: 107.6 s instead of 109.6 s), but the approach to a slower
+    /// leader settles later: S1 in closed loop is still at 26.1 m/s behind the 25 m/s car at
+    /// 10 s, which the S1 closed-loop check (at most 25 m/s) refuses.
     pub xt: XtParams,
     /// Lane scoring and hysteresis.
     pub lanes: LaneChoiceSettings,
@@ -152,10 +151,7 @@ impl Default for PlannerSettings {
                 max_iter: 10,
                 ..planner_settings()
             },
-            xt: XtParams {
-                w_comfort: 0.0,
-                ..XtParams::default()
-            },
+            xt: XtParams::default(),
             lanes: LaneChoiceSettings::default(),
             fallback: FallbackSettings::default(),
             limit_tolerance: 0.05,

@@ -7,11 +7,12 @@
 //! lanes listed from the right; `x`, `y` are rectangle centres for every vehicle, the ego
 //! included (the planner converts to its centre of gravity); trajectory times are relative to
 //! the request's `t`; `speed` is the speed along the body axis (`vx`), `accel` the planned
-//! acceleration held from that point, `steer` the front steering angle. A response with
-//! `"accel_continuous": true` (the IA planner's plans by default, see
-//! [`crate::formulation::FormulationSettings::continuous_accel`]) has a continuous
-//! acceleration instead: `accel` is its value at the point, and it changes linearly between
-//! points, so a client that interpolates drives what was planned.
+//! acceleration held from that point, `steer` the front steering angle. When the plan's
+//! acceleration ramps between points
+//! ([`crate::formulation::FormulationSettings::continuous_accel`], the default), `accel` is
+//! its mean over the interval that starts there, so that a client holding it reaches the
+//! planned speed at the next point. (Another planner's response may say
+//! `"accel_continuous": true`: its `accel` is then the value at each point, linear between.)
 //!
 //! Fields beyond the minimum of SPEC §10 are allowed in both directions. A request field the
 //! service does not know is ignored and named in the response's `warnings`. The response adds
@@ -565,13 +566,13 @@ impl Response {
             .enumerate()
             .map(|(k, x)| {
                 let (s, c) = x[vehicle::THETA].sin_cos();
-                let accel = match plan.accel {
-                    vehicle::AccelProfile::Held => plan
-                        .inputs
-                        .get(k)
-                        .or(plan.inputs.last())
-                        .map_or(0.0, |u| u[vehicle::ACCEL]),
-                    ramp => ramp.at_knot(&plan.inputs, k),
+                // Held from this point (SPEC §10). When the plan's acceleration ramps, the
+                // interval's mean: held, it reaches the planned speed at the next point.
+                let j = k.min(plan.inputs.len().saturating_sub(1));
+                let accel = match (plan.accel.ramp_start(&plan.inputs, j), plan.inputs.get(j)) {
+                    (_, None) => 0.0,
+                    (None, Some(u)) => u[vehicle::ACCEL],
+                    (Some(a0), Some(u)) => 0.5 * (a0 + u[vehicle::ACCEL]),
                 };
                 TrajectoryPoint {
                     t: k as f64 * plan.dt,
@@ -618,7 +619,7 @@ impl Response {
             warnings,
             vehicles_considered: plan.predictions.len(),
             deadline: plan.deadline.map(|d| d.as_str().to_string()),
-            accel_continuous: matches!(plan.accel, vehicle::AccelProfile::Ramp { .. }),
+            accel_continuous: false,
         }
     }
 }
