@@ -266,10 +266,6 @@ pub struct Response {
     /// `during_solve`). Absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deadline: Option<String>,
-    /// The acceleration is continuous, linear between the points, and `accel` its value at
-    /// each point (otherwise it is held from each point). Absent = false.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub accel_continuous: bool,
 }
 
 /// The most vehicles per lane a request's plan considers: the nearest to the ego along the
@@ -619,7 +615,6 @@ impl Response {
             warnings,
             vehicles_considered: plan.predictions.len(),
             deadline: plan.deadline.map(|d| d.as_str().to_string()),
-            accel_continuous: false,
         }
     }
 }
