@@ -15,5 +15,5 @@ if ! command -v chromium >/dev/null 2>&1; then
     $sudo apt-get install -y -qq chromium >/dev/null
 fi
 bin="$(command -v chromium)" || { echo "chromium is not installed" >&2; exit 1; }
-echo "== replay tests with $("$bin" --version 2>/dev/null | head -n 1)"
+echo "== replay tests with $("$bin" --version 2>/dev/null | sed -n 1p)"
 IAPLAN_CHROMIUM="$bin" cargo test --release -p iaplan --test replay -- --include-ignored

@@ -11,7 +11,7 @@ packages="coinor-libipopt-dev pkg-config cmake make g++ libclang-dev libssl-dev 
 
 missing=""
 for p in $packages; do
-    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep "install ok installed" >/dev/null; then
         missing="$missing $p"
     fi
 done

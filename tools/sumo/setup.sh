@@ -34,5 +34,5 @@ if [ ! -x "$bin" ]; then
   echo "error: the eclipse-sumo wheel installed but $bin is missing" >&2
   exit 1
 fi
-"$bin" --version | head -n 1 >&2
+"$bin" --version 2>&1 | sed -n 1p >&2
 echo "$bin"
