@@ -10,9 +10,10 @@
 //! * our status is usable;
 //! * (a) where both are feasible, our objective at most 1e-5 (relative) above IPOPT's,
 //!   whatever IPOPT's status (a `Failed`/`MaxIterations` IPOPT point is still a point of the
-//!   same NLP). Measured: at most 1.4e-6 above (seed 35) and up to 1.6e-3 below (seed 17) —
-//!   both solvers stop at their own convergence tolerances, so agreement to 1e-9 does not hold;
-//!   the bound is the measurement rounded up to the next decade, the README states the same;
+//!   same NLP). Measured: at most 1.3e-6 above (seed 35) and at most 3.6e-12 below (seed 17)
+//!   — both solvers stop at their own convergence tolerances, so agreement to 1e-9 does not
+//!   hold; the bound is the measurement rounded up to the next decade, the README states the
+//!   same;
 //! * (b) every solution (either solver) that is feasible by its own measure passes a checker
 //!   written here from the trajectory alone, independent of both solvers and of the
 //!   formulation's row code: dynamics through `vehicle::step`, slip and lateral acceleration
@@ -29,6 +30,9 @@
 //! which scenes and why.
 //!
 //! * (c) Warm-started receding-horizon sequences: every cycle's status is usable.
+//! * (d) IPOPT (Gauss–Newton Hessian, [`IpoptSettings::default`]) converges on every scene.
+//!   With the limited-memory Hessian it stalls next to the optimum and ends in its restoration
+//!   phase on most of them, after 900–2100 iterations.
 //!
 //! Run with `cargo test --release -p iaplan --features ipopt --test ipopt_agreement -- --nocapture`.
 #![cfg(feature = "ipopt")]
@@ -44,7 +48,7 @@ use iaplan::formulation::{FormulationSettings, IaProblem, A_PREV};
 use iaplan::scene::generate::dense_two_lane;
 use iaplan::vehicle::{self, VehicleParams, DELTA, THETA, VX, X, Y};
 use iaplan_optim::ipopt::{self, IpoptSettings};
-use iaplan_optim::{evaluate, Ocp, SolveReport, SqpSettings, SqpSolver, Trajectory};
+use iaplan_optim::{evaluate, Ocp, SolveReport, SolveStatus, SqpSettings, SqpSolver, Trajectory};
 
 /// Constraint tolerance of the independent check.
 const TOL: f64 = 1e-4;
@@ -413,6 +417,11 @@ fn sqp_matches_or_beats_ipopt_and_both_solutions_are_feasible() {
         }
         if !r.theirs.status.is_usable() {
             ipopt_unusable.push((seed, r.theirs.status.to_string()));
+        }
+        // (d) the reference itself converges (IPOPT with the Gauss–Newton Hessian, the
+        // default): an objective comparison against a stalled reference proves little
+        if r.theirs.status != SolveStatus::Converged {
+            failures.push(format!("{tag}: (d) IPOPT ended {}", r.theirs.status));
         }
         // (a) objective, where both solutions are feasible; an unusable IPOPT status
         // (Failed, MaxIterations) still returns a feasible point of the same NLP from the same

@@ -40,12 +40,12 @@ pub enum HessianMode {
     /// Limited-memory quasi-Newton (L-BFGS) approximation of the Lagrangian Hessian: the
     /// [`Ocp`] interface provides first derivatives only. Converges to the KKT point of the
     /// exact NLP.
-    #[default]
     LimitedMemory,
     /// The Gauss–Newton matrix `Σ J_rᵀ J_r` of the least-squares cost, ignoring the curvature
     /// of the dynamics and rows. Same KKT point as the exact NLP (the Hessian only changes the
     /// steps); exact for linear-quadratic problems, usually much faster than L-BFGS when the
     /// constraints are mildly nonlinear.
+    #[default]
     GaussNewton,
 }
 
@@ -59,7 +59,10 @@ pub struct IpoptSettings {
     pub max_iter: usize,
     /// IPOPT's `print_level`, 0 (silent) to 12. Default 0.
     pub print_level: i32,
-    /// Second-derivative information. Default [`HessianMode::LimitedMemory`].
+    /// Second-derivative information. Default [`HessianMode::GaussNewton`]: on the IA
+    /// formulation's scenes L-BFGS stalls next to the optimum and IPOPT ends in its restoration
+    /// phase (`RestorationFailed` after 900–2100 iterations), where the Gauss–Newton matrix
+    /// converges (`SolveSucceeded`) in 12–18 iterations to a slightly lower objective.
     pub hessian: HessianMode,
 }
 
@@ -69,7 +72,7 @@ impl Default for IpoptSettings {
             tol: 1e-8,
             max_iter: 3000,
             print_level: 0,
-            hessian: HessianMode::LimitedMemory,
+            hessian: HessianMode::GaussNewton,
         }
     }
 }
