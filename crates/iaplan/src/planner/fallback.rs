@@ -280,9 +280,26 @@ pub fn resample_plan(
         } else {
             let prev = xs[k - 1];
             let u = us[k - 1];
-            let v = prev[vehicle::VX];
-            let d = Discretisation::for_speed(p, v + u[vehicle::ACCEL].min(0.0) * dt - 1.0, dt);
-            xs.push(vehicle::step(p, &d, &prev, &u));
+            let v = prev[vehicle::VX].max(0.0);
+            let a = u[vehicle::ACCEL].min(0.0).max(-v / dt);
+            if v > p.vx_min + 1.0 && v + a * dt >= p.vx_min {
+                let d = Discretisation::for_speed(p, v + a * dt - 1.0, dt);
+                xs.push(vehicle::step(p, &d, &prev, &u));
+            } else {
+                // Below the dynamic model's speeds (a previous stop ends at standstill, where
+                // the model divides by zero): on straight along the heading, as the
+                // emergency stop continues.
+                let mut y = prev;
+                let (sn, cs) = prev[vehicle::THETA].sin_cos();
+                let ds = v * dt + 0.5 * a * dt * dt;
+                y[vehicle::X] += ds * cs;
+                y[vehicle::Y] += ds * sn;
+                y[vehicle::DELTA] = 0.0;
+                y[vehicle::VX] = (v + a * dt).max(0.0);
+                y[vehicle::VY] = 0.0;
+                y[vehicle::R] = 0.0;
+                xs.push(y);
+            }
         }
         if k < n {
             let i = (src.floor() as usize).min(n - 1);
@@ -564,6 +581,33 @@ mod tests {
         assert!((hs[0][vehicle::X] - 0.5 * (xs[0][0] + xs[1][0])).abs() < 1e-12);
         assert!(resample_plan(&p, &xs, &us, 0.5, 10.0).is_none());
         assert!(resample_plan(&p, &xs, &us, 0.5, -0.1).is_none());
+    }
+
+    #[test]
+    fn a_resampled_stop_stays_at_standstill_past_the_previous_horizon() {
+        let p = VehicleParams::default();
+        let (xs, us) = emergency_stop(
+            &p,
+            &ego(2.0, 8.0),
+            0.0,
+            2.0,
+            20,
+            0.5,
+            &FallbackSettings::default(),
+        );
+        assert_eq!(xs[20][vehicle::VX], 0.0, "the stop ends at standstill");
+        let (rs, ru) = resample_plan(&p, &xs, &us, 0.5, 1.5).unwrap();
+        assert!(rs
+            .iter()
+            .flatten()
+            .chain(ru.iter().flatten())
+            .all(|v| v.is_finite()));
+        assert_eq!(rs[17], xs[20]);
+        for x in &rs[18..] {
+            assert_eq!(x[vehicle::VX], 0.0);
+            assert!((x[vehicle::X] - xs[20][vehicle::X]).abs() < 1e-12, "{x:?}");
+            assert!((x[vehicle::Y] - xs[20][vehicle::Y]).abs() < 1e-12, "{x:?}");
+        }
     }
 
     #[test]
