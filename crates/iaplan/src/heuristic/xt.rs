@@ -419,6 +419,10 @@ fn fmin(a: f64, b: f64) -> f64 {
 /// rounding of the check positions, far below any distance that matters.
 const BOUND_SLACK: f64 = 1e-6;
 
+/// Most checks per step for which [`Occupancy::step_depth`] keeps per-check sums on the
+/// stack (more take the general loop).
+const MAX_CHECKS: usize = 16;
+
 /// Extra room of the bisection bounds in [`Occupancy::step_depth`] over the exact test's
 /// (which rounds differently by far less) \[m\].
 const SCREEN_SLACK: f64 = 1e-6;
@@ -725,6 +729,53 @@ impl Occupancy {
                 }
                 pen += d;
                 soft += c;
+            }
+            return (pen, soft);
+        }
+        if m <= MAX_CHECKS {
+            // Span by span over the checks, each check's sums kept apart: every check's
+            // depth adds its spans' terms in span order from zero, as the loop below, and
+            // the checks add up in check order, so the result is the same bit for bit.
+            // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
+            let (mut sj, mut lo_h, mut lo_c, mut w) = (
+                [0.0; MAX_CHECKS],
+                [0.0; MAX_CHECKS],
+                [0.0; MAX_CHECKS],
+                [1.0; MAX_CHECKS],
+            );
+            for (q, &tau) in self.taus.iter().enumerate().take(m) {
+                sj[q] = s + v * tau + 0.5 * a * tau * tau;
+                let vj = v + a * tau;
+                w[q] = fmax(band * vj, 1.0);
+                lo_h[q] = self.headway * vj;
+                lo_c[q] = self.comfort_headway * vj;
+            }
+            let (mut dq, mut cq) = ([0.0; MAX_CHECKS], [0.0; MAX_CHECKS]);
+            let mut add = |i: usize| {
+                let es = &self.edges[i * m..(i + 1) * m];
+                for q in 0..m {
+                    let e = es[q];
+                    let (sq, up) = (sj[q], e[1]);
+                    let lo = e[0] - lo_h[q];
+                    dq[q] += if sq > lo && sq < up {
+                        fmin(sq - lo, up - sq)
+                    } else {
+                        0.0
+                    };
+                    let lc = e[0] - lo_c[q];
+                    let wq = w[q];
+                    let d = fmin(sq - lc, wq);
+                    cq[q] += if sq > lc && sq < up { d * d / wq } else { 0.0 };
+                }
+            };
+            if nc == usize::MAX {
+                (first..last).for_each(&mut add);
+            } else {
+                cand[..nc].iter().for_each(|&i| add(i as usize));
+            }
+            for q in 0..m {
+                pen += dq[q];
+                soft += cq[q];
             }
             return (pen, soft);
         }
