@@ -16,13 +16,18 @@ pub(crate) fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n:
     }
 }
 
-/// `c += aᵀ · b` with `a` `k×m`, `b` `k×n`, `c` `m×n`.
+/// `c += aᵀ · b` with `a` `k×m`, `b` `k×n`, `c` `m×n` (zero entries of `a` skipped).
 #[inline(always)]
 pub(crate) fn matmul_tn_add(a: &[f64], b: &[f64], c: &mut [f64], k: usize, m: usize, n: usize) {
     for l in 0..k {
         let al = &a[l * m..(l + 1) * m];
         let bl = &b[l * n..(l + 1) * n];
         for (i, &ali) in al.iter().enumerate() {
+            // A zero entry (the structural zeros of the dynamics Jacobians) adds `±0` to
+            // every `c_ij`, which leaves a non-zero sum as it is and `+0` at `+0`: skipped.
+            if ali == 0.0 {
+                continue;
+            }
             let ci = &mut c[i * n..(i + 1) * n];
             for (cij, blj) in ci.iter_mut().zip(bl) {
                 *cij += ali * blj;
