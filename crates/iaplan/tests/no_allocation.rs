@@ -15,8 +15,8 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
 /// Allocations per steady planning cycle as measured (see
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 64;
-const DENSE_MEASURED: usize = 207;
+const S1_MEASURED: usize = 48;
+const DENSE_MEASURED: usize = 124;
 
 struct Counting;
 

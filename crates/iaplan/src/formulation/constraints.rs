@@ -12,7 +12,7 @@
 //! All rows are soft (exact L1 penalty). Stage 0 has only the jerk row: the others depend on
 //! the fixed initial state alone.
 
-use super::collision::{covering_of, ellipse_metric, normal_quantile, separation};
+use super::collision::{covering_of, ellipse_metric, normal_quantile, separation, MAX_CIRCLES};
 use super::{CollisionMode, IaProblem, PlanRequest, A_PREV, NU, NX};
 use crate::vehicle::{self, ACCEL, THETA, X, Y};
 
@@ -74,6 +74,15 @@ fn travel(v0: f64, a: f64, vlim: f64, t: f64) -> f64 {
     v0 * t1 + 0.5 * a * t1 * t1 + (v0 + a * t1) * (t - t1)
 }
 
+/// An obstacle's circle covering as [`covering_of`] returns it.
+type Covering = ([f64; MAX_CIRCLES], usize, f64);
+
+thread_local! {
+    /// [`build_rows`]' per-obstacle coverings and reach flags, kept between calls.
+    static SCRATCH: std::cell::Cell<(Vec<Covering>, Vec<bool>)> =
+        const { std::cell::Cell::new((Vec::new(), Vec::new())) };
+}
+
 pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
     let s = p.settings.clone();
     let prm = p.params;
@@ -84,12 +93,17 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
     let r_e = p.ego_radius;
     let max_off = p.ego_offsets.iter().fold(0.0f64, |m, o| m.max(o.abs()));
     let (x0, vx0) = (req.x0[vehicle::X], req.x0[vehicle::VX]);
-    let coverings: Vec<_> = req
-        .obstacles
-        .iter()
-        .map(|o| covering_of(o.length, o.width, s.obstacle_circles))
-        .collect();
-    let mut in_reach = vec![false; req.obstacles.len()];
+    // Per-obstacle scratch kept per thread: building the rows allocates nothing in steady
+    // state.
+    let (mut coverings, mut in_reach) = SCRATCH.take();
+    coverings.clear();
+    coverings.extend(
+        req.obstacles
+            .iter()
+            .map(|o| covering_of(o.length, o.width, s.obstacle_circles)),
+    );
+    in_reach.clear();
+    in_reach.resize(req.obstacles.len(), false);
     p.rows.clear();
     p.row_off.clear();
     p.row_off.reserve(n + 2);
@@ -173,6 +187,7 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
     p.stats.obstacles = req.obstacles.len();
     p.stats.obstacles_in_reach = in_reach.iter().filter(|&&b| b).count();
     p.stats.rows = p.rows.len();
+    SCRATCH.set((coverings, in_reach));
 }
 
 /// Evaluates the rows of stage `k` and, when asked, their Jacobian (`ng × (NX+NU)`).

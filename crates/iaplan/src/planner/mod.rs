@@ -521,6 +521,50 @@ pub struct Planner {
     lanes: LaneSelector,
     /// Stages the trajectory has moved since the curvature estimate was last shifted.
     curvature_lag: f64,
+    /// Prediction buffers kept between cycles (see [`PlanBuffers`]).
+    buffers: PlanBuffers,
+}
+
+/// The per-cycle copies of the predictions, kept so that a steady cycle reuses their
+/// allocations: the predictions with capped uncertainty, and those the X–T search sees.
+#[derive(Debug, Default)]
+struct PlanBuffers {
+    capped: Vec<ObstaclePrediction>,
+    xt_obstacles: Vec<ObstaclePrediction>,
+}
+
+/// `dst` becomes a copy of `src`, in `dst`'s allocations.
+fn copy_prediction(dst: &mut ObstaclePrediction, src: &ObstaclePrediction) {
+    let ObstaclePrediction {
+        id,
+        length,
+        width,
+        poses,
+        cov,
+    } = src;
+    dst.id = *id;
+    dst.length = *length;
+    dst.width = *width;
+    dst.poses.clear();
+    dst.poses.extend_from_slice(poses);
+    dst.cov.clear();
+    dst.cov.extend_from_slice(cov);
+}
+
+/// `dst` becomes a copy of `src`, reusing its elements' allocations.
+fn copy_predictions<'a>(
+    dst: &mut Vec<ObstaclePrediction>,
+    src: impl IntoIterator<Item = &'a ObstaclePrediction>,
+) {
+    let mut n = 0;
+    for o in src {
+        match dst.get_mut(n) {
+            Some(d) => copy_prediction(d, o),
+            None => dst.push(o.clone()),
+        }
+        n += 1;
+    }
+    dst.truncate(n);
 }
 
 impl Planner {
@@ -536,6 +580,7 @@ impl Planner {
             memory: None,
             lanes: LaneSelector::default(),
             curvature_lag: 0.0,
+            buffers: PlanBuffers::default(),
         })
     }
 
@@ -567,17 +612,30 @@ impl Planner {
     /// the solve ([`Self::solve`]) and the independent check with its fallback
     /// ([`Self::check`]).
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
+        let mut buffers = std::mem::take(&mut self.buffers);
+        let plan = self.plan_in(sc, &mut buffers);
+        self.buffers = buffers;
+        plan
+    }
+
+    /// [`Self::plan`] with the prediction copies in `buffers`.
+    fn plan_in(&mut self, sc: &Scene<'_>, buffers: &mut PlanBuffers) -> Result<Plan, PlanError> {
         let start = Instant::now();
         validate_scene(&self.params, self.settings.formulation.n, sc)?;
-        let capped = cap_uncertainty(
+        let PlanBuffers {
+            capped,
+            xt_obstacles,
+        } = buffers;
+        cap_uncertainty(
             sc.obstacles,
             self.settings.max_position_sigma,
             self.settings.max_lateral_sigma,
             sc.road,
             self.settings.formulation.dt,
+            capped,
         );
         let sc = &Scene {
-            obstacles: &capped,
+            obstacles: capped,
             ..*sc
         };
         // A new episode when time does not advance.
@@ -593,13 +651,15 @@ impl Planner {
             return Ok(self.remember(sc.t, None, plan));
         }
         let followers = followers_of(&self.params, sc, current, self.settings.followers_yield);
-        let xt_obstacles: Vec<ObstaclePrediction> = sc
-            .obstacles
-            .iter()
-            .zip(&followers)
-            .filter(|(_, &f)| !f)
-            .map(|(o, _)| o.clone())
-            .collect();
+        copy_predictions(
+            xt_obstacles,
+            sc.obstacles
+                .iter()
+                .zip(&followers)
+                .filter(|(_, &f)| !f)
+                .map(|(o, _)| o),
+        );
+        let xt_obstacles = &xt_obstacles[..];
 
         let deadline = self
             .settings
@@ -1066,40 +1126,38 @@ pub const LANE_OF_ARRIVAL_S: f64 = 2.0;
 /// off was predicted on into the ego's lane behind it, and the plan swerved across two lanes
 /// to let it pass (SUMO seed 3). A car that starts a lane change is predicted into the new
 /// lane once its predicted position at that time is nearer to the new lane's centre.
+/// Written into `out` (its allocations reused).
 fn cap_uncertainty(
     obstacles: &[ObstaclePrediction],
     cap_x: f64,
     cap_y: f64,
     road: &Road,
     dt: f64,
-) -> Vec<ObstaclePrediction> {
+    out: &mut Vec<ObstaclePrediction>,
+) {
     let (cx2, cy2) = (cap_x * cap_x, cap_y * cap_y);
-    obstacles
-        .iter()
-        .map(|o| {
-            let mut o = o.clone();
-            let n = o.poses.len();
-            if n > 1 {
-                let y0 = o.poses[0][1];
-                let k = ((LANE_OF_ARRIVAL_S / dt).round() as usize).clamp(1, n - 1);
-                let c = road.lanes[road.nearest_lane(o.poses[k][1])].center;
-                let (lo, hi) = (y0.min(c), y0.max(c));
-                for q in &mut o.poses[1..] {
-                    q[1] = q[1].clamp(lo, hi);
-                }
+    copy_predictions(out, obstacles);
+    out.iter_mut().for_each(|o| {
+        let n = o.poses.len();
+        if n > 1 {
+            let y0 = o.poses[0][1];
+            let k = ((LANE_OF_ARRIVAL_S / dt).round() as usize).clamp(1, n - 1);
+            let c = road.lanes[road.nearest_lane(o.poses[k][1])].center;
+            let (lo, hi) = (y0.min(c), y0.max(c));
+            for q in &mut o.poses[1..] {
+                q[1] = q[1].clamp(lo, hi);
             }
-            for c in &mut o.cov {
-                let (sx, sy) = (c[0].min(cx2), c[2].min(cy2));
-                let scale = if c[0] > 0.0 && c[2] > 0.0 {
-                    ((sx * sy) / (c[0] * c[2])).sqrt()
-                } else {
-                    1.0
-                };
-                *c = [sx, c[1] * scale, sy];
-            }
-            o
-        })
-        .collect()
+        }
+        for c in &mut o.cov {
+            let (sx, sy) = (c[0].min(cx2), c[2].min(cy2));
+            let scale = if c[0] > 0.0 && c[2] > 0.0 {
+                ((sx * sy) / (c[0] * c[2])).sqrt()
+            } else {
+                1.0
+            };
+            *c = [sx, c[1] * scale, sy];
+        }
+    });
 }
 
 pub(crate) fn ms(t: Instant) -> f64 {
