@@ -678,7 +678,7 @@ impl Planner {
         }
 
         let t0 = Instant::now();
-        let choice = self.choose_lane(sc, current, &xt_obstacles)?;
+        let choice = self.choose_lane(sc, current, xt_obstacles)?;
         timings.heuristic_ms = ms(t0);
         if passed() {
             let stop = DeadlineStage::BeforeFormulation;
@@ -686,7 +686,7 @@ impl Planner {
         }
 
         let t1 = Instant::now();
-        let (problem, mut traj, warm) = match self.formulate(sc, &choice, &xt_obstacles) {
+        let (problem, mut traj, warm) = match self.formulate(sc, &choice, xt_obstacles) {
             Ok(f) => f,
             Err(e) => {
                 let reason = FallbackReason::Formulation(e);
