@@ -452,6 +452,131 @@ fn y_band(r: &TraceRow) -> (f64, f64) {
     (r.y - h, r.y + h)
 }
 
+/// The data block of a replay page.
+fn replay_json(dir: &Path) -> serde_json::Value {
+    let html = std::fs::read_to_string(dir.join("replay.html")).expect("replay.html written");
+    let open = r#"<script type="application/json" id="replay-data">"#;
+    let start = html.find(open).expect("the data block") + open.len();
+    let len = html[start..].find("</script>").expect("its end");
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "the page loads nothing"
+    );
+    serde_json::from_str(&html[start..start + len]).expect("the data block is JSON")
+}
+
+/// The replay page of an episode shows the trace: one frame per ego row holding exactly the
+/// trace's vehicles there (to the page's 1 cm), SUMO's three lanes of the 3 km road, and,
+/// when the planner drove, plans that start where the ego was.
+fn check_replay(dir: &Path, rows: &[TraceRow], with_plans: bool) {
+    let d = replay_json(dir);
+    assert_eq!(d["format"], "iaplan-replay/1");
+    assert_eq!(d["step_s"], 0.1);
+    let lanes: Vec<(f64, f64)> = d["road"]["lanes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| (l["center"].as_f64().unwrap(), l["width"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(lanes, vec![(2.0, 4.0), (6.0, 4.0), (10.0, 4.0)]);
+    assert!((d["road"]["length"].as_f64().unwrap() - 3000.0).abs() < 1.0);
+    let frames = d["frames"].as_array().unwrap();
+    let mut by_t: std::collections::BTreeMap<i64, Vec<&TraceRow>> = Default::default();
+    for r in rows {
+        by_t.entry((r.t * 10.0).round() as i64).or_default().push(r);
+    }
+    assert_eq!(frames.len(), by_t.len(), "one frame per step");
+    let mut ids = std::collections::BTreeSet::new();
+    for (f, (k, rs)) in frames.iter().zip(&by_t) {
+        assert!((f["t"].as_f64().unwrap() * 10.0 - *k as f64).abs() < 1e-6);
+        let cars = f["cars"].as_array().unwrap();
+        assert_eq!(
+            cars.len(),
+            rs.len(),
+            "t = {}: every vehicle of the trace",
+            f["t"]
+        );
+        assert_eq!(cars[0][0], 0, "the ego first");
+        for (c, r) in cars.iter().zip(rs) {
+            assert_eq!(c[0].as_u64().unwrap(), r.id);
+            assert!(
+                (c[1].as_f64().unwrap() - r.x).abs() <= 0.0051,
+                "x of {}",
+                r.id
+            );
+            assert!(
+                (c[2].as_f64().unwrap() - r.y).abs() <= 0.0051,
+                "y of {}",
+                r.id
+            );
+            ids.insert(r.id);
+        }
+    }
+    let sizes: std::collections::BTreeSet<u64> = d["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(sizes, ids, "a size for every vehicle drawn");
+    for key in ["speed", "accel", "status", "target_lane"] {
+        assert_eq!(
+            d["ego"][key].as_array().unwrap().len(),
+            frames.len(),
+            "{key}"
+        );
+    }
+    let plans = d["plans"].as_array().unwrap();
+    if !with_plans {
+        assert!(plans.is_empty(), "SUMO's own car has no plans");
+        return;
+    }
+    // Planning every 0.1 s, kept every 0.5 s (and at fallbacks).
+    assert!(plans.len() >= frames.len() / 5 - 1, "{} plans", plans.len());
+    for p in plans {
+        let k = p["frame"].as_u64().unwrap() as usize;
+        let ego = &frames[k]["cars"][0];
+        let start = &p["path"][0];
+        for i in 0..2 {
+            let (a, b) = (start[i].as_f64().unwrap(), ego[i + 1].as_f64().unwrap());
+            assert!(
+                (a - b).abs() <= 0.011,
+                "plan at frame {k} starts at {a}, the ego at {b}"
+            );
+        }
+        assert!(
+            !p["obstacles"].as_array().unwrap().is_empty(),
+            "its predictions"
+        );
+    }
+}
+
+#[test]
+fn the_reference_car_has_a_replay_too() {
+    let bin = need_sumo!();
+    let out = temp_dir("reference-replay");
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args([
+            "sumo",
+            "--seed",
+            "2",
+            "--duration",
+            "20",
+            "--driver",
+            "sumo",
+            "--sumo",
+        ])
+        .arg(&bin)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = read_trace(&out.join("trace.csv"));
+    assert_eq!(rows.iter().filter(|r| r.id == 0).count(), 201);
+    check_replay(&out, &rows, false);
+}
+
 #[test]
 fn a_sixty_second_episode_in_sumo() {
     let bin = need_sumo!();
@@ -577,6 +702,7 @@ fn a_sixty_second_episode_in_sumo() {
     eprintln!(
         "{hard} follower rows braking harder than 1.5 m/s² for 0.3 s, each for a real vehicle"
     );
+    check_replay(&out, &rows, true);
     // Same seed, same SUMO: the byte-identical trace.
     let (out2, _) = run("episode-again");
     assert_eq!(

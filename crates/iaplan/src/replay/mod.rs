@@ -287,7 +287,8 @@ pub fn ellipse_95(cov: [f64; 3]) -> (f64, f64, f64) {
     (KAPPA_95 * l1.sqrt(), KAPPA_95 * l2.sqrt(), angle)
 }
 
-fn replay_plan(p: &Plan, frame: usize, params: &VehicleParams) -> ReplayPlan {
+/// One kept planning cycle as the player shows it (`frame`: the frame it was planned at).
+pub fn replay_plan(p: &Plan, frame: usize, params: &VehicleParams) -> ReplayPlan {
     let path = p
         .states
         .iter()

@@ -8,6 +8,7 @@ pub mod commonroad;
 pub mod compare;
 pub mod merge;
 pub mod runs;
+pub mod sumo;
 
 use crate::plot::{RunFigure, RunSeries};
 use crate::scene::Road;

@@ -3,7 +3,7 @@
 //! table; and the `iaplan sumo` command.
 
 use std::ops::Range;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use clap::Args;
@@ -11,7 +11,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::network::Highway;
-use super::run::{run_episode, write_outputs, Driver, SumoOptions, SumoRunError, SumoSummary};
+use super::run::{
+    run_episode, write_outputs, Driver, SumoOptions, SumoRun, SumoRunError, SumoSummary,
+};
 use crate::sim::batch::parse_seeds;
 
 /// The aggregate of one driver over the seeds.
@@ -91,9 +93,9 @@ pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
         min_ttc_s: min_opt(runs.iter().map(|r| r.metrics.min_ttc_s)),
         max_follower_brake_mps2: runs
             .iter()
-            .map(|r| r.max_follower_brake_mps2)
+            .map(|r| r.metrics.max_follower_brake_mps2)
             .fold(0.0, f64::max),
-        hard_brake_events: runs.iter().map(|r| r.hard_brake_events).sum(),
+        hard_brake_events: runs.iter().map(|r| r.metrics.hard_brake_events).sum(),
         plan_p50_ms: ia.then(|| crate::stats::percentile(&p50, 0.5)),
         plan_p99_ms: ia.then(|| {
             runs.iter()
@@ -110,14 +112,20 @@ pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
     }
 }
 
+/// What else to write for one episode into its directory (the replay page, written by a
+/// higher layer); an error message when it could not.
+pub type ExtraOutput = dyn Fn(&SumoRun, &Path) -> Result<(), String> + Sync;
+
 /// Runs every seed with `driver`, at most `jobs` SUMO processes at a time (0: one per core);
-/// each episode's files go to `work/seed-N-DRIVER/`. Results in seed order.
+/// each episode's files go to `work/seed-N-DRIVER/` (when `write`, with `extra`'s too).
+/// Results in seed order.
 pub fn run_seeds(
     base: &SumoOptions,
     driver: Driver,
     seeds: Range<u64>,
     jobs: usize,
     write: bool,
+    extra: &ExtraOutput,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<SumoSummary>, SumoRunError> {
     let total = (seeds.end - seeds.start) as usize;
@@ -136,6 +144,7 @@ pub fn run_seeds(
                 let r = run_episode(&o, &mut |_| {}).and_then(|run| {
                     if write {
                         write_outputs(&run, &o.work_dir)?;
+                        extra(&run, &o.work_dir).map_err(SumoRunError::Invalid)?;
                     }
                     Ok(run.summary)
                 });
@@ -257,8 +266,14 @@ pub struct SumoArgs {
     pub write_requests: bool,
 }
 
-/// Runs `iaplan sumo`; returns what to print.
+/// Runs `iaplan sumo` without the replay page; returns what to print.
 pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
+    command_with(a, false, &|_, _| Ok(()))
+}
+
+/// Runs `iaplan sumo`, writing `extra`'s files for every episode (with `keep_plans`, the
+/// episodes keep their plans for it); returns what to print.
+pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyhow::Result<String> {
     let mut planner = crate::planner::PlannerSettings::default();
     if let Some(g) = a.rear_gap {
         if !(g.is_finite() && (0.0..=200.0).contains(&g)) {
@@ -288,11 +303,13 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
         ghost_workaround: !a.no_ghost_workaround,
         work_dir: a.out.clone(),
         keep_requests: a.write_requests,
+        keep_plans,
         ..SumoOptions::default()
     };
     let Some(seeds) = &a.seeds else {
         let run = run_episode(&opts, &mut |_| {})?;
         write_outputs(&run, &a.out)?;
+        extra(&run, &a.out).map_err(anyhow::Error::msg)?;
         let s = &run.summary;
         if a.json {
             return Ok(serde_json::to_string(s)?);
@@ -301,7 +318,7 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
         return Ok(format!(
             "SUMO {} ({}), seed {}, driver {}:\n  {} in {} s at {:.1} m/s mean; {} lane changes; collisions {} (ours) / {} (SUMO's); \
              max follower brake {:.2} m/s² ({} hard); min gap {} m; min TTC {} s; plan p50 {:.2} ms, p99 {:.2} ms; \
-             placement error {:.4} m; {} ghost re-placements\n  wrote {}/trace.csv, summary.json, ego_check.csv",
+             placement error {:.4} m; {} ghost re-placements\n  wrote {}/trace.csv, summary.json, ego_check.csv{}",
             s.sumo_version,
             m.scenario,
             m.seed,
@@ -312,15 +329,16 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
             m.lane_changes,
             m.collisions,
             s.sumo_collisions,
-            s.max_follower_brake_mps2,
-            s.hard_brake_events,
+            m.max_follower_brake_mps2,
+            m.hard_brake_events,
             f(m.min_gap_m, 1),
             f(m.min_ttc_s, 1),
             m.plan_p50_ms,
             m.plan_p99_ms,
             s.max_placement_error_m,
             s.ghost_replacements,
-            a.out.display()
+            a.out.display(),
+            if keep_plans { ", replay.html" } else { "" }
         ));
     };
     if a.port != 0 {
@@ -336,11 +354,19 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
     };
     for &driver in drivers {
         let label = driver.as_str();
-        let runs = run_seeds(&opts, driver, seeds.clone(), a.jobs, true, &|d, n| {
-            if !a.json {
-                eprint!("\r{label}: {d}/{n} seeds");
-            }
-        })?;
+        let runs = run_seeds(
+            &opts,
+            driver,
+            seeds.clone(),
+            a.jobs,
+            true,
+            extra,
+            &|d, n| {
+                if !a.json {
+                    eprint!("\r{label}: {d}/{n} seeds");
+                }
+            },
+        )?;
         if !a.json {
             eprintln!();
         }
@@ -370,8 +396,8 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
             m.lane_changes,
             m.collisions,
             r.sumo_collisions,
-            r.max_follower_brake_mps2,
-            r.hard_brake_events,
+            m.max_follower_brake_mps2,
+            m.hard_brake_events,
             f(m.min_gap_m, 2),
             f(m.min_ttc_s, 2),
             m.plan_p50_ms,
@@ -402,7 +428,7 @@ pub fn command(a: &SumoArgs) -> anyhow::Result<String> {
             f(sd.metrics.travel_time_s, 1),
             ia.metrics.collisions,
             ia.sumo_collisions,
-            ia.max_follower_brake_mps2
+            ia.metrics.max_follower_brake_mps2
         ));
     }
     s.push_str(&format!(

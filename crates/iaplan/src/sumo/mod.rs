@@ -10,11 +10,11 @@
 //! - `network.rs`: the built-in three-lane highway (netgenerate) and its traffic flows.
 //! - `run.rs`: one episode (the IA planner through `service`, or SUMO's own driver as the
 //!   reference), the ghost workaround, trace and summary.
-//! - `courtesy.rs`: SPEC §13's follower braking on SUMO's traffic.
+//!   The courtesy and comfort metrics (SPEC §13) are `sim::courtesy`'s, fed with SUMO's cars
+//!   and their reported accelerations, the same code as in our own simulator.
 //! - `batch.rs`: seeds in parallel, both drivers, the aggregate table.
 
 pub mod batch;
-pub mod courtesy;
 pub mod network;
 pub mod process;
 pub mod run;

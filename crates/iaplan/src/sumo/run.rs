@@ -35,7 +35,6 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use super::courtesy::{Body, Courtesy};
 use super::network::{self, Highway};
 use super::process::{find_binary, Sumo, SumoError};
 use super::traci::{self, ContextResult, Departure, MoveToXy, TraciError};
@@ -43,6 +42,7 @@ use crate::geometry::{ego_centre_offset, Rect};
 use crate::planner::{Plan, PlannerSettings};
 use crate::scene::{Lane, ObservedVehicle, Road};
 use crate::service::{EgoMsg, LaneMsg, Request, RoadMsg, Service, VehicleMsg};
+use crate::sim::courtesy::ego_followers;
 use crate::sim::metrics::{Metrics, MetricsRecorder};
 use crate::sim::scenario::Behaviour;
 use crate::sim::trace::{Row, Trace};
@@ -163,10 +163,6 @@ pub struct SumoSummary {
     pub sumo_collisions: usize,
     /// Every collision in SUMO's list (traffic among itself included).
     pub sumo_collisions_all: usize,
-    /// Hardest braking of a vehicle the ego led (SPEC §13) \[m/s²\].
-    pub max_follower_brake_mps2: f64,
-    /// Times such a braking rose above 3 m/s².
-    pub hard_brake_events: usize,
     /// Largest distance between the ego's position in SUMO and where its plan put it \[m\].
     pub max_placement_error_m: f64,
     /// Re-placements of the ego against the ghost.
@@ -207,6 +203,10 @@ pub struct SumoRun {
     pub plans: Vec<Plan>,
     /// The road in our frame.
     pub road: Road,
+    /// Its length (the route's first edge) \[m\].
+    pub road_length: f64,
+    /// The ego's desired speed \[m/s\].
+    pub desired_speed: f64,
     /// Every planning request as one JSON line, when kept.
     pub requests: String,
 }
@@ -382,7 +382,7 @@ pub fn lane_holding(r: &Rect, road: &Road) -> Option<usize> {
         .position(|l| lo >= l.center - 0.5 * l.width && hi <= l.center + 0.5 * l.width)
 }
 
-fn car_of(id: u64, s: &Seen) -> Car {
+fn car_of(id: u64, s: &Seen, road: &Road) -> Car {
     Car {
         id,
         x: s.rect.cx,
@@ -393,7 +393,9 @@ fn car_of(id: u64, s: &Seen) -> Car {
         length: s.rect.length,
         width: s.rect.width,
         behaviour: Behaviour::Cruise,
-        lane: 0,
+        // The lane of its centre; a car across a lane line is also in the other lane by
+        // the overlap rule of `sim::courtesy`.
+        lane: road.nearest_lane(s.rect.cy),
         // Car::heading() is atan(lateral / speed): keep SUMO's heading.
         lateral_speed: s.speed * s.rect.heading.tan(),
         last_change: 0.0,
@@ -761,7 +763,9 @@ pub fn run_episode(
     })?;
     let mut ids = Ids::default();
     let mut metrics = MetricsRecorder::default();
-    let mut courtesy = Courtesy::default();
+    // The cars whose leader was the ego at the previous step (SPEC §13, as in `sim`).
+    let mut led: Vec<u64> = Vec::new();
+    let mut led_at = 0.0;
     let mut trace = Trace::new();
     let mut checks = Vec::new();
     let mut plans = Vec::new();
@@ -824,20 +828,19 @@ pub fn run_episode(
         }
         let cars: Vec<Car> = others
             .iter()
-            .map(|s| car_of(ids.get(&s.sumo_id), s))
+            .map(|s| car_of(ids.get(&s.sumo_id), s, &ep.road))
             .collect();
         if i > 0 {
             metrics.step(t, STEP_S, &ego_rect, speed, &cars, &ep.road, Some(end_x));
         }
-        let bodies: Vec<Body> = cars
-            .iter()
-            .map(|c| Body {
-                id: c.id,
-                rect: c.rect(),
-                accel: c.accel,
-            })
-            .collect();
-        courtesy.step(t, &ego_rect, &bodies, &ep.road);
+        // SUMO's accelerations now are the ones its cars applied over the step that ended
+        // now: they count for the cars the ego led when it started.
+        if i > 0 {
+            metrics.followers(led_at, &led, &cars);
+        }
+        led.clear();
+        ego_followers(&ep.road, &cars, &ego_rect, &mut led);
+        led_at = t;
         let ended = ego_rect.cx >= end_x;
         // Plan (IA) before writing the ego's row, so the row carries this cycle's plan.
         let mut status = None;
@@ -927,6 +930,8 @@ pub fn run_episode(
                 0.0
             };
             metrics.control(a_cmd, ay, STEP_S);
+            // The plan being executed, at this instant (SPEC §13's second jerk).
+            metrics.planned(plan.accel_at(plan.t), STEP_S);
             status = Some(plan.status.as_str());
             target = Some(plan.target_lane);
             next = Some(xn);
@@ -1014,8 +1019,6 @@ pub fn run_episode(
         driver: opts.driver,
         sumo_collisions: sumo_coll,
         sumo_collisions_all: sumo_coll_all,
-        max_follower_brake_mps2: courtesy.max_brake,
-        hard_brake_events: courtesy.hard_events,
         max_placement_error_m: max_err,
         ghost_replacements: replacements,
         inserted_at_s: t0,
@@ -1028,6 +1031,8 @@ pub fn run_episode(
         checks,
         plans,
         road: ep.road.clone(),
+        road_length: ep.road_length,
+        desired_speed: opts.desired_speed,
         requests,
     })
 }

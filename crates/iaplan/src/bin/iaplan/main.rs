@@ -510,7 +510,7 @@ fn main() {
         Command::E2(a) => cmd_e2(a),
         Command::Merge(a) => cmd_merge(a),
         Command::Bench(a) => cmd_bench(a),
-        Command::Sumo(a) => iaplan::sumo::batch::command(&a).map(|s| println!("{s}")),
+        Command::Sumo(a) => iaplan::report::sumo::command(&a).map(|s| println!("{s}")),
         Command::Commonroad(a) => iaplan::report::commonroad::command(&a).map(|s| println!("{s}")),
         Command::Fuzz(a) => cmd_fuzz(a),
         Command::Soak(a) => cmd_soak(a),
