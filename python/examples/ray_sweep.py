@@ -12,7 +12,9 @@ the `iaplan` package installed (python/setup.sh, or a wheel built with `maturin 
 
 Prints the aggregate table, the wall time and the runs per hour; `--json` prints
 `{"planners": [aggregate], "sweep": {...}}` (the first key as `iaplan e2 --json` has it);
-`--out DIR` also writes `e2_per_seed.json` (one summary per seed) and `e2_summary.json`.
+`--out DIR` also writes `e2_per_seed.json` (the per-seed file of `iaplan e2 --out`, which
+`iaplan merge` reads: command, seed range, shard, traffic model and one summary per seed)
+and `e2_summary.json`.
 """
 
 from __future__ import annotations
@@ -101,8 +103,15 @@ def main(argv=None) -> int:
     result = {"planners": [agg], "sweep": sweep}
     if a.out:
         os.makedirs(a.out, exist_ok=True)
-        by_seed = sorted(summaries, key=lambda m: m["seed"])
-        for name, value in (("e2_per_seed.json", by_seed), ("e2_summary.json", {"planners": [agg]})):
+        per_seed = {
+            "command": "e2",
+            "seeds": f"{seeds[0]}..{seeds[-1] + 1}",
+            "shard": None,
+            "traffic": "e2",
+            "planners": [{"planner": "iaplan",
+                          "runs": sorted(summaries, key=lambda m: m["seed"])}],
+        }
+        for name, value in (("e2_per_seed.json", per_seed), ("e2_summary.json", {"planners": [agg]})):
             tmp = os.path.join(a.out, f".{name}.tmp")
             with open(tmp, "w") as f:
                 json.dump(value, f, indent=2)

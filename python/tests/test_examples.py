@@ -38,6 +38,8 @@ def test_highway_env_drive_table():
 
 
 def test_ray_sweep_equals_iaplan_e2(cli_json, tmp_path):
+    """The sweep's aggregate is `iaplan e2`'s, and `iaplan merge` reads its per-seed file
+    into the files `iaplan e2` writes for the same seeds."""
     seeds = "0..3"
     out = json.loads(run_example("ray_sweep.py", "--seeds", seeds, "--num-cpus", "2",
                                  "--out", str(tmp_path / "ray"), "--json"))
@@ -47,3 +49,10 @@ def test_ray_sweep_equals_iaplan_e2(cli_json, tmp_path):
     assert out["sweep"]["runs"] == 3 and out["sweep"]["runs_per_hour"] > 0
     written = json.loads((tmp_path / "ray" / "e2_summary.json").read_text())
     assert written == {"planners": out["planners"]}
+    merged = cli_json("merge", tmp_path / "ray", "--out", tmp_path / "merged", "--json")
+    assert strip_timing(merged) == strip_timing(theirs)
+    ours = json.loads((tmp_path / "ray" / "e2_per_seed.json").read_text())
+    e2 = json.loads((tmp_path / "e2" / "e2_per_seed.json").read_text())
+    assert strip_timing(ours) == strip_timing(e2)
+    assert strip_timing(json.loads((tmp_path / "merged" / "e2_per_seed.json").read_text())) \
+        == strip_timing(e2)
