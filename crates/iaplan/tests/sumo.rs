@@ -234,6 +234,30 @@ fn missing_sumo_says_how_to_install() {
 }
 
 #[test]
+fn a_bad_obstacle_circle_count_is_a_clear_error() {
+    for bad in ["0", "9"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+            .args([
+                "sumo",
+                "--sumo",
+                "/nonexistent/sumo",
+                "--obstacle-circles",
+                bad,
+            ])
+            .arg("--out")
+            .arg(temp_dir("bad-circles"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!("--obstacle-circles = {bad}")) && !err.contains("panicked"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
 fn a_silent_server_times_out_and_a_closed_one_is_reported() {
     // No SUMO needed: a listener that accepts and never answers.
     let l = TcpListener::bind("127.0.0.1:0").unwrap();
@@ -603,6 +627,9 @@ fn a_sixty_second_episode_in_sumo() {
     };
     let (out, summary) = run("episode");
     assert_eq!(summary["collisions"], 0, "{summary}");
+    // On the built-in highway the planner covers obstacles with the fewest circles that
+    // leave a lane's centre free beside a truck.
+    assert_eq!(summary["obstacle_circles"], 4, "{summary}");
     assert_eq!(summary["sumo_collisions"], 0, "{summary}");
     assert_eq!(
         summary["sumo_version"].as_str().map(|s| s.contains("1.28")),

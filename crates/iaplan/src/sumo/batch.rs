@@ -10,7 +10,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::network::Highway;
+use super::network::{obstacle_circles_for, Highway, TRUCK_LENGTH_M, TRUCK_WIDTH_M};
 use super::run::{
     run_episode, write_outputs, Driver, SumoOptions, SumoRun, SumoRunError, SumoSummary,
 };
@@ -258,6 +258,12 @@ pub struct SumoArgs {
     /// it in another lane [m] (default: the planner's).
     #[arg(long)]
     pub rear_gap: Option<f64>,
+    /// Circles covering each obstacle in the planner's collision rows. Default on the
+    /// built-in highway: the fewest that leave a lane's centre free beside its 12 m × 2.5 m
+    /// trucks (4; the planner's own default, 2, covers a truck with circles of 3.25 m radius);
+    /// with --config: the planner's default.
+    #[arg(long)]
+    pub obstacle_circles: Option<usize>,
     /// In a batch, drive only the IA planner (no reference rows).
     #[arg(long)]
     pub ia_only: bool,
@@ -281,16 +287,35 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         }
         planner.xt.behind_gap = g;
     }
+    let highway = Highway {
+        density: a.density,
+        ..Highway::default()
+    };
+    match a.obstacle_circles {
+        Some(m) if !(1..=8).contains(&m) => {
+            anyhow::bail!("invalid --obstacle-circles = {m}: must lie in 1..=8")
+        }
+        Some(m) => planner.formulation.obstacle_circles = m,
+        None if a.config.is_none() => {
+            let v = crate::vehicle::VehicleParams::default();
+            let f = &planner.formulation;
+            planner.formulation.obstacle_circles = obstacle_circles_for(
+                (TRUCK_LENGTH_M, TRUCK_WIDTH_M),
+                (v.length, v.width),
+                f.ego_circles,
+                f.margin,
+                highway.lane_width_m,
+            );
+        }
+        None => {}
+    }
     let opts = SumoOptions {
         planner,
         sumo: a.sumo.clone(),
         port: a.port,
         config: a.config.clone(),
         route: a.route.clone(),
-        highway: Highway {
-            density: a.density,
-            ..Highway::default()
-        },
+        highway,
         seed: a.seed,
         driver: match a.driver.as_str() {
             "sumo" => Driver::Sumo,
@@ -412,8 +437,8 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         return Ok(serde_json::to_string(&json)?);
     }
     let mut s = format!(
-        "SUMO co-simulation, seeds {}..{} (density {} veh/km/lane):\n\n{table}\n",
-        seeds.start, seeds.end, a.density
+        "SUMO co-simulation, seeds {}..{} (density {} veh/km/lane; the planner covers each obstacle with {} circles):\n\n{table}\n",
+        seeds.start, seeds.end, a.density, opts.planner.formulation.obstacle_circles
     );
     let of = |d: Driver| per_seed.iter().filter(move |r| r.driver == d);
     for ((ia, sumo), sd) in of(Driver::Ia)

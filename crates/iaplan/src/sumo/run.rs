@@ -167,6 +167,8 @@ pub struct SumoSummary {
     pub max_placement_error_m: f64,
     /// Re-placements of the ego against the ghost.
     pub ghost_replacements: usize,
+    /// Circles covering each obstacle in the planner's collision rows.
+    pub obstacle_circles: usize,
     /// SUMO time at which the ego was inserted \[s\].
     pub inserted_at_s: f64,
     /// SUMO's version string.
@@ -1021,6 +1023,7 @@ pub fn run_episode(
         sumo_collisions_all: sumo_coll_all,
         max_placement_error_m: max_err,
         ghost_replacements: replacements,
+        obstacle_circles: opts.planner.formulation.obstacle_circles,
         inserted_at_s: t0,
         sumo_version,
     };
