@@ -143,7 +143,7 @@ pub fn write_replay(run: &SumoRun, dir: &Path, params: &VehicleParams) -> Result
     let data = replay_data(run, params)?;
     let s = &run.summary;
     let title = format!(
-        "SUMO {}, seed {}: {}",
+        "{}, seed {}: {}",
         s.metrics.scenario,
         s.metrics.seed,
         match s.driver {
