@@ -738,3 +738,56 @@ fn a_sixty_second_episode_in_sumo() {
         "the co-simulation is deterministic"
     );
 }
+
+/// The replay page of a SUMO episode plays in headless Chromium (with `IAPLAN_CHROMIUM`
+/// pointing to one, as `.ci/chromium-test.sh` sets it) and its self-test passes, with no
+/// error on the page.
+#[test]
+fn the_replay_page_plays_in_chromium() {
+    let bin = need_sumo!();
+    let Some(chromium) = std::env::var_os("IAPLAN_CHROMIUM") else {
+        eprintln!("IAPLAN_CHROMIUM not set: the SUMO replay page was NOT tested in a browser");
+        return;
+    };
+    let out = temp_dir("replay-chromium");
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .args(["sumo", "--seed", "1", "--duration", "20", "--sumo"])
+        .arg(&bin)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let page = out.join("replay.html");
+    let profile = out.join("chromium-profile");
+    let dom = Command::new(chromium)
+        .args([
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-extensions",
+            "--disable-background-networking",
+            "--virtual-time-budget=8000",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("file://{}?selftest=1", page.display()))
+        .output()
+        .unwrap();
+    assert!(
+        dom.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dom.stderr)
+    );
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    let open = dom.find("<pre id=\"state\"").expect("the state element");
+    let body = &dom[open..];
+    let text = &body[body.find('>').unwrap() + 1..body.find("</pre>").unwrap()];
+    let state: serde_json::Value =
+        serde_json::from_str(&text.replace("&quot;", "\"")).expect("the state is JSON");
+    assert_eq!(state["errors"], 0, "{state}");
+    assert_eq!(state["selftest"], "ok", "{state}");
+    assert_eq!(state["frames"], 201, "{state}");
+    assert!(state["frames_drawn"].as_u64().unwrap() > 1, "{state}");
+}
