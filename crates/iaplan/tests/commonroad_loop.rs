@@ -77,6 +77,16 @@ fn both_scenarios_reach_the_goal_without_collision() {
         assert_eq!(summary, s);
         let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
         assert!(trace.starts_with("t,id,x,y,heading,speed,length,width"));
+        // Hand-overs between the planner and the low-speed mode (US-101's at 0.4 s) are
+        // blended; the low-speed plans keep clear of the predictions.
+        assert_handovers_blend(&trace);
+        if let Some(g) = s["low_speed_min_planned_gap_m"].as_f64() {
+            assert!(g > 0.0, "{name}: planned gap {g} m");
+        }
+        // In the ego's lane nothing comes closer than the low-speed mode's 2 m jam
+        // distance (US-101 measures 4.9 m, A9 44.2 m).
+        let gap = s["metrics"]["min_gap_m"].as_f64().unwrap();
+        assert!(gap >= 2.0, "{name}: in-lane gap {gap} m");
         let ego_rows = trace
             .lines()
             .filter(|l| l.split(',').nth(1) == Some("0"))
@@ -242,6 +252,50 @@ fn the_official_checker_accepts_both_solutions() {
     }
 }
 
+/// The comfort jerk the hand-overs between the planner and the low-speed mode stay within
+/// \[m/s³\], and the tracking tolerance on a 0.1 s change of the commanded acceleration.
+const COMFORT_JERK: f64 = 4.0;
+const JERK_TOLERANCE: f64 = 0.05;
+
+/// Asserts that within 1 s of every switch between the planner and the low-speed mode in
+/// `trace` the ego's commanded acceleration changes by at most `COMFORT_JERK`·0.1 s (plus
+/// the tolerance) from one 0.1 s row to the next; returns the number of switches.
+fn assert_handovers_blend(trace: &str) -> usize {
+    let ego: Vec<(f64, f64, bool)> = trace
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("0"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[8].parse().unwrap(),
+                f[10].starts_with("low-speed"),
+            )
+        })
+        .collect();
+    assert!(trace.starts_with("t,id,x,y,heading,speed,length,width,accel,target_lane,status"));
+    let mut n = 0;
+    for k in 1..ego.len() {
+        if ego[k].2 == ego[k - 1].2 {
+            continue;
+        }
+        n += 1;
+        for j in k.saturating_sub(10).max(1)..(k + 10).min(ego.len()) {
+            let da = ego[j].1 - ego[j - 1].1;
+            assert!(
+                da.abs() <= COMFORT_JERK * 0.1 + JERK_TOLERANCE,
+                "hand-over at {} s: acceleration {} -> {} at {} s",
+                ego[k].0,
+                ego[j - 1].1,
+                ego[j].1,
+                ego[j].0
+            );
+        }
+    }
+    n
+}
+
 fn point(x: f64, y: f64) -> String {
     format!("<point><x>{x}</x><y>{y}</y></point>")
 }
@@ -355,16 +409,110 @@ fn from_standstill_behind_a_queue_that_stops_and_starts() {
     // The planner never needs its emergency stop: the low-speed mode takes over when the
     // queue ahead is predicted to slow below what the planner can drive.
     assert_eq!(s["emergency_stops"], 0, "{s}");
-    // Measured, not asserted: the low-speed mode's plans are not checked, and here they
-    // come within -1.84 m of the predicted mean rectangles (an overlap) over their horizons.
-    eprintln!(
-        "stop-and-go: smallest planned gap of the low-speed mode {} m",
-        s["low_speed_min_planned_gap_m"]
-    );
+    // The low-speed mode's plans are checked as the planner's are (rectangles against the
+    // predicted means, in the world): none plans an overlap, none needs its fallback.
+    let planned = s["low_speed_min_planned_gap_m"].as_f64().unwrap();
+    assert!(planned > 0.0, "planned gap {planned} m");
+    assert_eq!(s["low_speed_fallbacks"], 0, "{s}");
+    assert!(ego.iter().all(|e| e.2 != "low-speed-fallback"));
+    // Both hand-overs blend: the commanded acceleration changes by at most the comfort
+    // jerk (4 m/s³, the planner's jerk_max) per 0.1 s within 1 s of each.
+    let handovers = assert_handovers_blend(&trace);
+    assert!(handovers >= 2, "{handovers} hand-overs");
     let low = s["low_speed_cycles"].as_u64().unwrap();
     eprintln!(
-        "stop-and-go: {low} low-speed cycles, {} emergency stops, fallbacks {}, min gap {}, top speed {v_max}",
-        s["emergency_stops"], s["fallbacks"], s["metrics"]["min_gap_m"]
+        "stop-and-go: {low} low-speed cycles, {} emergency stops, fallbacks {}, min gap {}, top speed {v_max}, planned gap {planned}, largest jerk {} m/s³",
+        s["emergency_stops"], s["fallbacks"], s["metrics"]["min_gap_m"], s["metrics"]["max_abs_jerk"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The straight two-lane road of `stop_and_go_xml`; the ego at 3 m/s in the right lane, a
+/// car 12 m ahead (centre to centre) in the left lane at 3 m/s, which from t = 1 s brakes at
+/// 1 m/s² and cuts into the ego's lane at 1.5 m/s sideways.
+fn cut_in_xml() -> String {
+    let dt = 0.1;
+    let bound = |y: f64| {
+        (0..=4)
+            .map(|i| point(100.0 * i as f64, y))
+            .collect::<String>()
+    };
+    let mut car = Vec::new();
+    let (mut x, mut y, mut v) = (14.5_f64, 6.0_f64, 3.0_f64);
+    for k in 0..=100 {
+        let t = k as f64 * dt;
+        let lat = if t >= 1.0 && y > 2.0 { -1.5 } else { 0.0 };
+        let tag = if k == 0 { "initialState" } else { "state" };
+        car.push(state(tag, k, x, y, v.hypot(lat)).replace(
+            "<exact>0</exact></orientation>",
+            &format!("<exact>{}</exact></orientation>", lat.atan2(v)),
+        ));
+        let a = if t >= 1.0 { -1.0 } else { 0.0 };
+        let v1 = (v + a * dt).max(0.5);
+        x += 0.5 * (v + v1) * dt;
+        v = v1;
+        y = (y + lat * dt).max(2.0);
+    }
+    let traj: String = car[1..].concat();
+    format!(
+        r#"<commonRoad timeStepSize="{dt}" commonRoadVersion="2018b" benchmarkID="ZAM_CutIn-1_1_T-1">
+<lanelet id="1"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentLeft ref="2" drivingDir="same"/></lanelet>
+<lanelet id="2"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentRight ref="1" drivingDir="same"/></lanelet>
+<obstacle id="10"><role>dynamic</role><type>car</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>{}<trajectory>{traj}</trajectory></obstacle>
+<planningProblem id="1">{}<goalState><position><lanelet ref="1"/><lanelet ref="2"/></position><time><intervalStart>80</intervalStart><intervalEnd>100</intervalEnd></time></goalState></planningProblem>
+</commonRoad>"#,
+        bound(4.0),
+        bound(0.0),
+        bound(8.0),
+        bound(4.0),
+        car[0],
+        state("initialState", 0, 2.5, 2.0, 3.0).replace(
+            "<time>",
+            "<yawRate><exact>0</exact></yawRate><slipAngle><exact>0</exact></slipAngle><time>"
+        ),
+    )
+}
+
+#[test]
+fn a_low_speed_plan_that_fails_its_check_falls_back_to_a_stop() {
+    // The low-speed mode's IDM, jerk-limited, reacts to the cut-in only once the car is
+    // predicted in the lane and would run into it (measured without the check: a
+    // collision, planned overlaps of 2.7 m); its plans fail the rectangle check, and the
+    // stop that replaces them keeps the ego clear.
+    let dir = out_dir("cutin");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("cut_in.xml");
+    std::fs::write(&file, cut_in_xml()).unwrap();
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(&file)
+        .args(["--desired-speed", "8", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["collisions"], 0, "{s}");
+    let fallbacks = s["low_speed_fallbacks"].as_u64().unwrap();
+    assert!(fallbacks >= 1, "{s}");
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let flagged = trace
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some("0") && l.ends_with(",low-speed-fallback"))
+        .count();
+    assert_eq!(
+        flagged as u64, fallbacks,
+        "one trace status per fallback cycle"
+    );
+    assert_eq!(
+        s["metrics"]["fallbacks"].as_u64().unwrap(),
+        fallbacks,
+        "{s}"
+    );
+    eprintln!(
+        "cut-in: {fallbacks} low-speed fallbacks, min distance {} m, planned gap {} m",
+        s["min_distance_m"], s["low_speed_min_planned_gap_m"]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

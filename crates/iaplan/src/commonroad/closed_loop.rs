@@ -19,21 +19,33 @@
 //!
 //! **Low-speed mode.** The planner's dynamic model needs `vx ≥ vx_min` (5 m/s): it can
 //! neither start from rest nor stop behind a queue (below `vx_min` it returns its emergency
-//! stop). Every cycle the loop computes the IDM car-following speeds in the ego's lane against
-//! the same GP predictions (`heuristic::follow_lane`, the X–T fallback's reference, braking up
-//! to `a_brake_max` when the gap demands it). While the ego or that reference anywhere over
-//! the horizon is below `vx_min + LowSpeed::enter_margin`, the loop drives those speeds along
-//! the lane centre, kinematic (no slip, as the plant blends to below 3 m/s), through the same
-//! tracker; the planner takes over again when both are above `vx_min + LowSpeed::exit_margin`.
-//! An answer `TooSlow` of the planner also switches. Such cycles have status `low-speed` in
-//! the trace.
+//! stop). Every cycle the loop rolls out the IDM ([`LowSpeed::idm`]: 1.0 s time gap, 2 m
+//! jam distance) in the ego's lane against the same GP predictions, from the acceleration
+//! being driven and jerk-limited ([`LowSpeed::jerk`], 4 m/s³), braking up to `a_brake_max`
+//! and fading its braking out before a stop. While the ego or that profile anywhere over
+//! the horizon is below `vx_min + LowSpeed::enter_margin`, the loop drives it along the
+//! lane centre, kinematic (no slip, as the plant blends to below 3 m/s), its acceleration
+//! ramping between the knots from the one being driven, through the same tracker; the
+//! planner takes over again when both are above `vx_min + LowSpeed::exit_margin`, and
+//! its plan starts from the acceleration being driven too (`Scene::a_prev`), so neither
+//! hand-over steps the acceleration. An answer `TooSlow` of the planner also switches.
+//! Such cycles have status `low-speed` in the trace.
+//!
+//! The low-speed plans are checked as the planner's are: the ego's rectangles at the
+//! plan's world states against the predicted mean rectangles mapped into the world, over
+//! steps `1..=n`, and the frame's road edges. A plan that fails is replaced by a stop on
+//! the lane (braking built up at the planner's fallback jerk to its fallback deceleration,
+//! else to `a_brake_max`, whichever keeps the larger gap, or the IDM plan when it keeps
+//! more); such cycles have status `low-speed-fallback`. Predicted mean poses are held
+//! where the car stops ([`hold_reversing`]): the GP extrapolates a braking car's
+//! deceleration into reversing, which recorded highway traffic does not do.
 
 use crate::geometry::{ego_centre_offset, Rect};
-use crate::heuristic::{follow_lane, reference_idm};
 use crate::planner::{
     FallbackReason, MotionPlanner, Plan, PlanStatus, Planner, PlannerSettings, Scene,
 };
 use crate::predict::{GpParams, ObstaclePrediction, Predictor};
+use crate::scene::idm::{IdmParams, LANE_OVERLAP};
 use crate::scene::{self, ObservedVehicle};
 use crate::sim::metrics::{Metrics, MetricsRecorder};
 use crate::sim::plant::{Plant, PlantSettings};
@@ -47,7 +59,7 @@ use super::frame::{Pose, RoadFrame};
 use super::solution::Sample;
 use super::{CommonRoadError, GoalState, ObstacleRole, PlanningProblem, Position, Scenario, Shape};
 
-/// When the low-speed mode takes over.
+/// The low-speed mode: when it takes over, how it follows and how it blends in.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LowSpeed {
     /// Take over below `vx_min + enter_margin` \[m/s\]. Default 0.5.
@@ -56,6 +68,15 @@ pub struct LowSpeed {
     pub exit_margin: f64,
     /// Time constant of the return to the lane centre \[s\]. Default 2.
     pub centring_s: f64,
+    /// The car-following model. Default: the textbook IDM as calibrated for congested
+    /// traffic (Treiber & Kesting, *Traffic Flow Dynamics*, 2013, Table 11.2): time gap
+    /// 1.0 s, jam distance 2 m, the vehicle's 2 m/s² maximum acceleration, comfortable
+    /// deceleration 2 m/s², exponent 4.
+    pub idm: IdmParams,
+    /// Jerk limit of the mode's acceleration \[m/s³\]: it starts from the acceleration
+    /// being driven and changes at most this fast, so a hand-over from the planner is a
+    /// ramp, not a step. Default 4 (the planner's `jerk_max`).
+    pub jerk: f64,
 }
 
 impl Default for LowSpeed {
@@ -64,6 +85,14 @@ impl Default for LowSpeed {
             enter_margin: 0.5,
             exit_margin: 1.5,
             centring_s: 2.0,
+            idm: IdmParams {
+                time_headway_s: 1.0,
+                min_gap_m: 2.0,
+                max_accel: 2.0,
+                comfort_decel: 2.0,
+                exponent: 4.0,
+            },
+            jerk: 4.0,
         }
     }
 }
@@ -310,6 +339,9 @@ pub enum Mode {
     Planner(PlanStatus),
     /// The low-speed mode's.
     LowSpeed,
+    /// The low-speed mode's plan failed its check: a stop on the lane (or the IDM plan,
+    /// when it keeps the larger gap).
+    LowSpeedFallback,
 }
 
 impl Mode {
@@ -318,6 +350,7 @@ impl Mode {
         match self {
             Mode::Planner(s) => s.as_str(),
             Mode::LowSpeed => "low-speed",
+            Mode::LowSpeedFallback => "low-speed-fallback",
         }
     }
 }
@@ -383,10 +416,12 @@ pub struct LoopResult {
     pub min_distance_m: Option<f64>,
     /// Cycles in the low-speed mode.
     pub low_speed_cycles: usize,
-    /// Smallest gap between the low-speed mode's planned rectangles and the predicted mean
-    /// rectangles over its plans' horizons (every predicted car, a follower behind at its
-    /// own speed included) \[m\]; `None` without such cycles.
+    /// Smallest gap between the low-speed mode's driven plans' rectangles and the
+    /// predicted mean rectangles over their horizons, in the world (every predicted car, a
+    /// follower behind at its own speed included) \[m\]; `None` without such cycles.
     pub low_speed_min_planned_gap_m: Option<f64>,
+    /// Low-speed cycles whose IDM plan failed the check (status `low-speed-fallback`).
+    pub low_speed_fallbacks: usize,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
     /// Every fallback of the planner: time and reason (`Debug` form).
@@ -422,78 +457,241 @@ pub fn desired_speed(sc: &Scenario, pp: &PlanningProblem, start_lanelet: Option<
         .unwrap_or(v0)
 }
 
-/// The low-speed mode's reference in the planner's frame: the lane nearest the ego, its
-/// centre, and the IDM speeds at `k·dt` following the predicted leader in it (braking as
-/// hard as the vehicle's `a_brake_max` when the gap demands it).
-#[allow(clippy::too_many_arguments)]
-fn low_speed_reference(
-    p: &VehicleParams,
-    xf: &State,
-    road: &scene::Road,
+/// Holds every predicted mean pose where the car stops: from the first step at which its
+/// station would decrease, the car stays at the pose before (a GP extrapolating a braking
+/// car's deceleration drives it backwards through the queue behind it; recorded highway
+/// traffic does not reverse).
+pub fn hold_reversing(preds: &mut [ObstaclePrediction]) {
+    for o in preds {
+        if let Some(k) = (1..o.poses.len()).find(|&k| o.poses[k][0] < o.poses[k - 1][0]) {
+            let stop = o.poses[k - 1];
+            for q in &mut o.poses[k..] {
+                *q = stop;
+            }
+        }
+    }
+}
+
+/// The nearest predicted obstacle ahead of a front bumper at station `front` in the lane
+/// centred at `lane_y` (width `lane_w`) at time `t`: `(bumper gap, speed)`. An obstacle
+/// is in the lane when its rectangle overlaps it by more than [`LANE_OVERLAP`]; poses are
+/// interpolated between the prediction's steps `dt` apart.
+fn leader_at(
     preds: &[ObstaclePrediction],
-    desired: f64,
+    t: f64,
+    dt: f64,
+    front: f64,
+    lane_y: f64,
+    lane_w: f64,
+) -> Option<(f64, f64)> {
+    let mut best: Option<(f64, f64)> = None;
+    for o in preds {
+        let n = o.poses.len().saturating_sub(1);
+        if n == 0 {
+            continue;
+        }
+        let f = (t / dt).clamp(0.0, n as f64);
+        let i = (f.floor() as usize).min(n - 1);
+        let w = f - i as f64;
+        let (a, b) = (o.poses[i], o.poses[i + 1]);
+        let (ox, oy) = (a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]));
+        if (oy - lane_y).abs() > 0.5 * (lane_w + o.width) - LANE_OVERLAP {
+            continue;
+        }
+        let g = ox - 0.5 * o.length - front;
+        if g > -0.5 * o.length && best.is_none_or(|(bg, _)| g < bg) {
+            best = Some((g, (b[0] - a[0]) / dt));
+        }
+    }
+    best
+}
+
+/// A speed profile of the low-speed mode at the knots `k·dt`, `k = 0..=n`: stations of the
+/// rectangle centre, speeds and accelerations.
+#[derive(Debug, Clone, Default)]
+struct Profile {
+    s: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+}
+
+/// Integrates at 0.05 s (or the nearest divisor of `dt`) an acceleration that follows
+/// `target(t, s, v)` within `[−a_brake_max, a_max]`, starting from `a0` and changing at
+/// most `jerk`; braking fades out before a stop (`|a| ≤ √(2·jerk·v)`), so the car comes
+/// to rest without a step; it does not reverse.
+#[allow(clippy::too_many_arguments)]
+fn roll_out(
+    p: &VehicleParams,
+    s0: f64,
+    v0: f64,
+    a0: f64,
+    jerk: f64,
     n: usize,
     dt: f64,
-) -> (Vec<f64>, usize, f64) {
+    mut target: impl FnMut(f64, f64, f64) -> f64,
+) -> Profile {
+    let sub = ((dt / 0.05).round() as usize).max(1);
+    let h = dt / sub as f64;
+    let (mut s, mut v, mut a) = (s0, v0.max(0.0), a0.clamp(-p.a_brake_max, p.a_max));
+    let mut out = Profile {
+        s: Vec::with_capacity(n + 1),
+        v: Vec::with_capacity(n + 1),
+        a: Vec::with_capacity(n + 1),
+    };
+    out.s.push(s);
+    out.v.push(v);
+    out.a.push(a);
+    for k in 0..n {
+        for j in 0..sub {
+            let t = k as f64 * dt + j as f64 * h;
+            let want = target(t, s, v)
+                .clamp(-p.a_brake_max, p.a_max)
+                .max(-(2.0 * jerk * v).sqrt());
+            a = want.clamp(a - jerk * h, a + jerk * h);
+            let v1 = v + a * h;
+            if v1 <= 0.0 {
+                if a < 0.0 {
+                    s += v * v / (2.0 * -a);
+                }
+                v = 0.0;
+                a = a.max(0.0);
+            } else {
+                s += v * h + 0.5 * a * h * h;
+                v = v1;
+            }
+        }
+        out.s.push(s);
+        out.v.push(v);
+        out.a.push(a);
+    }
+    out
+}
+
+/// The low-speed mode's lane in the planner's frame: the lane nearest the ego's rectangle
+/// centre, its centre offset and width, and that centre's station.
+fn low_speed_lane(p: &VehicleParams, xf: &State, road: &scene::Road) -> (usize, f64, f64, f64) {
     let off = ego_centre_offset(p);
     let (sn, cs) = xf[vehicle::THETA].sin_cos();
     let cx = xf[vehicle::X] + off * cs;
     let cy = xf[vehicle::Y] + off * sn;
     let lane = road.nearest_lane(cy);
-    let (yc, w) = (road.lanes[lane].center, road.lanes[lane].width);
-    let v = follow_lane(
-        cx,
-        0.5 * p.length,
-        xf[vehicle::VX].max(0.0),
-        desired,
-        yc,
-        w,
-        preds,
-        n,
-        dt,
-        -p.a_brake_max,
-        &reference_idm(p.a_max),
-    );
-    (v, lane, yc)
+    (lane, road.lanes[lane].center, road.lanes[lane].width, cx)
 }
 
-/// The low-speed mode's plan in the planner's frame: the reference speeds `v` along the lane
+/// The low-speed mode's speeds: the IDM (`LowSpeed::idm`, desired speed `desired`)
+/// following the predicted leader in the lane, from the ego's speed and the acceleration
+/// `a0` being driven, jerk-limited (`LowSpeed::jerk`).
+#[allow(clippy::too_many_arguments)]
+fn idm_profile(
+    p: &VehicleParams,
+    ls: &LowSpeed,
+    xf: &State,
+    a0: f64,
+    lane: (f64, f64, f64),
+    preds: &[ObstaclePrediction],
+    desired: f64,
+    n: usize,
+    dt: f64,
+) -> Profile {
+    let (yc, w, cx) = lane;
+    let front = 0.5 * p.length;
+    roll_out(p, cx, xf[vehicle::VX], a0, ls.jerk, n, dt, |t, s, v| {
+        ls.idm
+            .accel(v, desired, leader_at(preds, t, dt, s + front, yc, w))
+    })
+}
+
+/// A stop on the lane: braking builds up at `jerk` from `a0` to `decel` and holds it until
+/// the car stands.
+#[allow(clippy::too_many_arguments)]
+fn stop_profile(
+    p: &VehicleParams,
+    xf: &State,
+    a0: f64,
+    cx: f64,
+    decel: f64,
+    jerk: f64,
+    n: usize,
+    dt: f64,
+) -> Profile {
+    roll_out(p, cx, xf[vehicle::VX], a0, jerk, n, dt, |_, _, _| -decel)
+}
+
+/// The low-speed mode's plan in the planner's frame: the profile `pr` along the lane
 /// centre `yc`, kinematic, the offset returning to the centre with time constant
-/// `LowSpeed::centring_s`.
+/// `LowSpeed::centring_s`; its acceleration ramps between the knots (starting from the
+/// one being driven).
 fn low_speed_plan(
     ls: &LowSpeed,
     xf: &State,
-    v: &[f64],
+    pr: &Profile,
     yc: f64,
     dt: f64,
-) -> (Vec<State>, Vec<Input>) {
-    let n = v.len() - 1;
+) -> (Vec<State>, Vec<Input>, vehicle::AccelProfile) {
+    let n = pr.v.len() - 1;
     let mut states = Vec::with_capacity(n + 1);
     let mut inputs = Vec::with_capacity(n);
-    let (mut s, y0) = (xf[vehicle::X], xf[vehicle::Y]);
+    let y0 = xf[vehicle::Y];
     for k in 0..=n {
         let t = k as f64 * dt;
-        if k > 0 {
-            s += 0.5 * (v[k - 1] + v[k]) * dt;
-        }
         let e = (-t / ls.centring_s).exp();
         let y = yc + (y0 - yc) * e;
-        let dyds = if v[k] > 0.1 {
-            -(y0 - yc) * e / ls.centring_s / v[k]
+        let dyds = if pr.v[k] > 0.1 {
+            -(y0 - yc) * e / ls.centring_s / pr.v[k]
         } else {
             0.0
         };
         let mut x = [0.0; vehicle::NX];
-        x[vehicle::X] = s;
+        x[vehicle::X] = xf[vehicle::X] + (pr.s[k] - pr.s[0]);
         x[vehicle::Y] = y;
         x[vehicle::THETA] = dyds.atan();
-        x[vehicle::VX] = v[k];
+        x[vehicle::VX] = pr.v[k];
         states.push(x);
         if k < n {
-            inputs.push([0.0, (v[k + 1] - v[k]) / dt]);
+            inputs.push([0.0, pr.a[k + 1]]);
         }
     }
-    (states, inputs)
+    (
+        states,
+        inputs,
+        vehicle::AccelProfile::Ramp { start: pr.a[0] },
+    )
+}
+
+/// The world check of a plan (the IA plans' rectangle test, in the world): the smallest
+/// gap over steps `1..=n` between the ego's rectangle at the world states and each
+/// obstacle's rectangle at its predicted mean pose mapped into the world.
+fn world_min_gap(
+    p: &VehicleParams,
+    frame: &dyn RoadFrame,
+    world_states: &[State],
+    preds: &[ObstaclePrediction],
+) -> f64 {
+    let mut m = f64::INFINITY;
+    for (k, x) in world_states.iter().enumerate().skip(1) {
+        if !x.iter().all(|v| v.is_finite()) {
+            return f64::NEG_INFINITY;
+        }
+        let ego = Rect::ego(p, x);
+        for o in preds {
+            if let Some(&[ox, oy, oh]) = o.poses.get(k) {
+                let q = frame.to_world(Pose {
+                    x: ox,
+                    y: oy,
+                    heading: oh,
+                });
+                let r = Rect {
+                    cx: q.x,
+                    cy: q.y,
+                    heading: q.heading,
+                    length: o.length,
+                    width: o.width,
+                };
+                m = m.min(ego.gap(&r));
+            }
+        }
+    }
+    m
 }
 
 /// Runs planning problem `pp` of `sc` with the planner's frame `frame`; `route_lane` is the
@@ -578,6 +776,7 @@ pub fn run(
     let mut a_cmd = 0.0;
     let mut low = false;
     let mut low_cycles = 0;
+    let mut unsafe_low = 0;
     let mut estops = 0;
     let mut fallbacks = Vec::new();
     let mut low_min_gap: Option<f64> = None;
@@ -697,14 +896,25 @@ pub fn run(
         // Plan (every step: the planning period is the simulation step).
         let route_lane = route_lane.and_then(|k| lane_index.iter().position(|&j| j == k));
         let vx_min = p.vx_min;
-        let preds = gp.predict(n, dt_plan);
+        let mut preds = gp.predict(n, dt_plan);
+        hold_reversing(&mut preds);
         // The low-speed mode drives while the ego, or the traffic it follows over the
-        // horizon (the IDM reference), is slower than the planner can plan.
+        // horizon (its IDM profile), is slower than the planner can plan.
         let ref_started = std::time::Instant::now();
-        let (v_ref, ref_lane, ref_yc) =
-            low_speed_reference(&p, &xf, &sroad, &preds, desired, n, dt_plan);
+        let (ls_lane, ls_yc, ls_w, ls_cx) = low_speed_lane(&p, &xf, &sroad);
+        let profile = idm_profile(
+            &p,
+            &st.low_speed,
+            &xf,
+            a_cmd,
+            (ls_yc, ls_w, ls_cx),
+            &preds,
+            desired,
+            n,
+            dt_plan,
+        );
         let ref_ms = ref_started.elapsed().as_secs_f64() * 1e3;
-        let slowest = v_ref.iter().copied().fold(xf[vehicle::VX], f64::min);
+        let slowest = profile.v.iter().copied().fold(xf[vehicle::VX], f64::min);
         if low && slowest > vx_min + st.low_speed.exit_margin {
             low = false;
         }
@@ -735,54 +945,93 @@ pub fn run(
                 plan = Some(new);
             }
         }
-        let (mode, target_lane, frame_states, inputs, checked, accel_profile) = if let Some(pl) =
-            plan
-        {
-            let failed = pl.solver.is_some_and(|r| !r.status.is_usable());
-            metrics.plan(
-                pl.timings.total_ms,
-                pl.target_lane,
-                pl.status == PlanStatus::Fallback,
-                failed,
-            );
-            if let Some(f) = &pl.fallback {
-                if f.kind == crate::planner::FallbackKind::EmergencyStop {
-                    estops += 1;
+        let (mode, target_lane, frame_states, world_states, inputs, checked, accel_profile) =
+            if let Some(pl) = plan {
+                let failed = pl.solver.is_some_and(|r| !r.status.is_usable());
+                metrics.plan(
+                    pl.timings.total_ms,
+                    pl.target_lane,
+                    pl.status == PlanStatus::Fallback,
+                    failed,
+                );
+                if let Some(f) = &pl.fallback {
+                    if f.kind == crate::planner::FallbackKind::EmergencyStop {
+                        estops += 1;
+                    }
+                    fallbacks.push((t, format!("{:?}: {:?}", f.kind, f.reason)));
                 }
-                fallbacks.push((t, format!("{:?}: {:?}", f.kind, f.reason)));
-            }
-            (
-                Mode::Planner(pl.status),
-                lane_index.get(pl.target_lane).copied().unwrap_or(0),
-                pl.states,
-                pl.inputs,
-                pl.predictions,
-                pl.accel,
-            )
-        } else {
-            let started = std::time::Instant::now();
-            let (s2, u2) = low_speed_plan(&st.low_speed, &xf, &v_ref, ref_yc, dt_plan);
-            let lane = ref_lane;
-            // Judged as the planner's plans are: rectangles against the predicted means.
-            let check = crate::planner::check_plan(&p, &s2, &u2, &preds, sroad.edges(), 1);
-            low_min_gap = Some(low_min_gap.map_or(check.min_gap, |g: f64| g.min(check.min_gap)));
-            metrics.plan(
-                ref_ms + started.elapsed().as_secs_f64() * 1e3,
-                lane,
-                false,
-                false,
-            );
-            low_cycles += 1;
-            (
-                Mode::LowSpeed,
-                lane_index.get(lane).copied().unwrap_or(0),
-                s2,
-                u2,
-                Vec::new(),
-                vehicle::AccelProfile::Held,
-            )
-        };
-        let (world_states, inputs) = frame.plan_to_world(&p, &x, &frame_states, &inputs, dt_plan);
+                let (ws, wu) = frame.plan_to_world(&p, &x, &pl.states, &pl.inputs, dt_plan);
+                (
+                    Mode::Planner(pl.status),
+                    lane_index.get(pl.target_lane).copied().unwrap_or(0),
+                    pl.states,
+                    ws,
+                    wu,
+                    pl.predictions,
+                    pl.accel,
+                )
+            } else {
+                let started = std::time::Instant::now();
+                // Judged as the planner's plans are: rectangles against the predicted mean
+                // rectangles (here in the world) and the road's edges; a plan that fails is
+                // replaced by a stop on the lane, firm, else at full braking, whichever
+                // keeps the larger gap (the IDM plan's own if it keeps more).
+                let judge = |pr: &Profile| {
+                    let (fs, fu, acc) = low_speed_plan(&st.low_speed, &xf, pr, ls_yc, dt_plan);
+                    let (ws, wu) = frame.plan_to_world(&p, &x, &fs, &fu, dt_plan);
+                    let c = crate::planner::check_plan(&p, &fs, &fu, &preds, sroad.edges(), 1);
+                    let gap = world_min_gap(&p, frame, &ws, &preds);
+                    let ok = c.finite && gap > 0.0 && c.road_margin >= 0.0;
+                    (fs, ws, wu, acc, gap, ok)
+                };
+                let mut best = judge(&profile);
+                let mut mode = Mode::LowSpeed;
+                if !best.5 {
+                    unsafe_low += 1;
+                    mode = Mode::LowSpeedFallback;
+                    let fb = &st.planner.fallback;
+                    let firm = judge(&stop_profile(
+                        &p, &xf, a_cmd, ls_cx, fb.decel, fb.jerk, n, dt_plan,
+                    ));
+                    if firm.5 {
+                        best = firm;
+                    } else {
+                        let hard = judge(&stop_profile(
+                            &p,
+                            &xf,
+                            a_cmd,
+                            ls_cx,
+                            p.a_brake_max,
+                            fb.jerk,
+                            n,
+                            dt_plan,
+                        ));
+                        for c in [firm, hard] {
+                            if c.4 > best.4 {
+                                best = c;
+                            }
+                        }
+                    }
+                }
+                let (fs, ws, wu, acc, gap, _) = best;
+                low_min_gap = Some(low_min_gap.map_or(gap, |g: f64| g.min(gap)));
+                metrics.plan(
+                    ref_ms + started.elapsed().as_secs_f64() * 1e3,
+                    ls_lane,
+                    mode == Mode::LowSpeedFallback,
+                    false,
+                );
+                low_cycles += 1;
+                (
+                    mode,
+                    lane_index.get(ls_lane).copied().unwrap_or(0),
+                    fs,
+                    ws,
+                    wu,
+                    Vec::new(),
+                    acc,
+                )
+            };
 
         trace.push(&Row {
             t,
@@ -897,6 +1146,7 @@ pub fn run(
         offroad_s,
         min_distance_m: min_dist,
         low_speed_cycles: low_cycles,
+        low_speed_fallbacks: unsafe_low,
         low_speed_min_planned_gap_m: low_min_gap,
         emergency_stops: estops,
         fallbacks,
@@ -908,4 +1158,85 @@ pub fn run(
         samples,
         plans,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prediction(xs: &[f64]) -> ObstaclePrediction {
+        ObstaclePrediction {
+            id: 7,
+            length: 4.0,
+            width: 1.8,
+            poses: xs.iter().map(|&x| [x, 0.0, 0.0]).collect(),
+            cov: vec![[0.0; 3]; xs.len()],
+        }
+    }
+
+    #[test]
+    fn a_predicted_car_that_would_reverse_is_held_where_it_stops() {
+        let mut p = [prediction(&[10.0, 12.0, 13.0, 12.5, 11.0, 14.0])];
+        hold_reversing(&mut p);
+        let xs: Vec<f64> = p[0].poses.iter().map(|q| q[0]).collect();
+        assert_eq!(xs, [10.0, 12.0, 13.0, 13.0, 13.0, 13.0]);
+        let mut q = [prediction(&[1.0, 2.0, 3.0])];
+        hold_reversing(&mut q);
+        assert_eq!(q[0].poses[2][0], 3.0);
+    }
+
+    #[test]
+    fn the_roll_out_ramps_from_the_driven_acceleration_within_its_jerk() {
+        let p = VehicleParams::default();
+        // From braking at 3 m/s² towards full acceleration: the acceleration rises at the
+        // jerk limit (4 m/s³, 2 m/s² per 0.5 s knot) and never leaves [−a_brake_max, a_max].
+        let r = roll_out(&p, 0.0, 5.0, -3.0, 4.0, 6, 0.5, |_, _, _| 10.0);
+        assert_eq!(r.a[0], -3.0);
+        for w in r.a.windows(2) {
+            assert!(w[1] - w[0] <= 4.0 * 0.5 + 1e-9, "{:?}", r.a);
+        }
+        assert!((r.a[1] + 1.0).abs() < 1e-9, "{:?}", r.a);
+        assert!((r.a[6] - p.a_max).abs() < 1e-9, "{:?}", r.a);
+        // The speed integrates the substeps' accelerations: −2.8, −2.6, …, −1.0 m/s² over
+        // 0.05 s each in the first knot interval.
+        assert!((r.v[1] - (5.0 - 0.95)).abs() < 1e-9, "{:?}", r.v);
+        assert!(r.s.windows(2).all(|w| w[1] > w[0]));
+    }
+
+    #[test]
+    fn a_stop_fades_its_braking_out_and_does_not_reverse() {
+        let p = VehicleParams::default();
+        let r = roll_out(&p, 0.0, 4.0, 0.0, 4.0, 20, 0.5, |_, _, _| -4.0);
+        // It stands before the horizon ends, without a negative speed, with its braking
+        // faded out to zero (no step at the stop), and the stations stop growing.
+        let k = r.v.iter().position(|&v| v == 0.0).expect("stands");
+        assert!(r.v.iter().all(|&v| v >= 0.0));
+        assert!(r.a[k..].iter().all(|&a| a.abs() < 1e-9), "{:?}", r.a);
+        // Jerk-limited between knots (2 m/s² per 0.5 s), but for the last substep before the
+        // stop, where the fade's √(2·jerk·v) snaps to zero (here 0.1 m/s² more).
+        assert!(
+            r.a.windows(2).all(|w| (w[1] - w[0]).abs() <= 2.0 + 0.15),
+            "{:?}",
+            r.a
+        );
+        assert!(r.s[k..].windows(2).all(|w| (w[1] - w[0]).abs() < 1e-9));
+        // Never harder than the target, and never the target's step at the start.
+        assert!(r.a.iter().all(|&a| a >= -4.0 - 1e-9));
+        assert!(r.a[1] > -2.0 - 1e-9);
+    }
+
+    #[test]
+    fn the_leader_is_the_nearest_car_ahead_in_the_lane() {
+        let mut far = prediction(&[40.0, 45.0]);
+        far.id = 1;
+        let near = prediction(&[20.0, 20.0]);
+        let mut beside = prediction(&[12.0, 12.0]);
+        for q in &mut beside.poses {
+            q[1] = 3.5;
+        }
+        let preds = [far, near, beside];
+        let (gap, v) = leader_at(&preds, 0.25, 0.5, 10.0, 0.0, 3.5).unwrap();
+        assert!((gap - 8.0).abs() < 1e-12 && v.abs() < 1e-12, "{gap} {v}");
+        assert!(leader_at(&preds, 0.0, 0.5, 60.0, 0.0, 3.5).is_none());
+    }
 }

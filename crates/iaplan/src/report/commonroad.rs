@@ -2,7 +2,8 @@
 //! and the files it writes into `--out`:
 //!
 //! * `trace.csv` — SPEC §9, world coordinates of the file (the ego's status column says
-//!   `low-speed` for the low-speed mode's cycles);
+//!   `low-speed` for the low-speed mode's cycles, `low-speed-fallback` where its plan failed
+//!   the check and a stop replaced it);
 //! * `summary.json` — [`CommonRoadSummary`]: goal, collisions, off-road, the solution's
 //!   re-simulation and the §8 metrics;
 //! * `solution.xml` — the `CommonRoadSolution` (KS model, vehicle type 2, input vector);
@@ -103,8 +104,12 @@ pub struct CommonRoadSummary {
     pub min_distance_m: Option<f64>,
     /// Cycles of the low-speed mode.
     pub low_speed_cycles: usize,
-    /// Smallest gap of its plans to the predicted obstacles over their horizons \[m\].
+    /// Smallest gap of its driven plans to the predicted obstacles over their horizons,
+    /// in the world \[m\].
     pub low_speed_min_planned_gap_m: Option<f64>,
+    /// Low-speed cycles whose plan failed that check and fell back to a stop (status
+    /// `low-speed-fallback`).
+    pub low_speed_fallbacks: usize,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
     /// The planner's fallbacks: time and reason.
@@ -142,6 +147,7 @@ impl CommonRoadSummary {
             min_distance_m: run.min_distance_m,
             low_speed_cycles: run.low_speed_cycles,
             low_speed_min_planned_gap_m: run.low_speed_min_planned_gap_m,
+            low_speed_fallbacks: run.low_speed_fallbacks,
             emergency_stops: run.emergency_stops,
             fallbacks: run.fallbacks.clone(),
             desired_speed: run.desired_speed,
@@ -173,7 +179,7 @@ impl CommonRoadSummary {
         let opt =
             |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |x| format!("{x:.2} {unit}"));
         format!(
-            "{} problem {}: {}\n  frame: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {}, emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
+            "{} problem {}: {}\n  frame: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {} ({} fallbacks), emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
             self.scenario,
             self.problem_id,
             if self.success { "success" } else { "FAILED" },
@@ -187,6 +193,7 @@ impl CommonRoadSummary {
             opt(self.min_distance_m, "m"),
             opt(self.metrics.min_gap_m, "m"),
             self.low_speed_cycles,
+            self.low_speed_fallbacks,
             self.emergency_stops,
             self.desired_speed,
             self.metrics.plan_p50_ms,
@@ -207,7 +214,7 @@ fn status_code(m: Mode) -> u8 {
     match m {
         Mode::Planner(PlanStatus::Optimal) => 0,
         Mode::Planner(PlanStatus::Approximate) | Mode::LowSpeed => 1,
-        Mode::Planner(PlanStatus::Fallback) => 2,
+        Mode::Planner(PlanStatus::Fallback) | Mode::LowSpeedFallback => 2,
     }
 }
 
