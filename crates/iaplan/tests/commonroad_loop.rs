@@ -307,16 +307,43 @@ fn state(tag: &str, k: usize, x: f64, y: f64, v: f64) -> String {
     )
 }
 
+/// A CommonRoad file of a straight two-lane road along +x from 0 to `length` m (lanes
+/// y ∈ [0, 4] and [4, 8]) with one 4.5 m × 1.8 m car (its states, the initial one first),
+/// and a planning problem from the ego's initial state `ego` (no slip, no yaw rate) with
+/// the goal anywhere on the road during the time steps `goal`.
+fn two_lane_xml(id: &str, length: f64, car: &[String], ego: &str, goal: (usize, usize)) -> String {
+    let bound = |y: f64| {
+        (0..=8)
+            .map(|i| point(length / 8.0 * i as f64, y))
+            .collect::<String>()
+    };
+    let traj: String = car[1..].concat();
+    format!(
+        r#"<commonRoad timeStepSize="0.1" commonRoadVersion="2018b" benchmarkID="{id}">
+<lanelet id="1"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentLeft ref="2" drivingDir="same"/></lanelet>
+<lanelet id="2"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentRight ref="1" drivingDir="same"/></lanelet>
+<obstacle id="10"><role>dynamic</role><type>car</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>{}<trajectory>{traj}</trajectory></obstacle>
+<planningProblem id="1">{}<goalState><position><lanelet ref="1"/><lanelet ref="2"/></position><time><intervalStart>{}</intervalStart><intervalEnd>{}</intervalEnd></time></goalState></planningProblem>
+</commonRoad>"#,
+        bound(4.0),
+        bound(0.0),
+        bound(8.0),
+        bound(4.0),
+        car[0],
+        ego.replace(
+            "<time>",
+            "<yawRate><exact>0</exact></yawRate><slipAngle><exact>0</exact></slipAngle><time>"
+        ),
+        goal.0,
+        goal.1,
+    )
+}
+
 /// A straight two-lane road (x from 0 to 800 m, lanes y ∈ [0, 4] and [4, 8]); a car 15 m
 /// ahead of the ego in its lane stands for 3 s, drives off at 1 m/s² to 12 m/s, brakes at
 /// 2 m/s² to a stop at t = 20 s, stands 3 s and drives off again; the ego starts at rest.
 fn stop_and_go_xml() -> String {
     let dt = 0.1;
-    let bound = |y: f64| {
-        (0..=8)
-            .map(|i| point(100.0 * i as f64, y))
-            .collect::<String>()
-    };
     let mut leader = Vec::new();
     let (mut x, mut v) = (20.0_f64, 0.0_f64);
     for k in 0..=300 {
@@ -343,23 +370,12 @@ fn stop_and_go_xml() -> String {
         x += 0.5 * (v + v1) * dt;
         v = v1;
     }
-    let traj: String = leader[1..].concat();
-    format!(
-        r#"<commonRoad timeStepSize="{dt}" commonRoadVersion="2018b" benchmarkID="ZAM_StopAndGo-1_1_T-1">
-<lanelet id="1"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentLeft ref="2" drivingDir="same"/></lanelet>
-<lanelet id="2"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentRight ref="1" drivingDir="same"/></lanelet>
-<obstacle id="10"><role>dynamic</role><type>car</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>{}<trajectory>{traj}</trajectory></obstacle>
-<planningProblem id="1">{}<goalState><position><lanelet ref="1"/><lanelet ref="2"/></position><time><intervalStart>250</intervalStart><intervalEnd>300</intervalEnd></time></goalState></planningProblem>
-</commonRoad>"#,
-        bound(4.0),
-        bound(0.0),
-        bound(8.0),
-        bound(4.0),
-        leader[0],
-        state("initialState", 0, 2.5, 2.0, 0.0).replace(
-            "<time>",
-            "<yawRate><exact>0</exact></yawRate><slipAngle><exact>0</exact></slipAngle><time>"
-        ),
+    two_lane_xml(
+        "ZAM_StopAndGo-1_1_T-1",
+        800.0,
+        &leader,
+        &state("initialState", 0, 2.5, 2.0, 0.0),
+        (250, 300),
     )
 }
 
@@ -432,11 +448,6 @@ fn from_standstill_behind_a_queue_that_stops_and_starts() {
 /// 1 m/s² and cuts into the ego's lane at 1.5 m/s sideways.
 fn cut_in_xml() -> String {
     let dt = 0.1;
-    let bound = |y: f64| {
-        (0..=4)
-            .map(|i| point(100.0 * i as f64, y))
-            .collect::<String>()
-    };
     let mut car = Vec::new();
     let (mut x, mut y, mut v) = (14.5_f64, 6.0_f64, 3.0_f64);
     for k in 0..=100 {
@@ -453,23 +464,12 @@ fn cut_in_xml() -> String {
         v = v1;
         y = (y + lat * dt).max(2.0);
     }
-    let traj: String = car[1..].concat();
-    format!(
-        r#"<commonRoad timeStepSize="{dt}" commonRoadVersion="2018b" benchmarkID="ZAM_CutIn-1_1_T-1">
-<lanelet id="1"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentLeft ref="2" drivingDir="same"/></lanelet>
-<lanelet id="2"><leftBound>{}</leftBound><rightBound>{}</rightBound><adjacentRight ref="1" drivingDir="same"/></lanelet>
-<obstacle id="10"><role>dynamic</role><type>car</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>{}<trajectory>{traj}</trajectory></obstacle>
-<planningProblem id="1">{}<goalState><position><lanelet ref="1"/><lanelet ref="2"/></position><time><intervalStart>80</intervalStart><intervalEnd>100</intervalEnd></time></goalState></planningProblem>
-</commonRoad>"#,
-        bound(4.0),
-        bound(0.0),
-        bound(8.0),
-        bound(4.0),
-        car[0],
-        state("initialState", 0, 2.5, 2.0, 3.0).replace(
-            "<time>",
-            "<yawRate><exact>0</exact></yawRate><slipAngle><exact>0</exact></slipAngle><time>"
-        ),
+    two_lane_xml(
+        "ZAM_CutIn-1_1_T-1",
+        400.0,
+        &car,
+        &state("initialState", 0, 2.5, 2.0, 3.0),
+        (80, 100),
     )
 }
 
