@@ -307,6 +307,24 @@ fn state(tag: &str, k: usize, x: f64, y: f64, v: f64) -> String {
     )
 }
 
+/// Writes `xml` into a fresh directory for `tag`, runs `iaplan commonroad` on it at the
+/// desired speed `v` with `--out DIR/out`; the directory and the printed summary.
+fn run_generated(tag: &str, xml: &str, v: f64) -> (PathBuf, serde_json::Value) {
+    let dir = out_dir(tag);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("scenario.xml");
+    std::fs::write(&file, xml).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
+        .arg("commonroad")
+        .arg(&file)
+        .args(["--desired-speed", &v.to_string(), "--json", "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (dir, serde_json::from_slice(&o.stdout).unwrap())
+}
+
 /// A CommonRoad file of a straight two-lane road along +x from 0 to `length` m (lanes
 /// y ∈ [0, 4] and [4, 8]) with one 4.5 m × 1.8 m car (its states, the initial one first),
 /// and a planning problem from the ego's initial state `ego` (no slip, no yaw rate) with
@@ -381,20 +399,8 @@ fn stop_and_go_xml() -> String {
 
 #[test]
 fn from_standstill_behind_a_queue_that_stops_and_starts() {
-    let dir = out_dir("stopgo");
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("stop_and_go.xml");
-    std::fs::write(&file, stop_and_go_xml()).unwrap();
+    let (dir, s) = run_generated("stopgo", &stop_and_go_xml(), 15.0);
     let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
-        .arg("commonroad")
-        .arg(&file)
-        .args(["--desired-speed", "15", "--json", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(s["collisions"], 0, "{s}");
     assert_eq!(s["offroad_s"], 0.0, "{s}");
     assert_eq!(s["goal_reached"], true, "{s}");
@@ -479,20 +485,8 @@ fn a_low_speed_plan_that_fails_its_check_falls_back_to_a_stop() {
     // predicted in the lane and would run into it (measured without the check: a
     // collision, planned overlaps of 2.7 m); its plans fail the rectangle check, and the
     // stop that replaces them keeps the ego clear.
-    let dir = out_dir("cutin");
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("cut_in.xml");
-    std::fs::write(&file, cut_in_xml()).unwrap();
+    let (dir, s) = run_generated("cutin", &cut_in_xml(), 8.0);
     let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_iaplan"))
-        .arg("commonroad")
-        .arg(&file)
-        .args(["--desired-speed", "8", "--json", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(s["collisions"], 0, "{s}");
     let fallbacks = s["low_speed_fallbacks"].as_u64().unwrap();
     assert!(fallbacks >= 1, "{s}");
