@@ -55,6 +55,8 @@ use crate::sim::traffic::Car;
 use crate::tracking::{Reference, Tracker, TrackerSettings};
 use crate::vehicle::{self, Input, State, VehicleParams};
 
+use serde::Serialize;
+
 use super::frame::{Pose, RoadFrame};
 use super::solution::Sample;
 use super::{CommonRoadError, GoalState, ObstacleRole, PlanningProblem, Position, Scenario, Shape};
@@ -393,18 +395,16 @@ pub struct WorldPlan {
     pub predictions: Vec<ObstaclePrediction>,
 }
 
-/// What a run produced.
-#[derive(Debug, Clone)]
-pub struct LoopResult {
-    /// The planning problem's id.
-    pub problem_id: u64,
+/// How a run ended: the fields of the command's summary of the same names, in its order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
     /// Goal reached in its time interval.
     pub goal_reached: bool,
+    /// Time from the initial state to the first step in the goal \[s\].
+    pub time_to_goal_s: Option<f64>,
     /// Time step of the file at which it was first reached.
     pub goal_step: Option<i64>,
-    /// … in seconds.
-    pub time_to_goal_s: Option<f64>,
-    /// The run's last time step of the file.
+    /// The run's last time step of the file (the end of the goal's time interval).
     pub last_step: i64,
     /// Collision events with recorded obstacles (world rectangles).
     pub collisions: usize,
@@ -420,18 +420,27 @@ pub struct LoopResult {
     /// predicted mean rectangles over their horizons, in the world (every predicted car, a
     /// follower behind at its own speed included) \[m\]; `None` without such cycles.
     pub low_speed_min_planned_gap_m: Option<f64>,
-    /// Low-speed cycles whose IDM plan failed the check (status `low-speed-fallback`).
+    /// Low-speed cycles whose IDM plan failed that check (status `low-speed-fallback`).
     pub low_speed_fallbacks: usize,
     /// Cycles whose plan was the planner's emergency stop.
     pub emergency_stops: usize,
     /// Every fallback of the planner: time and reason (`Debug` form).
     pub fallbacks: Vec<(f64, String)>,
-    /// Largest |curvature| of the planner frame's line over the stations driven \[1/m\].
-    pub max_curvature: f64,
     /// The desired speed used \[m/s\].
     pub desired_speed: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct LoopResult {
+    /// The planning problem's id.
+    pub problem_id: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Largest |curvature| of the planner frame's line over the stations driven \[1/m\].
+    pub max_curvature: f64,
     /// §8 metrics; gaps, TTC and lane changes in the road frame, collisions and off-road
-    /// time from the world (as the fields above).
+    /// time from the world (as the outcome's).
     pub metrics: Metrics,
     /// The trace (world frame).
     pub trace: Trace,
@@ -1137,21 +1146,23 @@ pub fn run(
     m.travel_time_s = goal_step.map(|k| k as f64 * dt_file - t0);
     Ok(LoopResult {
         problem_id: pp.id,
-        goal_reached: goal_step.is_some(),
-        goal_step,
-        time_to_goal_s: goal_step.map(|k| k as f64 * dt_file - t0),
-        last_step,
-        collisions,
-        collided_with,
-        offroad_s,
-        min_distance_m: min_dist,
-        low_speed_cycles: low_cycles,
-        low_speed_fallbacks: unsafe_low,
-        low_speed_min_planned_gap_m: low_min_gap,
-        emergency_stops: estops,
-        fallbacks,
+        outcome: Outcome {
+            goal_reached: goal_step.is_some(),
+            time_to_goal_s: goal_step.map(|k| k as f64 * dt_file - t0),
+            goal_step,
+            last_step,
+            collisions,
+            collided_with,
+            offroad_s,
+            min_distance_m: min_dist,
+            low_speed_cycles: low_cycles,
+            low_speed_min_planned_gap_m: low_min_gap,
+            low_speed_fallbacks: unsafe_low,
+            emergency_stops: estops,
+            fallbacks,
+            desired_speed: desired,
+        },
         max_curvature: max_kappa,
-        desired_speed: desired,
         metrics: m,
         trace,
         ego: ego_log,

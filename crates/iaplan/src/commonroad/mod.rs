@@ -445,9 +445,9 @@ impl ProblemRun {
     /// The run succeeded: goal reached in its time interval, no collision, never off the
     /// lanelets, and the same for the re-simulated solution.
     pub fn success(&self) -> bool {
-        self.run.goal_reached
-            && self.run.collisions == 0
-            && self.run.offroad_s == 0.0
+        self.run.outcome.goal_reached
+            && self.run.outcome.collisions == 0
+            && self.run.outcome.offroad_s == 0.0
             && self.ks_goal_reached
             && self.ks_collision_steps == 0
             && self.ks_offroad_steps == 0

@@ -16,7 +16,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use crate::commonroad::closed_loop::{LoopSettings, Mode};
+use crate::commonroad::closed_loop::{LoopSettings, Mode, Outcome};
 use crate::commonroad::frame::Pose;
 use crate::commonroad::solution::{self, ProblemSolution};
 use crate::commonroad::{self as cr, ProblemRun, Scenario};
@@ -86,36 +86,10 @@ pub struct CommonRoadSummary {
     /// Goal reached in its interval, no collision, never off the lanelets (the executed run
     /// and the solution's re-simulation alike).
     pub success: bool,
-    /// The executed run reached the goal inside its time interval.
-    pub goal_reached: bool,
-    /// Time from the initial state to the first step in the goal \[s\].
-    pub time_to_goal_s: Option<f64>,
-    /// That step of the file.
-    pub goal_step: Option<i64>,
-    /// The run's last step (the end of the goal's time interval).
-    pub last_step: i64,
-    /// Collision events with recorded obstacles.
-    pub collisions: usize,
-    /// Their ids.
-    pub collided_with: Vec<u64>,
-    /// Time partly off the lanelets \[s\].
-    pub offroad_s: f64,
-    /// Smallest distance between the ego's and any obstacle's rectangle \[m\].
-    pub min_distance_m: Option<f64>,
-    /// Cycles of the low-speed mode.
-    pub low_speed_cycles: usize,
-    /// Smallest gap of its driven plans to the predicted obstacles over their horizons,
-    /// in the world \[m\].
-    pub low_speed_min_planned_gap_m: Option<f64>,
-    /// Low-speed cycles whose plan failed that check and fell back to a stop (status
-    /// `low-speed-fallback`).
-    pub low_speed_fallbacks: usize,
-    /// Cycles whose plan was the planner's emergency stop.
-    pub emergency_stops: usize,
-    /// The planner's fallbacks: time and reason.
-    pub fallbacks: Vec<(f64, String)>,
-    /// The desired speed \[m/s\].
-    pub desired_speed: f64,
+    /// How the executed run ended (goal, collisions, off-road, low-speed mode, fallbacks,
+    /// desired speed).
+    #[serde(flatten)]
+    pub outcome: Outcome,
     /// The planner's frame: `straightened-frenet` (the planner's own road frame) or
     /// `local-projection` (`commonroad::frame::LocalProjection`, for roads with a bend
     /// sharper than that frame accepts).
@@ -137,20 +111,7 @@ impl CommonRoadSummary {
             problem_id: run.problem_id,
             time_step_s: sc.time_step,
             success: r.success(),
-            goal_reached: run.goal_reached,
-            time_to_goal_s: run.time_to_goal_s,
-            goal_step: run.goal_step,
-            last_step: run.last_step,
-            collisions: run.collisions,
-            collided_with: run.collided_with.clone(),
-            offroad_s: run.offroad_s,
-            min_distance_m: run.min_distance_m,
-            low_speed_cycles: run.low_speed_cycles,
-            low_speed_min_planned_gap_m: run.low_speed_min_planned_gap_m,
-            low_speed_fallbacks: run.low_speed_fallbacks,
-            emergency_stops: run.emergency_stops,
-            fallbacks: run.fallbacks.clone(),
-            desired_speed: run.desired_speed,
+            outcome: run.outcome.clone(),
             frame: r.frame.clone(),
             max_curvature: run.max_curvature,
             solution: SolutionSummary {
@@ -184,18 +145,18 @@ impl CommonRoadSummary {
             self.problem_id,
             if self.success { "success" } else { "FAILED" },
             self.frame,
-            self.goal_reached,
-            self.goal_step.map_or("-".into(), |k| k.to_string()),
-            self.last_step,
-            opt(self.time_to_goal_s, "s"),
-            self.collisions,
-            self.offroad_s,
-            opt(self.min_distance_m, "m"),
+            self.outcome.goal_reached,
+            self.outcome.goal_step.map_or("-".into(), |k| k.to_string()),
+            self.outcome.last_step,
+            opt(self.outcome.time_to_goal_s, "s"),
+            self.outcome.collisions,
+            self.outcome.offroad_s,
+            opt(self.outcome.min_distance_m, "m"),
             opt(self.metrics.min_gap_m, "m"),
-            self.low_speed_cycles,
-            self.low_speed_fallbacks,
-            self.emergency_stops,
-            self.desired_speed,
+            self.outcome.low_speed_cycles,
+            self.outcome.low_speed_fallbacks,
+            self.outcome.emergency_stops,
+            self.outcome.desired_speed,
             self.metrics.plan_p50_ms,
             self.metrics.plan_p99_ms,
             self.solution.file,
@@ -333,7 +294,7 @@ pub fn replay_data(
         scenario: sc.benchmark_id.clone(),
         seed: r.run.problem_id,
         step_s: 0.1,
-        desired_speed: r.run.desired_speed,
+        desired_speed: r.run.outcome.desired_speed,
         statuses: [
             PlanStatus::Optimal.as_str(),
             PlanStatus::Approximate.as_str(),
