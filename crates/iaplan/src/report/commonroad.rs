@@ -2,7 +2,8 @@
 //! and the files it writes into `--out`:
 //!
 //! * `trace.csv` — SPEC §9, world coordinates of the file (the ego's status column says
-//!   `low-speed` for the low-speed mode's cycles);
+//!   `low-speed` for the low-speed mode's cycles, `low-speed-fallback` where its plan failed
+//!   the check and a stop replaced it);
 //! * `summary.json` — [`CommonRoadSummary`]: goal, collisions, off-road, the solution's
 //!   re-simulation and the §8 metrics;
 //! * `solution.xml` — the `CommonRoadSolution` (KS model, vehicle type 2, input vector);
@@ -15,7 +16,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use crate::commonroad::closed_loop::{LoopSettings, Mode};
+use crate::commonroad::closed_loop::{LoopSettings, Mode, Outcome};
 use crate::commonroad::frame::Pose;
 use crate::commonroad::solution::{self, ProblemSolution};
 use crate::commonroad::{self as cr, ProblemRun, Scenario};
@@ -85,32 +86,10 @@ pub struct CommonRoadSummary {
     /// Goal reached in its interval, no collision, never off the lanelets (the executed run
     /// and the solution's re-simulation alike).
     pub success: bool,
-    /// The executed run reached the goal inside its time interval.
-    pub goal_reached: bool,
-    /// Time from the initial state to the first step in the goal \[s\].
-    pub time_to_goal_s: Option<f64>,
-    /// That step of the file.
-    pub goal_step: Option<i64>,
-    /// The run's last step (the end of the goal's time interval).
-    pub last_step: i64,
-    /// Collision events with recorded obstacles.
-    pub collisions: usize,
-    /// Their ids.
-    pub collided_with: Vec<u64>,
-    /// Time partly off the lanelets \[s\].
-    pub offroad_s: f64,
-    /// Smallest distance between the ego's and any obstacle's rectangle \[m\].
-    pub min_distance_m: Option<f64>,
-    /// Cycles of the low-speed mode.
-    pub low_speed_cycles: usize,
-    /// Smallest gap of its plans to the predicted obstacles over their horizons \[m\].
-    pub low_speed_min_planned_gap_m: Option<f64>,
-    /// Cycles whose plan was the planner's emergency stop.
-    pub emergency_stops: usize,
-    /// The planner's fallbacks: time and reason.
-    pub fallbacks: Vec<(f64, String)>,
-    /// The desired speed \[m/s\].
-    pub desired_speed: f64,
+    /// How the executed run ended (goal, collisions, off-road, low-speed mode, fallbacks,
+    /// desired speed).
+    #[serde(flatten)]
+    pub outcome: Outcome,
     /// The planner's frame: `straightened-frenet` (the planner's own road frame) or
     /// `local-projection` (`commonroad::frame::LocalProjection`, for roads with a bend
     /// sharper than that frame accepts).
@@ -132,19 +111,7 @@ impl CommonRoadSummary {
             problem_id: run.problem_id,
             time_step_s: sc.time_step,
             success: r.success(),
-            goal_reached: run.goal_reached,
-            time_to_goal_s: run.time_to_goal_s,
-            goal_step: run.goal_step,
-            last_step: run.last_step,
-            collisions: run.collisions,
-            collided_with: run.collided_with.clone(),
-            offroad_s: run.offroad_s,
-            min_distance_m: run.min_distance_m,
-            low_speed_cycles: run.low_speed_cycles,
-            low_speed_min_planned_gap_m: run.low_speed_min_planned_gap_m,
-            emergency_stops: run.emergency_stops,
-            fallbacks: run.fallbacks.clone(),
-            desired_speed: run.desired_speed,
+            outcome: run.outcome.clone(),
             frame: r.frame.clone(),
             max_curvature: run.max_curvature,
             solution: SolutionSummary {
@@ -173,22 +140,23 @@ impl CommonRoadSummary {
         let opt =
             |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |x| format!("{x:.2} {unit}"));
         format!(
-            "{} problem {}: {}\n  frame: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {}, emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
+            "{} problem {}: {}\n  frame: {}\n  goal reached: {} (step {} of {}; time to goal {})\n  collisions: {}, off-road: {:.2} s, min distance: {}, min gap in lane: {}\n  low-speed cycles: {} ({} fallbacks), emergency stops: {}, desired speed {:.2} m/s\n  plan p50 {:.2} ms, p99 {:.2} ms\n  solution {} ({}, {} inputs; re-simulation within {:.3} m, {:.4} rad of the run; goal {}, {} collision steps, {} off-road steps)\n",
             self.scenario,
             self.problem_id,
             if self.success { "success" } else { "FAILED" },
             self.frame,
-            self.goal_reached,
-            self.goal_step.map_or("-".into(), |k| k.to_string()),
-            self.last_step,
-            opt(self.time_to_goal_s, "s"),
-            self.collisions,
-            self.offroad_s,
-            opt(self.min_distance_m, "m"),
+            self.outcome.goal_reached,
+            self.outcome.goal_step.map_or("-".into(), |k| k.to_string()),
+            self.outcome.last_step,
+            opt(self.outcome.time_to_goal_s, "s"),
+            self.outcome.collisions,
+            self.outcome.offroad_s,
+            opt(self.outcome.min_distance_m, "m"),
             opt(self.metrics.min_gap_m, "m"),
-            self.low_speed_cycles,
-            self.emergency_stops,
-            self.desired_speed,
+            self.outcome.low_speed_cycles,
+            self.outcome.low_speed_fallbacks,
+            self.outcome.emergency_stops,
+            self.outcome.desired_speed,
             self.metrics.plan_p50_ms,
             self.metrics.plan_p99_ms,
             self.solution.file,
@@ -207,7 +175,7 @@ fn status_code(m: Mode) -> u8 {
     match m {
         Mode::Planner(PlanStatus::Optimal) => 0,
         Mode::Planner(PlanStatus::Approximate) | Mode::LowSpeed => 1,
-        Mode::Planner(PlanStatus::Fallback) => 2,
+        Mode::Planner(PlanStatus::Fallback) | Mode::LowSpeedFallback => 2,
     }
 }
 
@@ -326,7 +294,7 @@ pub fn replay_data(
         scenario: sc.benchmark_id.clone(),
         seed: r.run.problem_id,
         step_s: 0.1,
-        desired_speed: r.run.desired_speed,
+        desired_speed: r.run.outcome.desired_speed,
         statuses: [
             PlanStatus::Optimal.as_str(),
             PlanStatus::Approximate.as_str(),
