@@ -76,6 +76,17 @@ fn e2_is_safe_courteous_and_smooth() {
     }
     let jerk = mean(&runs, |m| m.rms_jerk);
     assert!(jerk <= 0.5, "mean RMS jerk {jerk} m/s³");
+    // Decisions held: at most half a target-lane switch per run more than the lane changes
+    // made. Seed 3 once started a lane change at 10.9 s, for a car 176 m ahead predicted to
+    // brake on below its own leader's speed, and turned back at 13.9 s.
+    let switches = mean(&runs, |m| m.decision_switches as f64);
+    let changes = mean(&runs, |m| m.lane_changes as f64);
+    assert!(
+        switches <= changes + 0.5,
+        "{switches} decision switches per run for {changes} lane changes"
+    );
+    let s3 = runs.iter().find(|m| m.seed == 3).expect("seed 3 ran");
+    assert_eq!(s3.decision_switches, 0, "seed 3 switches");
 }
 
 #[test]

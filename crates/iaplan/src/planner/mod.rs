@@ -94,7 +94,11 @@ pub struct PlannerSettings {
     /// Default [`XtParams::default`]. Without its comfort band (`w_comfort = 0`) E2 takes
     /// about 2 s less (seeds 0..20: 107.6 s instead of 109.6 s), but the approach to a slower
     /// leader settles later: S1 in closed loop is still at 26.1 m/s behind the 25 m/s car at
-    /// 10 s, which the S1 closed-loop check (at most 25 m/s) refuses.
+    /// 10 s, which the S1 closed-loop check (at most 25 m/s) refuses. A narrower band does not
+    /// pass either way: with `comfort_headway` 2.0 S1 is at 25.3 m/s at 10 s (refused, also with
+    /// `w_comfort` 3 or 10); with 2.2 it passes (24.8 m/s), but over seeds 0..20 it gains only
+    /// 0.3 s on E2, and the 2.0 s it gains in interactive traffic come with 2 hard-brake events
+    /// of a car the ego leads (9 m/s²), against 1 (3.8 m/s²) with the default.
     pub xt: XtParams,
     /// Lane scoring and hysteresis.
     pub lanes: LaneChoiceSettings,
@@ -129,6 +133,14 @@ pub struct PlannerSettings {
     /// left out of the X–T searches and of the NLP's collision rows, and the independent check
     /// predicts them no faster than the checked plan's own speed. Default true.
     pub followers_yield: bool,
+    /// The lane choice (the X–T searches, and so the reference speeds) predicts a car that
+    /// is faster than its leader no slower than that leader
+    /// ([`interaction::floor_at_leaders`]); the NLP and the check keep the predictions as
+    /// given. Default true. A car that brakes on closing up to a slower car is otherwise
+    /// predicted on far below that car's speed (the GP carries an observed deceleration on
+    /// for seconds), and a lane with such a car 180 m ahead looked slower than the other:
+    /// E2 seed 3 started a lane change at 10.9 s and turned back at 13.9 s.
+    pub leaders_floor: bool,
     /// A time budget for one [`Planner::plan`] call \[ms\], if any. Default `None`: every
     /// stage runs to its end. With a budget the clock is read at the stage boundaries (before
     /// the X–T searches, before the NLP is built, before the solve) and between SQP
@@ -158,6 +170,7 @@ impl Default for PlannerSettings {
             near_horizon_s: 2.0,
             soft_tolerance: 1e-4,
             followers_yield: true,
+            leaders_floor: true,
             max_position_sigma: 3.0,
             max_lateral_sigma: 0.3,
             deadline_ms: None,
@@ -521,6 +534,8 @@ pub struct Planner {
     lanes: LaneSelector,
     /// Stages the trajectory has moved since the curvature estimate was last shifted.
     curvature_lag: f64,
+    /// The lane choice's predictions ([`PlannerSettings::leaders_floor`]), kept for reuse.
+    lane_obstacles: Vec<ObstaclePrediction>,
 }
 
 impl Planner {
@@ -536,6 +551,7 @@ impl Planner {
             memory: None,
             lanes: LaneSelector::default(),
             curvature_lag: 0.0,
+            lane_obstacles: Vec::new(),
         })
     }
 
@@ -618,7 +634,18 @@ impl Planner {
         }
 
         let t0 = Instant::now();
-        let choice = self.choose_lane(sc, current, &xt_obstacles)?;
+        let choice = if self.settings.leaders_floor {
+            // In a buffer kept between cycles (its vectors are reused, not reallocated).
+            let mut lane_obstacles = std::mem::take(&mut self.lane_obstacles);
+            copy_predictions(&xt_obstacles, &mut lane_obstacles);
+            let dt = self.settings.formulation.dt;
+            interaction::floor_at_leaders(&mut lane_obstacles, sc.road, dt);
+            let choice = self.choose_lane(sc, current, &lane_obstacles);
+            self.lane_obstacles = lane_obstacles;
+            choice?
+        } else {
+            self.choose_lane(sc, current, &xt_obstacles)?
+        };
         timings.heuristic_ms = ms(t0);
         if passed() {
             let stop = DeadlineStage::BeforeFormulation;
@@ -1100,6 +1127,20 @@ fn cap_uncertainty(
             o
         })
         .collect()
+}
+
+/// `dst` made a copy of `src`, reusing the vectors `dst` already holds.
+fn copy_predictions(src: &[ObstaclePrediction], dst: &mut Vec<ObstaclePrediction>) {
+    dst.truncate(src.len());
+    for (d, s) in dst.iter_mut().zip(src) {
+        d.id = s.id;
+        d.length = s.length;
+        d.width = s.width;
+        d.poses.clone_from(&s.poses);
+        d.cov.clone_from(&s.cov);
+    }
+    let have = dst.len();
+    dst.extend(src[have..].iter().cloned());
 }
 
 pub(crate) fn ms(t: Instant) -> f64 {

@@ -11,7 +11,7 @@
 //! with room to spare under the prediction as given.
 
 use super::ObstaclePrediction;
-use crate::scene::Lane;
+use crate::scene::{Lane, Road};
 
 /// Whether `o` (at `t = 0`) is behind the ego's rectangle centre `ego_x` with its centre in
 /// `lane`.
@@ -74,9 +74,116 @@ pub fn yield_to_leader(o: &mut ObstaclePrediction, leader_speed: &[f64], dt: f64
     }
 }
 
+/// Raises each car's predicted speed to at least its leader's: a car that brakes behind a
+/// slower car settles at that car's speed, while its prediction (which carries an observed
+/// deceleration on) would take it on below it. The leader is the nearest car ahead at
+/// `t = 0` whose centre is nearest to the same lane. For a car faster than its leader over
+/// the first step, its mean speed over each step `[t_k, t_{k+1}]` becomes
+/// `max(own, min(leader's, own over the first step))`; a car not faster keeps its
+/// prediction. No car is made faster than both its own prediction and its leader, so none is
+/// predicted into its leader more than before. Cars are taken from the front, so that a
+/// chain settles at the speed of its front car. Lateral positions, headings and covariances
+/// are kept.
+pub fn floor_at_leaders(obstacles: &mut [ObstaclePrediction], road: &Road, dt: f64) {
+    // From the front, without a buffer (no allocation per cycle): by `(x, index)` descending,
+    // each car's leader (the next key up in its lane) has been handled before it.
+    let key = |o: &[ObstaclePrediction], i: usize| (o[i].poses[0][0], i);
+    let above = |a: (f64, usize), b: (f64, usize)| a.0 > b.0 || (a.0 == b.0 && a.1 > b.1);
+    let mut last: Option<(f64, usize)> = None;
+    for _ in 0..obstacles.len() {
+        let mut next: Option<usize> = None;
+        for i in 0..obstacles.len() {
+            let k = key(obstacles, i);
+            let below_last = last.is_none_or(|l| above(l, k));
+            if below_last && next.is_none_or(|n| above(k, key(obstacles, n))) {
+                next = Some(i);
+            }
+        }
+        let Some(i) = next else { break };
+        last = Some(key(obstacles, i));
+        let lane = road.nearest_lane(obstacles[i].poses[0][1]);
+        let mut leader: Option<usize> = None;
+        for j in 0..obstacles.len() {
+            let in_lane = road.nearest_lane(obstacles[j].poses[0][1]) == lane;
+            let ahead = above(key(obstacles, j), key(obstacles, i));
+            if in_lane
+                && ahead
+                && leader.is_none_or(|l| above(key(obstacles, l), key(obstacles, j)))
+            {
+                leader = Some(j);
+            }
+        }
+        let Some(j) = leader else { continue };
+        let n = obstacles[i].poses.len().min(obstacles[j].poses.len());
+        if n < 2 || obstacles[j].poses[0][0] <= obstacles[i].poses[0][0] {
+            continue;
+        }
+        let speed0 = |o: &ObstaclePrediction| (o.poses[1][0] - o.poses[0][0]) / dt;
+        let first = speed0(&obstacles[i]);
+        if first <= speed0(&obstacles[j]) {
+            continue;
+        }
+        let mut x = obstacles[i].poses[0][0];
+        let mut prev = x;
+        for k in 1..n {
+            let own = (obstacles[i].poses[k][0] - prev) / dt;
+            prev = obstacles[i].poses[k][0];
+            let lead = (obstacles[j].poses[k][0] - obstacles[j].poses[k - 1][0]) / dt;
+            x += dt * own.max(lead.min(first));
+            obstacles[i].poses[k][0] = x;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn car(x0: f64, y: f64, speeds: &[f64]) -> ObstaclePrediction {
+        let mut x = x0;
+        let mut poses = vec![[x, y, 0.0]];
+        for v in speeds {
+            x += 0.5 * v;
+            poses.push([x, y, 0.0]);
+        }
+        ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            cov: vec![[0.1, 0.0, 0.1]; poses.len()],
+            poses,
+        }
+    }
+
+    fn speeds(o: &ObstaclePrediction) -> Vec<f64> {
+        o.poses
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]) / 0.5)
+            .collect()
+    }
+
+    #[test]
+    fn a_braking_car_is_predicted_no_slower_than_its_leader() {
+        let road = Road::two_lane();
+        let mut cars = vec![
+            // Braking from 32 m/s behind a 25 m/s car: floored at 25 (then its own 26).
+            car(100.0, 2.0, &[30.0, 28.0, 26.0, 24.0, 22.0]),
+            car(150.0, 2.0, &[25.0, 25.0, 25.0, 26.0, 26.0]),
+            // Slower than its leader already: kept. In the other lane: not a leader.
+            car(50.0, 2.0, &[20.0, 19.0, 18.0, 17.0, 16.0]),
+            car(120.0, 6.0, &[10.0; 5]),
+        ];
+        floor_at_leaders(&mut cars, &road, 0.5);
+        let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+        assert!(
+            near(&speeds(&cars[0]), &[30.0, 28.0, 26.0, 26.0, 26.0]),
+            "{:?}",
+            speeds(&cars[0])
+        );
+        assert!(near(&speeds(&cars[1]), &[25.0, 25.0, 25.0, 26.0, 26.0]));
+        assert!(near(&speeds(&cars[2]), &[20.0, 19.0, 18.0, 17.0, 16.0]));
+        assert!(near(&speeds(&cars[3]), &[10.0; 5]));
+    }
 
     #[test]
     fn a_follower_is_capped_at_the_leader_and_never_sped_up() {
