@@ -138,6 +138,7 @@ fn runs() -> RunFigure {
         lane_centres: vec![2.0, 6.0],
         road_y: (0.0, 8.0),
         runs: vec![ia, werling],
+        shape: None,
     }
 }
 

@@ -22,12 +22,14 @@ mod bench;
 mod dist;
 mod figures;
 mod inputs;
+pub mod road;
 mod runs;
 mod style;
 
 pub use bench::{write_bench_figure, BenchSeries};
 pub use dist::{write_distributions, Distribution};
 pub use inputs::{bench_series_from_json, run_series_from_trace};
+pub use road::RoadShape;
 pub use runs::{write_run_figures, RunFigure, RunSeries};
 
 use std::path::{Path, PathBuf};

@@ -7,13 +7,17 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use super::road::{MarkingKind, RoadShape};
 use super::style::{
     chart, draw_road, legend, min_max, padded, seconds, series_colour, text_style, DrawResult,
     Marker, Swatch, AXIS_DESC_SIZE, LEGEND_SIZE, LEGEND_WIDTH, MARKERS, NOTE_SIZE, STATES,
     TITLE_SIZE,
 };
+use super::style::{MARKING, ROAD};
 use super::FONT_FAMILY;
-use super::{invalid, prepare, validate_road, validate_series, write_svg_png, Drawing, PlotError};
+use super::{
+    finite, invalid, prepare, validate_road, validate_series, write_svg_png, Drawing, PlotError,
+};
 
 /// One closed-loop run of one planner, sampled every 0.1 s.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +48,11 @@ pub struct RunFigure {
     pub road_y: (f64, f64),
     /// The runs, one line each.
     pub runs: Vec<RunSeries>,
+    /// A road along a reference line (SPEC §14): then `lane_centres` and `road_y` are
+    /// offsets from that line, the runs' `x` and `y` their station and offset, Fig. 13 draws
+    /// the road's markings in road coordinates, and [`write_run_figures`] also writes
+    /// `road_world`, the road and the runs in the world. `None`: the straight road along +x.
+    pub shape: Option<RoadShape>,
 }
 
 /// Pixel width of Fig. 13 and the size of Fig. 14.
@@ -57,6 +66,10 @@ const STRIP_HEIGHT: u32 = 76;
 const STRIP_AXIS: u32 = 56;
 /// Width of the y tick-label area in both charts of Fig. 13 (equal, so their x axes line up).
 const Y_AREA: u32 = 72;
+/// Size of the top view of a road along a reference line, and the height of its whole-road
+/// panel.
+const WORLD_SIZE: (u32, u32) = (1600, 1060);
+const WORLD_FULL_HEIGHT: u32 = 430;
 /// Grey for decision marks.
 const DECISION: RGBColor = RGBColor(40, 40, 40);
 
@@ -72,11 +85,13 @@ fn lanes_size(runs: usize) -> (u32, u32) {
 /// `fig14_speed` (speed over time), each as `.svg` and `.png`, into `dir` (created if missing).
 /// Returns the four paths in that order (SVG before PNG).
 ///
-/// Fig. 13 is 1600 × (556 + 76 · runs) pixels, Fig. 14 1200 × 700.
+/// Fig. 13 is 1600 × (556 + 76 · runs) pixels, Fig. 14 1200 × 700. With a
+/// [`shape`](RunFigure::shape), also `road_world` (1600 × 1060: the whole road and a detail,
+/// in the world, each at one scale for x and y), six paths.
 pub fn write_run_figures(dir: &Path, fig: &RunFigure) -> Result<Vec<PathBuf>, PlotError> {
     validate(fig)?;
     prepare(dir)?;
-    let mut written = Vec::with_capacity(4);
+    let mut written = Vec::with_capacity(6);
     write_svg_png(
         dir,
         "fig13_lanes",
@@ -85,7 +100,70 @@ pub fn write_run_figures(dir: &Path, fig: &RunFigure) -> Result<Vec<PathBuf>, Pl
         &mut written,
     )?;
     write_svg_png(dir, "fig14_speed", SPEED_SIZE, &Speed(fig), &mut written)?;
+    if let Some(shape) = &fig.shape {
+        write_svg_png(
+            dir,
+            "road_world",
+            WORLD_SIZE,
+            &World(fig, shape),
+            &mut written,
+        )?;
+    }
     Ok(written)
+}
+
+/// The shape's markings and paths: finite, at least two points each, a path per run with a
+/// point per sample, and an ordered detail window.
+fn validate_shape(fig: &RunFigure, shape: &RoadShape) -> Result<(), PlotError> {
+    for (frame, marks) in [("frenet", &shape.frenet), ("world", &shape.world)] {
+        for (i, m) in marks.iter().enumerate() {
+            if m.points.len() < 2 {
+                return Err(invalid(
+                    format!("shape.{frame}[{i}].points"),
+                    format!("{} points", m.points.len()),
+                    "needs at least two points",
+                ));
+            }
+            for (k, p) in m.points.iter().enumerate() {
+                for (j, &v) in p.iter().enumerate() {
+                    finite(|| format!("shape.{frame}[{i}].points[{k}][{j}]"), v)?;
+                }
+            }
+        }
+    }
+    if shape.paths.len() != fig.runs.len() {
+        return Err(invalid(
+            "shape.paths",
+            format!("{} paths", shape.paths.len()),
+            &format!("needs one per run ({})", fig.runs.len()),
+        ));
+    }
+    for (i, (path, run)) in shape.paths.iter().zip(&fig.runs).enumerate() {
+        if path.len() != run.t.len() {
+            return Err(invalid(
+                format!("shape.paths[{i}]"),
+                format!("{} points", path.len()),
+                &format!("needs one per sample of runs[{i}] ({})", run.t.len()),
+            ));
+        }
+        for (k, p) in path.iter().enumerate() {
+            for (j, &v) in p.iter().enumerate() {
+                finite(|| format!("shape.paths[{i}][{k}][{j}]"), v)?;
+            }
+        }
+    }
+    let [x0, x1, y0, y1] = shape.detail;
+    for (j, v) in shape.detail.iter().enumerate() {
+        finite(|| format!("shape.detail[{j}]"), *v)?;
+    }
+    if !(x0 < x1 && y0 < y1) {
+        return Err(invalid(
+            "shape.detail",
+            format!("{:?}", shape.detail),
+            "needs x_lo < x_hi and y_lo < y_hi",
+        ));
+    }
+    Ok(())
 }
 
 /// Checks every field the figures use; the first problem found is returned.
@@ -125,6 +203,9 @@ fn validate(fig: &RunFigure) -> Result<(), PlotError> {
                 &format!("needs {n} ({what})"),
             ));
         }
+    }
+    if let Some(shape) = &fig.shape {
+        validate_shape(fig, shape)?;
     }
     Ok(())
 }
@@ -228,24 +309,38 @@ fn lanes<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &RunFigure) -> 
             .chain([fig.road_y.0, fig.road_y.1]),
     );
     let y = (y_lo - 0.8, y_hi + 0.8);
-    let mut c = chart(&top, x, y, "x [m]", "y [m]", Y_AREA, false)?;
+    let (x_desc, y_desc, coord) = match fig.shape {
+        None => ("x [m]", "y [m]", "y"),
+        Some(_) => ("station s [m]", "offset d [m]", "d"),
+    };
+    let mut c = chart(&top, x, y, x_desc, y_desc, Y_AREA, false)?;
 
     // Road, edges, dashed lines between lanes, faint dotted centres and the lane names.
-    let centres = draw_road(&mut c, x, fig.road_y, &fig.lane_centres)?;
+    let centres = match &fig.shape {
+        None => draw_road(&mut c, x, fig.road_y, &fig.lane_centres)?,
+        Some(shape) => {
+            draw_markings(&mut c, &shape.frenet, 1.0)?;
+            let mut v = fig.lane_centres.clone();
+            v.sort_by(f64::total_cmp);
+            v
+        }
+    };
     let names = lane_names(centres.len());
     let name_style =
         text_style(NOTE_SIZE, Pos::new(HPos::Right, VPos::Bottom)).color(&RGBColor(90, 90, 90));
     for (centre, name) in centres.iter().zip(&names) {
-        c.draw_series(DashedLineSeries::new(
-            [(x.0, *centre), (x.1, *centre)],
-            2,
-            6,
-            RGBColor(180, 180, 180).stroke_width(1),
-        ))?;
+        if fig.shape.is_none() {
+            c.draw_series(DashedLineSeries::new(
+                [(x.0, *centre), (x.1, *centre)],
+                2,
+                6,
+                RGBColor(180, 180, 180).stroke_width(1),
+            ))?;
+        }
         c.draw_series(std::iter::once(
             EmptyElement::at((x.1, *centre))
                 + Text::new(
-                    format!("{name} (y = {centre} m)"),
+                    format!("{name} ({coord} = {centre} m)"),
                     (-8, -4),
                     name_style.clone(),
                 ),
@@ -298,7 +393,7 @@ fn lanes<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &RunFigure) -> 
             s.configure_mesh()
                 .disable_mesh()
                 .disable_y_axis()
-                .x_desc("x [m]")
+                .x_desc(x_desc)
                 .axis_desc_style((FONT_FAMILY, AXIS_DESC_SIZE))
                 .label_style((FONT_FAMILY, super::style::TICK_SIZE))
                 .x_labels(12)
@@ -348,6 +443,184 @@ fn lanes<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &RunFigure) -> 
         56,
         &entries,
         &["black ticks: decisions".to_string()],
+    )
+}
+
+/// Draws a road's markings on `chart`: surfaces filled, edges solid, lines between lanes
+/// dashed, lane centres faint and dotted; `scale` widens the dashes (pixels per dash).
+fn draw_markings<DB: DrawingBackend>(
+    c: &mut super::style::Chart<'_, DB>,
+    marks: &[super::road::Marking],
+    scale: f64,
+) -> DrawResult<DB> {
+    let (xr, yr) = (c.x_range(), c.y_range());
+    let window = [xr.start, xr.end, yr.start, yr.end];
+    for m in marks.iter().filter(|m| m.kind == MarkingKind::Surface) {
+        // The polygon is the right edge forward and the left edge back: drawn as the
+        // quadrilaterals between consecutive stations that lie in the window.
+        let p = &m.points;
+        let n = p.len() / 2;
+        for i in 0..n.saturating_sub(1) {
+            let quad = [p[i], p[i + 1], p[2 * n - 2 - i], p[2 * n - 1 - i]];
+            if quad.iter().all(|q| inside(*q, window)) {
+                c.draw_series(std::iter::once(Polygon::new(
+                    quad.iter().map(|q| (q[0], q[1])).collect::<Vec<_>>(),
+                    ROAD.filled(),
+                )))?;
+            }
+        }
+    }
+    let dash = (14.0 * scale).round() as u32;
+    let gap = (10.0 * scale).round() as u32;
+    for m in marks {
+        for seg in clip(&m.points, window) {
+            match m.kind {
+                MarkingKind::Surface => {}
+                MarkingKind::Edge => {
+                    c.draw_series(LineSeries::new(seg, BLACK.stroke_width(2)))?;
+                }
+                MarkingKind::Divider => {
+                    c.draw_series(DashedLineSeries::new(
+                        seg,
+                        dash,
+                        gap,
+                        MARKING.stroke_width(2),
+                    ))?;
+                }
+                MarkingKind::Centre => {
+                    c.draw_series(DashedLineSeries::new(
+                        seg,
+                        2,
+                        6,
+                        RGBColor(180, 180, 180).stroke_width(1),
+                    ))?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `p` lies in `[x_lo, x_hi] × [y_lo, y_hi]`.
+fn inside(p: [f64; 2], [x0, x1, y0, y1]: [f64; 4]) -> bool {
+    (x0..=x1).contains(&p[0]) && (y0..=y1).contains(&p[1])
+}
+
+/// The stretches of a polyline whose points lie in `window` (plotters draws points outside
+/// a chart's ranges on its border).
+fn clip(points: &[[f64; 2]], window: [f64; 4]) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut open = false;
+    for &p in points {
+        if inside(p, window) {
+            if !open {
+                out.push(Vec::new());
+                open = true;
+            }
+            if let Some(seg) = out.last_mut() {
+                seg.push((p[0], p[1]));
+            }
+        } else {
+            open = false;
+        }
+    }
+    out.retain(|s| s.len() >= 2);
+    out
+}
+
+/// `[lo, hi]` ranges around `window` (`[x_lo, x_hi, y_lo, y_hi]`) widened so that a metre is
+/// as long along x as along y on a `w` × `h` pixel plot.
+fn equal_scale(window: [f64; 4], w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
+    let [x0, x1, y0, y1] = window;
+    let (dx, dy) = ((x1 - x0).max(1.0), (y1 - y0).max(1.0));
+    let per_px = (dx / w).max(dy / h);
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    (
+        (cx - 0.5 * per_px * w, cx + 0.5 * per_px * w),
+        (cy - 0.5 * per_px * h, cy + 0.5 * per_px * h),
+    )
+}
+
+struct World<'a>(&'a RunFigure, &'a RoadShape);
+
+impl Drawing for World<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        world(root, self.0, self.1)
+    }
+}
+
+/// The road and the runs in the world: the whole road above, the detail below, each with one
+/// scale for x and y.
+fn world<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &RunFigure,
+    shape: &RoadShape,
+) -> DrawResult<DB> {
+    let body = root.titled(
+        &format!("{} — the road and the ego in the world", fig.title),
+        (FONT_FAMILY, TITLE_SIZE),
+    )?;
+    let (w, _) = body.dim_in_pixel();
+    let (left, legend_area) = body.split_horizontally(w as i32 - LEGEND_WIDTH);
+    let (full, detail) = left.split_vertically(WORLD_FULL_HEIGHT);
+    let (x_lo, x_hi, y_lo, y_hi) = shape
+        .world
+        .iter()
+        .flat_map(|m| m.points.iter())
+        .chain(shape.paths.iter().flatten())
+        .fold(
+            (
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), p| (a.min(p[0]), b.max(p[0]), c.min(p[1]), d.max(p[1])),
+        );
+    let pad = 0.02 * (x_hi - x_lo).max(y_hi - y_lo).max(10.0);
+    let whole = [x_lo - pad, x_hi + pad, y_lo - pad, y_hi + pad];
+    for (area, window, label, scale) in [
+        (&full, whole, "the whole road".to_string(), 0.5),
+        (&detail, shape.detail, shape.detail_label.clone(), 1.0),
+    ] {
+        let (pw, ph) = area.dim_in_pixel();
+        // The plot inside the margins and tick-label areas of `chart`.
+        let (x, y) = equal_scale(
+            window,
+            f64::from(pw.saturating_sub(72 + 24).max(10)),
+            f64::from(ph.saturating_sub(56 + 18 + 34).max(10)),
+        );
+        let (head, rest) = area.split_vertically(34);
+        head.draw(&Text::new(
+            label,
+            (80, 22),
+            text_style(LEGEND_SIZE, Pos::new(HPos::Left, VPos::Center)),
+        ))?;
+        let mut c = chart(&rest, x, y, "x [m]", "y [m]", 72, true)?;
+        draw_markings(&mut c, &shape.world, scale)?;
+        let window = [x.0, x.1, y.0, y.1];
+        for (i, path) in shape.paths.iter().enumerate() {
+            for seg in clip(path, window) {
+                c.draw_series(LineSeries::new(
+                    seg,
+                    series_colour(i).stroke_width(if scale < 1.0 { 2 } else { 3 }),
+                ))?;
+            }
+        }
+    }
+    let mut entries: Vec<(Swatch, String)> = (0..fig.runs.len())
+        .map(|i| (Swatch::Line(series_colour(i)), run_label(fig, i)))
+        .collect();
+    entries.push((Swatch::Line(BLACK), "road edge".to_string()));
+    entries.push((Swatch::Dashed(MARKING), "line between lanes".to_string()));
+    legend(
+        &legend_area,
+        40,
+        &entries,
+        &[
+            "one scale for x and y".to_string(),
+            "ego: rectangle centre".to_string(),
+        ],
     )
 }
 
@@ -451,6 +724,7 @@ mod tests {
             lane_centres: vec![2.0, 6.0],
             road_y: (0.0, 8.0),
             runs: vec![run(&["1", "0"]), run(&["10", "1"])],
+            shape: None,
         };
         assert_eq!(states(&fig), ["0", "1", "10"]);
         let lanes = lane_names(2);

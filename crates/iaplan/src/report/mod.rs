@@ -159,7 +159,49 @@ pub fn run_figure(title: String, road: &Road, runs: Vec<RunSeries>) -> RunFigure
         lane_centres: road.lanes.iter().map(|l| l.center).collect(),
         road_y: (edges.y_min, edges.y_max),
         runs,
+        shape: None,
     }
+}
+
+/// Fig. 13/14's data for `runs` (world rectangle centres in `x`, `y`) on `scenario`'s road:
+/// [`run_figure`] on the straight road along +x; on a road along a reference line or with
+/// lanes that begin or end (SPEC §14) the runs in road coordinates (station, offset) and the
+/// road's [`crate::plot::RoadShape`], so that the figures draw the road's markings and
+/// `road_world`.
+///
+/// # Errors
+/// The scenario's road is invalid (named `road.…`).
+pub fn run_figure_on(
+    title: String,
+    scenario: &crate::sim::scenario::Scenario,
+    mut runs: Vec<RunSeries>,
+) -> Result<RunFigure, ReportError> {
+    let fig_road = scenario.road();
+    if scenario.road.is_plain() {
+        return Ok(run_figure(title, &fig_road, runs));
+    }
+    let (road, _) = scenario.road.geometry()?;
+    let mut paths = Vec::with_capacity(runs.len());
+    for r in &mut runs {
+        paths.push(r.x.iter().zip(&r.y).map(|(&x, &y)| [x, y]).collect());
+        let (s, d) = crate::plot::road::to_road_frame(&road, &r.x, &r.y);
+        r.x = s;
+        r.y = d;
+    }
+    let shape = crate::plot::RoadShape::of(&road, scenario.road.length, paths);
+    // The lanes' offsets; the outer edges where any lane exists.
+    let mut fig = run_figure(title, &fig_road, runs);
+    let (lo, hi) = shape
+        .frenet
+        .iter()
+        .filter(|m| m.kind == crate::plot::road::MarkingKind::Edge)
+        .flat_map(|m| m.points.iter().map(|p| p[1]))
+        .fold((fig.road_y.0, fig.road_y.1), |(a, b), d| {
+            (a.min(d), b.max(d))
+        });
+    fig.road_y = (lo, hi);
+    fig.shape = Some(shape);
+    Ok(fig)
 }
 
 /// Fig. 13/14 of traces given as `(label, trace.csv text)`, on the paper's two-lane road,
@@ -174,6 +216,26 @@ pub fn write_trace_figures(
         .map(|(label, text)| crate::plot::run_series_from_trace(label, text))
         .collect::<Result<Vec<_>, _>>()?;
     let fig = run_figure(title.to_string(), &Road::two_lane(), runs);
+    Ok(crate::plot::write_run_figures(out, &fig)?)
+}
+
+/// [`write_trace_figures`] on `scenario`'s road ([`run_figure_on`]: a road along a reference
+/// line is drawn with its markings, in road coordinates and in the world); `None` is the
+/// paper's two-lane road.
+pub fn write_trace_figures_on(
+    out: &Path,
+    title: &str,
+    traces: &[(String, String)],
+    scenario: Option<&crate::sim::scenario::Scenario>,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let Some(scenario) = scenario else {
+        return write_trace_figures(out, title, traces);
+    };
+    let runs = traces
+        .iter()
+        .map(|(label, text)| crate::plot::run_series_from_trace(label, text))
+        .collect::<Result<Vec<_>, _>>()?;
+    let fig = run_figure_on(title.to_string(), scenario, runs)?;
     Ok(crate::plot::write_run_figures(out, &fig)?)
 }
 

@@ -432,6 +432,12 @@ struct PlotArgs {
     /// A legend label per --trace, in order (default: the file's folder name).
     #[arg(long)]
     label: Vec<String>,
+    /// The scenario the traces ran on, for its road (default: the scenario.toml beside the
+    /// first --trace, which `iaplan sim` writes; without one, the paper's two-lane road). A
+    /// road along a reference line is drawn with its lane markings: Fig. 13 in road
+    /// coordinates (station, offset) and `road_world`, the road and the runs in the world.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
     /// Title of the figures.
     #[arg(long, default_value = "closed-loop run")]
     title: String,
@@ -639,8 +645,20 @@ fn cmd_plot(a: PlotArgs) -> Result<()> {
             });
             traces.push((label, text));
         }
-        written.extend(iaplan::report::write_trace_figures(
-            &a.out, &a.title, &traces,
+        let beside = a.trace[0].with_file_name("scenario.toml");
+        let scenario = match &a.scenario {
+            Some(path) => Some(iaplan::sim::scenario::Scenario::load(path)?),
+            None if beside.is_file() => Some(
+                iaplan::sim::scenario::Scenario::load(&beside)
+                    .with_context(|| format!("reading the road of {}", beside.display()))?,
+            ),
+            None => None,
+        };
+        written.extend(iaplan::report::write_trace_figures_on(
+            &a.out,
+            &a.title,
+            &traces,
+            scenario.as_ref(),
         )?);
     }
     for f in written {
