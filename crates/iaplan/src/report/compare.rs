@@ -19,7 +19,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use super::merge::{AblationRuns, MergeError, PerSeedRuns, PlannerRuns, COMPARE_FILE, PLOT_FILE};
-use super::{run_figure, write_file, PlannerKind, ReportError};
+use super::{run_figure_on, write_file, PlannerKind, ReportError};
 use crate::plot::{Distribution, RunSeries};
 use crate::sim::batch::{
     aggregate, parse_seeds, per_seed_csv, run_seed_list_inspect, run_seeds_with, Aggregate, Shard,
@@ -61,8 +61,14 @@ impl Comparison {
     }
 
     /// A Markdown table: one row per metric, a column per planner (mean, with the worst
-    /// seed in brackets).
+    /// seed in brackets); the finish is E2's, `x = 3000 m`.
     pub fn markdown(&self) -> String {
+        self.markdown_to("x = 3000 m")
+    }
+
+    /// [`Comparison::markdown`] with the finish named `finish` in the "reached" row (a
+    /// built-in road's `station 2600 m`).
+    pub fn markdown_to(&self, finish: &str) -> String {
         let aggs = self.aggregates();
         let mut s = String::from("| metric |");
         for a in &aggs {
@@ -81,7 +87,8 @@ impl Comparison {
         let stat = |st: &Stat, d: usize| format!("{:.d$} ({:.d$})", st.mean, st.worst);
         row(&mut s, "seeds", &|a| a.seeds.len().to_string());
         row(&mut s, "collisions (total)", &|a| a.collisions.to_string());
-        row(&mut s, "reached x = 3000 m", &|a| a.reached_end.to_string());
+        let reached = format!("reached {finish}");
+        row(&mut s, &reached, &|a| a.reached_end.to_string());
         row(&mut s, "off-road [s]", &|a| stat(&a.offroad_s, 2));
         row(&mut s, "travel time [s]", &|a| stat(&a.travel_time_s, 1));
         row(&mut s, "mean speed [m/s]", &|a| stat(&a.mean_speed, 2));
@@ -154,12 +161,25 @@ pub fn compare(
 }
 
 /// The behaviour of the ego at each sample: keeping its lane, or changing to the left or right
-/// (its target lane against the lane it is in), as the paper's Fig. 13 bands.
-fn behaviour(r: &RunResult, road: &crate::scene::Road) -> Vec<String> {
+/// (its target lane against the lane it is in), as the paper's Fig. 13 bands. On a road along
+/// a reference line (`general`) the lane it is in is the nearest present at its station.
+fn behaviour(
+    r: &RunResult,
+    road: &crate::scene::Road,
+    general: Option<&crate::road::Road>,
+) -> Vec<String> {
     r.ego
         .iter()
         .map(|e| {
-            let lane = road.nearest_lane(e.state[crate::vehicle::Y]);
+            let (x, y) = (e.state[crate::vehicle::X], e.state[crate::vehicle::Y]);
+            let lane = match general {
+                None => road.nearest_lane(y),
+                Some(g) => {
+                    let f = g.to_frenet([x, y]);
+                    g.nearest_lane(f.s, f.d)
+                        .unwrap_or_else(|| road.nearest_lane(f.d))
+                }
+            };
             match e.target_lane.cmp(&lane) {
                 std::cmp::Ordering::Equal => "keep lane",
                 std::cmp::Ordering::Greater => "change left",
@@ -174,6 +194,11 @@ fn behaviour(r: &RunResult, road: &crate::scene::Road) -> Vec<String> {
 /// speed and behaviour at every step.
 fn series(label: String, r: &RunResult, scenario: &Scenario, opts: &RunOptions) -> RunSeries {
     let road = scenario.road();
+    let general = if scenario.road.is_plain() {
+        None
+    } else {
+        scenario.road.geometry().ok()
+    };
     let rects: Vec<_> = r
         .ego
         .iter()
@@ -185,7 +210,11 @@ fn series(label: String, r: &RunResult, scenario: &Scenario, opts: &RunOptions) 
         x: rects.iter().map(|q| q.cx).collect(),
         y: rects.iter().map(|q| q.cy).collect(),
         speed: r.ego.iter().map(|e| e.state[crate::vehicle::VX]).collect(),
-        behaviour: behaviour(r, &road),
+        behaviour: behaviour(
+            r,
+            &road,
+            general.as_ref().map(|g: &(crate::road::Road, _)| &g.0),
+        ),
     }
 }
 
@@ -208,11 +237,11 @@ fn write_series_figures(
     scenario: &Scenario,
     runs: Vec<RunSeries>,
 ) -> Result<Vec<PathBuf>, ReportError> {
-    let fig = run_figure(
+    let fig = run_figure_on(
         format!("{} (seed {})", scenario.name, scenario.seed),
-        &scenario.road(),
+        scenario,
         runs,
-    );
+    )?;
     Ok(crate::plot::write_run_figures(dir, &fig)?)
 }
 
@@ -501,6 +530,19 @@ pub fn write_comparison(
     write_compare_files(&cfg.out, &record, plot.as_ref())
 }
 
+/// The finish of a seeded built-in as the tables name it: `x = 3000 m` on E2, else the
+/// station where the built-in's runs end, with its road (`station 2600 m of exit`).
+fn finish_label(builtin: &str) -> String {
+    if builtin == "e2" {
+        return "x = 3000 m".into();
+    }
+    let s = Scenario::builtin(builtin, 0);
+    let end = s
+        .as_ref()
+        .map_or(3000.0, |s| s.end_x.unwrap_or(s.road.length));
+    format!("station {end} m of {builtin}")
+}
+
 /// Writes the files of a comparison from its per-seed record (a run's, a shard's or a
 /// merge's) into `out`: compare_per_seed.csv, compare_table.md, compare_summary.json,
 /// compare_per_seed.json and, with `plot`, compare_plot_seed.json; unless it is a shard, also
@@ -531,8 +573,10 @@ pub fn write_compare_files(
         }
         .into());
     }
-    // The scenario as the titles name it: E2, or the built-in's name.
+    // The scenario as the titles name it: E2, or the built-in's name; and its finish: E2's
+    // x = 3000 m, or the built-in road's station where its runs end.
     let on = if builtin == "e2" { "E2" } else { builtin };
+    let finish = finish_label(builtin);
     let cmp = Comparison {
         planners: kinds_of(&record.planners)?,
     };
@@ -564,7 +608,7 @@ pub fn write_compare_files(
             record.seeds
         ),
     };
-    table.push_str(&cmp.markdown());
+    table.push_str(&cmp.markdown_to(&finish));
     let ablation = record
         .ablation
         .as_ref()
@@ -578,7 +622,7 @@ pub fn write_compare_files(
                 "\n## Ablation: instantaneous vs swept collision rows, seeds {}{shard}\n\n",
                 a.seeds
             ));
-            table.push_str(&abl.markdown());
+            table.push_str(&abl.markdown_to(&finish));
             Some(abl.aggregates())
         }
         None => None,
