@@ -72,8 +72,9 @@ pub struct LaneSpec {
     /// Station where the lane begins; absent: before the road \[m\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<f64>,
-    /// Station where the lane ends (an exit lane leaves the road there; its cars take the
-    /// exit); absent: after the road \[m\].
+    /// Station where the lane ends; absent: after the road \[m\]. A lane without a start
+    /// is an exit lane (it leaves the road there; its cars take the exit), one with a start
+    /// an on-ramp whose cars merge into the lane beside it before the end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub end: Option<f64>,
 }

@@ -17,8 +17,18 @@
 //! `x` is its station, `y` its offset to the left of the line, `speed` its station rate, and
 //! it follows its lane's centre line; [`Traffic::world_rect`], [`Traffic::world_observed`] and
 //! [`Traffic::world_row`] give it in the world (on the plain road they are the identity). A
-//! car in a lane that ends takes the exit there (it leaves the simulation), and MOBIL changes
-//! only into lanes present at the car's station.
+//! car starts in the lane nearest to it (validation keeps it on lanes present at its station).
+//! A lane that ends is either an
+//! exit or a merge: a lane that begins on the road (a finite `start`, an on-ramp) merges at
+//! its end, one that exists from before the road leaves it (an exit lane). A car in an exit
+//! lane takes the exit at its end (it leaves the simulation). A car in a merging lane changes
+//! into the neighbouring lane that goes on, within [`MERGE_ZONE_M`] of the end, as soon as
+//! MOBIL's safety test passes there (the new follower, the ego included, brakes at most
+//! `safe_decel`), it moves at [`MERGE_MIN_SPEED`] or faster and it can cross over before the
+//! end, whether or not MOBIL is on; until then it treats a point before the lane's end as a
+//! standing car ([`MERGE_MARGIN_M`] before it without a safe gap beside, [`MERGE_STOP_M`]
+//! with one), so that without a gap it stops there and waits. MOBIL changes only into
+//! lanes present at the car's station.
 //!
 //! MOBIL (optional): every step, a car whose last change is at least `min_interval_s` ago
 //! considers each neighbouring lane; it changes when its own acceleration gain plus
@@ -37,6 +47,19 @@ use crate::scene::{ObservedVehicle, Road};
 pub const LANE_CHANGE_S: f64 = 4.0;
 /// Hardest braking of a traffic car \[m/s²\].
 pub const MAX_DECEL: f64 = 9.0;
+/// A car in a lane that merges looks for a gap in the lane it merges into from this far
+/// before the lane's end \[m\].
+pub const MERGE_ZONE_M: f64 = 300.0;
+/// A car that has not merged stops this far before its lane's end while the lane beside has
+/// no safe gap \[m\] (room to gather speed for the merge once it has one).
+pub const MERGE_MARGIN_M: f64 = 30.0;
+/// With a safe gap beside it, it may drive on to this far before the end; and it starts a
+/// merge only while it can cross over (three quarters of the change) this far before the end
+/// \[m\].
+pub const MERGE_STOP_M: f64 = 5.0;
+/// A merge starts at this speed or faster, its lateral speed at most a quarter of the speed
+/// (a heading of at most 14° from the road) \[m/s\].
+pub const MERGE_MIN_SPEED: f64 = 3.0;
 
 /// One traffic vehicle's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -313,8 +336,22 @@ impl Traffic {
                 .iter()
                 .filter_map(|&l| self.ahead(l, c.x, hl, Some(i), ego))
                 .min_by(|a, b| a.0.total_cmp(&b.0));
-            acc.push(self.idm(c.speed, c.desired, c.behaviour, leader));
+            let mut a = self.idm(c.speed, c.desired, c.behaviour, leader);
+            // Within the merge zone, the end of a merging lane it has not left yet: a
+            // standing car there, followed with the IDM (a cruising car too, whose following
+            // range would see it too late to stop).
+            if let Some(end) = self.merge_end(c).filter(|e| e - c.x <= MERGE_ZONE_M) {
+                let clear = self
+                    .merge_target(c.lane, end)
+                    .is_some_and(|l| self.lane_exists(l, c.x) && self.gap_is_safe(i, l, ego));
+                let stop = end - if clear { MERGE_STOP_M } else { MERGE_MARGIN_M };
+                let gap = (stop - (c.x + hl)).max(0.01);
+                let at_end = self.spec.idm.accel(c.speed, c.desired, Some((gap, 0.0)));
+                a = a.min(at_end).max(-MAX_DECEL);
+            }
+            acc.push(a);
         }
+        self.merge(t, ego);
         if self.spec.mobil {
             self.mobil(t, ego, &acc);
         }
@@ -340,6 +377,93 @@ impl Traffic {
         }
     }
 
+    /// The end station of the merging lane (one with a finite start, SPEC §14) a car is in
+    /// and not yet leaving, when it ends.
+    fn merge_end(&self, c: &Car) -> Option<f64> {
+        let g = self.general.as_ref()?;
+        let lane = &g.lanes()[c.lane];
+        (lane.start.is_finite() && lane.end.is_finite() && c.lateral_speed == 0.0)
+            .then_some(lane.end)
+    }
+
+    /// The lane a car merging at station `end` from `lane` goes into: the neighbour present
+    /// just after the end (the left one first).
+    fn merge_target(&self, lane: usize, end: f64) -> Option<usize> {
+        [lane + 1, lane.wrapping_sub(1)]
+            .into_iter()
+            .find(|&k| k < self.road.lanes.len() && self.lane_exists(k, end + 1.0))
+    }
+
+    /// Whether car `i` may move into `lane` now: no body overlaps it there, and the nearest
+    /// follower there (the ego included) would brake at most `safe_decel` behind it.
+    fn gap_is_safe(&self, i: usize, lane: usize, ego: &EgoBody) -> bool {
+        let c = self.cars[i];
+        let hl = 0.5 * c.length;
+        let safe = self.spec.mobil_params.safe_decel;
+        if self
+            .ahead(lane, c.x - hl, hl, Some(i), ego)
+            .is_some_and(|(gap, _)| gap < 2.0 * hl + 1.0)
+        {
+            // A body ahead in the lane overlapping, or less than a metre ahead of, the car.
+            return false;
+        }
+        let mut nearest: Option<(f64, f64)> = None; // gap, follower's acceleration
+        if let Some((gap, j)) = self.behind(lane, c.x, hl, Some(i)) {
+            let f = self.cars[j];
+            let a = self.idm(f.speed, f.desired, f.behaviour, Some((gap, c.speed)));
+            nearest = Some((gap, a));
+        }
+        let (lo, hi) = ego.rect.y_extent();
+        if ego.rect.cx < c.x && in_lane(lo, hi, self.road.lanes[lane]) {
+            let gap = (c.x - hl) - (ego.rect.cx + 0.5 * ego.rect.length);
+            if nearest.is_none_or(|(g, _)| gap < g) {
+                let a = self
+                    .spec
+                    .idm
+                    .accel(ego.speed, ego.speed, Some((gap, c.speed)))
+                    .max(-MAX_DECEL);
+                nearest = Some((gap, a));
+            }
+        }
+        nearest.is_none_or(|(gap, a)| gap >= 1.0 && a >= -safe)
+    }
+
+    /// Cars in a merging lane within [`MERGE_ZONE_M`] of its end start their change into the
+    /// lane that goes on when the gap there is safe (at most one per step, the first by
+    /// index; not before `min_interval_s` after their last change).
+    fn merge(&mut self, t: f64, ego: &EgoBody) {
+        let min_interval = self.spec.mobil_params.min_interval_s;
+        for i in 0..self.cars.len() {
+            let c = self.cars[i];
+            let Some(end) = self.merge_end(&c) else {
+                continue;
+            };
+            if end - c.x > MERGE_ZONE_M
+                || t - c.last_change < min_interval
+                || c.speed < MERGE_MIN_SPEED
+            {
+                continue;
+            }
+            let Some(lane) = self.merge_target(c.lane, end) else {
+                continue;
+            };
+            let dy = self.road.lanes[lane].center - c.y;
+            let duration = LANE_CHANGE_S.max(dy.abs() / (0.25 * c.speed));
+            let room = end - (c.x + 0.5 * c.length);
+            if room < 0.75 * duration * c.speed + MERGE_STOP_M
+                || !self.lane_exists(lane, c.x)
+                || !self.gap_is_safe(i, lane, ego)
+            {
+                continue;
+            }
+            let c = &mut self.cars[i];
+            c.lateral_speed = dy / duration;
+            c.lane = lane;
+            c.last_change = t;
+            return;
+        }
+    }
+
     /// MOBIL decisions (at most one car starts a change per step, the first by index).
     fn mobil(&mut self, t: f64, ego: &EgoBody, acc: &[f64]) {
         let mp = self.spec.mobil_params;
@@ -353,6 +477,13 @@ impl Traffic {
             for lane in [c.lane.wrapping_sub(1), c.lane + 1] {
                 if lane >= self.road.lanes.len() || !self.lane_exists(lane, c.x) {
                     continue;
+                }
+                // Not into a merging lane near its end.
+                if let Some(g) = &self.general {
+                    let l = &g.lanes()[lane];
+                    if l.start.is_finite() && l.end.is_finite() && l.end - c.x < MERGE_ZONE_M {
+                        continue;
+                    }
                 }
                 let lead_new = self.ahead(lane, c.x, hl, Some(i), ego);
                 let a_self_new = self.idm(c.speed, c.desired, c.behaviour, lead_new);
