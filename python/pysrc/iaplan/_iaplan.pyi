@@ -1,14 +1,59 @@
 """Type stubs of the native module ``iaplan._iaplan`` (re-exported by ``iaplan``)."""
 
 from os import PathLike
-from typing import Any, Dict, Iterable, List, Optional, Union
+from typing import Any, Dict, Iterable, List, Optional, Tuple, TypedDict, Union
 
 __version__: str
 
+class _LaneRequired(TypedDict):
+    center: float
+    width: float
+
+class Lane(_LaneRequired, total=False):
+    """One lane of a request's (or a scenario's) ``road.lanes``, listed from the right.
+
+    ``center`` is the lane centre's ``y`` on the straight road along +x; with
+    ``road.reference`` it is the signed offset to the left of that line [m]. ``width`` [m].
+    ``start`` and ``end`` (SPEC §14, optional) are the stations [m] where the lane begins (an
+    on-ramp) and ends (a merge or an exit lane that leaves); absent, the lane exists before
+    and after the road. A lane that ends ahead is left in time."""
+
+    start: float
+    end: float
+
+class Route(TypedDict):
+    """A route demand (SPEC §14, ``road.route``): be in lane ``lane`` (index from the right)
+    by station ``by_station`` [m]; the lane must exist at that station."""
+
+    lane: int
+    by_station: float
+
+class _RoadRequired(TypedDict):
+    lanes: List[Lane]
+
+class Road(_RoadRequired, total=False):
+    """A request's ``road`` (SPEC §10, §14). Without ``reference``, ``route`` and lane
+    ``start``/``end`` it is the straight road along +x of SPEC §10, planned exactly as before.
+
+    ``reference`` is the road's reference line, ``[[x, y], ...]`` in driving order (world
+    metres; at least two points, no repeated point, no NaN, turning by less than a right angle
+    between consecutive segments): a curvature-continuous spline through the points, with the
+    lanes' ``center`` offsets to its left. Radii below 250 m are refused (the planner's road
+    frame). ``route`` is an optional :class:`Route`. Vehicle and ego ``x``, ``y`` stay world
+    coordinates, and so does the response's trajectory. A bad field raises
+    :class:`RequestError` naming it (``road.reference[3]``, ``road.lanes[1].end``,
+    ``road.route.by_station``)."""
+
+    reference: List[Tuple[float, float]]
+    route: Route
+
 Request = Dict[str, Any]
-"""A SPEC §10 request: ``t``, ``reset``, ``road.lanes[{center, width}]``, ``ego{x, y, heading,
-vx, vy, yaw_rate, steer, accel, length?, width?}``, ``vehicles[{id, x, y, heading, speed,
-length, width}]``, ``desired_speed``, ``target_lane`` (None or a lane index, 0 = right)."""
+"""A SPEC §10 request: ``t``, ``reset``, ``road`` (a :class:`Road`: ``lanes[{center, width,
+start?, end?}]`` from the right, optional ``reference`` ``[[x, y], ...]`` and ``route``
+``{lane, by_station}``, SPEC §14), ``ego{x, y, heading, vx, vy, yaw_rate, steer, accel,
+length?, width?}``, ``vehicles[{id, x, y, heading, speed, length, width}]``,
+``desired_speed``, ``target_lane`` (None or a lane index, 0 = right; a ``road.route`` is
+passed to the lane choice as the ego nears its station)."""
 
 Response = Dict[str, Any]
 """A SPEC §10 response: ``status`` (``optimal`` | ``approximate`` | ``fallback``),
@@ -27,6 +72,9 @@ Settings = Dict[str, Any]
 ``max_lateral_sigma``."""
 
 ScenarioLike = Union[Dict[str, Any], str, "PathLike[str]"]
+"""A scenario: a dict in the scenario file's format, or a ``.toml``/``.json`` path. Its
+``road`` takes the fields of :class:`Road` (``reference``, lane ``start``/``end``, ``route``)
+beside ``length``; ``end_x`` is then a station."""
 
 class RequestError(ValueError):
     """A request the service cannot use; the message names the field and its value."""
