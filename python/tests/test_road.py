@@ -81,9 +81,10 @@ def test_a_request_on_a_bent_road_is_answered_along_it(cli, tmp_path):
     (("road", "reference"), [[0.0, 0.0]], "road.reference"),
     (("road", "reference"), [[0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [20.0, 0.0]],
      "road.reference[2]"),
-    (("road", "lanes", 0, "end"), -5.0, "road.lanes[0].end"),
+    (("road", "lanes", 0, "width"), 0.0, "road.lanes[0].width"),
     (("road", "route", "lane"), 7, "road.route.lane"),
-    (("road", "route", "by_station"), 900.0, "road.route.by_station"),
+    # Lane 0 ends at 450 m: it cannot be demanded by 900 m.
+    (("road", "route"), {"lane": 0, "by_station": 900.0}, "road.route.by_station"),
 ])
 def test_bad_road_fields_are_named(path, value, field):
     req = _request()
