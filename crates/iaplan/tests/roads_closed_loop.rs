@@ -315,3 +315,132 @@ fn a_lane_that_ends_is_left_in_time() {
         );
     }
 }
+
+/// A measurement over many seeds, not a test (ignored; run it by hand):
+///
+/// ```sh
+/// IAPLAN_ROADS_BUILTIN=exit IAPLAN_ROADS_SEEDS=0..50 IAPLAN_ROADS_PLANNERS=ia,baseline \
+///   cargo test --release -p iaplan --test roads_closed_loop -- --ignored --nocapture measure
+/// ```
+///
+/// Prints one line per (planner, seed) — finished, travel time, collisions, off-road time,
+/// on `exit` whether the ego was in the exit lane by station 2500 m, on `e2-curved` the
+/// largest offset of the ego's rectangle centre from its target lane's centre in the 400 m
+/// arcs wherever that target has held for 10 s (lane keeping, not lane changes) — and
+/// a total per planner. `IAPLAN_ROADS_JOBS` (default 2) runs that many at a time; with
+/// `IAPLAN_ROADS_OUT=FILE` the lines also go to FILE as JSON.
+#[test]
+#[ignore = "a measurement over many seeds; see its documentation"]
+fn measure() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
+    let name = env("IAPLAN_ROADS_BUILTIN", "e2-curved");
+    let seeds = iaplan::sim::batch::parse_seeds(&env("IAPLAN_ROADS_SEEDS", "0..2")).unwrap();
+    let planners: Vec<bool> = env("IAPLAN_ROADS_PLANNERS", "ia,baseline")
+        .split(',')
+        .map(|p| match p.trim() {
+            "ia" => false,
+            "baseline" => true,
+            other => panic!("IAPLAN_ROADS_PLANNERS: unknown planner {other:?} (ia, baseline)"),
+        })
+        .collect();
+    let jobs: usize = env("IAPLAN_ROADS_JOBS", "2").parse().unwrap();
+    let mut cases = Vec::new();
+    for &b in &planners {
+        for seed in seeds.clone() {
+            cases.push((seed, b));
+        }
+    }
+    let p = vehicle::VehicleParams::default();
+    let curved = builtin::e2_curved();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let out = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|sc| {
+        for _ in 0..jobs.max(1) {
+            sc.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(&(seed, baseline)) = cases.get(i) else {
+                    break;
+                };
+                let s = Scenario::builtin(&name, seed).expect("a seeded built-in");
+                let r = run(&s, baseline);
+                let m = &r.metrics;
+                // In the exit lane by station 2500 m: the ego's rectangle within lane 0 at
+                // the first sample at or past it.
+                let exit_ok = (name == "exit").then(|| {
+                    r.ego
+                        .iter()
+                        .find(|e| Rect::ego(&p, &e.state).cx >= builtin::EXIT_STATION)
+                        .is_some_and(|e| {
+                            let (lo, hi) = Rect::ego(&p, &e.state).y_extent();
+                            lo >= 0.0 && hi <= 4.0
+                        })
+                });
+                // Lane keeping in the 400 m arcs: the ego's rectangle centre against the centre
+                // of its target lane, at samples where that target has not changed for
+                // KEEP_S (a lane change, or one begun and given up, is not lane keeping).
+                const KEEP_S: f64 = 10.0;
+                let bend = (name == "e2-curved").then(|| {
+                    let mut worst = 0.0f64;
+                    let mut since = f64::NEG_INFINITY;
+                    let mut last: Option<usize> = None;
+                    for e in &r.ego {
+                        if last != Some(e.target_lane) {
+                            since = e.t;
+                            last = Some(e.target_lane);
+                        }
+                        let f = curved.to_frenet([e.state[vehicle::X], e.state[vehicle::Y]]);
+                        let k = curved.reference().point(f.s).curvature;
+                        if (k.abs() - 1.0 / 400.0).abs() > 1e-6 || e.t - since < KEEP_S {
+                            continue;
+                        }
+                        let rect = Rect::ego(&p, &e.state);
+                        let c = curved.to_frenet([rect.cx, rect.cy]);
+                        let lane_d = [2.0, 6.0][e.target_lane];
+                        worst = worst.max((c.d - lane_d).abs());
+                    }
+                    worst
+                });
+                let line = serde_json::json!({
+                    "builtin": name, "seed": seed,
+                    "planner": if baseline { "baseline" } else { "ia" },
+                    "reached_end": m.reached_end, "travel_time_s": m.travel_time_s,
+                    "collisions": m.collisions, "offroad_s": m.offroad_s,
+                    "lane_changes": m.lane_changes, "fallbacks": m.fallbacks,
+                    "exit_lane_by_2500": exit_ok, "bend_max_offset_m": bend,
+                });
+                println!("{line}");
+                out.lock().unwrap().push((i, line));
+            });
+        }
+    });
+    let mut v = out.into_inner().unwrap();
+    v.sort_by_key(|x| x.0);
+    let lines: Vec<serde_json::Value> = v.into_iter().map(|x| x.1).collect();
+    for planner in ["ia", "baseline"] {
+        let of: Vec<&serde_json::Value> =
+            lines.iter().filter(|l| l["planner"] == planner).collect();
+        if of.is_empty() {
+            continue;
+        }
+        let n = of.len();
+        let finished = of.iter().filter(|l| l["reached_end"] == true).count();
+        let coll: u64 = of.iter().map(|l| l["collisions"].as_u64().unwrap()).sum();
+        let off: f64 = of.iter().map(|l| l["offroad_s"].as_f64().unwrap()).sum();
+        let tt: Vec<f64> = of
+            .iter()
+            .filter_map(|l| l["travel_time_s"].as_f64())
+            .collect();
+        let mean = tt.iter().sum::<f64>() / tt.len().max(1) as f64;
+        let exits = of.iter().filter(|l| l["exit_lane_by_2500"] == true).count();
+        let bend = of
+            .iter()
+            .filter_map(|l| l["bend_max_offset_m"].as_f64())
+            .fold(0.0f64, f64::max);
+        println!(
+            "{name} {planner}: {n} seeds, {finished} finished, {coll} collisions, {off:.2} s off-road, mean travel {mean:.2} s, exit lane by 2500 m in {exits}, largest offset in the 400 m arcs {bend:.3} m"
+        );
+    }
+    if let Ok(path) = std::env::var("IAPLAN_ROADS_OUT") {
+        std::fs::write(path, serde_json::to_string_pretty(&lines).unwrap()).unwrap();
+    }
+}
