@@ -74,6 +74,36 @@ fn travel(v0: f64, a: f64, vlim: f64, t: f64) -> f64 {
     v0 * t1 + 0.5 * a * t1 * t1 + (v0 + a * t1) * (t - t1)
 }
 
+/// Allowance \[m\] added to the ego's longitudinal reach for what [`travel`] leaves out: the
+/// CG moves at `ẋ = vx·cosθ − vy·sinθ`, not `vx`, and `v̇x = a + r·vy − F_yf·sinδ/m`, not `a`.
+const REACH_SLACK: f64 = 2.0;
+
+/// Whether the collision row between the ego circle at `eo` and the obstacle circle centred
+/// at `ocx` (separation `d`, longitudinal σ `sigma_x`) can bind anywhere in the ego's reach
+/// at step k, `[x_lo, x_hi]` for the CG (instantaneous mode's screening by reach).
+///
+/// Why a row this returns `false` for is never violated by a trajectory within the reach:
+/// the row is violated only when `Δ = c_e − c_o` lies inside the ellipse with semi-axes
+/// `aᵢ = D + κσᵢ` ([`super::collision`]). The ellipse's extent along x is
+/// `|(a₁·cos φ, a₂·sin φ)|` for its rotation `φ`, and since
+/// `(a₁ cos φ, a₂ sin φ) = D·(cos φ, sin φ) + κ·(σ₁ cos φ, σ₂ sin φ)` the triangle
+/// inequality bounds it by `D + κ·√(σ₁² cos² φ + σ₂² sin² φ) = D + κ·σ_x`. The ego circle's
+/// centre `x + eo·cosθ` lies within `|eo|` of the CG whatever the heading, and the CG within
+/// `[x_lo, x_hi]` widened by [`REACH_SLACK`]: `x_lo`/`x_hi` integrate the speed braking at
+/// `a_min` down to `vx_min` / accelerating at `a_max` up to `vx_max`, the input box (hard) and
+/// the speed box. So if the obstacle circle is farther than `D + κσ_x` from that interval
+/// along x, `|Δx|` exceeds the ellipse's x-extent for every reachable state and `g > D`: the
+/// row is inactive over the whole reach, the feasible set and the optimum do not depend on it.
+/// (The assumption is the slack: the tests sample trajectories of the model within the input
+/// and speed boxes and check every dropped row holds on them.) Lateral screening was measured
+/// and left out: in `iaplan bench` at 20 cars every obstacle circle with a row was within 4 m
+/// of the ego laterally, and no such row lies beyond the ego's lateral reach at any step.
+#[inline]
+fn row_in_reach(x_lo: f64, x_hi: f64, eo: f64, ocx: f64, d: f64, kappa: f64, sigma_x: f64) -> bool {
+    let bind = d + kappa * sigma_x + eo.abs() + REACH_SLACK;
+    ocx + bind >= x_lo && ocx - bind <= x_hi
+}
+
 /// An obstacle's circle covering as [`covering_of`] returns it.
 type Covering = ([f64; MAX_CIRCLES], usize, f64);
 
@@ -141,11 +171,15 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
         }
         // Where the ego's circles can be at t_k.
         let t = k as f64 * s.dt;
-        let x_lo = x0 + travel(vx0, prm.a_min, prm.vx_min, t) - max_off;
-        let x_hi = x0 + travel(vx0, prm.a_max, prm.vx_max, t) + max_off;
-        let steps = match s.collision_mode {
-            CollisionMode::Instantaneous => k..=k,
-            CollisionMode::Swept => 0..=n,
+        let cg_lo = x0 + travel(vx0, prm.a_min, prm.vx_min, t);
+        let cg_hi = x0 + travel(vx0, prm.a_max, prm.vx_max, t);
+        let x_lo = cg_lo - max_off;
+        let x_hi = cg_hi + max_off;
+        let (steps, per_row) = match s.collision_mode {
+            CollisionMode::Instantaneous => (k..=k, s.filter_unreachable),
+            // The swept ablation keeps its rows as they were: every step of an obstacle in
+            // reach, screened per obstacle only.
+            CollisionMode::Swept => (0..=n, false),
         };
         for (oi, o) in req.obstacles.iter().enumerate() {
             let (ref offs, count, r_o) = coverings[oi];
@@ -160,14 +194,21 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
                         continue;
                     }
                 }
-                in_reach[oi] = true;
+                let (sin_o, cos_o) = th.sin_cos();
+                let sigma_x = cov[0].sqrt();
                 for &eo in &p.ego_offsets {
                     for &oo in offs {
+                        if per_row
+                            && !row_in_reach(cg_lo, cg_hi, eo, px + oo * cos_o, d, kappa, sigma_x)
+                        {
+                            continue;
+                        }
+                        in_reach[oi] = true;
                         p.rows.push(soft_row(
                             RowKind::Collision {
                                 offset: eo,
-                                ox: px + oo * th.cos(),
-                                oy: py + oo * th.sin(),
+                                ox: px + oo * cos_o,
+                                oy: py + oo * sin_o,
                                 d,
                                 metric: ellipse_metric(d, kappa, cov),
                                 obstacle: oi,
@@ -259,5 +300,145 @@ pub(super) fn evaluate(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formulation::FormulationSettings;
+    use crate::predict::ObstaclePrediction;
+    use crate::scene::RoadEdges;
+    use crate::vehicle::{Discretisation, VehicleParams, DELTA, VX};
+
+    /// Deterministic uniform numbers in [0, 1) (a 64-bit LCG, high bits).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn a_row_screened_out_by_reach_holds_on_every_sampled_trajectory_in_reach() {
+        let prm = VehicleParams::default();
+        let s = FormulationSettings::default();
+        let n = s.n;
+        let v0 = 25.0;
+        let x0 = [0.0, 0.0, 0.0, 0.0, v0, 0.0, 0.0];
+        // Obstacles at many offsets and speeds in three lanes, with growing uncertainty, so
+        // that rows sit on both edges of the ego's reach at every step.
+        let mut obstacles = Vec::new();
+        for (i, off) in (-12..=12).map(|j| 9.0 * j as f64).enumerate() {
+            let vo = 15.0 + (i % 5) as f64 * 5.0;
+            let y = [-3.5, 0.0, 3.5][i % 3];
+            obstacles.push(ObstaclePrediction {
+                id: i as u64,
+                length: 4.8,
+                width: 1.9,
+                poses: (0..=n)
+                    .map(|k| {
+                        [
+                            off + vo * k as f64 * s.dt,
+                            y,
+                            0.02 * (i as f64 - 12.0) / 12.0,
+                        ]
+                    })
+                    .collect(),
+                cov: (0..=n)
+                    .map(|k| {
+                        let t = k as f64 * s.dt;
+                        [0.05 * t * t, 0.01 * t, 0.02 * t]
+                    })
+                    .collect(),
+            });
+        }
+        let v_pre = vec![v0; n + 1];
+        let req = PlanRequest {
+            x0,
+            a_prev: 0.0,
+            v_pre: &v_pre,
+            y_target: 0.0,
+            road: RoadEdges {
+                y_min: -5.25,
+                y_max: 5.25,
+            },
+            obstacles: &obstacles,
+        };
+        let p = IaProblem::new(&prm, &s, &req).unwrap();
+        let kappa = normal_quantile(s.probability);
+        let (offs, count, r_o) = covering_of(4.8, 1.9, s.obstacle_circles);
+        let d = p.ego_radius + r_o + s.margin;
+        // Every (obstacle, ego circle, obstacle circle) pair without a row, per step.
+        let mut dropped = vec![Vec::new(); n + 1];
+        for (k, list) in dropped.iter_mut().enumerate().skip(1) {
+            for (oi, o) in obstacles.iter().enumerate() {
+                let [px, py, th] = o.poses[k];
+                for &eo in &p.ego_offsets {
+                    for &oo in &offs[..count] {
+                        let (ox, oy) = (px + oo * th.cos(), py + oo * th.sin());
+                        let kept = p.rows(k).iter().any(|r| {
+                            matches!(r.kind, RowKind::Collision { obstacle, offset, ox: rx, .. }
+                                if obstacle == oi && offset == eo && rx == ox)
+                        });
+                        if !kept {
+                            list.push((eo, ox, oy, ellipse_metric(d, kappa, o.cov[k])));
+                        }
+                    }
+                }
+            }
+        }
+        let total: usize = dropped.iter().map(Vec::len).sum();
+        assert!(total > 100, "the scene must screen rows out: {total}");
+        // Sampled trajectories within the input boxes: bang-bang and random accelerations,
+        // gentle random steering (δ within its box), slip and rollover within their limits.
+        let mut rng = 7u64;
+        let mut closest = f64::INFINITY;
+        let mut sampled = 0;
+        for traj in 0..400 {
+            let mut x = x0;
+            let mut states = vec![x];
+            let mut feasible = true;
+            for _ in 0..n {
+                let a = match traj % 4 {
+                    0 => prm.a_max,
+                    1 => prm.a_min,
+                    _ => prm.a_min + (prm.a_max - prm.a_min) * lcg(&mut rng),
+                };
+                let gamma = (lcg(&mut rng) - 0.5) * 0.04 - 0.5 * x[DELTA];
+                let disc = Discretisation::for_speed(&prm, (x[VX] - 2.0).max(prm.vx_min), s.dt);
+                x = vehicle::step(&prm, &disc, &x, &[gamma, a]);
+                x[DELTA] = x[DELTA].clamp(-prm.delta_max, prm.delta_max);
+                let [af, ar] = vehicle::slip_angles(&prm, &x);
+                feasible &= x[VX] >= prm.vx_min
+                    && x[VX] <= prm.vx_max
+                    && af.abs() <= prm.alpha_f_max
+                    && ar.abs() <= prm.alpha_r_max
+                    && vehicle::lateral_accel(&prm, &x).abs() <= prm.rollover_limit();
+                states.push(x);
+            }
+            if !feasible {
+                continue;
+            }
+            sampled += 1;
+            for (k, list) in dropped.iter().enumerate().skip(1) {
+                let xs = &states[k];
+                let (st, ct) = xs[THETA].sin_cos();
+                for &(eo, ox, oy, m) in list {
+                    let (g, _) = separation(xs[X] + eo * ct - ox, xs[Y] + eo * st - oy, d, m);
+                    assert!(
+                        g > d,
+                        "trajectory {traj}, step {k}: a dropped row is violated (g = {g}, D = {d})"
+                    );
+                    closest = closest.min(g - d);
+                }
+            }
+        }
+        assert!(sampled > 200, "too few feasible samples: {sampled}");
+        // Some dropped rows lie close to the reach: the screen is not trivially loose.
+        assert!(
+            closest < 5.0,
+            "closest dropped row {closest} m from binding"
+        );
     }
 }

@@ -181,8 +181,9 @@ pub struct FormulationSettings {
     pub collision_mode: CollisionMode,
     /// Jerk limit `|a_k − a_{k−1}| ≤ jerk_max·Δt` \[m/s³\]. Default 4.
     pub jerk_max: f64,
-    /// Drop (obstacle, step) pairs that the ego cannot reach within its acceleration limits.
-    /// Default true.
+    /// Drop (obstacle, step) pairs that the ego cannot reach within its acceleration limits,
+    /// and in the instantaneous mode each collision row whose obstacle circle is beyond the
+    /// reach of its ego circle at that step (see `constraints::row_in_reach`). Default true.
     pub filter_unreachable: bool,
     /// Bound the final speed by the reference's, `vx_N ≤ v_pre,N` (a hard box; our
     /// extension). The heuristic's final speed is the one it found safe to hold beyond the
