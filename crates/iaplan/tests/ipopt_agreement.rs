@@ -43,7 +43,7 @@ use std::time::Instant;
 
 use common::check::*;
 use common::{build_cycle, first_cycle, Cycle};
-use iaplan::formulation::collision::circle_covering;
+use iaplan::formulation::collision::{circle_covering, obstacle_circle_covering};
 use iaplan::formulation::{FormulationSettings, IaProblem, A_PREV};
 use iaplan::scene::generate::dense_two_lane;
 use iaplan::vehicle::{self, VehicleParams, DELTA, THETA, VX, X, Y};
@@ -181,7 +181,14 @@ fn independent_check(c: &Cycle, fs: &FormulationSettings, t: &Trajectory) -> Che
     let obstacle_circles: Vec<(Vec<f64>, f64)> = c
         .preds
         .iter()
-        .map(|o| circle_covering(o.length, o.width, fs.obstacle_circles))
+        .map(|o| {
+            obstacle_circle_covering(
+                o.length,
+                o.width,
+                fs.obstacle_circles,
+                fs.obstacle_circle_radius_max,
+            )
+        })
         .collect();
     let ay_max = rollover_limit();
     for k in 0..=n {

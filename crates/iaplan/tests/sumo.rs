@@ -627,9 +627,9 @@ fn a_sixty_second_episode_in_sumo() {
     };
     let (out, summary) = run("episode");
     assert_eq!(summary["collisions"], 0, "{summary}");
-    // On the built-in highway the planner covers obstacles with the fewest circles that
-    // leave a lane's centre free beside a truck.
-    assert_eq!(summary["obstacle_circles"], 4, "{summary}");
+    // The planner's own covering: 2 circles at the least, more for the trucks (their radius
+    // bounded by `obstacle_circle_radius_max`, so that a lane's centre beside one stays free).
+    assert_eq!(summary["obstacle_circles"], 2, "{summary}");
     assert_eq!(summary["sumo_collisions"], 0, "{summary}");
     assert_eq!(
         summary["sumo_version"].as_str().map(|s| s.contains("1.28")),

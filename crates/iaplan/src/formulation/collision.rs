@@ -48,6 +48,32 @@ pub(crate) fn covering_of(length: f64, width: f64, m: usize) -> ([f64; MAX_CIRCL
     (offsets, m, radius)
 }
 
+/// The covering of an obstacle: the fewest circles, at least `m` (and at most
+/// [`MAX_CIRCLES`]), whose common radius is at most `r_max` (as [`covering_of`] returns it).
+/// A long obstacle (a truck, a bus) then gets more circles, so that its covering does not reach
+/// across the lane beside it; where even [`MAX_CIRCLES`] circles are wider than `r_max` (an
+/// obstacle wider than `2·r_max`), it gets [`MAX_CIRCLES`].
+pub(crate) fn obstacle_covering_of(
+    length: f64,
+    width: f64,
+    m: usize,
+    r_max: f64,
+) -> ([f64; MAX_CIRCLES], usize, f64) {
+    let mut c = covering_of(length, width, m);
+    while c.2 > r_max && c.1 < MAX_CIRCLES {
+        c = covering_of(length, width, c.1 + 1);
+    }
+    c
+}
+
+/// [`obstacle_covering_of`] as offsets and radius (what the formulation uses for an obstacle of
+/// `length × width` with [`super::FormulationSettings::obstacle_circles`] `m` and
+/// [`super::FormulationSettings::obstacle_circle_radius_max`] `r_max`).
+pub fn obstacle_circle_covering(length: f64, width: f64, m: usize, r_max: f64) -> (Vec<f64>, f64) {
+    let (offsets, count, radius) = obstacle_covering_of(length, width, m, r_max);
+    (offsets[..count].to_vec(), radius)
+}
+
 /// `Φ⁻¹(p)`, the standard normal quantile, for `p ∈ (0, 1)` (P. J. Acklam's rational
 /// approximation, relative error below 1.2e-9).
 pub fn normal_quantile(p: f64) -> f64 {
@@ -152,6 +178,42 @@ mod tests {
             "{off:?}"
         );
         assert!((r - (1.2f64.powi(2) + 0.9375f64.powi(2)).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn long_obstacles_get_circles_until_the_radius_fits() {
+        let r_max = crate::formulation::FormulationSettings::default().obstacle_circle_radius_max;
+        // a car keeps the two circles (radius 1.53 m) ...
+        let (off, r) = obstacle_circle_covering(4.8, 1.9, 2, r_max);
+        assert_eq!((off.len(), r), (2, circle_covering(4.8, 1.9, 2).1));
+        // ... a 12 m × 2.5 m truck needs five: four leave a radius of 1.95 m
+        let (off, r) = obstacle_circle_covering(12.0, 2.5, 2, r_max);
+        assert_eq!(off.len(), 5, "{off:?}");
+        assert!(r <= r_max && circle_covering(12.0, 2.5, 4).1 > r_max, "{r}");
+        // the covering still contains the rectangle
+        for i in 0..=120 {
+            for j in 0..=25 {
+                let (px, py) = (-6.0 + 0.1 * i as f64, -1.25 + 0.1 * j as f64);
+                assert!(
+                    off.iter()
+                        .any(|o| ((px - o).powi(2) + py * py).sqrt() <= r + 1e-9),
+                    "({px}, {py}) not covered"
+                );
+            }
+        }
+        // never fewer than asked, never more than MAX_CIRCLES
+        assert_eq!(obstacle_circle_covering(4.8, 1.9, 3, r_max).0.len(), 3);
+        assert_eq!(
+            obstacle_circle_covering(4.8, 5.0, 1, r_max).0.len(),
+            MAX_CIRCLES
+        );
+        // an infinite bound is the plain covering
+        assert_eq!(
+            obstacle_circle_covering(12.0, 2.5, 2, f64::INFINITY)
+                .0
+                .len(),
+            2
+        );
     }
 
     #[test]

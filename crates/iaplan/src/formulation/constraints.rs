@@ -12,7 +12,9 @@
 //! All rows are soft (exact L1 penalty). Stage 0 has only the jerk row: the others depend on
 //! the fixed initial state alone.
 
-use super::collision::{covering_of, ellipse_metric, normal_quantile, separation, MAX_CIRCLES};
+use super::collision::{
+    ellipse_metric, normal_quantile, obstacle_covering_of, separation, MAX_CIRCLES,
+};
 use super::{CollisionMode, IaProblem, PlanRequest, A_PREV, NU, NX};
 use crate::vehicle::{self, ACCEL, THETA, X, Y};
 
@@ -127,11 +129,14 @@ pub(super) fn build_rows(p: &mut IaProblem, req: &PlanRequest<'_>) {
     // state.
     let (mut coverings, mut in_reach) = SCRATCH.take();
     coverings.clear();
-    coverings.extend(
-        req.obstacles
-            .iter()
-            .map(|o| covering_of(o.length, o.width, s.obstacle_circles)),
-    );
+    coverings.extend(req.obstacles.iter().map(|o| {
+        obstacle_covering_of(
+            o.length,
+            o.width,
+            s.obstacle_circles,
+            s.obstacle_circle_radius_max,
+        )
+    }));
     in_reach.clear();
     in_reach.resize(req.obstacles.len(), false);
     p.rows.clear();
@@ -306,6 +311,7 @@ pub(super) fn evaluate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::formulation::collision::covering_of;
     use crate::formulation::FormulationSettings;
     use crate::predict::ObstaclePrediction;
     use crate::scene::RoadEdges;

@@ -170,8 +170,16 @@ pub struct FormulationSettings {
     pub soft: SoftWeights,
     /// Circles covering the ego. Default 2 (the paper's count, but covering the rectangle).
     pub ego_circles: usize,
-    /// Circles covering each obstacle. Default 2.
+    /// Circles covering each obstacle, at the least. Default 2.
     pub obstacle_circles: usize,
+    /// Largest radius of an obstacle's covering circles \[m\]: an obstacle whose
+    /// [`Self::obstacle_circles`]-circle covering is wider gets more circles (up to 8; see
+    /// [`collision::obstacle_circle_covering`]). Default 1.75: with the default ego covering
+    /// (1.52 m) and [`Self::margin`] (0.2 m), a lane centre 3.5 m beside the obstacle's stays
+    /// free. A 4.8 m × 1.9 m car keeps 2 circles (1.53 m); a 12 m × 2.5 m truck gets 5
+    /// (1.73 m), where 2 circles of 3.25 m would close the lanes on both sides of it.
+    /// `inf` keeps every obstacle at `obstacle_circles`.
+    pub obstacle_circle_radius_max: f64,
     /// Extra clearance between circles \[m\]. Default 0.2.
     pub margin: f64,
     /// Probability that a collision row holds under the obstacle's Gaussian position error
@@ -210,6 +218,7 @@ impl Default for FormulationSettings {
             soft: SoftWeights::default(),
             ego_circles: 2,
             obstacle_circles: 2,
+            obstacle_circle_radius_max: 1.75,
             margin: 0.2,
             probability: 0.95,
             collision_mode: CollisionMode::Instantaneous,
@@ -316,6 +325,13 @@ impl FormulationSettings {
             if v == 0 || v > 8 {
                 return Err(invalid(f, v as f64, "must be between 1 and 8"));
             }
+        }
+        if !(self.obstacle_circle_radius_max > 0.0) {
+            return Err(invalid(
+                "obstacle_circle_radius_max",
+                self.obstacle_circle_radius_max,
+                "must be positive (inf: no bound)",
+            ));
         }
         if !(self.probability >= 0.5 && self.probability < 1.0) {
             return Err(invalid(

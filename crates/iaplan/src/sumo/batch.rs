@@ -10,7 +10,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::network::{obstacle_circles_for, Highway, TRUCK_LENGTH_M, TRUCK_WIDTH_M};
+use super::network::Highway;
 use super::run::{
     run_episode, write_outputs, Driver, SumoOptions, SumoRun, SumoRunError, SumoSummary,
 };
@@ -258,10 +258,9 @@ pub struct SumoArgs {
     /// it in another lane [m] (default: the planner's).
     #[arg(long)]
     pub rear_gap: Option<f64>,
-    /// Circles covering each obstacle in the planner's collision rows. Default on the
-    /// built-in highway: the fewest that leave a lane's centre free beside its 12 m × 2.5 m
-    /// trucks (4; the planner's own default, 2, covers a truck with circles of 3.25 m radius);
-    /// with --config: the planner's default.
+    /// Circles covering each obstacle in the planner's collision rows, at the least (default:
+    /// the planner's, 2, with more for long vehicles: its built-in 12 m × 2.5 m trucks get 5,
+    /// see `FormulationSettings::obstacle_circle_radius_max`).
     #[arg(long)]
     pub obstacle_circles: Option<usize>,
     /// In a batch, drive only the IA planner (no reference rows).
@@ -296,17 +295,6 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
             anyhow::bail!("invalid --obstacle-circles = {m}: must lie in 1..=8")
         }
         Some(m) => planner.formulation.obstacle_circles = m,
-        None if a.config.is_none() => {
-            let v = crate::vehicle::VehicleParams::default();
-            let f = &planner.formulation;
-            planner.formulation.obstacle_circles = obstacle_circles_for(
-                (TRUCK_LENGTH_M, TRUCK_WIDTH_M),
-                (v.length, v.width),
-                f.ego_circles,
-                f.margin,
-                highway.lane_width_m,
-            );
-        }
         None => {}
     }
     let opts = SumoOptions {

@@ -38,27 +38,6 @@ pub const TRUCK_LENGTH_M: f64 = 12.0;
 /// The built-in truck's width \[m\].
 pub const TRUCK_WIDTH_M: f64 = 2.5;
 
-/// The smallest number of circles per obstacle (at most 8) for which the planner's collision
-/// rows leave the centre of a lane free beside a truck (`truck`: length and width) in the
-/// neighbouring lane: the ego's circle radius plus the truck's plus the margin within the
-/// lane spacing. With the planner's default 2 circles a 12 m × 2.5 m truck is covered by
-/// circles of 3.25 m radius, and beside it the ego is pushed 1 m off its lane's centre.
-pub fn obstacle_circles_for(
-    truck: (f64, f64),
-    ego: (f64, f64),
-    ego_circles: usize,
-    margin: f64,
-    lane_spacing: f64,
-) -> usize {
-    let (_, r_ego) = crate::formulation::collision::circle_covering(ego.0, ego.1, ego_circles);
-    (1..=8)
-        .find(|&m| {
-            let (_, r) = crate::formulation::collision::circle_covering(truck.0, truck.1, m);
-            r_ego + r + margin < lane_spacing
-        })
-        .unwrap_or(8)
-}
-
 /// The built-in highway and its traffic.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Highway {
@@ -307,27 +286,6 @@ pub fn write_builtin(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn circles_that_leave_the_lane_beside_a_truck() {
-        // Ego 4.8 × 1.875 m in 2 circles: r = √(1.2² + 0.9375²) = 1.5228 m. The truck in m
-        // circles: r = √((6/m)² + 1.25²): 3.25 (m = 2), 2.358 (3), 1.953 (4). With the 0.2 m
-        // margin: 4.97, 4.08, 3.68 m against the 4 m lanes, so 4.
-        assert_eq!(
-            obstacle_circles_for((12.0, 2.5), (4.8, 1.875), 2, 0.2, 4.0),
-            4
-        );
-        // A car: one circle of 2.58 m does not fit (4.30 m), two of 1.53 m do (3.25 m).
-        assert_eq!(
-            obstacle_circles_for((4.8, 1.9), (4.8, 1.875), 2, 0.2, 4.0),
-            2
-        );
-        // Lanes too narrow for any covering: the most circles.
-        assert_eq!(
-            obstacle_circles_for((12.0, 2.5), (4.8, 1.875), 2, 0.2, 3.0),
-            8
-        );
-    }
 
     #[test]
     fn inflow_follows_density() {
