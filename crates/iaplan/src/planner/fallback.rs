@@ -33,6 +33,10 @@ pub struct FallbackSettings {
     pub reuse_position_tol: f64,
     /// … and within this speed of it \[m/s\]. Default 1.
     pub reuse_speed_tol: f64,
+    /// The way out a plan must leave ([`safe_stop_after`]): the stop at `a_brake_max` from
+    /// the plan's state one step on keeps at least this gap to every car ahead \[m\].
+    /// Default 1.
+    pub stop_margin_m: f64,
 }
 
 impl FallbackSettings {
@@ -50,6 +54,7 @@ impl FallbackSettings {
             "fallback.",
             Allowed::Positive,
             &[
+                ("stop_margin_m", self.stop_margin_m),
                 ("jerk", self.jerk),
                 ("lookahead_s", self.lookahead_s),
                 ("min_lookahead_m", self.min_lookahead_m),
@@ -67,6 +72,7 @@ impl Default for FallbackSettings {
             min_lookahead_m: 8.0,
             reuse_position_tol: 1.0,
             reuse_speed_tol: 1.0,
+            stop_margin_m: 1.0,
         }
     }
 }
@@ -200,13 +206,34 @@ pub fn emergency_stop(
     dt: f64,
     s: &FallbackSettings,
 ) -> (Vec<State>, Vec<Input>) {
-    let decel = s.decel.min(p.a_brake_max).max(0.0);
     let mut states = Vec::with_capacity(n + 1);
     let mut inputs = Vec::with_capacity(n);
+    states.push(*x0);
+    stop_steps(p, x0, a_prev, lane_y, n, dt, s, |_, u, x| {
+        inputs.push(*u);
+        states.push(*x);
+        true
+    });
+    (states, inputs)
+}
+
+/// The steps of [`emergency_stop`] without storing them: `visit(k, u_k, x_{k+1})` for
+/// `k = 0..n`, stopping early when it returns false. Allocates nothing.
+#[allow(clippy::too_many_arguments)]
+fn stop_steps(
+    p: &VehicleParams,
+    x0: &State,
+    a_prev: f64,
+    lane_y: f64,
+    n: usize,
+    dt: f64,
+    s: &FallbackSettings,
+    mut visit: impl FnMut(usize, &Input, &State) -> bool,
+) {
+    let decel = s.decel.min(p.a_brake_max).max(0.0);
     let mut x = *x0;
     let mut a = a_prev.clamp(-decel, p.a_max);
-    states.push(x);
-    for _ in 0..n {
+    for k in 0..n {
         let v = x[vehicle::VX].max(0.0);
         a = (a - s.jerk * dt).max(-decel);
         if v + a * dt < 0.0 {
@@ -241,10 +268,68 @@ pub fn emergency_stop(
             y[vehicle::R] = 0.0;
             y
         };
-        states.push(x);
-        inputs.push(u);
+        if !visit(k, &u, &x) {
+            return;
+        }
     }
-    (states, inputs)
+}
+
+/// Whether the plan `states`/`inputs` (on the grid `dt`, made for `obstacles`' predictions)
+/// leaves a way out: the emergency stop at `a_brake_max` that starts from the plan's state
+/// one step on (after its first input) and steers to one of `lanes_y` keeps at least
+/// [`FallbackSettings::stop_margin_m`] to every obstacle ahead of the ego, over the rest of
+/// the horizon. A plan that is collision-free over its horizon may still end too fast and too
+/// close to a car that the predictions have stopping: the next cycles could then no longer
+/// stop short. Only the obstacles ahead of the ego where the stop starts count (centre ahead
+/// of the ego's centre along its heading): one that comes from behind or beside into the
+/// stopping ego is not the ego's doing, and whether it brakes is not modelled. Allocates
+/// nothing.
+pub fn safe_stop_after(
+    p: &VehicleParams,
+    fs: &FallbackSettings,
+    states: &[State],
+    inputs: &[Input],
+    obstacles: &[ObstaclePrediction],
+    lanes_y: &[f64],
+    dt: f64,
+) -> bool {
+    let n = inputs.len();
+    if n < 2 || states.len() != n + 1 {
+        return true;
+    }
+    let hard = FallbackSettings {
+        decel: p.a_brake_max,
+        ..*fs
+    };
+    let x1 = states[1];
+    let a1 = inputs[0][vehicle::ACCEL];
+    lanes_y.iter().any(|&lane_y| {
+        let mut clear = true;
+        let (sn, cs) = x1[vehicle::THETA].sin_cos();
+        let ahead = |o: &ObstaclePrediction| {
+            o.poses.get(1).is_some_and(|&[ox, oy, _]| {
+                (ox - x1[vehicle::X]) * cs + (oy - x1[vehicle::Y]) * sn > 0.0
+            })
+        };
+        stop_steps(p, &x1, a1, lane_y, n - 1, dt, &hard, |k, _, x| {
+            let ego = Rect::ego(p, x);
+            clear = obstacles.iter().all(|o| match o.poses.get(k + 2) {
+                Some(&[ox, oy, oh]) => {
+                    !ahead(o)
+                        || ego.gap(&Rect {
+                            cx: ox,
+                            cy: oy,
+                            heading: oh,
+                            length: o.length,
+                            width: o.width,
+                        }) >= fs.stop_margin_m
+                }
+                None => true,
+            });
+            clear
+        });
+        clear
+    })
 }
 
 /// The previous plan (`states`, `inputs` at steps of `dt`) seen `elapsed` seconds later:
@@ -360,7 +445,8 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
 
 /// The fallback of every planner: the `previous` plan `(t, states, inputs)` resampled to the
 /// scene's time, if the ego is where it said (within the reuse tolerances) and it is still
-/// collision-free with its near-horizon limit ratio at most `lim`, else the lane-keeping
+/// collision-free with its near-horizon limit ratio at most `lim` and leaves a way out
+/// ([`safe_stop_after`]), else the lane-keeping
 /// emergency stop at [`FallbackSettings::decel`] — or at the car's `a_brake_max` when the
 /// firm stop is not collision-free and the hard one keeps a larger gap. Followers (when `followers_yield`) are checked at the candidate's own
 /// speed. A scene already in collision or too slow for the model never reuses the previous
@@ -379,6 +465,7 @@ pub(crate) fn choose_fallback(
     let (n, dt, near) = grid;
     let road_edges = sc.road.edges();
     let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+    let lane_y = sc.road.lanes[current].center;
     let followers = followers_of(p, sc, current, followers_yield);
     let against = |xs: &[State]| {
         let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
@@ -403,11 +490,14 @@ pub(crate) fn choose_fallback(
             let c = check_plan(p, &xs, &us, &preds, road_edges, near);
             (xs, us, c, preds)
         })
-        .filter(|(_, _, c, _)| c.collision_free() && c.near_limit_ratio <= lim);
+        .filter(|(xs, us, c, _)| {
+            c.collision_free()
+                && c.near_limit_ratio <= lim
+                && safe_stop_after(p, fs, xs, us, sc.obstacles, &[lane_y], dt)
+        });
     let (kind, states, inputs, check, predictions) = match reused {
         Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
         None => {
-            let lane_y = sc.road.lanes[current].center;
             let stop = |decel: f64| {
                 let settings = FallbackSettings { decel, ..*fs };
                 let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, &settings);
@@ -542,6 +632,39 @@ mod tests {
         assert_eq!(near.kind, FallbackKind::EmergencyStop);
         assert!(near.check.collision_free(), "{:?}", near.check);
         assert!((min_accel(&near) + p.a_brake_max).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_plan_leaves_a_way_out_only_when_braking_from_its_next_step_stops_short() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let (n, dt, v) = (20, 0.5, 25.0);
+        let cruise: Vec<State> = (0..=n)
+            .map(|k| {
+                let mut x = ego(2.0, v);
+                x[vehicle::X] = v * k as f64 * dt;
+                x
+            })
+            .collect();
+        let inputs = vec![[0.0, 0.0]; n];
+        let car = |x0: f64, speed: f64| ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: (0..=n)
+                .map(|k| [x0 + speed * k as f64 * dt, 2.0, 0.0])
+                .collect(),
+            cov: vec![[0.0; 3]; n + 1],
+        };
+        let way_out =
+            |o: &[ObstaclePrediction]| safe_stop_after(&p, &fs, &cruise, &inputs, o, &[2.0], dt);
+        // From 25 m/s at 6 m/s² (after 0.5 s at speed and the jerk's build-up) the stop takes
+        // about 70 m from here: a stopped car 120 m ahead leaves room, one 60 m ahead none.
+        assert!(way_out(&[car(120.0, 0.0)]));
+        assert!(!way_out(&[car(60.0, 0.0)]));
+        // A car ahead at the ego's speed, and a faster one from behind, leave it.
+        assert!(way_out(&[car(30.0, v)]));
+        assert!(way_out(&[car(-20.0, 35.0)]));
     }
 
     #[test]

@@ -32,6 +32,7 @@
 mod fallback;
 pub mod frame;
 mod lane;
+mod latency;
 pub mod route;
 
 use std::time::Instant;
@@ -40,7 +41,8 @@ use iaplan_optim::{Ocp, OptimError, SolveReport, SolveStatus, SqpSettings, SqpSo
 use thiserror::Error;
 
 pub use fallback::{
-    check_plan, emergency_stop, in_collision, resample_plan, FallbackSettings, PlanCheck,
+    check_plan, emergency_stop, in_collision, resample_plan, safe_stop_after, FallbackSettings,
+    PlanCheck,
 };
 pub(crate) use fallback::{choose_fallback, early_exit};
 pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
@@ -140,6 +142,11 @@ pub struct PlannerSettings {
     /// Results then depend on the machine's speed and load: a run is reproducible bit for
     /// bit only without a deadline (or with one that is never reached).
     pub deadline_ms: Option<f64>,
+    /// The time from the measured state to the moment the plan is applied \[s\], when known
+    /// or estimated. Default 0. With a latency the cycle plans from the state the previous
+    /// plan leads to by then, at that time, against the predictions seen from then
+    /// (`planner/latency.rs`); the returned plan's `t` is that later time.
+    pub latency_s: f64,
 }
 
 impl Default for PlannerSettings {
@@ -161,6 +168,7 @@ impl Default for PlannerSettings {
             max_position_sigma: 3.0,
             max_lateral_sigma: 0.3,
             deadline_ms: None,
+            latency_s: 0.0,
         }
     }
 }
@@ -228,6 +236,10 @@ pub enum FallbackReason {
     Solver(SolveStatus),
     /// The solver's plan failed the independent check.
     Unsafe(PlanCheck),
+    /// The solver's plan passed the check (given) but leaves no way out: the stop at
+    /// `a_brake_max` from its state one step on would come within
+    /// [`FallbackSettings::stop_margin_m`] of a car ahead ([`safe_stop_after`]).
+    NoWayOut(PlanCheck),
     /// The NLP could not be built (e.g. the ego's steering angle is beyond `δ_max`).
     Formulation(FormulationError),
     /// The solver refused the problem it was given (a bug in the formulation, not a failed
@@ -473,6 +485,9 @@ impl PlannerSettings {
         if let Some(d) = self.deadline_ms {
             check_fields("", Allowed::Positive, &[("deadline_ms", d)])?;
         }
+        if !(0.0..=2.0).contains(&self.latency_s) {
+            return Err(invalid("latency_s", self.latency_s, "must lie in [0, 2] s"));
+        }
         check_fields(
             "",
             Allowed::NonNegative,
@@ -569,15 +584,34 @@ impl Planner {
     pub fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         let start = Instant::now();
         validate_scene(&self.params, self.settings.formulation.n, sc)?;
-        let capped = cap_uncertainty(
+        let mut capped = cap_uncertainty(
             sc.obstacles,
             self.settings.max_position_sigma,
             self.settings.max_lateral_sigma,
             sc.road,
             self.settings.formulation.dt,
         );
+        // Latency compensation: plan from where the car will be when the plan is applied.
+        // The first cycle of an episode is applied at once (nothing else is being followed);
+        // the later ones plan from `t + latency`, from the measured state if the previous
+        // plan does not reach that far.
+        let latency = self.settings.latency_s;
+        let later = self
+            .memory
+            .as_ref()
+            .filter(|m| latency > 0.0 && sc.t + latency > m.t);
+        let ahead = later.and_then(|m| m.plan.as_ref()).and_then(|(tp, xs, _)| {
+            let dt = self.settings.formulation.dt;
+            latency::predicted_ego(&self.params, &sc.ego, sc.t, latency, (*tp, xs), dt)
+        });
+        let shift = later.is_some();
+        if shift {
+            latency::shift_predictions(&mut capped, latency, self.settings.formulation.dt);
+        }
         let sc = &Scene {
             obstacles: &capped,
+            t: if shift { sc.t + latency } else { sc.t },
+            ego: ahead.unwrap_or(sc.ego),
             ..*sc
         };
         // A new episode when time does not advance.
@@ -854,10 +888,24 @@ impl Planner {
             Ok(r) if !r.status.is_usable() => Err(FallbackReason::Solver(r.status)),
             Err(e) => Err(FallbackReason::SolverInput(e.clone())),
             Ok(r) => {
-                if check.collision_free() && check.near_limit_ratio <= lim {
-                    Ok(*r)
-                } else {
+                let lanes_y = [
+                    sc.road.lanes[sc.road.nearest_lane(states[1][vehicle::Y])].center,
+                    sc.road.lanes[target_lane].center,
+                ];
+                if !(check.collision_free() && check.near_limit_ratio <= lim) {
                     Err(FallbackReason::Unsafe(check))
+                } else if !safe_stop_after(
+                    &p,
+                    &self.settings.fallback,
+                    &states,
+                    &inputs,
+                    sc.obstacles,
+                    &lanes_y,
+                    dt,
+                ) {
+                    Err(FallbackReason::NoWayOut(check))
+                } else {
+                    Ok(*r)
                 }
             }
         };

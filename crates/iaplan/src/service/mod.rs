@@ -629,6 +629,10 @@ pub fn describe(r: &FallbackReason) -> String {
             "the optimised plan failed the check (gap {:.2} m, road margin {:.2} m, slip {:.2}, rollover {:.2} of the limits)",
             c.min_gap, c.road_margin, c.slip_ratio, c.rollover_ratio
         ),
+        FallbackReason::NoWayOut(c) => format!(
+            "the optimised plan passed the check (gap {:.2} m) but leaves no way out: braking at the car's limit from its next step would come too close to a car ahead",
+            c.min_gap
+        ),
         FallbackReason::Formulation(e) => format!("the problem could not be built: {e}"),
         FallbackReason::SolverInput(e) => format!("the solver refused the problem: {e}"),
         FallbackReason::External(why) => format!("the external planner: {why}"),

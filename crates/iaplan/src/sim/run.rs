@@ -158,8 +158,20 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunResult, SimError> {
-    let mut planner = ia_planner(opts)?;
+    let mut planner = ia_planner(&with_latency(s, opts))?;
     run_with(s, opts, planner.as_mut(), progress)
+}
+
+/// `opts` with the IA planner told the scenario's latency fault's shortest delay as
+/// [`PlannerSettings::latency_s`], unless a latency is already set: a car knows its
+/// pipeline's latency bounds, not each plan's delay. The shortest, so that no plan is applied
+/// before its own start time (before it the tracker holds no feed-forward at all).
+pub fn with_latency(s: &Scenario, opts: &RunOptions) -> RunOptions {
+    let mut o = opts.clone();
+    if let (Some(l), true) = (s.faults.latency, o.planner.latency_s == 0.0) {
+        o.planner.latency_s = l.min_s;
+    }
+    o
 }
 
 /// The IA planner as `opts.planner` configures it (the planner of [`run`]).

@@ -732,7 +732,7 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
-    let opts = run_options(a.deadline_ms)?;
+    let opts = iaplan::sim::run::with_latency(&scenario, &run_options(a.deadline_ms)?);
     let duration = scenario.duration_s;
     let quiet = a.json || !show_progress();
     let mut progress = |t: f64| {
