@@ -425,8 +425,12 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         return Ok(serde_json::to_string(&json)?);
     }
     let mut s = format!(
-        "SUMO co-simulation, seeds {}..{} (density {} veh/km/lane; the planner covers each obstacle with {} circles):\n\n{table}\n",
-        seeds.start, seeds.end, a.density, opts.planner.formulation.obstacle_circles
+        "SUMO co-simulation, seeds {}..{} (density {} veh/km/lane; the planner covers each obstacle with at least {} circles of at most {} m radius):\n\n{table}\n",
+        seeds.start,
+        seeds.end,
+        a.density,
+        opts.planner.formulation.obstacle_circles,
+        opts.planner.formulation.obstacle_circle_radius_max
     );
     let of = |d: Driver| per_seed.iter().filter(move |r| r.driver == d);
     for ((ia, sumo), sd) in of(Driver::Ia)
