@@ -214,6 +214,15 @@ mod tests {
                 .len(),
             2
         );
+        // a bound that is not positive is an error naming the field
+        for bad in [0.0, -1.0, f64::NAN] {
+            let s = crate::formulation::FormulationSettings {
+                obstacle_circle_radius_max: bad,
+                ..Default::default()
+            };
+            let e = s.validate().expect_err("invalid bound").to_string();
+            assert!(e.contains("obstacle_circle_radius_max"), "{e}");
+        }
     }
 
     #[test]

@@ -326,7 +326,8 @@ impl FormulationSettings {
                 return Err(invalid(f, v as f64, "must be between 1 and 8"));
             }
         }
-        if !(self.obstacle_circle_radius_max > 0.0) {
+        let r_max = self.obstacle_circle_radius_max;
+        if r_max.is_nan() || r_max <= 0.0 {
             return Err(invalid(
                 "obstacle_circle_radius_max",
                 self.obstacle_circle_radius_max,
