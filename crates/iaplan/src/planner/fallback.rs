@@ -217,6 +217,22 @@ pub fn emergency_stop(
     (states, inputs)
 }
 
+/// One step of `dt` straight along the heading of `x` from speed `v` at acceleration `a`,
+/// wheels straight and no sideways motion: how a stop continues below the speeds the dynamic
+/// model handles.
+fn straight_step(x: &State, v: f64, a: f64, dt: f64) -> State {
+    let mut y = *x;
+    let (sn, cs) = x[vehicle::THETA].sin_cos();
+    let ds = v * dt + 0.5 * a * dt * dt;
+    y[vehicle::X] += ds * cs;
+    y[vehicle::Y] += ds * sn;
+    y[vehicle::DELTA] = 0.0;
+    y[vehicle::VX] = (v + a * dt).max(0.0);
+    y[vehicle::VY] = 0.0;
+    y[vehicle::R] = 0.0;
+    y
+}
+
 /// The steps of [`emergency_stop`] without storing them: `visit(k, u_k, x_{k+1})` for
 /// `k = 0..n`, stopping early when it returns false. Allocates nothing.
 #[allow(clippy::too_many_arguments)]
@@ -257,16 +273,7 @@ fn stop_steps(
             let d = Discretisation::for_speed(p, v + a * dt - 1.0, dt);
             vehicle::step(p, &d, &x, &u)
         } else {
-            let mut y = x;
-            let (sn, cs) = x[vehicle::THETA].sin_cos();
-            let ds = v * dt + 0.5 * a * dt * dt;
-            y[vehicle::X] += ds * cs;
-            y[vehicle::Y] += ds * sn;
-            y[vehicle::DELTA] = 0.0;
-            y[vehicle::VX] = (v + a * dt).max(0.0);
-            y[vehicle::VY] = 0.0;
-            y[vehicle::R] = 0.0;
-            y
+            straight_step(&x, v, a, dt)
         };
         if !visit(k, &u, &x) {
             return;
@@ -374,16 +381,7 @@ pub fn resample_plan(
                 // Below the dynamic model's speeds (a previous stop ends at standstill, where
                 // the model divides by zero): on straight along the heading, as the
                 // emergency stop continues.
-                let mut y = prev;
-                let (sn, cs) = prev[vehicle::THETA].sin_cos();
-                let ds = v * dt + 0.5 * a * dt * dt;
-                y[vehicle::X] += ds * cs;
-                y[vehicle::Y] += ds * sn;
-                y[vehicle::DELTA] = 0.0;
-                y[vehicle::VX] = (v + a * dt).max(0.0);
-                y[vehicle::VY] = 0.0;
-                y[vehicle::R] = 0.0;
-                xs.push(y);
+                xs.push(straight_step(&prev, v, a, dt));
             }
         }
         if k < n {

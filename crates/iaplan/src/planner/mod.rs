@@ -551,16 +551,17 @@ pub struct Planner {
     curvature_lag: f64,
     /// Prediction buffers kept between cycles (see [`PlanBuffers`]).
     buffers: PlanBuffers,
-    /// The lane choice's predictions ([`PlannerSettings::leaders_floor`]), kept for reuse.
-    lane_obstacles: Vec<ObstaclePrediction>,
 }
 
 /// The per-cycle copies of the predictions, kept so that a steady cycle reuses their
-/// allocations: the predictions with capped uncertainty, and those the X–T search sees.
+/// allocations: the predictions with capped uncertainty, those the X–T search sees, and those
+/// the lane choice sees.
 #[derive(Debug, Default)]
 struct PlanBuffers {
     capped: Vec<ObstaclePrediction>,
     xt_obstacles: Vec<ObstaclePrediction>,
+    /// The lane choice's predictions ([`PlannerSettings::leaders_floor`]).
+    lane_obstacles: Vec<ObstaclePrediction>,
 }
 
 /// `dst` becomes a copy of `src`, in `dst`'s allocations.
@@ -611,7 +612,6 @@ impl Planner {
             lanes: LaneSelector::default(),
             curvature_lag: 0.0,
             buffers: PlanBuffers::default(),
-            lane_obstacles: Vec::new(),
         })
     }
 
@@ -656,6 +656,7 @@ impl Planner {
         let PlanBuffers {
             capped,
             xt_obstacles,
+            lane_obstacles,
         } = buffers;
         cap_uncertainty(
             sc.obstacles,
@@ -729,14 +730,10 @@ impl Planner {
 
         let t0 = Instant::now();
         let choice = if self.settings.leaders_floor {
-            // In a buffer kept between cycles (its vectors are reused, not reallocated).
-            let mut lane_obstacles = std::mem::take(&mut self.lane_obstacles);
-            copy_predictions(&mut lane_obstacles, xt_obstacles);
+            copy_predictions(lane_obstacles, xt_obstacles);
             let dt = self.settings.formulation.dt;
-            interaction::floor_at_leaders(&mut lane_obstacles, sc.road, dt);
-            let choice = self.choose_lane(sc, current, &lane_obstacles);
-            self.lane_obstacles = lane_obstacles;
-            choice?
+            interaction::floor_at_leaders(lane_obstacles, sc.road, dt);
+            self.choose_lane(sc, current, lane_obstacles)?
         } else {
             self.choose_lane(sc, current, xt_obstacles)?
         };

@@ -245,7 +245,8 @@ pub struct ReplayObstacle {
     pub poses: Vec<[f64; 6]>,
 }
 
-fn round_to(x: f64, unit: f64) -> f64 {
+/// `x` rounded to a multiple of `unit`, as the page stores numbers.
+pub(crate) fn round_to(x: f64, unit: f64) -> f64 {
     let r = (x / unit).round() * unit;
     // Shortest round-trip printing of the rounded value, and no "-0.0".
     let r: f64 = format!("{r:.6}").parse().unwrap_or(r);
@@ -256,7 +257,8 @@ fn round_to(x: f64, unit: f64) -> f64 {
     }
 }
 
-fn m(x: f64) -> f64 {
+/// Metres to the centimetre.
+pub(crate) fn m(x: f64) -> f64 {
     round_to(x, 0.01)
 }
 

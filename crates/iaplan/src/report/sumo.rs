@@ -11,26 +11,13 @@ use std::path::Path;
 
 use crate::planner::PlanStatus;
 use crate::replay::{
-    self, CarPose, EgoSeries, Frame, ReplayData, ReplayLane, ReplayPlan, ReplayRoad, VehicleSize,
+    self, m, round_to, CarPose, EgoSeries, Frame, ReplayData, ReplayLane, ReplayPlan, ReplayRoad,
+    VehicleSize,
 };
 use crate::sim::trace;
 use crate::sumo::batch::{command_with, SumoArgs};
 use crate::sumo::run::SumoRun;
 use crate::vehicle::VehicleParams;
-
-fn round_to(x: f64, unit: f64) -> f64 {
-    let r = (x / unit).round() * unit;
-    let r: f64 = format!("{r:.6}").parse().unwrap_or(r);
-    if r == 0.0 {
-        0.0
-    } else {
-        r
-    }
-}
-
-fn m(x: f64) -> f64 {
-    round_to(x, 0.01)
-}
 
 fn status_code(s: &str) -> u8 {
     match s {

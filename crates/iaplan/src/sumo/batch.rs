@@ -290,12 +290,11 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         density: a.density,
         ..Highway::default()
     };
-    match a.obstacle_circles {
-        Some(m) if !(1..=8).contains(&m) => {
-            anyhow::bail!("invalid --obstacle-circles = {m}: must lie in 1..=8")
+    if let Some(m) = a.obstacle_circles {
+        if !(1..=8).contains(&m) {
+            anyhow::bail!("invalid --obstacle-circles = {m}: must lie in 1..=8");
         }
-        Some(m) => planner.formulation.obstacle_circles = m,
-        None => {}
+        planner.formulation.obstacle_circles = m;
     }
     let opts = SumoOptions {
         planner,
