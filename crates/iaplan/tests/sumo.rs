@@ -635,6 +635,22 @@ fn a_sixty_second_episode_in_sumo() {
         summary["sumo_version"].as_str().map(|s| s.contains("1.28")),
         Some(true)
     );
+    // Every listed hard braking is one of SPEC §13's (harder than 3 m/s², counted in the
+    // maximum), names SUMO's own leader of the braking car, and none is listed without one.
+    let max_brake = summary["max_follower_brake_mps2"].as_f64().unwrap();
+    let hard = summary["hard_brakes"]
+        .as_array()
+        .expect("hard_brakes is a list");
+    for h in hard {
+        let b = h["brake_mps2"].as_f64().unwrap();
+        assert!(b > 3.0 && b <= max_brake + 1e-9, "{h} (max {max_brake})");
+        assert!(h["follower"].as_str().is_some_and(|f| !f.is_empty()), "{h}");
+        assert!(h["sumo_leader"].is_string(), "{h}");
+        assert!(h["ego_overlap_m"].as_f64().is_some_and(|o| o > 0.0), "{h}");
+    }
+    if max_brake <= 3.0 {
+        assert!(hard.is_empty(), "{summary}");
+    }
     let rows = read_trace(&out.join("trace.csv"));
     let last_t = rows.last().unwrap().t;
     assert!(last_t >= 59.9, "the episode lasted {last_t} s");

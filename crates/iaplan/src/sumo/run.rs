@@ -173,6 +173,29 @@ pub struct SumoSummary {
     pub inserted_at_s: f64,
     /// SUMO's version string.
     pub sumo_version: String,
+    /// Every step at which a car the ego led (by SPEC §13's rule) braked harder than
+    /// 3 m/s², with SUMO's own view of that car's leader.
+    #[serde(default)]
+    pub hard_brakes: Vec<HardBrake>,
+}
+
+/// A car the ego led braking harder than SPEC §13's 3 m/s², and whom SUMO had it follow.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HardBrake {
+    /// Episode time at the step's end \[s\].
+    pub t: f64,
+    /// The braking car's SUMO id.
+    pub follower: String,
+    /// Its deceleration over the step \[m/s²\].
+    pub brake_mps2: f64,
+    /// Its leader in SUMO after the step (`getLeader` within 200 m; "" for none): the ego
+    /// only when SUMO's car follows it, whatever its body covers.
+    pub sumo_leader: String,
+    /// The gap to that leader \[m\] (SUMO's, net of the follower's minGap; None for none).
+    pub sumo_leader_gap_m: Option<f64>,
+    /// How far the ego's body reached into the braking car's lane (the widest overlap over
+    /// the lanes the car was in) at the step's start \[m\].
+    pub ego_overlap_m: f64,
 }
 
 /// The ego in SUMO and in its plan, every step (for the placement check).
@@ -428,6 +451,63 @@ impl Episode {
     fn step(&mut self, when: &str) -> Result<(), SumoRunError> {
         let r = self.sumo.conn.step(0.0);
         self.traci(r, when)
+    }
+
+    /// A hard braking of `car` (SUMO's `seen`) the ego at `ego` led: SUMO's leader of it now.
+    fn hard_brake(
+        &mut self,
+        t: f64,
+        car: &Car,
+        seen: &Seen,
+        ego: &Rect,
+    ) -> Result<HardBrake, SumoRunError> {
+        let mut w = traci::Writer::new();
+        w.u8(traci::VAR_LEADER)
+            .string(&seen.sumo_id)
+            .typed_f64(200.0);
+        let cmd = traci::Command {
+            id: traci::CMD_GET_VEHICLE_VARIABLE,
+            content: w.buf,
+        };
+        let v = self.sumo.conn.get(&[cmd]);
+        let v = self.traci(v, "reading a braking car's leader")?;
+        let (leader, gap) = match v.first() {
+            Some(traci::Value::Compound(p)) if p.len() == 2 => {
+                let id = self.traci(p[0].as_str().map(str::to_owned), "reading a leader")?;
+                let gap = self.traci(p[1].as_f64(), "reading a leader's gap")?;
+                let gap = (!id.is_empty()).then_some(gap);
+                (id, gap)
+            }
+            other => {
+                return Err(SumoRunError::Invalid(format!(
+                    "SUMO answered getLeader of {} with {other:?}",
+                    seen.sumo_id
+                )))
+            }
+        };
+        // Over the lanes the car is in (its centre's, and any its body reaches into), as
+        // `sim::courtesy::ego_followers` looks for its leader.
+        let (lo, hi) = ego.y_extent();
+        let (clo, chi) = car.rect().y_extent();
+        let inside = |l: &Lane, a: f64, b: f64| {
+            b.min(l.center + 0.5 * l.width) - a.max(l.center - 0.5 * l.width)
+        };
+        let overlap = self
+            .road
+            .lanes
+            .iter()
+            .enumerate()
+            .filter(|(i, l)| *i == car.lane || inside(l, clo, chi) > 0.0)
+            .map(|(_, l)| inside(l, lo, hi))
+            .fold(0.0, f64::max);
+        Ok(HardBrake {
+            t: (t * 1e6).round() / 1e6,
+            follower: seen.sumo_id.clone(),
+            brake_mps2: -car.accel,
+            sumo_leader: leader,
+            sumo_leader_gap_m: gap,
+            ego_overlap_m: overlap.max(0.0),
+        })
     }
 
     fn ego_context(&mut self) -> Option<ContextResult> {
@@ -768,6 +848,9 @@ pub fn run_episode(
     // The cars whose leader was the ego at the previous step (SPEC §13, as in `sim`).
     let mut led: Vec<u64> = Vec::new();
     let mut led_at = 0.0;
+    let mut led_rect: Option<Rect> = None;
+    let mut hard_brakes = Vec::new();
+    let hard_mps2 = crate::sim::courtesy::FollowerBrakes::default().hard_mps2;
     let mut trace = Trace::new();
     let mut checks = Vec::new();
     let mut plans = Vec::new();
@@ -839,10 +922,18 @@ pub fn run_episode(
         // now: they count for the cars the ego led when it started.
         if i > 0 {
             metrics.followers(led_at, &led, &cars);
+            if let Some(prev) = &led_rect {
+                for (c, s) in cars.iter().zip(&others) {
+                    if led.contains(&c.id) && -c.accel > hard_mps2 {
+                        hard_brakes.push(ep.hard_brake(t, c, s, prev)?);
+                    }
+                }
+            }
         }
         led.clear();
         ego_followers(&ep.road, &cars, &ego_rect, &mut led);
         led_at = t;
+        led_rect = Some(ego_rect);
         let ended = ego_rect.cx >= end_x;
         // Plan (IA) before writing the ego's row, so the row carries this cycle's plan.
         let mut status = None;
@@ -1026,6 +1117,7 @@ pub fn run_episode(
         obstacle_circles: opts.planner.formulation.obstacle_circles,
         inserted_at_s: t0,
         sumo_version,
+        hard_brakes,
     };
     let _ = ep.sumo.close();
     Ok(SumoRun {
