@@ -15,8 +15,8 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
 /// Allocations per steady planning cycle as measured (see
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 48;
-const DENSE_MEASURED: usize = 124;
+const S1_MEASURED: usize = 32;
+const DENSE_MEASURED: usize = 107;
 
 struct Counting;
 
@@ -221,4 +221,41 @@ fn a_repeated_xt_search_allocates_only_its_profile() {
         });
         assert_eq!(n, 3, "lane {lane} from {s0}: {n} allocations");
     }
+}
+
+/// The planner rebuilds each cycle's NLP in the last one's allocations: the rebuilt problem is
+/// the one `IaProblem::new` builds, field for field and bit for bit, and rebuilding at a size
+/// it has held before allocates nothing.
+#[test]
+fn a_rebuilt_problem_is_the_new_one_and_allocates_nothing() {
+    let params = VehicleParams::default();
+    let fs = FormulationSettings::default();
+    let request_of = |seed: u64, cars: usize| {
+        let scene = dense_two_lane(seed, cars);
+        let lane = scene.road.nearest_lane(scene.ego[vehicle::Y]);
+        let (preds, v_pre) = cycle_inputs(&scene, &scene.ego, lane, &fs, &params);
+        (scene, lane, preds, v_pre)
+    };
+    let (sa, la, pa, va) = request_of(3, 20);
+    let (sb, lb, pb, vb) = request_of(5, 10);
+    let req = |s: &iaplan::scene::generate::DenseScene, l: usize, p, v| PlanRequest {
+        x0: s.ego,
+        a_prev: 0.3,
+        v_pre: v,
+        y_target: s.road.lanes[l].center,
+        road: s.road.edges(),
+        obstacles: p,
+    };
+    let (ra, rb) = (req(&sa, la, &pa, &va), req(&sb, lb, &pb, &vb));
+    let mut p = IaProblem::new(&params, &fs, &ra).unwrap();
+    p.rebuild(&params, &fs, &rb).unwrap();
+    let fresh = IaProblem::new(&params, &fs, &rb).unwrap();
+    assert_ne!(p.dims(), IaProblem::new(&params, &fs, &ra).unwrap().dims());
+    assert_eq!(format!("{p:?}"), format!("{fresh:?}"));
+    let n = allocations_during(|| p.rebuild(&params, &fs, &ra).unwrap());
+    assert_eq!(n, 0, "{n} allocations in a rebuild");
+    assert_eq!(
+        format!("{p:?}"),
+        format!("{:?}", IaProblem::new(&params, &fs, &ra).unwrap())
+    );
 }

@@ -379,11 +379,16 @@ impl Ipm {
 
         for it in 0..st.max_iter {
             // --- residuals at the current iterate -----------------------------------------
+            // H w, and the condensed Hessian's start H, row by row (the rows' part is added
+            // below): short copies the compiler keeps in registers instead of one long one.
             for k in 0..=n {
                 let hk = &qp.h[k * nz * nz..(k + 1) * nz * nz];
+                let htk = &mut self.htil[k * nz * nz..(k + 1) * nz * nz];
                 let wk = &self.w[k * nz..(k + 1) * nz];
                 for i in 0..nz {
-                    self.hw[k * nz + i] = dot(&hk[i * nz..(i + 1) * nz], wk);
+                    let row = &hk[i * nz..(i + 1) * nz];
+                    self.hw[k * nz + i] = dot(row, wk);
+                    htk[i * nz..(i + 1) * nz].copy_from_slice(row);
                 }
             }
             let mut res: f64 = 0.0;
@@ -393,7 +398,6 @@ impl Ipm {
             for (r, (a, b)) in self.gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {
                 *r = a + b;
             }
-            self.htil.copy_from_slice(qp.h);
             {
                 // Every per-row array sliced to the row count once, so that the loop indexes
                 // without bounds checks.

@@ -160,7 +160,18 @@ impl Workspace {
         self.yv.resize(nz, 0.0);
         self.bs.resize(nz, 0.0);
         self.ipm.resize(n, nx, nu);
-        self.dims = Some(d.clone());
+        // In the old dimensions' allocations: the row counts change from one receding-horizon
+        // problem to the next.
+        match &mut self.dims {
+            Some(old) => {
+                old.n = d.n;
+                old.nx = d.nx;
+                old.nu = d.nu;
+                old.nr.clone_from(&d.nr);
+                old.ng.clone_from(&d.ng);
+            }
+            None => self.dims = Some(d.clone()),
+        }
     }
 }
 

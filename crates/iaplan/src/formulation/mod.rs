@@ -391,6 +391,42 @@ impl IaProblem {
         settings: &FormulationSettings,
         req: &PlanRequest<'_>,
     ) -> Result<Self, FormulationError> {
+        let mut p = Self {
+            params: *params,
+            settings: settings.clone(),
+            dims: OcpDims {
+                n: settings.n,
+                nx: NX,
+                nu: NU,
+                nr: Vec::new(),
+                ng: Vec::new(),
+            },
+            x0: [0.0; NX],
+            disc: Vec::new(),
+            vx_low: Vec::new(),
+            v_pre: Vec::new(),
+            y_target: req.y_target,
+            road: req.road,
+            rows: Vec::new(),
+            row_off: Vec::new(),
+            ego_offsets: Vec::new(),
+            ego_radius: 0.0,
+            stats: FormulationStats::default(),
+        };
+        p.rebuild(params, settings, req)?;
+        Ok(p)
+    }
+
+    /// [`IaProblem::new`] in this problem's allocations: the next cycle's problem built where
+    /// the last one was, so that a steady planning cycle allocates nothing for it. The result
+    /// is the problem `new` builds, bit for bit. The input is validated first: on an error
+    /// the problem is left as it was.
+    pub fn rebuild(
+        &mut self,
+        params: &VehicleParams,
+        settings: &FormulationSettings,
+        req: &PlanRequest<'_>,
+    ) -> Result<(), FormulationError> {
         params.validate()?;
         settings.validate()?;
         validate_request(params, settings, req)?;
@@ -400,43 +436,44 @@ impl IaProblem {
         x0[..VNX].copy_from_slice(&req.x0);
         x0[A_PREV] = req.a_prev.clamp(params.a_min, params.a_max);
         // Lowest reachable speed at each step (the acceleration bound implies it).
-        let vx_low: Vec<f64> = (0..=n)
-            .map(|k| (req.x0[vehicle::VX] + params.a_min * dt * k as f64 - 1.0).max(params.vx_min))
-            .collect();
-        let disc = (0..n)
-            .map(|k| Discretisation::for_speed(params, vx_low[k + 1], dt))
-            .collect();
+        self.vx_low.clear();
+        self.vx_low.extend((0..=n).map(|k| {
+            (req.x0[vehicle::VX] + params.a_min * dt * k as f64 - 1.0).max(params.vx_min)
+        }));
+        self.disc.clear();
+        let vx_low = &self.vx_low;
+        self.disc
+            .extend((0..n).map(|k| Discretisation::for_speed(params, vx_low[k + 1], dt)));
         let (rect_offsets, count, ego_radius) =
             collision::covering_of(params.length, params.width, settings.ego_circles);
         // Rectangle centre relative to the CG: midway between the axles (equal overhangs).
         let centre = 0.5 * (params.l1 - params.l2);
-        let ego_offsets: Vec<f64> = rect_offsets[..count].iter().map(|o| o + centre).collect();
-        let mut p = Self {
-            params: *params,
-            settings: settings.clone(),
-            dims: OcpDims {
-                n,
-                nx: NX,
-                nu: NU,
-                nr: Vec::new(),
-                ng: Vec::new(),
-            },
-            x0,
-            disc,
-            vx_low,
-            v_pre: req.v_pre.to_vec(),
-            y_target: req.y_target,
-            road: req.road,
-            rows: Vec::new(),
-            row_off: Vec::new(),
-            ego_offsets,
-            ego_radius,
-            stats: FormulationStats::default(),
-        };
-        p.dims.nr = (0..=n).map(|k| cost::residual_count(k, n)).collect();
-        constraints::build_rows(&mut p, req);
-        p.dims.ng = (0..=n).map(|k| p.row_off[k + 1] - p.row_off[k]).collect();
-        Ok(p)
+        self.ego_offsets.clear();
+        self.ego_offsets
+            .extend(rect_offsets[..count].iter().map(|o| o + centre));
+        self.params = *params;
+        self.settings.clone_from(settings);
+        self.dims.n = n;
+        self.dims.nx = NX;
+        self.dims.nu = NU;
+        self.x0 = x0;
+        self.v_pre.clear();
+        self.v_pre.extend_from_slice(req.v_pre);
+        self.y_target = req.y_target;
+        self.road = req.road;
+        self.ego_radius = ego_radius;
+        self.stats = FormulationStats::default();
+        self.dims.nr.clear();
+        self.dims
+            .nr
+            .extend((0..=n).map(|k| cost::residual_count(k, n)));
+        constraints::build_rows(self, req);
+        self.dims.ng.clear();
+        let row_off = &self.row_off;
+        self.dims
+            .ng
+            .extend((0..=n).map(|k| row_off[k + 1] - row_off[k]));
+        Ok(())
     }
 
     /// Counts describing the problem (rows, obstacles kept after filtering).

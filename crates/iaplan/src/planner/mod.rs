@@ -562,6 +562,8 @@ struct PlanBuffers {
     xt_obstacles: Vec<ObstaclePrediction>,
     /// The lane choice's predictions ([`PlannerSettings::leaders_floor`]).
     lane_obstacles: Vec<ObstaclePrediction>,
+    /// The last cycle's NLP, rebuilt in place by the next ([`IaProblem::rebuild`]).
+    problem: Option<IaProblem>,
 }
 
 /// `dst` becomes a copy of `src`, in `dst`'s allocations.
@@ -657,6 +659,7 @@ impl Planner {
             capped,
             xt_obstacles,
             lane_obstacles,
+            problem: spare_problem,
         } = buffers;
         cap_uncertainty(
             sc.obstacles,
@@ -744,7 +747,8 @@ impl Planner {
         }
 
         let t1 = Instant::now();
-        let (problem, mut traj, warm) = match self.formulate(sc, &choice, xt_obstacles) {
+        let formulated = self.formulate(sc, &choice, xt_obstacles, spare_problem.take());
+        let (problem, mut traj, warm) = match formulated {
             Ok(f) => f,
             Err(e) => {
                 let reason = FallbackReason::Formulation(e);
@@ -766,6 +770,7 @@ impl Planner {
         let t2 = Instant::now();
         let report = self.solve(&problem, &mut traj, warm, deadline)?;
         timings.solve_ms = ms(t2);
+        *spare_problem = Some(problem);
         let stopped = passed().then_some(DeadlineStage::DuringSolve);
 
         let mut plan = self.check(sc, choice, &followers, traj, report, timings, start);
@@ -847,13 +852,15 @@ impl Planner {
         })
     }
 
-    /// The formulation: the NLP towards the chosen lane, and its start — the previous solution
-    /// shifted by the elapsed time (with the shift in steps), or a cold initial guess (`None`).
+    /// The formulation: the NLP towards the chosen lane (built in `spare`'s allocations when
+    /// given), and its start — the previous solution shifted by the elapsed time (with the
+    /// shift in steps), or a cold initial guess (`None`).
     fn formulate(
         &self,
         sc: &Scene<'_>,
         choice: &LaneStage,
         xt_obstacles: &[ObstaclePrediction],
+        spare: Option<IaProblem>,
     ) -> Result<(IaProblem, Trajectory, Option<f64>), FormulationError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let target_lane = choice.target_lane;
@@ -865,7 +872,13 @@ impl Planner {
             road: sc.road.edges(),
             obstacles: xt_obstacles,
         };
-        let problem = IaProblem::new(&self.params, &self.settings.formulation, &req)?;
+        let problem = match spare {
+            Some(mut p) => {
+                p.rebuild(&self.params, &self.settings.formulation, &req)?;
+                p
+            }
+            None => IaProblem::new(&self.params, &self.settings.formulation, &req)?,
+        };
         // A previous solution that ends in another lane than the target (the target has just
         // changed) is a poor start for a capped solve: it would keep the old manoeuvre for
         // several cycles. Start cold instead.
