@@ -91,6 +91,43 @@ pub struct SoakSettings {
     pub duration_s: f64,
     /// Worker threads (0: one per core).
     pub jobs: usize,
+    /// Only the scenes of `first..first + scenes` with every one of these faults on (preset
+    /// names, [`crate::sim::faults::PRESETS`]); empty: no condition.
+    pub with_faults: Vec<String>,
+    /// … and with none of these on.
+    pub without_faults: Vec<String>,
+}
+
+impl SoakSettings {
+    /// Whether scene `index` is run: its faults include every one of
+    /// [`Self::with_faults`] and none of [`Self::without_faults`].
+    pub fn selects(&self, index: u64) -> bool {
+        if self.with_faults.is_empty() && self.without_faults.is_empty() {
+            return true;
+        }
+        let on = fault_names(&soak_scene(self, index).faults);
+        self.with_faults.iter().all(|f| on.contains(&f.as_str()))
+            && !self.without_faults.iter().any(|f| on.contains(&f.as_str()))
+    }
+
+    /// Checks the fault filters: each a preset name.
+    pub fn validate(&self) -> Result<(), String> {
+        for (flag, list) in [
+            ("--with-faults", &self.with_faults),
+            ("--without-faults", &self.without_faults),
+        ] {
+            if let Some(bad) = list
+                .iter()
+                .find(|f| !crate::sim::faults::PRESETS.contains(&f.as_str()))
+            {
+                return Err(format!(
+                    "invalid {flag} entry {bad:?}: expected a comma-separated list of {}",
+                    crate::sim::faults::PRESETS.join(", ")
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for SoakSettings {
@@ -102,6 +139,8 @@ impl Default for SoakSettings {
             traffic: SoakTraffic::Both,
             duration_s: 15.0,
             jobs: 0,
+            with_faults: Vec::new(),
+            without_faults: Vec::new(),
         }
     }
 }
@@ -145,6 +184,14 @@ pub struct SoakReport {
     pub first: u64,
     /// The traffic models.
     pub traffic: &'static str,
+    /// Index after the last scene considered (scenes `first..end`).
+    pub end: u64,
+    /// The fault filters (`--with-faults`, `--without-faults`; empty: none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub with_faults: Vec<String>,
+    /// …
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub without_faults: Vec<String>,
     /// Scenes run.
     pub scenes: u64,
     /// … with the paper's traffic.
@@ -402,9 +449,12 @@ pub fn run_soak(
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     let done = AtomicUsize::new(0);
-    let total = settings.scenes as usize;
+    let chosen: Vec<u64> = (settings.first..settings.first + settings.scenes)
+        .filter(|&i| settings.selects(i))
+        .collect();
+    let total = chosen.len();
     let outcomes: Vec<SceneOutcome> = pool.install(|| {
-        (settings.first..settings.first + settings.scenes)
+        chosen
             .into_par_iter()
             .map(|i| {
                 let o = run_scene(settings, i);
@@ -423,6 +473,9 @@ pub fn report(settings: &SoakSettings, outcomes: &[SceneOutcome]) -> SoakReport 
         seed: settings.seed,
         first: settings.first,
         traffic: settings.traffic.name(),
+        end: settings.first + settings.scenes,
+        with_faults: settings.with_faults.clone(),
+        without_faults: settings.without_faults.clone(),
         scenes: outcomes.len() as u64,
         scenes_e2: 0,
         scenes_interactive: 0,
@@ -517,12 +570,19 @@ impl SoakReport {
     pub fn summary(&self, duration_s: f64) -> String {
         use std::fmt::Write as _;
         let mut s = String::new();
+        let mut filter = String::new();
+        if !self.with_faults.is_empty() {
+            let _ = write!(filter, ", with {}", self.with_faults.join(","));
+        }
+        if !self.without_faults.is_empty() {
+            let _ = write!(filter, ", without {}", self.without_faults.join(","));
+        }
         let _ = writeln!(
             s,
-            "soak (seed {}, scenes {}..{}, {:.0} s each): {} scenes ({} e2, {} interactive), {} planning cycles",
+            "soak (seed {}, scenes {}..{}{filter}, {:.0} s each): {} scenes ({} e2, {} interactive), {} planning cycles",
             self.seed,
             self.first,
-            self.first + self.scenes,
+            self.end,
             duration_s,
             self.scenes,
             self.scenes_e2,

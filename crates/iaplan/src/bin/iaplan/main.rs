@@ -90,7 +90,7 @@ enum Command {
     Fuzz(FuzzArgs),
     /// Many seeded dense short episodes with random faults, both traffic models, in parallel.
     #[command(
-        after_help = "Examples:\n  iaplan soak --scenes 1000\n  iaplan soak --scenes 10000 --jobs 2 --json > soak.json\n  iaplan soak --first 17 --scenes 1 --out out/soak-scene-17   # one scene alone, with its files\n\nPrints collisions at fault and not at fault, panics, errors, off-road time, fallbacks, the\nworst min gap and every failed scene with the command that reruns it alone. Scene i of a seed\nis always the same scene; with --out, --scenes 1 writes its trace.csv, summary.json and\nscenario.toml (with its [faults]: `iaplan sim out/.../scenario.toml` runs it again).\nExits non-zero on an at-fault collision, a panic or an error."
+        after_help = "Examples:\n  iaplan soak --scenes 1000\n  iaplan soak --scenes 10000 --jobs 2 --json > soak.json\n  iaplan soak --first 17 --scenes 1 --out out/soak-scene-17   # one scene alone, with its files\n  iaplan soak --scenes 1000 --with-faults brake --without-faults cut-in   # a subset\n\nPrints collisions at fault and not at fault, panics, errors, off-road time, fallbacks, the\nworst min gap and every failed scene with the command that reruns it alone. Scene i of a seed\nis always the same scene; with --out, --scenes 1 writes its trace.csv, summary.json and\nscenario.toml (with its [faults]: `iaplan sim out/.../scenario.toml` runs it again).\nExits non-zero on an at-fault collision, a panic or an error."
     )]
     Soak(SoakArgs),
 }
@@ -121,6 +121,13 @@ struct SoakArgs {
     /// Print the report as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Run only the scenes with every one of these faults on (comma-separated presets:
+    /// noise, dropout, phantom, latency, skip, cut-in, brake, low-mu).
+    #[arg(long, value_delimiter = ',')]
+    with_faults: Vec<String>,
+    /// Run only the scenes with none of these faults on.
+    #[arg(long, value_delimiter = ',')]
+    without_faults: Vec<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -984,7 +991,10 @@ fn cmd_soak(a: SoakArgs) -> Result<()> {
         traffic: SoakTraffic::parse(&a.traffic).map_err(anyhow::Error::msg)?,
         duration_s: a.duration,
         jobs: a.jobs,
+        with_faults: a.with_faults,
+        without_faults: a.without_faults,
     };
+    settings.validate().map_err(anyhow::Error::msg)?;
     let quiet = a.json;
     let progress = |done: usize, total: usize| {
         if !quiet {
