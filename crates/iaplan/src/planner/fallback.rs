@@ -37,6 +37,13 @@ pub struct FallbackSettings {
     /// the plan's state one step on keeps at least this gap to every car ahead \[m\].
     /// Default 1.
     pub stop_margin_m: f64,
+    /// The deceleration a car ahead may brake at, from now on, that the way out must also
+    /// survive (a positive magnitude \[m/s²\]; the car keeps to its predicted path but gets
+    /// no further than braking at this from its predicted speed takes it). Default 8, a
+    /// car's hard braking on a dry road. The predictions alone carry a leader on at its
+    /// speed: a plan 0.6 s behind it passes them, and the leader braking hard is then hit
+    /// at any deceleration the ego has.
+    pub lead_decel: f64,
 }
 
 impl FallbackSettings {
@@ -55,6 +62,7 @@ impl FallbackSettings {
             Allowed::Positive,
             &[
                 ("stop_margin_m", self.stop_margin_m),
+                ("lead_decel", self.lead_decel),
                 ("jerk", self.jerk),
                 ("lookahead_s", self.lookahead_s),
                 ("min_lookahead_m", self.min_lookahead_m),
@@ -73,6 +81,7 @@ impl Default for FallbackSettings {
             reuse_position_tol: 1.0,
             reuse_speed_tol: 1.0,
             stop_margin_m: 1.0,
+            lead_decel: 8.0,
         }
     }
 }
@@ -281,16 +290,126 @@ fn stop_steps(
     }
 }
 
+/// The pose of `o` at step `j` (steps of `dt`) had it started braking at `decel` at step 0:
+/// on its predicted path, but no further along it than braking from the speed of its first
+/// predicted interval takes it (the predicted pose itself when that is nearer). Allocates
+/// nothing.
+fn braked_pose(o: &ObstaclePrediction, j: usize, dt: f64, decel: f64) -> Option<[f64; 3]> {
+    let poses = &o.poses;
+    let last = *poses.get(j)?;
+    if j == 0 || !(decel > 0.0 && dt > 0.0) {
+        return Some(last);
+    }
+    let dist = |a: &[f64; 3], b: &[f64; 3]| (b[0] - a[0]).hypot(b[1] - a[1]);
+    let v0 = dist(&poses[0], &poses[1]) / dt;
+    let t = j as f64 * dt;
+    let reach = if t < v0 / decel {
+        v0 * t - 0.5 * decel * t * t
+    } else {
+        0.5 * v0 * v0 / decel
+    };
+    let mut s = 0.0;
+    for w in poses[..=j].windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let seg = dist(a, b);
+        if s + seg >= reach {
+            let f = if seg > 0.0 { (reach - s) / seg } else { 0.0 };
+            return Some([
+                a[0] + f * (b[0] - a[0]),
+                a[1] + f * (b[1] - a[1]),
+                a[2] + f * (b[2] - a[2]),
+            ]);
+        }
+        s += seg;
+    }
+    Some(last)
+}
+
+/// The smaller gap of the ego rectangle `ego` at step `j` to `o`, at its predicted pose and
+/// at its pose had it braked at `lead_decel` from step 0 ([`braked_pose`]); +∞ past the
+/// prediction.
+fn gap_to_braking(ego: &Rect, o: &ObstaclePrediction, j: usize, dt: f64, lead_decel: f64) -> f64 {
+    let rect = |[cx, cy, heading]: [f64; 3]| Rect {
+        cx,
+        cy,
+        heading,
+        length: o.length,
+        width: o.width,
+    };
+    match (o.poses.get(j), braked_pose(o, j, dt, lead_decel)) {
+        (Some(&pose), Some(braked)) => ego.gap(&rect(pose)).min(ego.gap(&rect(braked))),
+        _ => f64::INFINITY,
+    }
+}
+
+/// Whether obstacle `o` is ahead of the ego state `x` at its step `j` pose: its centre ahead of
+/// the ego's centre along the ego's heading.
+fn is_ahead(x: &State, o: &ObstaclePrediction, j: usize) -> bool {
+    let (sn, cs) = x[vehicle::THETA].sin_cos();
+    o.poses
+        .get(j)
+        .is_some_and(|&[ox, oy, _]| (ox - x[vehicle::X]) * cs + (oy - x[vehicle::Y]) * sn > 0.0)
+}
+
+/// How the stop `states` (at steps of `dt` from the predictions' start) fares against the
+/// cars: the first step (of `1..states.len()`, else `states.len()`) at which it touches a car
+/// where `predictions` have it, or comes within `margin` of one that is ahead of its first
+/// state where `obstacles` have it or had it braked at `lead_decel` from now
+/// ([`gap_to_braking`]); and its smallest gap to those cars ahead at that step (at its last
+/// step when it never falls short; +∞ without any car ahead). A stop that falls short later,
+/// or as late with a larger gap to the cars ahead there, is the better one: the gap of an
+/// overlap is bounded by the cars' widths (the smallest gap over a whole stop that runs into
+/// a car is about the same at 4 m/s² and 6), and the smallest gap to any car is often one
+/// alongside in the next lane, the same for every stop.
+fn stop_outcome(
+    p: &VehicleParams,
+    states: &[State],
+    predictions: &[ObstaclePrediction],
+    obstacles: &[ObstaclePrediction],
+    dt: f64,
+    lead_decel: f64,
+    margin: f64,
+) -> (usize, f64) {
+    let Some(x0) = states.first() else {
+        return (0, f64::INFINITY);
+    };
+    let mut gap_there = f64::INFINITY;
+    for (k, x) in states.iter().enumerate().skip(1) {
+        let ego = Rect::ego(p, x);
+        let hits = predictions.iter().any(|o| {
+            o.poses.get(k).is_some_and(|&[cx, cy, heading]| {
+                ego.overlaps(&Rect {
+                    cx,
+                    cy,
+                    heading,
+                    length: o.length,
+                    width: o.width,
+                })
+            })
+        });
+        gap_there = obstacles
+            .iter()
+            .filter(|o| is_ahead(x0, o, 0))
+            .map(|o| gap_to_braking(&ego, o, k, dt, lead_decel))
+            .fold(f64::INFINITY, f64::min);
+        if hits || gap_there < margin {
+            return (k, gap_there);
+        }
+    }
+    (states.len(), gap_there)
+}
+
 /// Whether the plan `states`/`inputs` (on the grid `dt`, made for `obstacles`' predictions)
 /// leaves a way out: the emergency stop at `a_brake_max` that starts from the plan's state
 /// one step on (after its first input) and steers to one of `lanes_y` keeps at least
 /// [`FallbackSettings::stop_margin_m`] to every obstacle ahead of the ego, over the rest of
-/// the horizon. A plan that is collision-free over its horizon may still end too fast and too
-/// close to a car that the predictions have stopping: the next cycles could then no longer
-/// stop short. Only the obstacles ahead of the ego where the stop starts count (centre ahead
-/// of the ego's centre along its heading): one that comes from behind or beside into the
-/// stopping ego is not the ego's doing, and whether it brakes is not modelled. Allocates
-/// nothing.
+/// the horizon, both where it is predicted and where it would be had it started braking at
+/// [`FallbackSettings::lead_decel`] now. A plan that is collision-free over its horizon may
+/// still end too fast and too close to a car that the predictions have stopping, or follow a
+/// car too closely to stop when it brakes: the next cycles could then no longer stop short.
+/// Only the obstacles ahead of the ego where the stop starts count (centre ahead of the ego's
+/// centre along its heading): one that comes from behind or beside into the stopping ego is
+/// not the ego's doing, and whether it brakes is not modelled. Allocates nothing.
 pub fn safe_stop_after(
     p: &VehicleParams,
     fs: &FallbackSettings,
@@ -312,26 +431,11 @@ pub fn safe_stop_after(
     let a1 = inputs[0][vehicle::ACCEL];
     lanes_y.iter().any(|&lane_y| {
         let mut clear = true;
-        let (sn, cs) = x1[vehicle::THETA].sin_cos();
-        let ahead = |o: &ObstaclePrediction| {
-            o.poses.get(1).is_some_and(|&[ox, oy, _]| {
-                (ox - x1[vehicle::X]) * cs + (oy - x1[vehicle::Y]) * sn > 0.0
-            })
-        };
         stop_steps(p, &x1, a1, lane_y, n - 1, dt, &hard, |k, _, x| {
             let ego = Rect::ego(p, x);
-            clear = obstacles.iter().all(|o| match o.poses.get(k + 2) {
-                Some(&[ox, oy, oh]) => {
-                    !ahead(o)
-                        || ego.gap(&Rect {
-                            cx: ox,
-                            cy: oy,
-                            heading: oh,
-                            length: o.length,
-                            width: o.width,
-                        }) >= fs.stop_margin_m
-                }
-                None => true,
+            clear = obstacles.iter().all(|o| {
+                !is_ahead(&x1, o, 1)
+                    || gap_to_braking(&ego, o, k + 2, dt, fs.lead_decel) >= fs.stop_margin_m
             });
             clear
         });
@@ -521,11 +625,36 @@ pub(crate) fn choose_fallback(
                 (xs, us, c, preds)
             };
             let firm = stop(fs.decel);
-            // The firm stop would hit something: brake at the car's limit instead, if that
-            // keeps a larger gap (a stopped car ahead needed 6 m/s² where 4 ran into it).
-            let (xs, us, c, preds) = if !firm.2.collision_free() && fs.decel < p.a_brake_max {
+            // How long each stop stays clear of the cars, where they are predicted and, for
+            // the ones ahead, had they braked at `lead_decel` from now: the predictions carry
+            // a braking leader on at about its speed, so against them alone the firm stop
+            // looks clear of a car that is stopping in front of it.
+            let outcome = |s: &(Vec<State>, Vec<Input>, PlanCheck, Vec<ObstaclePrediction>)| {
+                stop_outcome(
+                    p,
+                    &s.0,
+                    &s.3,
+                    sc.obstacles,
+                    dt,
+                    fs.lead_decel,
+                    fs.stop_margin_m,
+                )
+            };
+            let firm_outcome = outcome(&firm);
+            // The firm stop would hit something, or come within the margin of a car ahead
+            // that brakes hard: brake at the car's limit instead, if that stays clear for
+            // longer, or as long with a larger gap to the cars ahead (a stopped car ahead
+            // needed 6 m/s² where 4 ran into it).
+            let short = !firm.2.collision_free() || firm_outcome.0 < firm.0.len();
+            let (xs, us, c, preds) = if short && fs.decel < p.a_brake_max {
                 let hard = stop(p.a_brake_max);
-                if hard.2.min_gap > firm.2.min_gap {
+                let (hard_first, hard_gap) = outcome(&hard);
+                let (firm_first, firm_gap) = firm_outcome;
+                let better = hard_first > firm_first
+                    || (hard_first == firm_first
+                        && (hard_gap > firm_gap
+                            || (hard_gap == firm_gap && hard.2.min_gap > firm.2.min_gap)));
+                if better {
                     hard
                 } else {
                     firm
@@ -650,6 +779,67 @@ mod tests {
     }
 
     #[test]
+    fn the_emergency_stop_brakes_at_the_limit_for_a_car_ahead_that_may_brake_hard() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.5);
+        let moving = |x0: f64, y: f64, speed: f64| ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: (0..=n)
+                .map(|k| [x0 + speed * k as f64 * dt, y, 0.0])
+                .collect(),
+            cov: vec![[0.0; 3]; n + 1],
+        };
+        // A car that has just cut in 7 m ahead at 22 m/s, predicted to drive on, and one
+        // alongside in the next lane at the ego's 25 m/s (the smallest gap of either stop:
+        // about 2 m across, the same for both).
+        let obstacles = [moving(12.0, 2.0, 22.0), moving(0.0, 6.0, 25.0)];
+        let sc = Scene {
+            t: 0.0,
+            road: &road,
+            ego: ego(2.0, 25.0),
+            a_prev: 0.0,
+            obstacles: &obstacles,
+            desired_speed: 25.0,
+            route_lane: None,
+        };
+        let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        let firm = emergency_stop(&p, &sc.ego, 0.0, 2.0, n, dt, &fs);
+        let firm_check = check_plan(&p, &firm.0, &firm.1, &obstacles, road.edges(), 4);
+        assert!(
+            firm_check.collision_free(),
+            "against the predictions alone the firm stop is clear: {firm_check:?}"
+        );
+        let c = choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0);
+        assert_eq!(c.kind, FallbackKind::EmergencyStop);
+        let hardest = c
+            .inputs
+            .iter()
+            .map(|u| u[vehicle::ACCEL])
+            .fold(0.0, f64::min);
+        assert!(
+            (hardest + p.a_brake_max).abs() < 1e-9,
+            "a car 7 m ahead may brake at 8 m/s²: the stop brakes at a_brake_max, not {hardest}"
+        );
+        // Without a car ahead the firm stop is kept.
+        let alone = [moving(0.0, 6.0, 25.0)];
+        let sc = Scene {
+            obstacles: &alone,
+            ..sc
+        };
+        let c = choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0);
+        let hardest = c
+            .inputs
+            .iter()
+            .map(|u| u[vehicle::ACCEL])
+            .fold(0.0, f64::min);
+        assert!((hardest + fs.decel).abs() < 1e-9, "{hardest}");
+    }
+
+    #[test]
     fn a_plan_leaves_a_way_out_only_when_braking_from_its_next_step_stops_short() {
         let p = VehicleParams::default();
         let fs = FallbackSettings::default();
@@ -677,9 +867,27 @@ mod tests {
         // about 70 m from here: a stopped car 120 m ahead leaves room, one 60 m ahead none.
         assert!(way_out(&[car(120.0, 0.0)]));
         assert!(!way_out(&[car(60.0, 0.0)]));
-        // A car ahead at the ego's speed, and a faster one from behind, leave it.
-        assert!(way_out(&[car(30.0, v)]));
+        // A faster car from behind leaves it, and so does one ahead at the ego's speed that
+        // could brake at 8 m/s² now: 45 m ahead (1.6 s) the ego, braking at 6 from 0.5 s on,
+        // stops behind where it stops (from 25 m/s the ego needs about 69 m, the car 39 m).
         assert!(way_out(&[car(-20.0, 35.0)]));
+        assert!(way_out(&[car(45.0, v)]));
+        // 30 m ahead (1 s) it does not, though the predictions have the car drive on at the
+        // ego's speed: it is the way out only when the car ahead does not brake.
+        assert!(!way_out(&[car(30.0, v)]));
+        let trusting = FallbackSettings {
+            lead_decel: 1e-6,
+            ..fs
+        };
+        assert!(safe_stop_after(
+            &p,
+            &trusting,
+            &cruise,
+            &inputs,
+            &[car(30.0, v)],
+            &[2.0],
+            dt
+        ));
     }
 
     #[test]
