@@ -151,6 +151,13 @@ fn bad_soak_and_fault_arguments_are_named() {
     let o = iaplan(&["soak", "--duration", "0", "--scenes", "1"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--duration = 0"));
+    let o = iaplan(&["soak", "--scenes", "1", "--with-faults", "brake,rain"]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("--with-faults") && e.contains("\"rain\"") && e.contains("low-mu"),
+        "{e}"
+    );
     let o = iaplan(&["sim", "--builtin", "s1", "--faults", "noise,rain", "--json"]);
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
@@ -191,5 +198,49 @@ fn sim_faults_presets_are_in_the_summary_and_the_written_scenario() {
     assert!(
         json(&plain).get("faults").is_none(),
         "absent without faults"
+    );
+}
+
+#[test]
+fn the_fault_filters_run_only_the_scenes_with_and_without_the_given_faults() {
+    // Scenes 0..30 (1 s each): the ones with a braking leader and no cut-in, then the rest.
+    let run = |filter: &[&str]| {
+        let mut args = vec![
+            "soak",
+            "--scenes",
+            "30",
+            "--duration",
+            "1",
+            "--jobs",
+            "2",
+            "--json",
+        ];
+        args.extend_from_slice(filter);
+        json(&iaplan(&args))
+    };
+    let count = |r: &serde_json::Value, fault: &str| {
+        r["fault_scenes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e[0] == fault)
+            .unwrap()[1]
+            .as_u64()
+            .unwrap()
+    };
+    let all = run(&[]);
+    let only = run(&["--with-faults", "brake", "--without-faults", "cut-in"]);
+    let scenes = only["scenes"].as_u64().unwrap();
+    assert!(scenes > 0 && scenes < 30, "{only}");
+    assert_eq!(count(&only, "brake"), scenes, "every scene has the brake");
+    assert_eq!(count(&only, "cut-in"), 0, "none has the cut-in");
+    assert_eq!(only["with_faults"], serde_json::json!(["brake"]));
+    assert_eq!(only["end"], 30);
+    let rest = run(&["--without-faults", "brake"]);
+    assert_eq!(count(&rest, "brake"), 0);
+    assert_eq!(
+        rest["scenes"].as_u64().unwrap() + count(&all, "brake"),
+        30,
+        "the scenes without the brake and the ones with it are all 30"
     );
 }
