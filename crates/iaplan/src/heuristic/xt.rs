@@ -627,23 +627,27 @@ impl Occupancy {
         self.depth(&self.init, s, v)
     }
 
-    /// Penetration at tail check `q` (from 0).
-    fn tail_depth(&self, q: usize, s: f64, v: f64) -> f64 {
-        self.depth(&self.tail[self.tail_start[q]..self.tail_start[q + 1]], s, v)
-    }
-
-    /// Comfort-band depth cost `d²/w` at tail check `q` (see [`XtParams::comfort_headway`]).
-    fn tail_comfort(&self, q: usize, s: f64, v: f64) -> f64 {
+    /// Penetration and comfort-band depth cost `d²/w` (see [`XtParams::comfort_headway`])
+    /// at tail check `q` (from 0), in one pass over its intervals.
+    #[inline]
+    fn tail_terms(&self, q: usize, s: f64, v: f64) -> (f64, f64) {
         let w = ((self.comfort_headway - self.headway) * v).max(1.0);
-        let mut c = 0.0;
+        let (lo_h, lo_c) = (self.headway * v, self.comfort_headway * v);
+        let (mut d, mut c) = (0.0, 0.0);
         for e in &self.tail[self.tail_start[q]..self.tail_start[q + 1]] {
-            let lo_c = e[0] - self.comfort_headway * v;
-            if s > lo_c && s < e[1] {
-                let d = (s - lo_c).min(w);
-                c += d * d / w;
+            if s < e[1] {
+                let lo = e[0] - lo_h;
+                if s > lo {
+                    d += (s - lo).min(e[1] - s);
+                }
+                let lo_c = e[0] - lo_c;
+                if s > lo_c {
+                    let x = (s - lo_c).min(w);
+                    c += x * x / w;
+                }
             }
         }
-        c
+        (d, c)
     }
 
     /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
@@ -823,19 +827,32 @@ struct Node {
     parent: u32,
 }
 
-#[derive(Debug, Clone, Copy)]
+/// An open-list entry: the node `idx` under its `f` as an ordered integer ([`order_key`]).
+/// Node indices are handed out in push order, so they double as the insertion number that
+/// breaks ties.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Open {
-    f: f64,
-    seq: u32,
+    key: u64,
     idx: u32,
 }
 
-impl PartialEq for Open {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
+impl Open {
+    fn new(f: f64, idx: u32) -> Self {
+        Self {
+            key: order_key(f),
+            idx,
+        }
     }
 }
-impl Eq for Open {}
+
+/// `f` as an integer with the order of [`f64::total_cmp`] (the same bit transform, made
+/// unsigned), so that the heap compares integers.
+#[inline]
+fn order_key(f: f64) -> u64 {
+    let b = f.to_bits() as i64;
+    ((b ^ (((b >> 63) as u64) >> 1) as i64) as u64) ^ (1 << 63)
+}
+
 impl PartialOrd for Open {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
@@ -844,7 +861,7 @@ impl PartialOrd for Open {
 impl Ord for Open {
     /// Reversed so the max-heap pops the smallest `f`, then the earliest insertion.
     fn cmp(&self, o: &Self) -> Ordering {
-        o.f.total_cmp(&self.f).then(o.seq.cmp(&self.seq))
+        o.key.cmp(&self.key).then(o.idx.cmp(&self.idx))
     }
 }
 
@@ -1119,8 +1136,9 @@ impl Search<'_> {
         let (mut pen, mut soft) = (0.0, 0.0);
         for i in 1..=p.tail_checks {
             let tau = p.tail_time * i as f64 / p.tail_checks as f64;
-            pen += self.occ.tail_depth(i - 1, s + v * tau, v);
-            soft += self.occ.tail_comfort(i - 1, s + v * tau, v);
+            let (d, c) = self.occ.tail_terms(i - 1, s + v * tau, v);
+            pen += d;
+            soft += c;
         }
         // The comfort band costs the same per second in the tail as inside the horizon.
         let per_second = (p.tail_time / p.tail_checks as f64) / (self.dt / p.substeps as f64);
@@ -1199,12 +1217,7 @@ pub fn search_lane(
     let mut heap = std::mem::take(&mut ws.heap);
     heap.clear();
     heap.reserve(1024);
-    let mut seq = 0u32;
-    heap.push(Open {
-        f: root.f,
-        seq,
-        idx: 0,
-    });
+    heap.push(Open::new(root.f, 0));
     let mut expansions = 0usize;
     let mut leaf = None;
     let mut deepest = 0u32;
@@ -1265,8 +1278,7 @@ pub fn search_lane(
                 parent: o.idx,
             });
             cells.set(key, idx);
-            seq += 1;
-            heap.push(Open { f, seq, idx });
+            heap.push(Open::new(f, idx));
         }
     }
 
@@ -1339,4 +1351,44 @@ pub fn search_lane(
         expansions,
         truncated,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn open_list_order_is_total_cmp_then_insertion() {
+        let fs = [
+            f64::NEG_INFINITY,
+            -3.2e6,
+            -1.0,
+            -f64::MIN_POSITIVE,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            0.5,
+            1.0,
+            3.2e6,
+            f64::INFINITY,
+        ];
+        for (i, &a) in fs.iter().enumerate() {
+            for (j, &b) in fs.iter().enumerate() {
+                assert_eq!(
+                    order_key(a).cmp(&order_key(b)),
+                    a.total_cmp(&b),
+                    "{a} vs {b}"
+                );
+                // Reversed: the max-heap pops the smaller f, then the smaller index.
+                let (x, y) = (Open::new(a, i as u32), Open::new(b, j as u32));
+                assert_eq!(x.cmp(&y), b.total_cmp(&a).then(j.cmp(&i)));
+            }
+        }
+        let mut heap = BinaryHeap::new();
+        for (idx, f) in [2.0, 1.0, 2.0, -0.0, 0.0, 1.0].into_iter().enumerate() {
+            heap.push(Open::new(f, idx as u32));
+        }
+        let popped: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|o| o.idx)).collect();
+        assert_eq!(popped, [3, 4, 1, 5, 0, 2]);
+    }
 }
