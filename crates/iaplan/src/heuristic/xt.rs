@@ -650,6 +650,64 @@ impl Occupancy {
         (d, c)
     }
 
+    /// The sums of [`Self::step_depth`] over `m ≤ M` checks per step, span by span: the
+    /// candidate spans `cand`, or all of `spans` if `nc` is `usize::MAX`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn span_sums<const M: usize>(
+        &self,
+        m: usize,
+        s: f64,
+        v: f64,
+        a: f64,
+        spans: std::ops::Range<usize>,
+        cand: &[u32],
+        nc: usize,
+    ) -> (f64, f64) {
+        let band = self.comfort_headway - self.headway;
+        let (mut pen, mut soft) = (0.0, 0.0);
+        // Span by span over the checks, each check's sums kept apart: every check's
+        // depth adds its spans' terms in span order from zero, as the loop below, and
+        // the checks add up in check order, so the result is the same bit for bit.
+        // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
+        let (mut sj, mut lo_h, mut lo_c, mut w) = ([0.0; M], [0.0; M], [0.0; M], [1.0; M]);
+        for (q, &tau) in self.taus.iter().enumerate().take(m) {
+            sj[q] = s + v * tau + 0.5 * a * tau * tau;
+            let vj = v + a * tau;
+            w[q] = fmax(band * vj, 1.0);
+            lo_h[q] = self.headway * vj;
+            lo_c[q] = self.comfort_headway * vj;
+        }
+        let (mut dq, mut cq) = ([0.0; M], [0.0; M]);
+        let mut add = |i: usize| {
+            let es = &self.edges[i * m..(i + 1) * m];
+            for q in 0..m {
+                let e = es[q];
+                let (sq, up) = (sj[q], e[1]);
+                let lo = e[0] - lo_h[q];
+                dq[q] += if sq > lo && sq < up {
+                    fmin(sq - lo, up - sq)
+                } else {
+                    0.0
+                };
+                let lc = e[0] - lo_c[q];
+                let wq = w[q];
+                let d = fmin(sq - lc, wq);
+                cq[q] += if sq > lc && sq < up { d * d / wq } else { 0.0 };
+            }
+        };
+        if nc == usize::MAX {
+            spans.for_each(&mut add);
+        } else {
+            cand.iter().for_each(|&i| add(i as usize));
+        }
+        for q in 0..m {
+            pen += dq[q];
+            soft += cq[q];
+        }
+        (pen, soft)
+    }
+
     /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
     /// acceleration `a`, which ends at `(s1, v1)`.
     ///
@@ -736,52 +794,20 @@ impl Occupancy {
             }
             return (pen, soft);
         }
+        // The default 10 checks get their own copy with fixed-size arrays (unrolled loops).
+        if m == 10 {
+            return self.span_sums::<10>(10, s, v, a, first..last, &cand[..nc.min(MAX_CAND)], nc);
+        }
         if m <= MAX_CHECKS {
-            // Span by span over the checks, each check's sums kept apart: every check's
-            // depth adds its spans' terms in span order from zero, as the loop below, and
-            // the checks add up in check order, so the result is the same bit for bit.
-            // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
-            let (mut sj, mut lo_h, mut lo_c, mut w) = (
-                [0.0; MAX_CHECKS],
-                [0.0; MAX_CHECKS],
-                [0.0; MAX_CHECKS],
-                [1.0; MAX_CHECKS],
+            return self.span_sums::<MAX_CHECKS>(
+                m,
+                s,
+                v,
+                a,
+                first..last,
+                &cand[..nc.min(MAX_CAND)],
+                nc,
             );
-            for (q, &tau) in self.taus.iter().enumerate().take(m) {
-                sj[q] = s + v * tau + 0.5 * a * tau * tau;
-                let vj = v + a * tau;
-                w[q] = fmax(band * vj, 1.0);
-                lo_h[q] = self.headway * vj;
-                lo_c[q] = self.comfort_headway * vj;
-            }
-            let (mut dq, mut cq) = ([0.0; MAX_CHECKS], [0.0; MAX_CHECKS]);
-            let mut add = |i: usize| {
-                let es = &self.edges[i * m..(i + 1) * m];
-                for q in 0..m {
-                    let e = es[q];
-                    let (sq, up) = (sj[q], e[1]);
-                    let lo = e[0] - lo_h[q];
-                    dq[q] += if sq > lo && sq < up {
-                        fmin(sq - lo, up - sq)
-                    } else {
-                        0.0
-                    };
-                    let lc = e[0] - lo_c[q];
-                    let wq = w[q];
-                    let d = fmin(sq - lc, wq);
-                    cq[q] += if sq > lc && sq < up { d * d / wq } else { 0.0 };
-                }
-            };
-            if nc == usize::MAX {
-                (first..last).for_each(&mut add);
-            } else {
-                cand[..nc].iter().for_each(|&i| add(i as usize));
-            }
-            for q in 0..m {
-                pen += dq[q];
-                soft += cq[q];
-            }
-            return (pen, soft);
         }
         // `taus` holds `Δt·j/m` for the search's Δt, the `dt` passed here.
         for (j, &tau) in (1..=m).zip(&self.taus) {
@@ -1390,5 +1416,50 @@ mod tests {
         }
         let popped: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|o| o.idx)).collect();
         assert_eq!(popped, [3, 4, 1, 5, 0, 2]);
+    }
+
+    #[test]
+    fn fixed_size_span_sums_match_the_general_ones_bit_for_bit() {
+        let (n, dt) = (20, 0.5);
+        let obstacles: Vec<ObstaclePrediction> = (0..12)
+            .map(|i| {
+                let (x, v) = (-60.0 + 17.0 * i as f64, 18.0 + (i % 5) as f64 * 3.0);
+                ObstaclePrediction {
+                    id: i,
+                    length: 4.8,
+                    width: 1.9,
+                    poses: (0..=n)
+                        .map(|k| [x + v * k as f64 * dt, 0.3 * (i % 3) as f64, 0.0])
+                        .collect(),
+                    cov: (0..=n)
+                        .map(|k| [0.02 * (k as f64 * dt).powi(2), 0.0, 0.01])
+                        .collect(),
+                }
+            })
+            .collect();
+        let p = XtParams::default();
+        let mut ws = Workspace::default();
+        let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
+        assert_eq!(occ.m, 10);
+        let mut st = 0x5EEDu64;
+        let mut next = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut touched = 0;
+        for _ in 0..2000 {
+            let k = (next() * n as f64) as usize % n;
+            let (s, v, a) = (-40.0 + 400.0 * next(), 35.0 * next(), -2.0 + 4.0 * next());
+            let spans = occ.step[k]..occ.step[k + 1];
+            let fixed = occ.span_sums::<10>(10, s, v, a, spans.clone(), &[], usize::MAX);
+            let general = occ.span_sums::<MAX_CHECKS>(10, s, v, a, spans, &[], usize::MAX);
+            assert_eq!(fixed.0.to_bits(), general.0.to_bits());
+            assert_eq!(fixed.1.to_bits(), general.1.to_bits());
+            touched += usize::from(fixed.0 > 0.0 && fixed.1 > 0.0);
+        }
+        // The comparison says something only if many motions enter the intervals.
+        assert!(touched > 200, "{touched}");
     }
 }
