@@ -627,23 +627,85 @@ impl Occupancy {
         self.depth(&self.init, s, v)
     }
 
-    /// Penetration at tail check `q` (from 0).
-    fn tail_depth(&self, q: usize, s: f64, v: f64) -> f64 {
-        self.depth(&self.tail[self.tail_start[q]..self.tail_start[q + 1]], s, v)
-    }
-
-    /// Comfort-band depth cost `d²/w` at tail check `q` (see [`XtParams::comfort_headway`]).
-    fn tail_comfort(&self, q: usize, s: f64, v: f64) -> f64 {
+    /// Penetration and comfort-band depth cost `d²/w` (see [`XtParams::comfort_headway`])
+    /// at tail check `q` (from 0), in one pass over its intervals.
+    #[inline]
+    fn tail_terms(&self, q: usize, s: f64, v: f64) -> (f64, f64) {
         let w = ((self.comfort_headway - self.headway) * v).max(1.0);
-        let mut c = 0.0;
+        let (lo_h, lo_c) = (self.headway * v, self.comfort_headway * v);
+        let (mut d, mut c) = (0.0, 0.0);
         for e in &self.tail[self.tail_start[q]..self.tail_start[q + 1]] {
-            let lo_c = e[0] - self.comfort_headway * v;
-            if s > lo_c && s < e[1] {
-                let d = (s - lo_c).min(w);
-                c += d * d / w;
+            if s < e[1] {
+                let lo = e[0] - lo_h;
+                if s > lo {
+                    d += (s - lo).min(e[1] - s);
+                }
+                let lo_c = e[0] - lo_c;
+                if s > lo_c {
+                    let x = (s - lo_c).min(w);
+                    c += x * x / w;
+                }
             }
         }
-        c
+        (d, c)
+    }
+
+    /// The sums of [`Self::step_depth`] over `m ≤ M` checks per step, span by span: the
+    /// candidate spans `cand`, or all of `spans` if `nc` is `usize::MAX`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn span_sums<const M: usize>(
+        &self,
+        m: usize,
+        s: f64,
+        v: f64,
+        a: f64,
+        spans: std::ops::Range<usize>,
+        cand: &[u32],
+        nc: usize,
+    ) -> (f64, f64) {
+        let band = self.comfort_headway - self.headway;
+        let (mut pen, mut soft) = (0.0, 0.0);
+        // Span by span over the checks, each check's sums kept apart: every check's
+        // depth adds its spans' terms in span order from zero, as the loop below, and
+        // the checks add up in check order, so the result is the same bit for bit.
+        // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
+        let (mut sj, mut lo_h, mut lo_c, mut w) = ([0.0; M], [0.0; M], [0.0; M], [1.0; M]);
+        for (q, &tau) in self.taus.iter().enumerate().take(m) {
+            sj[q] = s + v * tau + 0.5 * a * tau * tau;
+            let vj = v + a * tau;
+            w[q] = fmax(band * vj, 1.0);
+            lo_h[q] = self.headway * vj;
+            lo_c[q] = self.comfort_headway * vj;
+        }
+        let (mut dq, mut cq) = ([0.0; M], [0.0; M]);
+        let mut add = |i: usize| {
+            let es = &self.edges[i * m..(i + 1) * m];
+            for q in 0..m {
+                let e = es[q];
+                let (sq, up) = (sj[q], e[1]);
+                let lo = e[0] - lo_h[q];
+                dq[q] += if sq > lo && sq < up {
+                    fmin(sq - lo, up - sq)
+                } else {
+                    0.0
+                };
+                let lc = e[0] - lo_c[q];
+                let wq = w[q];
+                let d = fmin(sq - lc, wq);
+                cq[q] += if sq > lc && sq < up { d * d / wq } else { 0.0 };
+            }
+        };
+        if nc == usize::MAX {
+            spans.for_each(&mut add);
+        } else {
+            cand.iter().for_each(|&i| add(i as usize));
+        }
+        for q in 0..m {
+            pen += dq[q];
+            soft += cq[q];
+        }
+        (pen, soft)
     }
 
     /// Summed penetration over the checks of step `k` of the motion from `(s, v)` with
@@ -732,52 +794,20 @@ impl Occupancy {
             }
             return (pen, soft);
         }
+        // The default 10 checks get their own copy with fixed-size arrays (unrolled loops).
+        if m == 10 {
+            return self.span_sums::<10>(10, s, v, a, first..last, &cand[..nc.min(MAX_CAND)], nc);
+        }
         if m <= MAX_CHECKS {
-            // Span by span over the checks, each check's sums kept apart: every check's
-            // depth adds its spans' terms in span order from zero, as the loop below, and
-            // the checks add up in check order, so the result is the same bit for bit.
-            // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
-            let (mut sj, mut lo_h, mut lo_c, mut w) = (
-                [0.0; MAX_CHECKS],
-                [0.0; MAX_CHECKS],
-                [0.0; MAX_CHECKS],
-                [1.0; MAX_CHECKS],
+            return self.span_sums::<MAX_CHECKS>(
+                m,
+                s,
+                v,
+                a,
+                first..last,
+                &cand[..nc.min(MAX_CAND)],
+                nc,
             );
-            for (q, &tau) in self.taus.iter().enumerate().take(m) {
-                sj[q] = s + v * tau + 0.5 * a * tau * tau;
-                let vj = v + a * tau;
-                w[q] = fmax(band * vj, 1.0);
-                lo_h[q] = self.headway * vj;
-                lo_c[q] = self.comfort_headway * vj;
-            }
-            let (mut dq, mut cq) = ([0.0; MAX_CHECKS], [0.0; MAX_CHECKS]);
-            let mut add = |i: usize| {
-                let es = &self.edges[i * m..(i + 1) * m];
-                for q in 0..m {
-                    let e = es[q];
-                    let (sq, up) = (sj[q], e[1]);
-                    let lo = e[0] - lo_h[q];
-                    dq[q] += if sq > lo && sq < up {
-                        fmin(sq - lo, up - sq)
-                    } else {
-                        0.0
-                    };
-                    let lc = e[0] - lo_c[q];
-                    let wq = w[q];
-                    let d = fmin(sq - lc, wq);
-                    cq[q] += if sq > lc && sq < up { d * d / wq } else { 0.0 };
-                }
-            };
-            if nc == usize::MAX {
-                (first..last).for_each(&mut add);
-            } else {
-                cand[..nc].iter().for_each(|&i| add(i as usize));
-            }
-            for q in 0..m {
-                pen += dq[q];
-                soft += cq[q];
-            }
-            return (pen, soft);
         }
         // `taus` holds `Δt·j/m` for the search's Δt, the `dt` passed here.
         for (j, &tau) in (1..=m).zip(&self.taus) {
@@ -823,19 +853,32 @@ struct Node {
     parent: u32,
 }
 
-#[derive(Debug, Clone, Copy)]
+/// An open-list entry: the node `idx` under its `f` as an ordered integer ([`order_key`]).
+/// Node indices are handed out in push order, so they double as the insertion number that
+/// breaks ties.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Open {
-    f: f64,
-    seq: u32,
+    key: u64,
     idx: u32,
 }
 
-impl PartialEq for Open {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
+impl Open {
+    fn new(f: f64, idx: u32) -> Self {
+        Self {
+            key: order_key(f),
+            idx,
+        }
     }
 }
-impl Eq for Open {}
+
+/// `f` as an integer with the order of [`f64::total_cmp`] (the same bit transform, made
+/// unsigned), so that the heap compares integers.
+#[inline]
+fn order_key(f: f64) -> u64 {
+    let b = f.to_bits() as i64;
+    ((b ^ (((b >> 63) as u64) >> 1) as i64) as u64) ^ (1 << 63)
+}
+
 impl PartialOrd for Open {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
@@ -844,7 +887,7 @@ impl PartialOrd for Open {
 impl Ord for Open {
     /// Reversed so the max-heap pops the smallest `f`, then the earliest insertion.
     fn cmp(&self, o: &Self) -> Ordering {
-        o.f.total_cmp(&self.f).then(o.seq.cmp(&self.seq))
+        o.key.cmp(&self.key).then(o.idx.cmp(&self.idx))
     }
 }
 
@@ -1119,8 +1162,9 @@ impl Search<'_> {
         let (mut pen, mut soft) = (0.0, 0.0);
         for i in 1..=p.tail_checks {
             let tau = p.tail_time * i as f64 / p.tail_checks as f64;
-            pen += self.occ.tail_depth(i - 1, s + v * tau, v);
-            soft += self.occ.tail_comfort(i - 1, s + v * tau, v);
+            let (d, c) = self.occ.tail_terms(i - 1, s + v * tau, v);
+            pen += d;
+            soft += c;
         }
         // The comfort band costs the same per second in the tail as inside the horizon.
         let per_second = (p.tail_time / p.tail_checks as f64) / (self.dt / p.substeps as f64);
@@ -1199,12 +1243,7 @@ pub fn search_lane(
     let mut heap = std::mem::take(&mut ws.heap);
     heap.clear();
     heap.reserve(1024);
-    let mut seq = 0u32;
-    heap.push(Open {
-        f: root.f,
-        seq,
-        idx: 0,
-    });
+    heap.push(Open::new(root.f, 0));
     let mut expansions = 0usize;
     let mut leaf = None;
     let mut deepest = 0u32;
@@ -1265,8 +1304,7 @@ pub fn search_lane(
                 parent: o.idx,
             });
             cells.set(key, idx);
-            seq += 1;
-            heap.push(Open { f, seq, idx });
+            heap.push(Open::new(f, idx));
         }
     }
 
@@ -1339,4 +1377,89 @@ pub fn search_lane(
         expansions,
         truncated,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn open_list_order_is_total_cmp_then_insertion() {
+        let fs = [
+            f64::NEG_INFINITY,
+            -3.2e6,
+            -1.0,
+            -f64::MIN_POSITIVE,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            0.5,
+            1.0,
+            3.2e6,
+            f64::INFINITY,
+        ];
+        for (i, &a) in fs.iter().enumerate() {
+            for (j, &b) in fs.iter().enumerate() {
+                assert_eq!(
+                    order_key(a).cmp(&order_key(b)),
+                    a.total_cmp(&b),
+                    "{a} vs {b}"
+                );
+                // Reversed: the max-heap pops the smaller f, then the smaller index.
+                let (x, y) = (Open::new(a, i as u32), Open::new(b, j as u32));
+                assert_eq!(x.cmp(&y), b.total_cmp(&a).then(j.cmp(&i)));
+            }
+        }
+        let mut heap = BinaryHeap::new();
+        for (idx, f) in [2.0, 1.0, 2.0, -0.0, 0.0, 1.0].into_iter().enumerate() {
+            heap.push(Open::new(f, idx as u32));
+        }
+        let popped: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|o| o.idx)).collect();
+        assert_eq!(popped, [3, 4, 1, 5, 0, 2]);
+    }
+
+    #[test]
+    fn fixed_size_span_sums_match_the_general_ones_bit_for_bit() {
+        let (n, dt) = (20, 0.5);
+        let obstacles: Vec<ObstaclePrediction> = (0..12)
+            .map(|i| {
+                let (x, v) = (-60.0 + 17.0 * i as f64, 18.0 + (i % 5) as f64 * 3.0);
+                ObstaclePrediction {
+                    id: i,
+                    length: 4.8,
+                    width: 1.9,
+                    poses: (0..=n)
+                        .map(|k| [x + v * k as f64 * dt, 0.3 * (i % 3) as f64, 0.0])
+                        .collect(),
+                    cov: (0..=n)
+                        .map(|k| [0.02 * (k as f64 * dt).powi(2), 0.0, 0.01])
+                        .collect(),
+                }
+            })
+            .collect();
+        let p = XtParams::default();
+        let mut ws = Workspace::default();
+        let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
+        assert_eq!(occ.m, 10);
+        let mut st = 0x5EEDu64;
+        let mut next = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut touched = 0;
+        for _ in 0..2000 {
+            let k = (next() * n as f64) as usize % n;
+            let (s, v, a) = (-40.0 + 400.0 * next(), 35.0 * next(), -2.0 + 4.0 * next());
+            let spans = occ.step[k]..occ.step[k + 1];
+            let fixed = occ.span_sums::<10>(10, s, v, a, spans.clone(), &[], usize::MAX);
+            let general = occ.span_sums::<MAX_CHECKS>(10, s, v, a, spans, &[], usize::MAX);
+            assert_eq!(fixed.0.to_bits(), general.0.to_bits());
+            assert_eq!(fixed.1.to_bits(), general.1.to_bits());
+            touched += usize::from(fixed.0 > 0.0 && fixed.1 > 0.0);
+        }
+        // The comparison says something only if many motions enter the intervals.
+        assert!(touched > 200, "{touched}");
+    }
 }
