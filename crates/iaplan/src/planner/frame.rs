@@ -657,38 +657,40 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
                 ..*sc
             });
         }
-        // Routes and lane ends (`super::route`): the lane demanded now, the ends as walls.
-        let (route_lane, walls) = if self.lane_logic {
+        // Routes and lane ends (`super::route`): the lane demanded now, the room left for the
+        // next change towards the route's lane, the ends as walls.
+        let (route_lane, cycle, walls) = if self.lane_logic {
             let front = s0 + crate::geometry::ego_centre_offset(&p) + 0.5 * p.length;
+            let road = &self.frame.road;
+            let set = &self.route_settings;
+            let d = x0[vehicle::Y];
             let lane = route::route_lane(
-                &self.frame.road,
+                road,
                 front,
-                x0[vehicle::Y],
+                d,
                 x0[vehicle::VX],
                 self.route,
                 sc.route_lane,
-                &self.route_settings,
+                set,
             );
-            let walls = route::lane_walls(
-                &self.frame.road,
-                s0,
-                self.route,
-                self.n,
-                &self.route_settings,
-            );
-            (lane, walls)
+            let cycle = route::route_cycle(road, front, d, self.route, lane, set);
+            let walls = route::lane_walls(road, s0, self.route, self.n, set);
+            (lane, cycle, walls)
         } else {
-            (sc.route_lane, Vec::new())
+            (sc.route_lane, None, Vec::new())
         };
         if self.frame.identity {
             let obstacles: Vec<ObstaclePrediction> =
                 sc.obstacles.iter().cloned().chain(walls).collect();
-            let plan = self.inner.plan(&Scene {
-                road: &lanes,
-                obstacles: &obstacles,
-                route_lane,
-                ..*sc
-            })?;
+            let plan = self.inner.plan_on_route(
+                &Scene {
+                    road: &lanes,
+                    obstacles: &obstacles,
+                    route_lane,
+                    ..*sc
+                },
+                cycle,
+            )?;
             // The check against the true edges (lanes that have ended no longer count).
             return Ok(self.to_world(sc, &x0, sc.a_prev, plan));
         }
@@ -699,14 +701,17 @@ impl<P: MotionPlanner> MotionPlanner for InRoadFrame<P> {
             .chain(walls)
             .collect();
         let a_prev = self.frame.accel_to_frame(&p, &sc.ego, sc.a_prev, Some(s0));
-        let plan = self.inner.plan(&Scene {
-            road: &lanes,
-            ego: x0,
-            a_prev,
-            obstacles: &obstacles,
-            route_lane,
-            ..*sc
-        })?;
+        let plan = self.inner.plan_on_route(
+            &Scene {
+                road: &lanes,
+                ego: x0,
+                a_prev,
+                obstacles: &obstacles,
+                route_lane,
+                ..*sc
+            },
+            cycle,
+        )?;
         Ok(self.to_world(sc, &x0, a_prev, plan))
     }
 
@@ -731,6 +736,14 @@ impl<T: MotionPlanner + ?Sized> MotionPlanner for &mut T {
         (**self).plan(sc)
     }
 
+    fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<route::RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        (**self).plan_on_route(sc, route)
+    }
+
     fn observe(&mut self, t: f64, vehicles: &[ObservedVehicle]) {
         (**self).observe(t, vehicles)
     }
@@ -743,6 +756,14 @@ impl<T: MotionPlanner + ?Sized> MotionPlanner for &mut T {
 impl<T: MotionPlanner + ?Sized> MotionPlanner for Box<T> {
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         (**self).plan(sc)
+    }
+
+    fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<route::RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        (**self).plan_on_route(sc, route)
     }
 
     fn observe(&mut self, t: f64, vehicles: &[ObservedVehicle]) {

@@ -41,7 +41,52 @@
 //!
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
+//!
+//! # Routes
+//!
+//! A route demand with a station ("lane k by station S", SPEC §14) reaches the lane choice with
+//! the road left for the next lane change towards lane k ([`RouteCycle::room_m`], from
+//! `planner/route.rs`). The demanded lane's `route_cost` alone is not enough in dense traffic:
+//! a lane whose gap is unsafe now is never chosen, and an ego that keeps its own lane's speed
+//! (about the target lane's in slow traffic) never sees a gap drift alongside. So, with a
+//! [`RouteCycle`]:
+//!
+//! * **Shorter gaps as the road runs out.** A lane between the current one and lane k
+//!   (both included) whose profile is not safe is searched again with the time gap behind a car
+//!   shortened towards [`LaneChoiceSettings::merge_headway_s`] and the standstill gap towards
+//!   [`LaneChoiceSettings::merge_standstill_gap`], by the urgency `u` (0 while the room is at
+//!   least [`LaneChoiceSettings::merge_relax_from_m`], 1 from
+//!   [`LaneChoiceSettings::merge_relax_full_m`] on, linear between; the current lane takes
+//!   `u = 1`, so that a lane entered at a short gap is not left again because of it). The
+//!   second profile is used when it is safe. Every other check stays: the car behind the ego
+//!   in the new lane must still need at most [`LaneChoiceSettings::merge_follower_brake`]
+//!   (MOBIL's safety criterion, IDM as [`LaneChoiceSettings::follower_idm`]), the profile must
+//!   keep out of every car's (shorter) gap over the whole horizon and the plan passes the same
+//!   independent check. The comfort band of the search keeps pulling the ego back to
+//!   [`XtParams::comfort_headway`] behind its new leader.
+//! * **The route's weight grows** from [`LaneChoiceSettings::route_cost`] to
+//!   [`LaneChoiceSettings::route_cost_urgent`] per lane with the same urgency, so that a safe
+//!   lane towards the route wins over the comfort band's cost of a shorter gap.
+//! * **Gap seeking.** While the next lane towards lane k is not safe, the current lane is
+//!   searched with a desired speed that lines the ego up with a gap in that lane
+//!   ([`gap_speed`]): of the gaps that are long enough at `u = 1` (a time gap of
+//!   `merge_headway_s` behind the car ahead, the courtesy gap ahead of the car behind), the
+//!   one whose slot needs the least speed change `|v_gap + Δ/T − v|` (`Δ` the distance from
+//!   the ego's front to the slot, a point of the gap at least [`GAP_SLACK_M`] inside its
+//!   feasible stretch or its middle; `T` the time left for the change at the ego's speed, at
+//!   least `τ` = [`LaneChoiceSettings::gap_time_s`] and at most [`GAP_MAX_TIME_S`]; the speed
+//!   no higher than the ego's own lane allows); the chosen gap is kept while it stays within
+//!   [`GAP_SWITCH_MPS`] of the best. The desired speed becomes
+//!   `v_gap + (Δ − T_d·(v − v_gap))/τ` (`T_d` = [`LaneChoiceSettings::gap_damping_s`]), within
+//!   [`LaneChoiceSettings::gap_speed_band`] of the gap's speed and not above the ego's own
+//!   desired speed: the search slows down or speeds up within its comfort limits and the ego
+//!   rides alongside the gap until the next lane is safe to enter.
+//!
+//! Without a [`RouteCycle`] (no route, a lane demand without a station such as S1's, or a
+//! lane demanded because another ends) none of this runs and every lane is searched as
+//! before, bit for bit.
 
+use super::route::RouteCycle;
 use crate::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
 use crate::predict::ObstaclePrediction;
 use crate::scene::idm::IdmParams;
@@ -56,6 +101,11 @@ pub struct LaneChoiceSettings {
     /// Cost of each lane of distance from the route's lane, when the route demands one.
     /// Default 3000: it outweighs any speed gain, but not a collision.
     pub route_cost: f64,
+    /// The route's cost per lane of distance when its next lane change is fully urgent (module
+    /// doc, "Routes"; between [`Self::route_cost`] and this by the urgency). Default 1e5: a
+    /// lane entered at a short gap pays the search's comfort band (several thousand), which
+    /// [`Self::route_cost`] alone did not outweigh, but still not a collision.
+    pub route_cost_urgent: f64,
     /// Cost added to a lane whose profile is not safe. Default 1e6.
     pub risk_cost: f64,
     /// Total penetration (summed over the collision checks) up to which a profile is safe
@@ -75,13 +125,48 @@ pub struct LaneChoiceSettings {
     /// How the planner expects a car behind to follow: IDM. Default [`IdmParams::default`]
     /// (time gap 1.5 s, jam distance 2 m, a = 1 m/s², b = 2 m/s²).
     pub follower_idm: IdmParams,
+    /// The shortest time gap behind a car that a lane on the way to a route's lane is entered
+    /// with, when its room has run out (module doc, "Routes") \[s\]. Default 0.6: a 50 m gap
+    /// (bumper to bumper) at 23 m/s then leaves room for the 4.8 m ego, 2 + 0.6·23 m ahead of
+    /// it and the 26 m that the car behind (IDM, time gap 1.5 s) needs to brake at most 2 m/s²
+    /// at the same speed.
+    pub merge_headway_s: f64,
+    /// The standstill gap behind a car at full urgency \[m\]. Default 2 (IDM's jam distance).
+    pub merge_standstill_gap: f64,
+    /// The courtesy limit for a lane on the way to a route's lane that the ego is already
+    /// moving into (the held target) \[m/s²\]. Default 3 (the interactive traffic's own MOBIL
+    /// limit): a change begun at [`Self::merge_follower_brake`] is not given up when the car
+    /// behind would need a little more a cycle later.
+    pub merge_commit_brake: f64,
+    /// Room for the next lane change above which gaps are judged as usual \[m\]. Default 1000.
+    pub merge_relax_from_m: f64,
+    /// Room below which the shortest gaps are accepted \[m\]. Default 500.
+    pub merge_relax_full_m: f64,
+    /// Time in which gap seeking means to close the distance to its slot \[s\]. Default 5.
+    pub gap_time_s: f64,
+    /// Gap seeking's desired speed stays within this of the gap's speed \[m/s\]. Default 4.
+    pub gap_speed_band: f64,
+    /// Gap seeking's damping: the distance to the slot counts less by this time times the
+    /// ego's speed relative to the gap \[s\]. Default 3.
+    pub gap_damping_s: f64,
 }
+
+/// Gap seeking keeps its gap unless another needs a speed change smaller by this \[m/s\].
+pub const GAP_SWITCH_MPS: f64 = 1.0;
+
+/// Gap seeking judges the speed change to a gap over the time left for the lane change, at
+/// most this long \[s\].
+pub const GAP_MAX_TIME_S: f64 = 30.0;
+
+/// Gap seeking lines the ego up at least this far inside a gap's feasible stretch \[m\].
+pub const GAP_SLACK_M: f64 = 10.0;
 
 impl Default for LaneChoiceSettings {
     fn default() -> Self {
         Self {
             lane_change_cost: 30.0,
             route_cost: 3000.0,
+            route_cost_urgent: 1e5,
             risk_cost: 1e6,
             violation_tolerance: 0.1,
             switch_cost: 100.0,
@@ -89,6 +174,14 @@ impl Default for LaneChoiceSettings {
             merge_window_s: 4.0,
             merge_follower_brake: 2.0,
             follower_idm: IdmParams::default(),
+            merge_headway_s: 0.6,
+            merge_standstill_gap: 2.0,
+            merge_commit_brake: 3.0,
+            merge_relax_from_m: 1000.0,
+            merge_relax_full_m: 500.0,
+            gap_time_s: 5.0,
+            gap_speed_band: 4.0,
+            gap_damping_s: 3.0,
         }
     }
 }
@@ -119,71 +212,394 @@ pub(crate) struct EgoStation {
     pub y: f64,
 }
 
-/// Runs the search for every candidate lane: the current lane and its neighbours.
+/// What one cycle's lane search is given besides the lanes: the obstacles, the horizon, the
+/// ego's search parameters and the settings.
+#[derive(Clone, Copy)]
+pub(crate) struct LaneSearch<'a> {
+    pub obstacles: &'a [ObstaclePrediction],
+    pub n: usize,
+    pub dt: f64,
+    pub xt_ego: &'a XtEgo,
+    pub xt: &'a XtParams,
+    pub settings: &'a LaneChoiceSettings,
+}
+
+/// Runs the search for every candidate lane: the current lane and its neighbours. With a
+/// [`RouteCycle`] (`route`), the route's lanes are searched again at a shorter gap when not
+/// safe, and while the next lane towards the route's is not safe the current lane's profile
+/// lines the ego up with a gap in it (module doc, "Routes"; `gap` is the gap kept between
+/// cycles).
 pub(crate) fn evaluate_lanes(
     road: &Road,
     ego: EgoStation,
     desired: f64,
     route_lane: Option<usize>,
-    obstacles: &[ObstaclePrediction],
-    n: usize,
-    dt: f64,
-    xt_ego: &XtEgo,
-    xt: &XtParams,
-    s: &LaneChoiceSettings,
+    route: Option<RouteCycle>,
+    held: Option<usize>,
+    gap: &mut Option<GapKey>,
+    ls: &LaneSearch<'_>,
 ) -> Result<Vec<LaneOption>, XtError> {
     let current = road.nearest_lane(ego.y);
     let lo = current.saturating_sub(1);
     let hi = (current + 1).min(road.lanes.len() - 1);
-    let k_merge = ((s.merge_window_s / dt).round() as usize).min(n);
     let mut out = Vec::with_capacity(hi - lo + 1);
     let mut merged: Vec<ObstaclePrediction> = Vec::new();
+    let route = route.filter(|r| route_lane == Some(r.lane));
+    let s = ls.settings;
+    // The route's cost per lane grows with the urgency of its next change.
+    let route_cost = match route {
+        Some(r) => {
+            let u = urgency(r.room_m, s);
+            s.route_cost + u * (s.route_cost_urgent - s.route_cost).max(0.0)
+        }
+        None => s.route_cost,
+    };
+    let route_lane = route_lane.map(|r| (r, route_cost));
+    // The parameters each lane's profile was found with (at most three lanes).
+    let mut used = [*ls.xt; 3];
     for lane in lo..=hi {
-        let l = road.lanes[lane];
-        let profile = if lane == current || k_merge == 0 {
-            search_lane(
-                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, obstacles, n, dt, xt_ego, xt,
-            )?
-        } else {
-            // Obstacles of the current lane, moved into this one for the merge window.
-            let cur = road.lanes[current];
-            merged.clear();
-            merged.extend_from_slice(obstacles);
-            for o in obstacles {
-                let inside = (o.poses[0][1] - cur.center).abs() < 0.5 * cur.width;
-                if !inside {
-                    continue;
-                }
-                let mut p = o.clone();
-                for (k, q) in p.poses.iter_mut().enumerate() {
-                    // Beyond the window the copy sits far off the road, so it occupies nothing.
-                    q[1] = if k <= k_merge { l.center } else { 1e6 };
-                }
-                merged.push(p);
-            }
-            search_lane(
-                ego.s0, ego.v0, ego.a0, desired, l.center, l.width, &merged, n, dt, xt_ego, xt,
-            )?
-        };
-        let mut score = profile.cost + s.lane_change_cost * lane.abs_diff(current) as f64;
-        if let Some(r) = route_lane {
-            score += s.route_cost * lane.abs_diff(r) as f64;
-        }
-        let courteous = lane == current
-            || merge_follower_brake(l, ego, xt_ego.length, obstacles, dt, &s.follower_idm)
-                <= s.merge_follower_brake;
-        let safe = profile.violation <= s.violation_tolerance && courteous;
-        if !safe {
-            score += s.risk_cost;
-        }
-        out.push(LaneOption {
+        let mut xt = *ls.xt;
+        let brake = s.merge_follower_brake;
+        let mut o = lane_option(
+            road,
             lane,
-            profile,
-            score,
-            safe,
-        });
+            current,
+            ego,
+            desired,
+            route_lane,
+            &xt,
+            brake,
+            ls,
+            &mut merged,
+        )?;
+        if let Some(r) = route.filter(|r| !o.safe && on_the_way(lane, current, r.lane)) {
+            // The lane the ego is in, or is moving into, is judged at full urgency (and the
+            // one moved into at the commit limit), so that a change begun is not given up
+            // because the gap is short.
+            let committed = lane != current && held == Some(lane);
+            let u = if lane == current || committed {
+                1.0
+            } else {
+                urgency(r.room_m, s)
+            };
+            let brake = if committed {
+                s.merge_follower_brake.max(s.merge_commit_brake)
+            } else {
+                s.merge_follower_brake
+            };
+            if u > 0.0 {
+                let shorter = shorter_gaps(ls.xt, u, s);
+                let again = lane_option(
+                    road,
+                    lane,
+                    current,
+                    ego,
+                    desired,
+                    route_lane,
+                    &shorter,
+                    brake,
+                    ls,
+                    &mut merged,
+                )?;
+                if again.safe {
+                    (o, xt) = (again, shorter);
+                }
+            }
+        }
+        used[lane - lo] = xt;
+        out.push(o);
+    }
+    let Some(r) = route.filter(|r| r.lane != current) else {
+        *gap = None;
+        return Ok(out);
+    };
+    let next = if r.lane > current {
+        current + 1
+    } else {
+        current - 1
+    };
+    let next_safe = out.iter().any(|o| o.lane == next && o.safe);
+    let seek = if next_safe {
+        None
+    } else {
+        let full = shorter_gaps(ls.xt, 1.0, s);
+        let ego_length = ls.xt_ego.length;
+        let own = &out[current - lo].profile;
+        let gs = GapSearch {
+            obstacles: ls.obstacles,
+            dt: ls.dt,
+            xt: &full,
+            settings: s,
+            room_m: r.room_m,
+            v_cap: own.v.iter().fold(ego.v0, |m, &v| m.max(v)),
+        };
+        gap_speed(road.lanes[next], ego, ego_length, desired, &gs, gap)
+    };
+    match seek {
+        None => *gap = None,
+        Some(v) => {
+            let i = current - lo;
+            out[i] = lane_option(
+                road,
+                current,
+                current,
+                ego,
+                desired.min(v),
+                route_lane,
+                &used[i],
+                s.merge_follower_brake,
+                ls,
+                &mut merged,
+            )?;
+        }
     }
     Ok(out)
+}
+
+/// Whether `lane` lies between `current` and `target` (both included).
+fn on_the_way(lane: usize, current: usize, target: usize) -> bool {
+    (current.min(target)..=current.max(target)).contains(&lane)
+}
+
+/// How urgent the next lane change of a route is, 0 to 1, by the road left for it
+/// (module doc, "Routes").
+pub(crate) fn urgency(room_m: f64, s: &LaneChoiceSettings) -> f64 {
+    let span = s.merge_relax_from_m - s.merge_relax_full_m;
+    if span <= 0.0 {
+        return if room_m < s.merge_relax_from_m {
+            1.0
+        } else {
+            0.0
+        };
+    }
+    ((s.merge_relax_from_m - room_m) / span).clamp(0.0, 1.0)
+}
+
+/// `xt` with the time gap and standstill gap behind a car shortened by the urgency `u`
+/// towards [`LaneChoiceSettings::merge_headway_s`] and
+/// [`LaneChoiceSettings::merge_standstill_gap`] (never lengthened).
+pub(crate) fn shorter_gaps(xt: &XtParams, u: f64, s: &LaneChoiceSettings) -> XtParams {
+    let towards = |from: f64, to: f64| from - u * (from - to).max(0.0);
+    XtParams {
+        headway: towards(xt.headway, s.merge_headway_s),
+        standstill_gap: towards(xt.standstill_gap, s.merge_standstill_gap),
+        ..*xt
+    }
+}
+
+/// One lane's search and score (module doc, "Score"): a lane other than `current` with the
+/// current lane's obstacles moved into it for the merge window (`merged` is scratch space);
+/// `route` is the demanded lane and its cost per lane of distance, `follower_brake` the
+/// courtesy limit of the merge.
+#[allow(clippy::too_many_arguments)]
+fn lane_option(
+    road: &Road,
+    lane: usize,
+    current: usize,
+    ego: EgoStation,
+    desired: f64,
+    route: Option<(usize, f64)>,
+    xt: &XtParams,
+    follower_brake: f64,
+    ls: &LaneSearch<'_>,
+    merged: &mut Vec<ObstaclePrediction>,
+) -> Result<LaneOption, XtError> {
+    let (obstacles, n, dt, s) = (ls.obstacles, ls.n, ls.dt, ls.settings);
+    let k_merge = ((s.merge_window_s / dt).round() as usize).min(n);
+    let l = road.lanes[lane];
+    let profile = if lane == current || k_merge == 0 {
+        search_lane(
+            ego.s0, ego.v0, ego.a0, desired, l.center, l.width, obstacles, n, dt, ls.xt_ego, xt,
+        )?
+    } else {
+        // Obstacles of the current lane, moved into this one for the merge window.
+        let cur = road.lanes[current];
+        merged.clear();
+        merged.extend_from_slice(obstacles);
+        for o in obstacles {
+            let inside = (o.poses[0][1] - cur.center).abs() < 0.5 * cur.width;
+            if !inside {
+                continue;
+            }
+            let mut p = o.clone();
+            for (k, q) in p.poses.iter_mut().enumerate() {
+                // Beyond the window the copy sits far off the road, so it occupies nothing.
+                q[1] = if k <= k_merge { l.center } else { 1e6 };
+            }
+            merged.push(p);
+        }
+        search_lane(
+            ego.s0, ego.v0, ego.a0, desired, l.center, l.width, merged, n, dt, ls.xt_ego, xt,
+        )?
+    };
+    let mut score = profile.cost + s.lane_change_cost * lane.abs_diff(current) as f64;
+    if let Some((r, route_cost)) = route {
+        score += route_cost * lane.abs_diff(r) as f64;
+    }
+    let courteous = lane == current
+        || merge_follower_brake(l, ego, ls.xt_ego.length, obstacles, dt, &s.follower_idm)
+            <= follower_brake;
+    let safe = profile.violation <= s.violation_tolerance && courteous;
+    if !safe {
+        score += s.risk_cost;
+    }
+    Ok(LaneOption {
+        lane,
+        profile,
+        score,
+        safe,
+    })
+}
+
+/// A gap in a lane: the ids of the cars behind and ahead of it (`None` at an open end).
+pub(crate) type GapKey = (Option<u64>, Option<u64>);
+
+/// What [`gap_speed`] judges gaps with.
+pub(crate) struct GapSearch<'a> {
+    /// The predictions (the lane's cars at `t = 0`, their speeds over the first step).
+    pub obstacles: &'a [ObstaclePrediction],
+    /// The predictions' step \[s\].
+    pub dt: f64,
+    /// The search parameters the lane will be entered with (the gaps behind a car, `g_b`
+    /// and `κ`).
+    pub xt: &'a XtParams,
+    /// The courtesy limit and follower model, `gap_time_s`, `gap_speed_band`.
+    pub settings: &'a LaneChoiceSettings,
+    /// The road left for the lane change \[m\] ([`RouteCycle::room_m`]).
+    pub room_m: f64,
+    /// The highest speed the ego's own lane allows over the horizon \[m/s\] (its profile's).
+    pub v_cap: f64,
+}
+
+/// The desired speed that lines the ego up with a gap in `lane` (module doc, "Routes"), or
+/// `None` when no gap there is long enough. `held` is the gap chosen before (kept while
+/// within [`GAP_SWITCH_MPS`] of the best) and becomes the one chosen now. Allocates nothing.
+pub(crate) fn gap_speed(
+    lane: Lane,
+    ego: EgoStation,
+    ego_length: f64,
+    desired: f64,
+    gs: &GapSearch<'_>,
+    held: &mut Option<GapKey>,
+) -> Option<f64> {
+    let (obs, xt, s) = (gs.obstacles, gs.xt, gs.settings);
+    let t_left = (gs.room_m / ego.v0.max(1.0)).clamp(s.gap_time_s, GAP_MAX_TIME_S);
+    let in_lane = |o: &ObstaclePrediction| (o.poses[0][1] - lane.center).abs() < 0.5 * lane.width;
+    let speed = |o: &ObstaclePrediction| match o.poses.get(1) {
+        Some(q) if gs.dt > 0.0 => ((q[0] - o.poses[0][0]) / gs.dt).max(0.0),
+        _ => 0.0,
+    };
+    // The spread at the start: later, larger spreads the ego's profile makes room for by
+    // slowing a little within the gap.
+    let sigma = |o: &ObstaclePrediction| xt.kappa * o.cov[0][0].max(0.0).sqrt();
+    // The car ahead of car `i` in the lane (the nearest by station; ties by index).
+    let ahead_of = |i: Option<usize>| -> Option<usize> {
+        let x0 = i.map_or(f64::NEG_INFINITY, |i| obs[i].poses[0][0]);
+        let mut best: Option<usize> = None;
+        for (j, o) in obs.iter().enumerate() {
+            let x = o.poses[0][0];
+            let after = x > x0 || (i.is_some_and(|i| x == x0 && j > i));
+            if Some(j) != i && in_lane(o) && after && best.is_none_or(|b| x < obs[b].poses[0][0]) {
+                best = Some(j);
+            }
+        }
+        best
+    };
+    // (cost, v_ref, key) of the gap behind car `f` (None: the gap behind the rearmost car).
+    let judge = |f: Option<usize>| -> Option<(f64, f64, GapKey)> {
+        let l = ahead_of(f);
+        if f.is_none() && l.is_none() {
+            return None;
+        }
+        let vf = f.map(|i| speed(&obs[i]));
+        let vl = l.map(|j| speed(&obs[j]));
+        let v_gap = match (vf, vl) {
+            (Some(a), Some(b)) => 0.5 * (a + b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => return None,
+        };
+        let lo = f.map_or(f64::NEG_INFINITY, |i| {
+            let o = &obs[i];
+            let courtesy = courtesy_gap(speed(o), v_gap, s);
+            let behind = xt.behind_gap + sigma(o);
+            o.poses[0][0] + 0.5 * o.length + courtesy.max(behind) + ego_length
+        });
+        let hi = l.map_or(f64::INFINITY, |j| {
+            let o = &obs[j];
+            o.poses[0][0] - 0.5 * o.length - sigma(o) - xt.standstill_gap - xt.headway * v_gap
+        });
+        if hi < lo {
+            return None;
+        }
+        // The point of the gap nearest the ego at least GAP_SLACK_M inside it (its middle if
+        // it is shorter), so that the lane is entered with room to both sides.
+        let slack = (0.5 * (hi - lo)).min(GAP_SLACK_M);
+        let slot = ego.s0.clamp(lo + slack, hi - slack);
+        // The mean speed that reaches the slot in the time left (at least `τ`), within what
+        // the ego's own lane allows.
+        let delta = slot - ego.s0;
+        let mean = v_gap + delta / t_left;
+        let reachable = mean.clamp(0.0, gs.v_cap.min(desired));
+        let cost = (reachable - ego.v0).abs() + 10.0 * (mean - reachable).abs();
+        // Towards the slot, damped by the speed relative to the gap (a PD law on the position
+        // in the gap: the ego's speed follows its reference with a lag of a few seconds, and
+        // the feasible stretch of a dense lane's gap is a few metres long).
+        let v_ref = (v_gap + (delta - s.gap_damping_s * (ego.v0 - v_gap)) / s.gap_time_s)
+            .clamp(v_gap - s.gap_speed_band, v_gap + s.gap_speed_band)
+            .clamp(0.0, desired);
+        let id = |i: Option<usize>| i.map(|i| obs[i].id);
+        Some((cost, v_ref, (id(f), id(l))))
+    };
+    let mut best: Option<(f64, f64, GapKey)> = None;
+    let mut kept: Option<(f64, f64, GapKey)> = None;
+    let candidates =
+        std::iter::once(None).chain((0..obs.len()).filter(|&i| in_lane(&obs[i])).map(Some));
+    for f in candidates {
+        // The open gap behind the rearmost car is `f = None`; every car is the follower of
+        // the gap ahead of it.
+        let Some(g) = judge(f) else { continue };
+        if best.is_none_or(|b| g.0 < b.0) {
+            best = Some(g);
+        }
+        if *held == Some(g.2) {
+            kept = Some(g);
+        }
+    }
+    let best = best?;
+    let chosen = match kept {
+        Some(k) if k.0 <= best.0 + GAP_SWITCH_MPS => k,
+        _ => best,
+    };
+    *held = Some(chosen.2);
+    Some(chosen.1)
+}
+
+/// The shortest bumper gap behind the ego at which a car at `v_follower` following the ego at
+/// `v_ego` needs to brake at most [`LaneChoiceSettings::merge_follower_brake`] (the same IDM as
+/// [`merge_follower_brake`]) \[m\]; 0 when any gap will do.
+fn courtesy_gap(v_follower: f64, v_ego: f64, s: &LaneChoiceSettings) -> f64 {
+    let brake = |g: f64| {
+        (-s.follower_idm
+            .accel(v_follower, v_follower, Some((g, v_ego))))
+        .max(0.0)
+    };
+    let limit = s.merge_follower_brake;
+    if !limit.is_finite() || brake(0.0) <= limit {
+        return 0.0;
+    }
+    let (mut a, mut b) = (0.0, 1.0);
+    while brake(b) > limit && b < 1e4 {
+        b *= 2.0;
+    }
+    for _ in 0..60 {
+        let m = 0.5 * (a + b);
+        if brake(m) > limit {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    b
 }
 
 /// The deceleration \[m/s²\] that the nearest car behind the ego (`ego_length` long, its
@@ -229,12 +645,20 @@ pub(crate) fn merge_follower_brake(
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LaneSelector {
     held: Option<(usize, f64)>,
+    /// The gap that gap seeking lines the ego up with (module doc, "Routes").
+    gap: Option<GapKey>,
 }
 
 impl LaneSelector {
-    /// Forgets the held lane.
+    /// Forgets the held lane (and the gap sought).
     pub fn reset(&mut self) {
         self.held = None;
+        self.gap = None;
+    }
+
+    /// The gap sought, kept between cycles.
+    pub(crate) fn gap_mut(&mut self) -> &mut Option<GapKey> {
+        &mut self.gap
     }
 
     /// The lane held, if any.
@@ -343,6 +767,93 @@ mod tests {
         assert!(merge_follower_brake(lane, ego, 4.8, &o, 0.5, &idm) > 8.0);
         let o = [car(87.8, 2.0, 26.0), car(150.0, 6.0, 10.0)];
         assert_eq!(merge_follower_brake(lane, ego, 4.8, &o, 0.5, &idm), 0.0);
+    }
+
+    #[test]
+    fn shorter_gaps_follow_the_urgency_of_the_route() {
+        let s = LaneChoiceSettings::default();
+        assert_eq!(urgency(1500.0, &s), 0.0);
+        assert_eq!(urgency(1000.0, &s), 0.0);
+        assert!((urgency(750.0, &s) - 0.5).abs() < 1e-12);
+        assert_eq!(urgency(500.0, &s), 1.0);
+        assert_eq!(urgency(-50.0, &s), 1.0);
+        let xt = XtParams::default();
+        assert_eq!(shorter_gaps(&xt, 0.0, &s), xt);
+        let half = shorter_gaps(&xt, 0.5, &s);
+        assert!((half.headway - 1.05).abs() < 1e-12, "{}", half.headway);
+        assert!((half.standstill_gap - 3.5).abs() < 1e-12);
+        let full = shorter_gaps(&xt, 1.0, &s);
+        assert_eq!((full.headway, full.standstill_gap), (0.6, 2.0));
+        assert_eq!(full.comfort_headway, xt.comfort_headway);
+    }
+
+    #[test]
+    fn the_courtesy_gap_is_where_the_follower_brakes_at_the_limit() {
+        let s = LaneChoiceSettings::default();
+        // Same speeds: IDM brakes a·(s*/g)² with s* = 2 + 1.5·23, so g = s*·√(a/b).
+        let g = courtesy_gap(23.0, 23.0, &s);
+        let want = (2.0 + 1.5 * 23.0) * (1.0f64 / 2.0).sqrt();
+        assert!((g - want).abs() < 1e-6, "{g} vs {want}");
+        // A faster ego needs less room behind it.
+        assert!(courtesy_gap(23.0, 25.0, &s) < g);
+    }
+
+    #[test]
+    fn gap_seeking_slows_down_for_a_gap_behind_and_keeps_it() {
+        let s = LaneChoiceSettings::default();
+        let xt = shorter_gaps(&XtParams::default(), 1.0, &s);
+        let lane = Lane {
+            center: 2.0,
+            width: 4.0,
+        };
+        // Cars at 23 m/s at 53, 98 and 188 m: gaps of 40 m (too short for the ego and the
+        // courtesy gap of 25 m behind it) and 85 m bumper to bumper. The ego's front at 175 m,
+        // at 27 m/s in a lane that allows no more than 23 m/s ahead: it drops back into the
+        // 85 m gap, whose slot is 10 m inside its feasible stretch (front at 159.8 m).
+        let mut cars = vec![
+            car(98.0, 2.0, 23.0),
+            car(53.0, 2.0, 23.0),
+            car(188.0, 2.0, 23.0),
+        ];
+        for (i, c) in cars.iter_mut().enumerate() {
+            c.id = i as u64 + 1;
+        }
+        let ego = EgoStation {
+            s0: 175.0,
+            v0: 27.0,
+            a0: 0.0,
+            y: 6.0,
+        };
+        let gs = GapSearch {
+            obstacles: &cars,
+            dt: 0.5,
+            xt: &xt,
+            settings: &s,
+            room_m: 600.0,
+            v_cap: 23.0,
+        };
+        let mut held = None;
+        let v = gap_speed(lane, ego, 4.8, 33.0, &gs, &mut held).unwrap();
+        assert_eq!(held, Some((Some(1), Some(3))));
+        // 23 + (159.8 − 175 − 3·(27 − 23))/5 = 17.6, within the band: 19.
+        assert!((v - (23.0 - s.gap_speed_band)).abs() < 1e-9, "{v}");
+        // Kept on the next cycle when nothing changed.
+        let again = gap_speed(lane, ego, 4.8, 33.0, &gs, &mut held).unwrap();
+        assert_eq!((again, held), (v, Some((Some(1), Some(3)))));
+        // No gap long enough: nothing to seek.
+        let dense = [car(98.0, 2.0, 23.0), car(140.0, 2.0, 23.0)];
+        let mut none = None;
+        let dense_gs = GapSearch {
+            obstacles: &dense,
+            ..gs
+        };
+        let v = gap_speed(lane, ego, 4.8, 33.0, &dense_gs, &mut none);
+        // Only the open ends are left: behind the rear car or ahead of the front one.
+        assert!(v.is_some());
+        assert!(
+            matches!(none, Some((None, Some(_))) | Some((Some(_), None))),
+            "{none:?}"
+        );
     }
 
     #[test]

@@ -456,6 +456,18 @@ pub trait MotionPlanner {
     /// Plans one cycle.
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError>;
 
+    /// Plans one cycle on a route: as [`MotionPlanner::plan`], told what the route needs of
+    /// the next lane change (`route`, for the scene's `route_lane`; see
+    /// [`route::route_cycle`]). A planner without use for it plans as usual (the default).
+    fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<route::RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        let _ = route;
+        self.plan(sc)
+    }
+
     /// The vehicles perceived at `t`, before the cycle's [`MotionPlanner::plan`] of the same
     /// `t` (a planner that predicts for itself, e.g. one in another process, wants them; ours
     /// plan from the predictions in the scene).
@@ -483,6 +495,14 @@ pub struct PeerSummary {
 impl MotionPlanner for Planner {
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         Planner::plan(self, sc)
+    }
+
+    fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<route::RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        Planner::plan_on_route(self, sc, route)
     }
 }
 
@@ -513,7 +533,23 @@ impl PlannerSettings {
                 ("lanes.min_hold_s", self.lanes.min_hold_s),
                 ("lanes.switch_cost", self.lanes.switch_cost),
                 ("lanes.merge_window_s", self.lanes.merge_window_s),
+                ("lanes.merge_headway_s", self.lanes.merge_headway_s),
+                (
+                    "lanes.merge_standstill_gap",
+                    self.lanes.merge_standstill_gap,
+                ),
+                ("lanes.merge_commit_brake", self.lanes.merge_commit_brake),
+                ("lanes.merge_relax_from_m", self.lanes.merge_relax_from_m),
+                ("lanes.merge_relax_full_m", self.lanes.merge_relax_full_m),
+                ("lanes.gap_speed_band", self.lanes.gap_speed_band),
+                ("lanes.gap_damping_s", self.lanes.gap_damping_s),
+                ("lanes.route_cost_urgent", self.lanes.route_cost_urgent),
             ],
+        )?;
+        check_fields(
+            "",
+            Allowed::Positive,
+            &[("lanes.gap_time_s", self.lanes.gap_time_s)],
         )?;
         let b = self.lanes.merge_follower_brake;
         if b.is_nan() || b < 0.0 {
@@ -551,6 +587,8 @@ pub struct Planner {
     curvature_lag: f64,
     /// Prediction buffers kept between cycles (see [`PlanBuffers`]).
     buffers: PlanBuffers,
+    /// The route's next lane change, for the call under way ([`Self::plan_on_route`]).
+    route: Option<route::RouteCycle>,
 }
 
 /// The per-cycle copies of the predictions, kept so that a steady cycle reuses their
@@ -612,6 +650,7 @@ impl Planner {
             lanes: LaneSelector::default(),
             curvature_lag: 0.0,
             buffers: PlanBuffers::default(),
+            route: None,
         })
     }
 
@@ -646,6 +685,22 @@ impl Planner {
         let mut buffers = std::mem::take(&mut self.buffers);
         let plan = self.plan_in(sc, &mut buffers);
         self.buffers = buffers;
+        plan
+    }
+
+    /// [`Self::plan`] on a route: `route` is what the route needs of the next lane change
+    /// towards the scene's `route_lane` (the road left for it). With it the lane choice seeks
+    /// a gap in the next lane while that lane is not safe to enter, and accepts shorter gaps
+    /// as the road runs out (`planner/lane.rs`, "Routes"); without it (or for another lane
+    /// than the scene's) this is [`Self::plan`].
+    pub fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<route::RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        self.route = route.filter(|r| sc.route_lane == Some(r.lane));
+        let plan = self.plan(sc);
+        self.route = None;
         plan
     }
 
@@ -818,17 +873,23 @@ impl Planner {
             y: sc.ego[vehicle::Y] + off * sn,
         };
         let desired = sc.desired_speed.min(p.vx_max);
+        let ls = lane::LaneSearch {
+            obstacles: xt_obstacles,
+            n,
+            dt,
+            xt_ego: &XtEgo::of(&p),
+            xt: &self.settings.xt,
+            settings: &self.settings.lanes,
+        };
         let options = lane::evaluate_lanes(
             sc.road,
             station,
             desired,
             sc.route_lane,
-            xt_obstacles,
-            n,
-            dt,
-            &XtEgo::of(&p),
-            &self.settings.xt,
-            &self.settings.lanes,
+            self.route,
+            self.lanes.held(),
+            self.lanes.gap_mut(),
+            &ls,
         )?;
         let chosen = self
             .lanes

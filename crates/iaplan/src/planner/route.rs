@@ -18,6 +18,11 @@
 //! * the end of a lane (other than the route's) and the start of one are stationary
 //!   car-sized obstacles in it ([`lane_walls`]), so the X–T search and the NLP stop short of
 //!   them if the ego cannot leave in time.
+//!
+//! While the route's own lane is demanded, [`route_cycle`] also tells the planner how much
+//! road is left for the next lane change towards it ([`RouteCycle`], passed with
+//! [`super::MotionPlanner::plan_on_route`]): the IA planner's lane choice then seeks a gap in
+//! the next lane and accepts shorter gaps as that road runs out (`planner/lane.rs`).
 
 use crate::predict::ObstaclePrediction;
 use crate::road::{Road, RouteDemand};
@@ -47,6 +52,42 @@ impl Default for RouteSettings {
             wall_range_m: 400.0,
         }
     }
+}
+
+/// What the route needs of the next lane change in a cycle: the lane it demands and the road
+/// left for the next change towards it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RouteCycle {
+    /// The demanded lane (index from the right).
+    pub lane: usize,
+    /// Road from the ego's front to the station by which the next lane change towards
+    /// [`Self::lane`] is due \[m\]: the demand's station less [`RouteSettings::per_change_m`]
+    /// for every further change (negative once it has passed). In the demanded lane, the road
+    /// to the demand's station.
+    pub room_m: f64,
+}
+
+/// The [`RouteCycle`] of a cycle whose demanded lane ([`route_lane`]) is `lane`, for an ego
+/// whose front is at station `s` at offset `d`: `None` unless `lane` is the route's own
+/// (a lane demanded because another ends, or the ego's own lane kept, has no deadline here).
+pub fn route_cycle(
+    road: &Road,
+    s: f64,
+    d: f64,
+    demand: Option<RouteDemand>,
+    lane: Option<usize>,
+    set: &RouteSettings,
+) -> Option<RouteCycle> {
+    let dm = demand?;
+    if lane != Some(dm.lane) {
+        return None;
+    }
+    let current = road.nearest_lane(s, d)?;
+    let further = current.abs_diff(dm.lane).saturating_sub(1) as f64;
+    Some(RouteCycle {
+        lane: dm.lane,
+        room_m: dm.by_station - s - set.per_change_m * further,
+    })
 }
 
 /// Ids of the lane-end obstacles: `WALL_ID_BASE − 2·lane` (end), `− 2·lane − 1` (start).
@@ -169,6 +210,18 @@ mod tests {
         assert_eq!(at(2600.0, 2.0), Some(0), "the exit lane is kept to its end");
         // No walls for the route's own lane.
         assert!(lane_walls(&road, 2500.0, Some(route), 20, &set).is_empty());
+        // The room for the next change: from the left lane, one change more follows it.
+        let cycle = |s: f64, d: f64| {
+            let lane = at(s, d);
+            route_cycle(&road, s, d, Some(route), lane, &set)
+        };
+        assert_eq!(cycle(500.0, 10.0), None);
+        let c = cycle(1001.0, 10.0).unwrap();
+        assert_eq!((c.lane, c.room_m), (0, 2500.0 - 1001.0 - 500.0));
+        assert_eq!(cycle(1200.0, 6.0).unwrap().room_m, 1300.0);
+        assert_eq!(cycle(2600.0, 2.0).unwrap().room_m, -100.0);
+        // A lane demanded because another ends has no deadline here.
+        assert_eq!(route_cycle(&road, 2300.0, 2.0, None, Some(1), &set), None);
     }
 
     #[test]

@@ -532,7 +532,7 @@ pub fn write_comparison(
 
 /// The finish of a seeded built-in as the tables name it: `x = 3000 m` on E2, else the
 /// station where the built-in's runs end, with its road (`station 2600 m of exit`).
-fn finish_label(builtin: &str) -> String {
+pub(crate) fn finish_label(builtin: &str) -> String {
     if builtin == "e2" {
         return "x = 3000 m".into();
     }

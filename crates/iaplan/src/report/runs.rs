@@ -33,6 +33,15 @@ pub struct E2Output {
     pub aggregate: Aggregate,
     /// The JSON object of `e2 --json` and `e2_summary.json`: `{"planners": [aggregate]}`.
     pub json: serde_json::Value,
+    /// The seeded built-in scenario the runs are of (`None`: E2).
+    pub builtin: Option<String>,
+}
+
+impl E2Output {
+    /// The table `iaplan e2` prints ([`e2_table_of`] for its built-in).
+    pub fn table(&self) -> String {
+        e2_table_of(&self.aggregate, &self.metrics, self.builtin.as_deref())
+    }
 }
 
 /// E2 over the seed range `seeds` (`A..B`) with the IA planner, at most `jobs` runs at a time;
@@ -137,6 +146,7 @@ pub fn write_e2_files(
         &out.join("e2_summary.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;
+    let builtin = runs.builtin.clone();
     let metrics = runs
         .planners
         .into_iter()
@@ -147,6 +157,7 @@ pub fn write_e2_files(
         metrics,
         aggregate: agg,
         json,
+        builtin,
     })
 }
 
@@ -186,9 +197,22 @@ pub fn run_summary(m: &Metrics, out: &Path) -> String {
     s
 }
 
-/// The table `iaplan e2` prints: the aggregate (mean and worst per metric), then one line
-/// per seed.
+/// The table `iaplan e2` prints on E2: the aggregate (mean and worst per metric), then one
+/// line per seed.
 pub fn e2_table(agg: &Aggregate, m: &[Metrics]) -> String {
+    e2_table_of(agg, m, None)
+}
+
+/// [`e2_table`] of the runs on the seeded built-in `builtin` (`None` or `e2`: E2): its first
+/// line names the built-in and its finish as `compare` does (`reached station 2600 m of
+/// exit`; `reached x = 3000 m` on E2).
+pub fn e2_table_of(agg: &Aggregate, m: &[Metrics], builtin: Option<&str>) -> String {
+    let builtin = builtin.unwrap_or("e2");
+    let (title, finish) = if builtin == "e2" {
+        ("E2".to_string(), super::compare::finish_label("e2"))
+    } else {
+        (builtin.to_string(), super::compare::finish_label(builtin))
+    };
     let rows: [(&str, &Stat); 12] = [
         ("travel time [s]", &agg.travel_time_s),
         ("mean speed [m/s]", &agg.mean_speed),
@@ -204,7 +228,7 @@ pub fn e2_table(agg: &Aggregate, m: &[Metrics]) -> String {
         ("fallbacks", &agg.fallbacks),
     ];
     let mut s = format!(
-        "E2, {} seeds: {} collisions, {} of {} reached x = 3000 m, off-road worst {:.2} s\n",
+        "{title}, {} seeds: {} collisions, {} of {} reached {finish}, off-road worst {:.2} s\n",
         m.len(),
         agg.collisions,
         agg.reached_end,
@@ -239,4 +263,31 @@ pub fn e2_table(agg: &Aggregate, m: &[Metrics]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::batch::aggregate;
+
+    #[test]
+    fn the_e2_table_names_the_built_in_and_its_finish() {
+        let agg = aggregate("iaplan", &[]);
+        let e2 = e2_table_of(&agg, &[], None);
+        assert!(
+            e2.starts_with("E2, 0 seeds: 0 collisions, 0 of 0 reached x = 3000 m,"),
+            "{e2}"
+        );
+        assert_eq!(e2, e2_table(&agg, &[]));
+        let exit = e2_table_of(&agg, &[], Some("exit"));
+        assert!(
+            exit.starts_with("exit, 0 seeds: 0 collisions, 0 of 0 reached station 2600 m of exit,"),
+            "{exit}"
+        );
+        let curved = e2_table_of(&agg, &[], Some("e2-curved"));
+        assert!(
+            curved.contains("reached station 3000 m of e2-curved"),
+            "{curved}"
+        );
+    }
 }

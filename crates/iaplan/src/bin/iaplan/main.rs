@@ -822,10 +822,7 @@ fn print_e2(e2: &iaplan::report::runs::E2Output, out: &std::path::Path, json: bo
         println!("{}", e2.json);
         return;
     }
-    print!(
-        "{}",
-        iaplan::report::runs::e2_table(&e2.aggregate, &e2.metrics)
-    );
+    print!("{}", e2.table());
     println!(
         "wrote {}/{{e2_per_seed.csv, e2_per_seed.json, e2_summary.json}}",
         out.display()
