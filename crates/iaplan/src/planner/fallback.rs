@@ -44,6 +44,14 @@ pub struct FallbackSettings {
     /// speed: a plan 0.6 s behind it passes them, and the leader braking hard is then hit
     /// at any deceleration the ego has.
     pub lead_decel: f64,
+    /// Whether the way out a plan must leave ([`safe_stop_after`]) must also survive every
+    /// car ahead braking at `lead_decel` from now (a responsibility-style following gap).
+    /// Default false: the way out is judged against the predictions only, and `lead_decel`
+    /// is used by the emergency stop's choice of deceleration. Switched on, the planner
+    /// falls back wherever it follows closer than that gap, which dense traffic does at
+    /// every cut-in: 18 of 200 dense scenes of `tests/planner_suite.rs` start with such a
+    /// car ahead and get the emergency stop instead of a plan.
+    pub way_out_leader_braking: bool,
 }
 
 impl FallbackSettings {
@@ -82,6 +90,7 @@ impl Default for FallbackSettings {
             reuse_speed_tol: 1.0,
             stop_margin_m: 1.0,
             lead_decel: 8.0,
+            way_out_leader_braking: false,
         }
     }
 }
@@ -403,8 +412,9 @@ fn stop_outcome(
 /// leaves a way out: the emergency stop at `a_brake_max` that starts from the plan's state
 /// one step on (after its first input) and steers to one of `lanes_y` keeps at least
 /// [`FallbackSettings::stop_margin_m`] to every obstacle ahead of the ego, over the rest of
-/// the horizon, both where it is predicted and where it would be had it started braking at
-/// [`FallbackSettings::lead_decel`] now. A plan that is collision-free over its horizon may
+/// the horizon, where it is predicted (and, with
+/// [`FallbackSettings::way_out_leader_braking`], also where it would be had it started
+/// braking at [`FallbackSettings::lead_decel`] now). A plan that is collision-free over its horizon may
 /// still end too fast and too close to a car that the predictions have stopping, or follow a
 /// car too closely to stop when it brakes: the next cycles could then no longer stop short.
 /// Only the obstacles ahead of the ego where the stop starts count (centre ahead of the ego's
@@ -429,13 +439,19 @@ pub fn safe_stop_after(
     };
     let x1 = states[1];
     let a1 = inputs[0][vehicle::ACCEL];
+    // No deceleration: the car stays where it is predicted ([`braked_pose`]).
+    let lead_decel = if fs.way_out_leader_braking {
+        fs.lead_decel
+    } else {
+        0.0
+    };
     lanes_y.iter().any(|&lane_y| {
         let mut clear = true;
         stop_steps(p, &x1, a1, lane_y, n - 1, dt, &hard, |k, _, x| {
             let ego = Rect::ego(p, x);
             clear = obstacles.iter().all(|o| {
                 !is_ahead(&x1, o, 1)
-                    || gap_to_braking(&ego, o, k + 2, dt, fs.lead_decel) >= fs.stop_margin_m
+                    || gap_to_braking(&ego, o, k + 2, dt, lead_decel) >= fs.stop_margin_m
             });
             clear
         });
@@ -861,8 +877,13 @@ mod tests {
                 .collect(),
             cov: vec![[0.0; 3]; n + 1],
         };
-        let way_out =
-            |o: &[ObstaclePrediction]| safe_stop_after(&p, &fs, &cruise, &inputs, o, &[2.0], dt);
+        let braking = FallbackSettings {
+            way_out_leader_braking: true,
+            ..fs
+        };
+        let way_out = |o: &[ObstaclePrediction]| {
+            safe_stop_after(&p, &braking, &cruise, &inputs, o, &[2.0], dt)
+        };
         // From 25 m/s at 6 m/s² (after 0.5 s at speed and the jerk's build-up) the stop takes
         // about 70 m from here: a stopped car 120 m ahead leaves room, one 60 m ahead none.
         assert!(way_out(&[car(120.0, 0.0)]));
@@ -877,7 +898,7 @@ mod tests {
         assert!(!way_out(&[car(30.0, v)]));
         let trusting = FallbackSettings {
             lead_decel: 1e-6,
-            ..fs
+            ..braking
         };
         assert!(safe_stop_after(
             &p,
@@ -885,6 +906,28 @@ mod tests {
             &cruise,
             &inputs,
             &[car(30.0, v)],
+            &[2.0],
+            dt
+        ));
+        // By default the way out is judged against the predictions only.
+        assert!(safe_stop_after(
+            &p,
+            &fs,
+            &cruise,
+            &inputs,
+            &[car(30.0, v)],
+            &[2.0],
+            dt
+        ));
+        for o in [car(120.0, 0.0), car(-20.0, 35.0), car(45.0, v)] {
+            assert!(safe_stop_after(&p, &fs, &cruise, &inputs, &[o], &[2.0], dt));
+        }
+        assert!(!safe_stop_after(
+            &p,
+            &fs,
+            &cruise,
+            &inputs,
+            &[car(60.0, 0.0)],
             &[2.0],
             dt
         ));
