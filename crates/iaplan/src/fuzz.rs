@@ -7,9 +7,10 @@
 //!   lane and always the planner's fixed horizon; a scenario that validates is run for
 //!   [`SCENARIO_RUN_S`] of simulated time, and one whose validated step sizes would need more
 //!   than [`FuzzSettings::max_control_steps`] plant steps for it counts as a timeout (work a
-//!   valid input should not be able to ask for), without being run. Wall-clock time per case
-//!   is measured and reported (`timeouts` also counts cases slower than
-//!   [`FuzzSettings::timeout_ms`]), never asserted by the tests;
+//!   valid input should not be able to ask for), without being run. The time per case (the
+//!   CPU time of its thread, so that other work on the machine does not count) is measured
+//!   and reported (`timeouts` also counts cases slower than [`FuzzSettings::timeout_ms`]),
+//!   never asserted by the tests;
 //! * every answer is either a plan with finite numbers (no `null` where a number belongs, a
 //!   trajectory of the horizon's length, a known status) or an error that names the field or
 //!   the position in the input.
@@ -88,7 +89,8 @@ pub struct FuzzSettings {
     pub seed: u64,
     /// Index of the first case (cases `first..first + cases` are run).
     pub first: u64,
-    /// A case slower than this counts as a timeout \[ms\] (measured, reported).
+    /// A case that takes more CPU time than this counts as a timeout \[ms\] (measured,
+    /// reported).
     pub timeout_ms: f64,
     /// Most plant steps a valid scenario may need for [`SCENARIO_RUN_S`].
     pub max_control_steps: u64,
@@ -193,9 +195,8 @@ pub fn run_fuzz(settings: &FuzzSettings, progress: &(dyn Fn(&FuzzReport) + Sync)
             let (lo, hi) = (c * chunk, ((c + 1) * chunk).min(settings.cases));
             let (lo, hi) = (settings.first + lo, settings.first + hi);
             for i in lo..hi {
-                let start = Instant::now();
-                let verdict = run_case(settings, i);
-                let ms = start.elapsed().as_secs_f64() * 1e3;
+                let ms = timed_ms(|| run_case(settings, i));
+                let (verdict, ms) = ms;
                 record(&mut r, i, verdict, ms, settings.timeout_ms);
             }
             let snapshot = {
@@ -288,6 +289,21 @@ fn record(r: &mut FuzzReport, i: u64, v: Verdict, ms: f64, timeout_ms: f64) {
             fail(r, format!("panic: {m}"));
         }
     }
+}
+
+/// Runs `f` and returns its result with the CPU time of this thread it took \[ms\]: a
+/// loaded machine does not make a case slow (the wall clock where the platform gives no
+/// thread CPU time).
+fn timed_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let wall = Instant::now();
+    let cpu = cpu_time::ThreadTime::try_now().ok();
+    let out = f();
+    let ms = cpu
+        .and_then(|c| c.try_elapsed().ok())
+        .unwrap_or_else(|| wall.elapsed())
+        .as_secs_f64()
+        * 1e3;
+    (out, ms)
 }
 
 /// Runs case `index` of `settings` (catching panics).
@@ -914,5 +930,20 @@ pub fn case_input(settings: &FuzzSettings, index: u64) -> String {
         Target::Serve => serve_case(settings.seed, index).join("\n"),
         Target::Scenario => scenario_case(settings.seed, index).0,
         Target::Faults => faults_case(settings.seed, index).0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Waiting takes no CPU time: a case on a loaded machine is not made slow by the wait.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_case_is_timed_by_its_cpu_time_not_the_wall_clock() {
+        let ((), ms) =
+            super::timed_ms(|| std::thread::sleep(std::time::Duration::from_millis(300)));
+        assert!(ms < 150.0, "a 300 ms sleep took {ms} ms of CPU time");
+        let (sum, ms) =
+            super::timed_ms(|| (0..20_000_000u64).fold(0u64, |a, b| a ^ b.wrapping_mul(b)));
+        assert!(sum != 1 && ms > 0.0, "work took no CPU time: {ms} ms");
     }
 }

@@ -85,7 +85,7 @@ enum Command {
     Commonroad(iaplan::report::commonroad::CommonRoadArgs),
     /// Hostile input at scale: seeded request lines or scenario files, every answer checked.
     #[command(
-        after_help = "Examples:\n  iaplan fuzz --cases 10000\n  iaplan fuzz --cases 1000000 --target scenario --jobs 2\n  iaplan fuzz --cases 1 --first 7596 --show\n\nPrints cases, plans, errors, panics, timeouts (slower than --timeout-ms, or a valid scenario\nasking for more plant steps than the bound), violations (a non-finite number in a plan, an\nerror naming no field) and the slowest case; exits non-zero on a panic or violation.\nCase i of a seed is always the same input: --first i --cases 1 --show prints it."
+        after_help = "Examples:\n  iaplan fuzz --cases 10000\n  iaplan fuzz --cases 1000000 --target scenario --jobs 2\n  iaplan fuzz --cases 1 --first 7596 --show\n\nPrints cases, plans, errors, panics, timeouts (more CPU time than --timeout-ms, or a valid scenario\nasking for more plant steps than the bound), violations (a non-finite number in a plan, an\nerror naming no field) and the slowest case; exits non-zero on a panic or violation.\nCase i of a seed is always the same input: --first i --cases 1 --show prints it."
     )]
     Fuzz(FuzzArgs),
     /// Many seeded dense short episodes with random faults, both traffic models, in parallel.
@@ -145,7 +145,7 @@ struct FuzzArgs {
     /// Index of the first case (to replay one: --first I --cases 1).
     #[arg(long, default_value_t = 0)]
     first: u64,
-    /// A case slower than this counts as a timeout [ms].
+    /// A case that takes more CPU time than this counts as a timeout [ms].
     #[arg(long, default_value_t = 1000.0)]
     timeout_ms: f64,
     /// Worker threads (0: one per core).
