@@ -82,6 +82,27 @@ fn the_scenario_cases_that_panicked_now_run() {
     }
 }
 
+/// Service case 976 319 of seed 0 (found by 10⁶ cases): a measured steering angle of 1 rad,
+/// beyond the car's limit but within the request's bounds, with a car on top of the ego;
+/// the emergency stop integrated it at 21 m/s and its states overflowed to NaN. Now both
+/// lines are answered with finite numbers.
+#[test]
+fn the_service_case_with_a_nan_stop_is_finite() {
+    let settings = FuzzSettings {
+        target: Target::Serve,
+        seed: 0,
+        ..FuzzSettings::default()
+    };
+    let v = iaplan::fuzz::run_case(&settings, 976_319);
+    assert_eq!(
+        v,
+        iaplan::fuzz::Verdict::Ok {
+            plans: 2,
+            errors: 1
+        }
+    );
+}
+
 #[test]
 fn five_hundred_fault_injection_cases() {
     budget(Target::Faults, 500);

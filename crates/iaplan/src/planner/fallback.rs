@@ -266,6 +266,9 @@ fn stop_steps(
 ) {
     let decel = s.decel.min(p.a_brake_max).max(0.0);
     let mut x = *x0;
+    // A measured steering angle beyond the car's limit (a request may carry up to π/2) is
+    // held at the limit: integrated at speed it made the stop's states overflow to NaN.
+    x[vehicle::DELTA] = x[vehicle::DELTA].clamp(-p.delta_max, p.delta_max);
     let mut a = a_prev.clamp(-decel, p.a_max);
     for k in 0..n {
         let v = x[vehicle::VX].max(0.0);
