@@ -195,8 +195,7 @@ pub fn run_fuzz(settings: &FuzzSettings, progress: &(dyn Fn(&FuzzReport) + Sync)
             let (lo, hi) = (c * chunk, ((c + 1) * chunk).min(settings.cases));
             let (lo, hi) = (settings.first + lo, settings.first + hi);
             for i in lo..hi {
-                let ms = timed_ms(|| run_case(settings, i));
-                let (verdict, ms) = ms;
+                let (verdict, ms) = timed_ms(|| run_case(settings, i));
                 record(&mut r, i, verdict, ms, settings.timeout_ms);
             }
             let snapshot = {

@@ -175,14 +175,7 @@ pub fn check_plan(
         let (lo, hi) = ego.y_extent();
         c.road_margin = c.road_margin.min(lo - road.y_min).min(road.y_max - hi);
         for o in obstacles {
-            if let Some(&[ox, oy, oh]) = o.poses.get(k) {
-                let r = Rect {
-                    cx: ox,
-                    cy: oy,
-                    heading: oh,
-                    length: o.length,
-                    width: o.width,
-                };
+            if let Some(r) = rect_at(o, k) {
                 c.min_gap = c.min_gap.min(ego.gap(&r));
             }
         }
@@ -193,17 +186,25 @@ pub fn check_plan(
 /// Whether the ego rectangle at `x` overlaps any obstacle at its current (k = 0) pose.
 pub fn in_collision(p: &VehicleParams, x: &State, obstacles: &[ObstaclePrediction]) -> bool {
     let ego = Rect::ego(p, x);
-    obstacles.iter().any(|o| {
-        o.poses.first().is_some_and(|&[ox, oy, oh]| {
-            ego.overlaps(&Rect {
-                cx: ox,
-                cy: oy,
-                heading: oh,
-                length: o.length,
-                width: o.width,
-            })
-        })
-    })
+    obstacles
+        .iter()
+        .any(|o| rect_at(o, 0).is_some_and(|r| ego.overlaps(&r)))
+}
+
+/// The rectangle of `o` at its pose `[x, y, θ]`.
+fn rect_of(o: &ObstaclePrediction, [cx, cy, heading]: [f64; 3]) -> Rect {
+    Rect {
+        cx,
+        cy,
+        heading,
+        length: o.length,
+        width: o.width,
+    }
+}
+
+/// The rectangle of `o` at its step `k` pose, if the prediction reaches it.
+fn rect_at(o: &ObstaclePrediction, k: usize) -> Option<Rect> {
+    o.poses.get(k).map(|&pose| rect_of(o, pose))
 }
 
 /// A lane-keeping emergency stop from `x0`: the deceleration builds up from `a_prev` at
@@ -341,15 +342,8 @@ fn braked_pose(o: &ObstaclePrediction, j: usize, dt: f64, decel: f64) -> Option<
 /// at its pose had it braked at `lead_decel` from step 0 ([`braked_pose`]); +∞ past the
 /// prediction.
 fn gap_to_braking(ego: &Rect, o: &ObstaclePrediction, j: usize, dt: f64, lead_decel: f64) -> f64 {
-    let rect = |[cx, cy, heading]: [f64; 3]| Rect {
-        cx,
-        cy,
-        heading,
-        length: o.length,
-        width: o.width,
-    };
     match (o.poses.get(j), braked_pose(o, j, dt, lead_decel)) {
-        (Some(&pose), Some(braked)) => ego.gap(&rect(pose)).min(ego.gap(&rect(braked))),
+        (Some(&pose), Some(braked)) => ego.gap(&rect_of(o, pose)).min(ego.gap(&rect_of(o, braked))),
         _ => f64::INFINITY,
     }
 }
@@ -388,17 +382,9 @@ fn stop_outcome(
     let mut gap_there = f64::INFINITY;
     for (k, x) in states.iter().enumerate().skip(1) {
         let ego = Rect::ego(p, x);
-        let hits = predictions.iter().any(|o| {
-            o.poses.get(k).is_some_and(|&[cx, cy, heading]| {
-                ego.overlaps(&Rect {
-                    cx,
-                    cy,
-                    heading,
-                    length: o.length,
-                    width: o.width,
-                })
-            })
-        });
+        let hits = predictions
+            .iter()
+            .any(|o| rect_at(o, k).is_some_and(|r| ego.overlaps(&r)));
         gap_there = obstacles
             .iter()
             .filter(|o| is_ahead(x0, o, 0))
