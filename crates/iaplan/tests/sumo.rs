@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use common::check::{rect_gap, Rect as CheckRect};
 use iaplan::sumo::network::{self, EgoType, Highway};
 use iaplan::sumo::process::{find_binary, Sumo, SumoError};
-use iaplan::sumo::run::replacement_commands;
+use iaplan::sumo::run::{hold_commands, replacement_commands};
 use iaplan::sumo::traci::{self, Connection, Departure, MoveToXy, TraciError};
 
 fn sumo_binary() -> Option<PathBuf> {
@@ -423,6 +423,110 @@ fn the_ghost_of_move_to_xy_is_detected_and_re_placing_removes_it() {
     }
 }
 
+/// The ego changes from lane 1 to lane 2 (front bumper moved 4 m left over 3 s) 30 m ahead of
+/// a car in lane 1; every step, while the ego's body reaches into lane 1: is the ego the
+/// car's leader in SUMO? `hold`: the ego is kept on lane 1 (`hold_commands`) while its body
+/// is across the line, else always moved by `moveToXY(keepRoute = 2)`. Returns the steps
+/// with the body in lane 1 and those of them at which SUMO had the ego ahead of the car.
+fn leader_while_in_lane(bin: &Path, hold: bool) -> (usize, usize) {
+    let dir = temp_dir(&format!("hold-{hold}"));
+    let types = "  <vType id=\"steady\" length=\"4.8\" width=\"1.9\" maxSpeed=\"30\" sigma=\"0\" lcOvertakeRight=\"1\"/>\n";
+    let mut s = start_empty(bin, &dir, types, "3");
+    let c = &mut s.conn;
+    add(c, "ego", network::EGO_TYPE, "1", "150", "25");
+    add(c, "f", "steady", "1", "120", "25");
+    c.step(0.0).unwrap();
+    c.set(&[
+        traci::set_vehicle_i32(traci::VAR_SPEEDSETMODE, "ego", 0),
+        traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, "ego", 0),
+        traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, "f", 0),
+    ])
+    .unwrap();
+    let lane1 = c
+        .get(&[traci::get_vehicle(traci::VAR_LANE_ID, "ego")])
+        .unwrap()[0]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let start = c.lane_shape(&lane1).unwrap()[0].0;
+    let width = c
+        .get(&[traci::get_vehicle(traci::VAR_WIDTH, "ego")])
+        .unwrap()[0]
+        .as_f64()
+        .unwrap();
+    let (mut x, mut y) = pos(c, "ego");
+    assert!((y + 6.0).abs() < 1e-9, "lane 1's centre is y = -6 ({y})");
+    let (mut in_lane, mut led) = (0, 0);
+    for k in 0..80 {
+        let t = k as f64 * 0.1;
+        x += 2.5;
+        if (2.0..5.0).contains(&t) {
+            y += 4.0 / 30.0;
+        }
+        // Lane 1 is y in [-8, -4]; the body's band (heading along the road: the test's
+        // rectangle is the lane-aligned one of the front bumper).
+        let (lo, hi) = (y - 0.5 * width, y + 0.5 * width);
+        let reaches = lo < -4.0 && hi > -8.0;
+        let across = reaches && hi > -4.0;
+        let cmds = if hold && across {
+            hold_commands("ego", &lane1, x - start, y + 6.0, 25.0)
+        } else {
+            vec![
+                traci::move_to_xy(
+                    "ego",
+                    &MoveToXy {
+                        edge: "",
+                        lane: -1,
+                        x,
+                        y,
+                        angle: 90.0,
+                        keep_route: 2,
+                        match_threshold: 100.0,
+                    },
+                ),
+                traci::set_vehicle_f64(traci::VAR_SPEED, "ego", 25.0),
+            ]
+        };
+        c.set(&cmds).unwrap();
+        c.step(0.0).unwrap();
+        let (px, py) = pos(c, "ego");
+        assert!(
+            (px - x).abs() < 1e-6 && (py - y).abs() < 1e-6,
+            "t = {t:.1}: the ego is where it was put ({px}, {py} against {x}, {y})"
+        );
+        if reaches {
+            in_lane += 1;
+            let mut w = traci::Writer::new();
+            w.u8(traci::VAR_LEADER).string("f").typed_f64(200.0);
+            let v = c
+                .get(&[traci::Command {
+                    id: traci::CMD_GET_VEHICLE_VARIABLE,
+                    content: w.buf,
+                }])
+                .unwrap();
+            if let Some(traci::Value::Compound(p)) = v.first() {
+                if p[0].as_str().unwrap() == "ego" {
+                    led += 1;
+                }
+            }
+        }
+    }
+    let _ = s.close();
+    (in_lane, led)
+}
+
+#[test]
+fn the_ego_stays_on_the_lane_it_leaves_while_its_body_is_in_it() {
+    let bin = need_sumo!();
+    let (n, led) = leader_while_in_lane(&bin, false);
+    assert!(
+        n > 30 && led < n,
+        "moveToXY alone: SUMO takes the ego off lane 1 once its front crosses the line, though its body is still in it ({led} of {n} steps)"
+    );
+    let (n, led) = leader_while_in_lane(&bin, true);
+    assert!(n > 30 && led == n, "kept on lane 1: {led} of {n} steps");
+}
+
 struct TraceRow {
     t: f64,
     id: u64,
@@ -681,17 +785,38 @@ fn a_sixty_second_episode_in_sumo() {
         cars_seen > 6000,
         "dense traffic around the ego: {cars_seen} car rows"
     );
-    // SUMO put the ego where the plan said, within 0.1 m, every step.
+    // SUMO put the ego where the plan said, within 0.1 m, every step: its position (the front
+    // bumper), and the centre from its pose too unless the ego was kept on the lane it was
+    // leaving (SUMO then gives it its lane's heading), which happens only while the plan's
+    // rectangle straddles a lane line.
     let checks = std::fs::read_to_string(out.join("ego_check.csv")).unwrap();
+    let ego_at: std::collections::HashMap<i64, &TraceRow> = rows
+        .iter()
+        .filter(|r| r.id == 0)
+        .map(|r| ((r.t * 10.0).round() as i64, r))
+        .collect();
     let mut n = 0;
     for l in checks.lines().skip(1) {
         let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
-        let err = ((f[1] - f[3]).powi(2) + (f[2] - f[4]).powi(2)).sqrt();
+        assert_eq!(f.len(), 13, "{l}");
+        let front = ((f[9] - f[11]).powi(2) + (f[10] - f[12]).powi(2)).sqrt();
         assert!(
-            err <= 0.1,
-            "t = {}: SUMO has the ego {err} m from its plan",
+            front <= 0.1,
+            "t = {}: SUMO has the ego's front bumper {front} m from its plan's",
             f[0]
         );
+        let err = ((f[1] - f[3]).powi(2) + (f[2] - f[4]).powi(2)).sqrt();
+        if f[8] == 0.0 {
+            assert!(
+                err <= 0.1,
+                "t = {}: SUMO has the ego {err} m from its plan",
+                f[0]
+            );
+        } else {
+            let (lo, hi) = y_band(ego_at[&((f[0] * 10.0).round() as i64)]);
+            let inside = [0.0, 4.0, 8.0].iter().any(|&e| lo >= e && hi <= e + 4.0);
+            assert!(!inside, "t = {}: held though inside one lane", f[0]);
+        }
         assert!(
             (f[6] - f[7]).abs() < 1e-6,
             "t = {}: speed {} against {}",

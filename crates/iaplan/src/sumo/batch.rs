@@ -55,6 +55,10 @@ pub struct DriverAggregate {
     pub fallbacks: usize,
     /// Largest placement error \[m\] (IA only).
     pub max_placement_error_m: Option<f64>,
+    /// Largest error of SUMO's position of the ego, its front bumper \[m\] (IA only).
+    pub max_front_error_m: Option<f64>,
+    /// Steps at which the ego was kept on the lane it was leaving, summed.
+    pub lane_hold_steps: usize,
     /// Ghost re-placements, summed.
     pub ghost_replacements: usize,
 }
@@ -108,6 +112,8 @@ pub fn aggregate(runs: &[SumoSummary]) -> DriverAggregate {
                 .map(|r| r.max_placement_error_m)
                 .fold(0.0, f64::max)
         }),
+        max_front_error_m: ia.then(|| runs.iter().map(|r| r.max_front_error_m).fold(0.0, f64::max)),
+        lane_hold_steps: runs.iter().map(|r| r.lane_hold_steps).sum(),
         ghost_replacements: runs.iter().map(|r| r.ghost_replacements).sum(),
     }
 }
@@ -171,7 +177,7 @@ fn f(v: Option<f64>, d: usize) -> String {
 /// The Markdown table of the aggregates.
 pub fn table(aggs: &[DriverAggregate]) -> String {
     let mut s = String::from(
-        "| driver | runs reaching the end | collisions (ours / SUMO's) | travel time mean / worst [s] | mean speed [m/s] | lane changes | min gap [m] | min TTC [s] | max follower brake [m/s²] | hard brakes | RMS jerk [m/s³] | plan p50 / p99 [ms] | placement error [m] |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| driver | runs reaching the end | collisions (ours / SUMO's) | travel time mean / worst [s] | mean speed [m/s] | lane changes | min gap [m] | min TTC [s] | max follower brake [m/s²] | hard brakes | RMS jerk [m/s³] | plan p50 / p99 [ms] | placement error, front / centre [m] |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for a in aggs {
         let name = match a.driver {
@@ -198,7 +204,10 @@ pub fn table(aggs: &[DriverAggregate]) -> String {
                 (Some(p), Some(q)) => format!("{p:.2} / {q:.2}"),
                 _ => "–".into(),
             },
-            f(a.max_placement_error_m, 4),
+            match (a.max_front_error_m, a.max_placement_error_m) {
+                (Some(p), Some(q)) => format!("{p:.4} / {q:.4}"),
+                _ => "–".into(),
+            },
         ));
     }
     s
@@ -245,6 +254,10 @@ pub struct SumoArgs {
     /// Turn off the re-placement of the ego after lane changes (shows SUMO's ghost).
     #[arg(long)]
     pub no_ghost_workaround: bool,
+    /// Turn off keeping the ego on the lane it leaves while its body still reaches into it
+    /// (SUMO then moves it to the lane of its front bumper as soon as that crosses the line).
+    #[arg(long)]
+    pub no_lane_hold: bool,
     /// Output directory.
     #[arg(long, default_value = "out/sumo")]
     pub out: PathBuf,
@@ -313,6 +326,7 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         duration_s: a.duration,
         desired_speed: a.desired_speed,
         ghost_workaround: !a.no_ghost_workaround,
+        hold_lane: !a.no_lane_hold,
         work_dir: a.out.clone(),
         keep_requests: a.write_requests,
         keep_plans,
@@ -330,7 +344,7 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
         return Ok(format!(
             "SUMO {} ({}), seed {}, driver {}:\n  {} in {} s at {:.1} m/s mean; {} lane changes; collisions {} (ours) / {} (SUMO's); \
              max follower brake {:.2} m/s² ({} hard); min gap {} m; min TTC {} s; plan p50 {:.2} ms, p99 {:.2} ms; \
-             placement error {:.4} m; {} ghost re-placements\n  wrote {}/trace.csv, summary.json, ego_check.csv{}",
+             placement error {:.4} m (front bumper) / {:.4} m (centre); {} steps kept on the lane left; {} ghost re-placements\n  wrote {}/trace.csv, summary.json, ego_check.csv{}",
             s.sumo_version,
             m.scenario,
             m.seed,
@@ -347,7 +361,9 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
             f(m.min_ttc_s, 1),
             m.plan_p50_ms,
             m.plan_p99_ms,
+            s.max_front_error_m,
             s.max_placement_error_m,
+            s.lane_hold_steps,
             s.ghost_replacements,
             a.out.display(),
             if keep_plans { ", replay.html" } else { "" }
@@ -394,12 +410,12 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
     )?;
     crate::io::write_atomic(&a.out.join("sumo_table.md"), table.as_bytes())?;
     let mut csv = String::from(
-        "driver,seed,reached_end,travel_time_s,mean_speed,lane_changes,collisions,sumo_collisions,max_follower_brake_mps2,hard_brake_events,min_gap_m,min_ttc_s,plan_p50_ms,plan_p99_ms,fallbacks,max_placement_error_m,ghost_replacements\n",
+        "driver,seed,reached_end,travel_time_s,mean_speed,lane_changes,collisions,sumo_collisions,max_follower_brake_mps2,hard_brake_events,min_gap_m,min_ttc_s,plan_p50_ms,plan_p99_ms,fallbacks,max_placement_error_m,ghost_replacements,max_front_error_m,lane_hold_steps\n",
     );
     for r in &per_seed {
         let m = &r.metrics;
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.driver.as_str(),
             m.seed,
             m.reached_end,
@@ -416,7 +432,9 @@ pub fn command_with(a: &SumoArgs, keep_plans: bool, extra: &ExtraOutput) -> anyh
             m.plan_p99_ms,
             m.fallbacks,
             r.max_placement_error_m,
-            r.ghost_replacements
+            r.ghost_replacements,
+            r.max_front_error_m,
+            r.lane_hold_steps
         ));
     }
     crate::io::write_atomic(&a.out.join("sumo_per_seed.csv"), csv.as_bytes())?;

@@ -9,6 +9,7 @@
 //!                 -> a §10 request through `service::Service` (300 m ahead, 100 m behind)
 //!                 -> the plan's first input integrated for 0.1 s on the planner's own model
 //!                 -> moveToXY(keepRoute = 2) to that pose and setSpeed to its speed
+//!                    (while its body straddles a lane line: moveTo on the lane it leaves)
 //! end             the ego's centre passes `end_x` (default: 50 m before the road's end)
 //! ```
 //!
@@ -23,6 +24,25 @@
 //! on by default): once the ego's body is wholly inside one lane other than the last lane it
 //! was wholly inside, it is re-placed: removed, added again at the same pose and speed, its
 //! modes and context subscription restored; the trace does not see the difference.
+//!
+//! The lane it leaves ([`SumoOptions::hold_lane`], on by default): SUMO keeps a vehicle moved
+//! by `moveToXY` on one lane, the lane its front bumper is on (the lane index given as a hint
+//! is ignored once the point is more than half a lane from that lane's centre), and it gives
+//! such a vehicle no shadow on the lane it reaches into. So when the ego's front crossed a
+//! lane line, the car behind it in the lane it was leaving lost it as a leader though its body
+//! still reached up to a metre into that lane (SUMO's getLeader: the next car, 108.9 m ahead),
+//! accelerated for a step and braked the step after (seed 0 of the built-in highway: +1.89,
+//! then −3.03 m/s²).
+//! While the ego's body straddles a lane line and reaches into the lane it was last wholly
+//! inside, it is therefore kept on that lane: `moveTo` there at its front bumper's position
+//! along it (less the step SUMO then drives at `setSpeed`'s speed), `setLateralLanePosition`
+//! at its front bumper's offset from that lane's centre. SUMO's position of the ego (its front
+//! bumper) stays the plan's; its heading is its lane's while held (SUMO has no way to set it
+//! other than `moveToXY`), so the centre computed from SUMO's pose is off by up to half the
+//! length times the sine of the plan's heading (`ego_check.csv`: `held`). Once the body is
+//! wholly inside the new lane it is moved by `moveToXY` (and re-placed) there. The cost: a car
+//! behind the ego in the lane it enters sees it only then, not from the moment its front
+//! crossed the line (SUMO gives it no shadow there either way).
 //!
 //! With [`Driver::Sumo`], the same route is driven by a SUMO car (type `reference`: the ego's
 //! size, desired speed and acceleration bounds, SUMO's Krauss and LC2013), inserted the same
@@ -112,6 +132,9 @@ pub struct SumoOptions {
     pub desired_speed: f64,
     /// Re-place the ego after lane changes (see the module).
     pub ghost_workaround: bool,
+    /// Keep the ego on the lane it is leaving while its body still reaches into it (see the
+    /// module).
+    pub hold_lane: bool,
     /// Where the scenario files and SUMO's log go.
     pub work_dir: PathBuf,
     /// The vehicle.
@@ -141,6 +164,7 @@ impl Default for SumoOptions {
             end_x: None,
             desired_speed: 120.0 / 3.6,
             ghost_workaround: true,
+            hold_lane: true,
             work_dir: PathBuf::from("out/sumo"),
             vehicle: VehicleParams::default(),
             planner: PlannerSettings::default(),
@@ -163,10 +187,18 @@ pub struct SumoSummary {
     pub sumo_collisions: usize,
     /// Every collision in SUMO's list (traffic among itself included).
     pub sumo_collisions_all: usize,
-    /// Largest distance between the ego's position in SUMO and where its plan put it \[m\].
+    /// Largest distance between the ego's rectangle centre in SUMO (from SUMO's position and
+    /// heading) and the plan's \[m\].
     pub max_placement_error_m: f64,
+    /// Largest distance between SUMO's position of the ego (its front bumper, the point it is
+    /// placed by) and the plan's front bumper \[m\].
+    #[serde(default)]
+    pub max_front_error_m: f64,
     /// Re-placements of the ego against the ghost.
     pub ghost_replacements: usize,
+    /// Steps at which the ego was kept on the lane it was leaving (see the module).
+    #[serde(default)]
+    pub lane_hold_steps: usize,
     /// Circles covering each obstacle in the planner's collision rows.
     pub obstacle_circles: usize,
     /// SUMO time at which the ego was inserted \[s\].
@@ -209,6 +241,13 @@ pub struct EgoCheck {
     pub plan: (f64, f64),
     /// The ego was re-placed against the ghost before this step.
     pub replaced: bool,
+    /// The ego was kept on the lane it was leaving (`moveTo`) before this step: SUMO then
+    /// draws it along that lane, its own heading the lane's.
+    pub held: bool,
+    /// SUMO's position of the ego (its front bumper) \[m\].
+    pub sumo_front: (f64, f64),
+    /// The front bumper of the plan's rectangle \[m\].
+    pub plan_front: (f64, f64),
     /// The speed SUMO reports for the ego \[m/s\].
     pub sumo_speed: f64,
     /// The speed of the plan \[m/s\].
@@ -347,6 +386,8 @@ pub fn road_from_lanes(shapes: &[LaneShape]) -> Result<(Frame, Road, f64), Strin
 #[derive(Debug, Clone, PartialEq)]
 struct Seen {
     sumo_id: String,
+    /// SUMO's position of the vehicle: the centre of its front bumper.
+    front: (f64, f64),
     rect: Rect,
     speed: f64,
     accel: f64,
@@ -362,6 +403,7 @@ fn parse_context(c: &ContextResult, frame: &Frame) -> Result<Vec<Seen>, TraciErr
         let (s, co) = heading.sin_cos();
         out.push(Seen {
             sumo_id: o.id.clone(),
+            front,
             rect: Rect {
                 cx: front.0 - 0.5 * length * co,
                 cy: front.1 - 0.5 * length * s,
@@ -399,6 +441,13 @@ impl Ids {
     }
 }
 
+/// Whether the rectangle reaches into lane `lane`'s band.
+pub fn overlaps_lane(r: &Rect, road: &Road, lane: usize) -> bool {
+    let (lo, hi) = r.y_extent();
+    let l = &road.lanes[lane];
+    lo < l.center + 0.5 * l.width && hi > l.center - 0.5 * l.width
+}
+
 /// The lane whose band holds the whole rectangle, if any.
 pub fn lane_holding(r: &Rect, road: &Road) -> Option<usize> {
     let (lo, hi) = r.y_extent();
@@ -431,6 +480,8 @@ struct Episode {
     sumo: Sumo,
     frame: Frame,
     road: Road,
+    /// The route's first edge, whose lanes `road` holds.
+    first_edge: String,
     route_id: String,
     vtype: String,
     road_length: f64,
@@ -605,6 +656,47 @@ impl Episode {
         self.traci(r, "subscribing to the ego's surroundings")
     }
 
+    /// While the ego's body straddles a lane line and still reaches into `lane` (the lane it
+    /// was last wholly inside): the commands that keep it there, at the pose of `x`, instead
+    /// of `moveToXY` (which puts it on the lane of its front bumper). `moveTo` puts it at its
+    /// front's position along that lane less the step SUMO then drives at `setSpeed`'s speed
+    /// (SUMO's Euler update), `setLateralLanePosition` at its front's offset from the lane's
+    /// centre. `prev` is the pose SUMO has it at now.
+    fn hold_on_lane(
+        &mut self,
+        x: &State,
+        prev: &State,
+        p: &VehicleParams,
+        lane: usize,
+    ) -> Result<Vec<traci::Command>, SumoRunError> {
+        let front = |s: &State| {
+            let r = Rect::ego(p, s);
+            let (sn, c) = r.heading.sin_cos();
+            (r.cx + 0.5 * r.length * c, r.cy + 0.5 * r.length * sn)
+        };
+        let (f, f0) = (front(x), front(prev));
+        let got = self.sumo.conn.get(&[
+            traci::get_vehicle(traci::VAR_ROAD_ID, EGO_ID),
+            traci::get_vehicle(traci::VAR_LANEPOSITION, EGO_ID),
+        ]);
+        let got = self.traci(got, "reading the ego's lane position")?;
+        let edge = self.traci(got[0].as_str().map(str::to_owned), "reading the ego's edge")?;
+        let pos = self.traci(got[1].as_f64(), "reading the ego's lane position")?;
+        if edge != self.first_edge {
+            // `road` describes the first edge's lanes only.
+            return Ok(self.control_commands(x, p));
+        }
+        let v = x[vehicle::VX].max(0.0);
+        let centre = self.road.lanes[lane].center;
+        Ok(hold_commands(
+            EGO_ID,
+            &format!("{edge}_{lane}"),
+            pos + (f.0 - f0.0),
+            f.1 - centre,
+            v,
+        ))
+    }
+
     /// Removes the ego and adds it again at the pose of `x` (see the module's ghost).
     fn replace(&mut self, x: &State, p: &VehicleParams, lane: usize) -> Result<(), SumoRunError> {
         let r = Rect::ego(p, x);
@@ -627,6 +719,36 @@ impl Episode {
         let r = self.sumo.conn.set(&cmds);
         self.traci(r, "re-placing the ego")
     }
+}
+
+/// The commands that keep a vehicle on `lane` (a SUMO lane id) instead of moving it with
+/// `moveToXY`: at the end of the next step its front bumper is `front_pos` along that lane
+/// and `pos_lat` left of its centre, its speed `speed`. `moveTo` puts it `speed` × 0.1 s short
+/// of `front_pos` (SUMO's Euler update then drives it there at `setSpeed`'s speed, its speed
+/// checks being off) and `setLateralLanePosition` sets the offset (its lane changes off).
+/// SUMO gives it its lane's heading.
+pub fn hold_commands(
+    id: &str,
+    lane: &str,
+    front_pos: f64,
+    pos_lat: f64,
+    speed: f64,
+) -> Vec<traci::Command> {
+    let mut mv = traci::Writer::new();
+    mv.u8(traci::VAR_MOVE_TO)
+        .string(id)
+        .compound(3)
+        .typed_string(lane)
+        .typed_f64(front_pos - speed * STEP_S)
+        .typed_i32(0); // MOVE_AUTOMATIC
+    vec![
+        traci::Command {
+            id: traci::CMD_SET_VEHICLE_VARIABLE,
+            content: mv.buf,
+        },
+        traci::set_vehicle_f64(traci::VAR_LANEPOSITION_LAT, id, pos_lat),
+        traci::set_vehicle_f64(traci::VAR_SPEED, id, speed),
+    ]
 }
 
 /// The commands that re-place a vehicle moved by `moveToXY` (the ghost workaround): remove
@@ -767,6 +889,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
             dir: (1.0, 0.0),
         },
         road: Road { lanes: Vec::new() },
+        first_edge: String::new(),
         route_id: network::EGO_ROUTE.into(),
         vtype,
         road_length: 0.0,
@@ -776,6 +899,7 @@ fn setup(opts: &SumoOptions) -> Result<Episode, SumoRunError> {
     ep.traci(r, "setting the client order")?;
     // The road: the lanes of the route's first edge.
     let edge = route_edges[0].clone();
+    ep.first_edge = edge.clone();
     let mut shapes = Vec::new();
     for i in 0..16 {
         let lane = format!("{edge}_{i}");
@@ -858,11 +982,14 @@ pub fn run_episode(
     let (mut sumo_coll, mut sumo_coll_all) = (0usize, 0usize);
     let mut max_err: f64 = 0.0;
     let mut replacements = 0usize;
+    let mut holds = 0usize;
     let mut x: Option<State> = None;
     let mut planned: Option<Rect> = None;
     let mut a_cmd = 0.0;
     let mut clean_lane: Option<usize> = None;
     let mut replaced = false;
+    let mut held = false;
+    let mut max_front_err: f64 = 0.0;
     let mut next_progress = 1.0;
     let lanes_msg = RoadMsg {
         lanes: ep
@@ -902,11 +1029,20 @@ pub fn run_episode(
             let e =
                 ((ego_seen.rect.cx - pr.cx).powi(2) + (ego_seen.rect.cy - pr.cy).powi(2)).sqrt();
             max_err = max_err.max(e);
+            let pf = (
+                pr.cx + 0.5 * pr.length * pr.heading.cos(),
+                pr.cy + 0.5 * pr.length * pr.heading.sin(),
+            );
+            let fe = ((ego_seen.front.0 - pf.0).powi(2) + (ego_seen.front.1 - pf.1).powi(2)).sqrt();
+            max_front_err = max_front_err.max(fe);
             checks.push(EgoCheck {
                 t,
                 sumo: (ego_seen.rect.cx, ego_seen.rect.cy),
                 plan: (pr.cx, pr.cy),
                 replaced,
+                held,
+                sumo_front: ego_seen.front,
+                plan_front: pf,
                 sumo_speed: ego_seen.speed,
                 plan_speed: x.map_or(f64::NAN, |xs| xs[vehicle::VX]),
             });
@@ -1056,6 +1192,7 @@ pub fn run_episode(
         }
         // Move the ego, step SUMO.
         replaced = false;
+        held = false;
         if let Some(xn) = next {
             let rn = Rect::ego(&p, &xn);
             let holding = lane_holding(&rn, &ep.road);
@@ -1071,7 +1208,18 @@ pub fn run_episode(
                 replacements += 1;
                 replaced = true;
             } else {
-                let cmds = ep.control_commands(&xn, &p);
+                let straddling = match (holding, clean_lane, x.as_ref()) {
+                    (None, Some(c), Some(_)) => overlaps_lane(&rn, &ep.road, c),
+                    _ => false,
+                };
+                let cmds = match (opts.hold_lane && straddling, x.as_ref()) {
+                    (true, Some(prev)) => {
+                        holds += 1;
+                        held = true;
+                        ep.hold_on_lane(&xn, prev, &p, clean_lane.expect("some"))?
+                    }
+                    _ => ep.control_commands(&xn, &p),
+                };
                 let r = ep.sumo.conn.set(&cmds);
                 ep.traci(r, "moving the ego")?;
             }
@@ -1113,7 +1261,9 @@ pub fn run_episode(
         sumo_collisions: sumo_coll,
         sumo_collisions_all: sumo_coll_all,
         max_placement_error_m: max_err,
+        max_front_error_m: max_front_err,
         ghost_replacements: replacements,
+        lane_hold_steps: holds,
         obstacle_circles: opts.planner.formulation.obstacle_circles,
         inserted_at_s: t0,
         sumo_version,
@@ -1145,10 +1295,12 @@ pub fn write_outputs(run: &SumoRun, dir: &Path) -> Result<(), SumoError> {
     let json = serde_json::to_string_pretty(&run.summary).expect("summary serialises");
     crate::io::write_atomic(&sp, json.as_bytes()).map_err(file(&sp))?;
     let cp = dir.join("ego_check.csv");
-    let mut s = String::from("t,sumo_x,sumo_y,plan_x,plan_y,replaced,sumo_speed,plan_speed\n");
+    let mut s = String::from(
+        "t,sumo_x,sumo_y,plan_x,plan_y,replaced,sumo_speed,plan_speed,held,sumo_front_x,sumo_front_y,plan_front_x,plan_front_y\n",
+    );
     for c in &run.checks {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             (c.t * 1e6).round() / 1e6,
             c.sumo.0,
             c.sumo.1,
@@ -1156,7 +1308,12 @@ pub fn write_outputs(run: &SumoRun, dir: &Path) -> Result<(), SumoError> {
             c.plan.1,
             u8::from(c.replaced),
             c.sumo_speed,
-            c.plan_speed
+            c.plan_speed,
+            u8::from(c.held),
+            c.sumo_front.0,
+            c.sumo_front.1,
+            c.plan_front.0,
+            c.plan_front.1
         ));
     }
     crate::io::write_atomic(&cp, s.as_bytes()).map_err(file(&cp))?;

@@ -62,6 +62,12 @@ pub const VAR_ROAD_ID: u8 = 0x50;
 pub const VAR_LANE_ID: u8 = 0x51;
 /// Variable: lane index.
 pub const VAR_LANE_INDEX: u8 = 0x52;
+/// A vehicle's position along its lane \[m\] (get).
+pub const VAR_LANEPOSITION: u8 = 0x56;
+/// Move a vehicle to a lane and a position along it (set; compound: lane, position, reason).
+pub const VAR_MOVE_TO: u8 = 0x5c;
+/// A vehicle's lateral offset from its lane's centre \[m\] (set; positive to the left).
+pub const VAR_LANEPOSITION_LAT: u8 = 0xb8;
 /// Variable: leader and gap (parameter: look-ahead distance).
 pub const VAR_LEADER: u8 = 0x68;
 /// Variable: acceleration \[m/s²\].
