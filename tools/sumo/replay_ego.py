@@ -6,7 +6,9 @@
 It starts SUMO on the episode's own files (highway.sumocfg, written by `iaplan sumo` for the
 built-in highway), with the same options and seed, warms up, inserts the ego as `iaplan sumo`
 does, and moves it along the trace's ego rows with the same TraCI commands (moveToXY with
-keepRoute = 2 and setSpeed, the re-placement once its body is wholly inside a new lane).
+keepRoute = 2 and setSpeed; while its body straddles a lane line, moveTo on the lane it is
+leaving and setLateralLanePosition, unless the episode ran with `--no-lane-hold` and so
+does the replay; the re-placement once its body is wholly inside a new lane).
 Unchanged, it reproduces the episode: it says so by comparing every car's acceleration with
 the trace's. For the watched SUMO ids it prints, every step of the window, the lane, speed,
 acceleration, SUMO's leader (getLeader) and the LC2013 lane-change state to the right and to
@@ -53,6 +55,8 @@ def main():
     ap.add_argument("--watch", default="", help="SUMO vehicle ids, comma-separated")
     ap.add_argument("--remove", default="", help="ID@T: remove vehicle ID at episode time T")
     ap.add_argument("--replace-at-crossing", action="store_true")
+    ap.add_argument("--no-lane-hold", action="store_true",
+                    help="the episode ran with --no-lane-hold: always moveToXY")
     a = ap.parse_args()
     summary = json.load(open(os.path.join(a.run, "summary.json")))
     if summary.get("driver") != "ia" or summary.get("scenario") != "sumo-highway":
@@ -111,9 +115,9 @@ def main():
         remove_k = key(t)
     ids = {}  # SUMO id -> trace id
 
-    def holding(y, w):
+    def holding(y, half):
         for i, (lo, hi) in enumerate(bands):
-            if y - 0.5 * w >= lo and y + 0.5 * w <= hi:
+            if y - half >= lo and y + half <= hi:
                 return i
         return None
 
@@ -121,6 +125,7 @@ def main():
         return min(range(len(bands)), key=lambda i: abs(0.5 * (bands[i][0] + bands[i][1]) - y))
 
     clean = None
+    prev_front = None
     worst = 0.0
     compared = 0
     k = 0
@@ -130,7 +135,11 @@ def main():
         fx, fy = cx + 0.5 * length_e * math.cos(h), cy + 0.5 * length_e * math.sin(h) + oy
         ang = (90.0 - math.degrees(h)) % 360.0
         v = max(float(nx["speed"]), 0.0)
-        hold = holding(cy, float(nx["width"]))
+        # The rectangle's extent across the road (geometry::Rect::y_extent).
+        half = 0.5 * (length_e * abs(math.sin(h)) + float(nx["width"]) * abs(math.cos(h)))
+        hold = holding(cy, half)
+        held = (not a.no_lane_hold and hold is None and clean is not None and prev_front is not None
+                and cy - half < bands[clean][1] and cy + half > bands[clean][0])
         changed = hold is not None and clean is not None and hold != clean
         if hold is not None:
             clean = hold
@@ -142,8 +151,16 @@ def main():
                               departPos=str(max(fx - p0[0][0], length_e)), departSpeed=str(min(v, vmax)))
             traci.vehicle.setMaxSpeed("ego", vmax)
             print(f"{(k + 1) * STEP:.1f} s: the ego re-placed on lane {lane}")
-        traci.vehicle.moveToXY("ego", "", -1, fx, fy, ang, 2, 100)
+        if held and not (changed or crossing):
+            # As `iaplan sumo`: SUMO's lane position now plus the front bumper's advance, less
+            # the step SUMO then drives; the front's offset from the held lane's centre.
+            pos = traci.vehicle.getLanePosition("ego") + (fx - prev_front)
+            traci.vehicle.moveTo("ego", f"A0B0_{clean}", pos - v * STEP)
+            traci.vehicle.setLateralLanePosition("ego", (fy - oy) - 0.5 * sum(bands[clean]))
+        else:
+            traci.vehicle.moveToXY("ego", "", -1, fx, fy, ang, 2, 100)
         traci.vehicle.setSpeed("ego", v)
+        prev_front = fx
         if changed or crossing:
             traci.vehicle.setSpeedMode("ego", 0)
             traci.vehicle.setLaneChangeMode("ego", 0)
