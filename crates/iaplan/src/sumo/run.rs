@@ -1329,6 +1329,31 @@ mod tests {
     use super::*;
 
     #[test]
+    fn hold_commands_move_the_vehicle_one_step_short_of_where_it_must_be() {
+        let cmds = hold_commands("ego", "E_1", 100.0, -1.5, 25.0);
+        assert_eq!(cmds.len(), 3);
+        assert!(cmds.iter().all(|c| c.id == traci::CMD_SET_VEHICLE_VARIABLE));
+        // moveTo: variable, id, compound of lane, position, reason.
+        let mut r = traci::Reader::new(&cmds[0].content);
+        assert_eq!(r.u8().unwrap(), traci::VAR_MOVE_TO);
+        assert_eq!(r.string().unwrap(), "ego");
+        let traci::Value::Compound(v) = r.value().unwrap() else {
+            panic!("moveTo takes a compound")
+        };
+        assert_eq!(v[0].as_str().unwrap(), "E_1");
+        // SUMO's Euler step then drives 25 m/s × 0.1 s.
+        assert!((v[1].as_f64().unwrap() - 97.5).abs() < 1e-12);
+        assert_eq!(v[2].as_i32().unwrap(), 0);
+        assert_eq!(r.remaining(), 0);
+        let mut r = traci::Reader::new(&cmds[1].content);
+        assert_eq!(r.u8().unwrap(), traci::VAR_LANEPOSITION_LAT);
+        assert_eq!(r.string().unwrap(), "ego");
+        assert_eq!(r.value().unwrap().as_f64().unwrap(), -1.5);
+        let mut r = traci::Reader::new(&cmds[2].content);
+        assert_eq!(r.u8().unwrap(), traci::VAR_SPEED);
+    }
+
+    #[test]
     fn frame_and_angles_round_trip() {
         let f = Frame {
             origin: (10.0, -12.0),
