@@ -6,9 +6,9 @@
 //! *when* a lane is demanded:
 //!
 //! * a route demand "lane k by station S" is passed on once the ego's front is within
-//!   [`RouteSettings::margin_m`] + [`RouteSettings::per_change_m`] · (lanes − 1) of S (so
-//!   there is room for every lane change the road may need; before that the ego drives as it
-//!   likes), and as long as lane k goes on;
+//!   [`RouteSettings::margin_m`] + [`RouteSettings::route_per_change_m`] · (lanes − 1) of S
+//!   (so there is room for every lane change the road may need, in dense traffic; before
+//!   that the ego drives as it likes), and as long as lane k goes on;
 //! * a lane that ends ahead is left in time: when the lane the ego is in (or is demanded)
 //!   ends within `max(end_min_m, end_warning_s · v)` + `per_change_m`, the nearest lane that
 //!   goes on beyond the end is demanded instead — unless it is the route's own lane, which
@@ -30,8 +30,17 @@ use crate::road::{Road, RouteDemand};
 /// When route demands and lane ends are acted on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RouteSettings {
-    /// Road per lane change that may be needed \[m\]. Default 500.
+    /// Road per lane change that may be needed before a lane that ends \[m\]. Default 500.
     pub per_change_m: f64,
+    /// Road per lane change that may be needed before a route's station \[m\]. Default 1000:
+    /// in dense traffic a lane change may wait long for a gap it can take (every gap of a
+    /// platoon at its own time gap is too short for the ego and a courteous gap behind it),
+    /// and a gap in a slow lane drifts by a faster ego only at the speed difference. With
+    /// 500 m (the value for lane ends), the `exit` built-in (three lanes, the ego starting in
+    /// the left one 2500 m before the station) reached the exit lane in time in 42 of 50
+    /// seeds (IA planner), with 750 m in 44, with 1000 m in 50: a driver who knows of an exit
+    /// two lane changes away 2.5 km ahead in dense traffic keeps right from the start.
+    pub route_per_change_m: f64,
     /// Road kept in reserve before the demanded station \[m\]. Default 500.
     pub margin_m: f64,
     /// A lane that ends within this time at the current speed is left \[s\]. Default 15.
@@ -46,6 +55,7 @@ impl Default for RouteSettings {
     fn default() -> Self {
         Self {
             per_change_m: 500.0,
+            route_per_change_m: 1000.0,
             margin_m: 500.0,
             end_warning_s: 15.0,
             end_min_m: 300.0,
@@ -61,7 +71,7 @@ pub struct RouteCycle {
     /// The demanded lane (index from the right).
     pub lane: usize,
     /// Road from the ego's front to the station by which the next lane change towards
-    /// [`Self::lane`] is due \[m\]: the demand's station less [`RouteSettings::per_change_m`]
+    /// [`Self::lane`] is due \[m\]: the demand's station less [`RouteSettings::route_per_change_m`]
     /// for every further change (negative once it has passed). In the demanded lane, the road
     /// to the demand's station.
     pub room_m: f64,
@@ -86,7 +96,7 @@ pub fn route_cycle(
     let further = current.abs_diff(dm.lane).saturating_sub(1) as f64;
     Some(RouteCycle {
         lane: dm.lane,
-        room_m: dm.by_station - s - set.per_change_m * further,
+        room_m: dm.by_station - s - set.route_per_change_m * further,
     })
 }
 
@@ -114,7 +124,7 @@ pub fn route_lane(
     let mut want = given;
     if let Some(dm) = demand {
         let goes_on = dm.lane < n && s <= road.lanes()[dm.lane].end;
-        let reach = set.margin_m + set.per_change_m * (n.saturating_sub(1)) as f64;
+        let reach = set.margin_m + set.route_per_change_m * (n.saturating_sub(1)) as f64;
         if goes_on && dm.by_station - s <= reach {
             want = Some(dm.lane);
         }
@@ -197,16 +207,24 @@ mod tests {
         let (road, route) = builtin::exit();
         let set = RouteSettings::default();
         let at = |s: f64, d: f64| route_lane(&road, s, d, 30.0, Some(route), None, &set);
+        // The demand is passed on 500 m + 1000 m per lane change before the station: on a
+        // three-lane road 2500 m, so a station farther away leaves the ego free.
+        let far = RouteDemand {
+            lane: 0,
+            by_station: 2600.0,
+        };
+        let far_at = |s: f64| route_lane(&road, s, 10.0, 30.0, Some(far), None, &set);
         assert_eq!(
-            at(500.0, 10.0),
+            far_at(99.0),
             None,
             "far from the exit the ego drives as it likes"
         );
         assert_eq!(
-            at(1001.0, 10.0),
+            far_at(101.0),
             Some(0),
-            "1500 m before the station: two changes"
+            "2500 m before the station: two changes"
         );
+        assert_eq!(at(1.0, 10.0), Some(0));
         assert_eq!(at(2600.0, 2.0), Some(0), "the exit lane is kept to its end");
         // No walls for the route's own lane.
         assert!(lane_walls(&road, 2500.0, Some(route), 20, &set).is_empty());
@@ -215,9 +233,8 @@ mod tests {
             let lane = at(s, d);
             route_cycle(&road, s, d, Some(route), lane, &set)
         };
-        assert_eq!(cycle(500.0, 10.0), None);
         let c = cycle(1001.0, 10.0).unwrap();
-        assert_eq!((c.lane, c.room_m), (0, 2500.0 - 1001.0 - 500.0));
+        assert_eq!((c.lane, c.room_m), (0, 2500.0 - 1001.0 - 1000.0));
         assert_eq!(cycle(1200.0, 6.0).unwrap().room_m, 1300.0);
         assert_eq!(cycle(2600.0, 2.0).unwrap().room_m, -100.0);
         // A lane demanded because another ends has no deadline here.
