@@ -61,11 +61,13 @@ pub mod werling;
 use std::time::Instant;
 
 use crate::geometry::{ego_centre_offset, Rect};
-use crate::heuristic::XtProfile;
+use crate::heuristic::{XtParams, XtProfile};
+use crate::planner::route::RouteCycle;
 use crate::planner::{
-    check_fields, check_plan, choose_fallback, early_exit, followers_of, invalid, ms,
-    validate_scene, Allowed, FallbackReason, FallbackSettings, LaneOption, MotionPlanner, Plan,
-    PlanCheck, PlanError, PlanStatus, Scene, Timings,
+    check_fields, check_plan, choose_fallback, early_exit, followers_of, gap_speed, invalid, ms,
+    shorter_gaps, urgency, validate_scene, Allowed, EgoStation, FallbackReason, FallbackSettings,
+    GapKey, GapSearch, LaneChoiceSettings, LaneOption, MotionPlanner, Plan, PlanCheck, PlanError,
+    PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::predict::ObstaclePrediction;
@@ -97,6 +99,14 @@ pub struct BaselineSettings {
     /// baseline reports the slip and rollover ratios but does not act on them: Werling et al.
     /// check curvature and acceleration only.
     pub near_horizon_s: f64,
+    /// On a route with a station (a [`RouteCycle`] given to
+    /// [`MotionPlanner::plan_on_route`]), MPDM's route weight grows from
+    /// [`mpdm::MpdmWeights::route`] to this with the urgency of the next lane change (the IA
+    /// planner's urgency, [`LaneChoiceSettings::merge_relax_from_m`] to
+    /// [`LaneChoiceSettings::merge_relax_full_m`]), as the IA planner's route cost grows.
+    /// Default 10: above the sum of every other normalised weight (2.6), so that a valid
+    /// (collision-free) rollout into the route's lane wins once the road runs out.
+    pub route_weight_urgent: f64,
 }
 
 impl Default for BaselineSettings {
@@ -109,6 +119,7 @@ impl Default for BaselineSettings {
             fallback: FallbackSettings::default(),
             followers_yield: true,
             near_horizon_s: 2.0,
+            route_weight_urgent: 10.0,
         }
     }
 }
@@ -130,6 +141,11 @@ impl BaselineSettings {
             "",
             Allowed::Positive,
             &[("near_horizon_s", self.near_horizon_s)],
+        )?;
+        check_fields(
+            "",
+            Allowed::NonNegative,
+            &[("route_weight_urgent", self.route_weight_urgent)],
         )?;
         Ok(())
     }
@@ -153,6 +169,10 @@ pub struct BaselinePlanner {
     decision: Option<Decision>,
     checked: usize,
     chosen: Option<Choice>,
+    /// The route's next lane change, for the call under way ([`Self::plan_on_route`]).
+    route: Option<RouteCycle>,
+    /// The gap that gap seeking lines the ego up with, kept between cycles.
+    gap: Option<GapKey>,
 }
 
 /// The candidate a cycle returned.
@@ -207,6 +227,14 @@ impl MotionPlanner for BaselinePlanner {
     fn plan(&mut self, sc: &Scene<'_>) -> Result<Plan, PlanError> {
         BaselinePlanner::plan(self, sc)
     }
+
+    fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        BaselinePlanner::plan_on_route(self, sc, route)
+    }
 }
 
 impl BaselinePlanner {
@@ -221,6 +249,8 @@ impl BaselinePlanner {
             decision: None,
             checked: 0,
             chosen: None,
+            route: None,
+            gap: None,
         })
     }
 
@@ -255,6 +285,27 @@ impl BaselinePlanner {
         self.decision = None;
         self.checked = 0;
         self.chosen = None;
+        self.gap = None;
+    }
+
+    /// [`Self::plan`] on a route: `route` is what the route needs of the next lane change
+    /// towards the scene's `route_lane`. With it, the IA planner's route handling
+    /// (`planner/lane.rs`, "Routes") in MPDM's terms: while the ego is not in the route's
+    /// lane, the desired speed MPDM's policies drive at lines the ego up with a gap in the
+    /// next lane towards it (the IA planner's gap seeking, judged with its shortest gaps), and
+    /// the route's weight grows with the urgency of the change
+    /// ([`BaselineSettings::route_weight_urgent`]). Every check stays: MPDM's rollouts with
+    /// reacting traffic, Werling's kinematic and collision checks, the final check. Without
+    /// it (or for another lane than the scene's) this is [`Self::plan`].
+    pub fn plan_on_route(
+        &mut self,
+        sc: &Scene<'_>,
+        route: Option<RouteCycle>,
+    ) -> Result<Plan, PlanError> {
+        self.route = route.filter(|r| sc.route_lane == Some(r.lane));
+        let plan = self.plan(sc);
+        self.route = None;
+        plan
     }
 
     /// Plans one cycle. Returns an error only for invalid input; otherwise always a plan
@@ -304,6 +355,8 @@ impl BaselinePlanner {
     fn decide(&mut self, sc: &Scene<'_>, line: &StraightLine) -> Behaviour {
         let p = self.params;
         let dt = self.settings.dt;
+        let (desired, mpdm_settings) = self.route_handling(sc);
+        let mpdm_settings = mpdm_settings.as_ref().unwrap_or(&self.settings.mpdm);
         let decision = mpdm::decide(
             &p,
             &DecisionInput {
@@ -313,21 +366,93 @@ impl BaselinePlanner {
                 a_prev: sc.a_prev,
                 obstacles: sc.obstacles,
                 pred_dt: dt,
-                desired_speed: sc.desired_speed,
+                desired_speed: desired,
                 route_lane: sc.route_lane,
                 previous_lane: self.memory.as_ref().map(|m| m.lane),
                 plan_dt: dt,
             },
-            &self.settings.mpdm,
+            mpdm_settings,
         );
         let behaviour = Behaviour {
             target_lane: decision.best().lane,
             lanes: decision.outcomes.iter().map(lane_option).collect(),
             mpdm_v: decision.best().v.clone(),
-            v_target: decision.best().target_speed(sc.desired_speed.min(p.vx_max)),
+            v_target: decision.best().target_speed(desired.min(p.vx_max)),
         };
         self.decision = Some(decision);
         behaviour
+    }
+
+    /// The route handling of a cycle ([`Self::plan_on_route`]): the desired speed MPDM is
+    /// given (the scene's, or lower to line up with a gap in the next lane towards the
+    /// route's) and, with a route, MPDM's settings with the route's weight raised by the
+    /// urgency. `(scene's desired speed, None)` without a route.
+    fn route_handling(&mut self, sc: &Scene<'_>) -> (f64, Option<MpdmSettings>) {
+        let Some(r) = self.route else {
+            self.gap = None;
+            return (sc.desired_speed, None);
+        };
+        let p = self.params;
+        let lanes = LaneChoiceSettings::default();
+        let mut m = self.settings.mpdm.clone();
+        let u = urgency(r.room_m, &lanes);
+        let w = &mut m.weights;
+        w.route += u * (self.settings.route_weight_urgent - w.route).max(0.0);
+        let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
+        if r.lane == current {
+            self.gap = None;
+            return (sc.desired_speed, Some(m));
+        }
+        let next = if r.lane > current {
+            current + 1
+        } else {
+            current - 1
+        };
+        let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
+        let off = ego_centre_offset(&p);
+        let ego = EgoStation {
+            s0: sc.ego[vehicle::X] + (off + 0.5 * p.length) * cs,
+            v0: sc.ego[vehicle::VX],
+            a0: sc.a_prev.clamp(p.a_min, p.a_max),
+            y: sc.ego[vehicle::Y] + off * sn,
+        };
+        let desired = sc.desired_speed.min(p.vx_max);
+        // The highest speed the ego's own lane allows: its leader's (within the plan's
+        // reach at the desired speed), at least the ego's own.
+        let own = sc.road.lanes[current];
+        let reach = desired * self.settings.n as f64 * self.settings.dt;
+        let dt = self.settings.dt;
+        let v_cap = sc
+            .obstacles
+            .iter()
+            .filter(|o| {
+                let [x, y, _] = o.poses[0];
+                (y - own.center).abs() < 0.5 * own.width && x > ego.s0 && x - ego.s0 < reach
+            })
+            .min_by(|a, b| a.poses[0][0].total_cmp(&b.poses[0][0]))
+            .and_then(|o| o.poses.get(1).map(|q| (q[0] - o.poses[0][0]) / dt))
+            .map_or(desired, |v| v.max(ego.v0).min(desired));
+        let xt = shorter_gaps(&XtParams::default(), 1.0, &lanes);
+        let gs = GapSearch {
+            obstacles: sc.obstacles,
+            dt,
+            xt: &xt,
+            settings: &lanes,
+            room_m: r.room_m,
+            v_cap,
+        };
+        let v = gap_speed(
+            sc.road.lanes[next],
+            ego,
+            p.length,
+            desired,
+            &gs,
+            &mut self.gap,
+        );
+        (
+            v.map_or(sc.desired_speed, |v| sc.desired_speed.min(v)),
+            Some(m),
+        )
     }
 
     /// The candidate sets: Werling's lateral and longitudinal movements from the ego's Frenet
@@ -772,5 +897,83 @@ fn lane_option(o: &mpdm::Outcome) -> LaneOption {
         },
         score: o.score,
         safe: o.valid,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Road;
+
+    /// A car on a straight lane at constant speed over the plan's steps.
+    fn car(id: u64, x: f64, y: f64, v: f64, n: usize, dt: f64) -> ObstaclePrediction {
+        ObstaclePrediction {
+            id,
+            length: 4.8,
+            width: 1.9,
+            poses: (0..=n).map(|k| [x + v * dt * k as f64, y, 0.0]).collect(),
+            cov: vec![[0.0, 0.0, 0.0]; n + 1],
+        }
+    }
+
+    #[test]
+    fn on_a_route_the_baseline_slows_down_for_a_gap_behind_and_plans_as_before_without_one() {
+        let p = VehicleParams::default();
+        let s = BaselineSettings::default();
+        let (n, dt) = (s.n, s.dt);
+        let road = Road::two_lane();
+        // The ego in the left lane at 27 m/s, its front at 175 m; the right lane (the route's)
+        // at 23 m/s with cars at 53, 98 and 174 m: beside the ego a car.
+        let mut ego = [0.0; vehicle::NX];
+        ego[vehicle::X] = 175.0 - ego_centre_offset(&p) - 0.5 * p.length;
+        ego[vehicle::Y] = 6.0;
+        ego[vehicle::VX] = 27.0;
+        let cars: Vec<ObstaclePrediction> = [53.0, 98.0, 174.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| car(i as u64 + 1, x, 2.0, 23.0, n, dt))
+            .collect();
+        let sc = Scene {
+            t: 0.0,
+            road: &road,
+            ego,
+            a_prev: 0.0,
+            obstacles: &cars,
+            desired_speed: 33.0,
+            route_lane: Some(0),
+        };
+        let mut plain = BaselinePlanner::new(p, s.clone()).unwrap();
+        let a = plain.plan(&sc).unwrap();
+        let mut none = BaselinePlanner::new(p, s.clone()).unwrap();
+        let b = none.plan_on_route(&sc, None).unwrap();
+        assert_eq!(
+            a.states, b.states,
+            "without a route cycle: the plan of `plan`"
+        );
+        assert_eq!(plain.last_choice(), none.last_choice());
+        let mut routed = BaselinePlanner::new(p, s.clone()).unwrap();
+        let cycle = RouteCycle {
+            lane: 0,
+            room_m: 600.0,
+        };
+        let c = routed.plan_on_route(&sc, Some(cycle)).unwrap();
+        // Without the route's urgency and gap seeking MPDM keeps the lane at speed; with them
+        // it brakes and merges behind the car beside it (the route's weight outweighs
+        // progress; the rollouts with reacting traffic, Werling's checks and the final check
+        // all pass).
+        assert_eq!(a.target_lane, 1, "a car beside the ego: it keeps its lane");
+        assert!(plain.last_choice().unwrap().v_target > 27.0);
+        assert_eq!((c.target_lane, c.status), (0, PlanStatus::Optimal));
+        assert!(routed.gap.is_some(), "a gap is sought");
+        assert!(
+            routed.last_choice().unwrap().v_target < 23.0,
+            "behind the car beside it"
+        );
+        // A route cycle for another lane than the scene's is not this scene's route.
+        let mut other = BaselinePlanner::new(p, BaselineSettings::default()).unwrap();
+        let d = other
+            .plan_on_route(&sc, Some(RouteCycle { lane: 1, ..cycle }))
+            .unwrap();
+        assert_eq!(d.states, a.states);
     }
 }

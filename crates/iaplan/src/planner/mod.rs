@@ -45,6 +45,7 @@ pub use fallback::{
     PlanCheck,
 };
 pub(crate) use fallback::{choose_fallback, early_exit};
+pub(crate) use lane::{gap_speed, shorter_gaps, urgency, EgoStation, GapKey, GapSearch};
 pub use lane::{LaneChoiceSettings, LaneOption, LaneSelector};
 
 use crate::formulation::{
