@@ -64,6 +64,15 @@ def main():
             ok = sum(1 for r in runs if r["exit_lane_by_2500"])
             print(row("exit", planner, runs, f" {ok} of {len(runs)} |"))
     print()
+    if m is not None:
+        for planner, runs in m.items():
+            entries = [(r["exit_lane_entry_m"], r["seed"]) for r in runs
+                       if r.get("exit_lane_entry_m") is not None]
+            if entries:
+                late = max(entries)
+                print(f"exit, {planner}: the ego entered the exit lane for good at station "
+                      f"{min(entries)[0]:.0f}–{late[0]:.0f} m, latest on seed {late[1]}.")
+        print()
     # e2-curved against straight E2, seed by seed.
     straight, curved = load_compare(out, "e2"), load_compare(out, "e2-curved")
     if straight and curved:

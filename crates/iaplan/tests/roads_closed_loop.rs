@@ -324,7 +324,8 @@ fn a_lane_that_ends_is_left_in_time() {
 /// ```
 ///
 /// Prints one line per (planner, seed) — finished, travel time, collisions, off-road time,
-/// on `exit` whether the ego was in the exit lane by station 2500 m, on `e2-curved` the
+/// on `exit` whether the ego was in the exit lane by station 2500 m and the station where it
+/// entered it for good (`exit_lane_entry_m`, the rectangle centre's), on `e2-curved` the
 /// largest offset of the ego's rectangle centre from its target lane's centre in the 400 m
 /// arcs wherever that target has held for 10 s (lane keeping, not lane changes) — and
 /// a total per planner. `IAPLAN_ROADS_JOBS` (default 2) runs that many at a time; with
@@ -375,6 +376,25 @@ fn measure() {
                             lo >= 0.0 && hi <= 4.0
                         })
                 });
+                // Where the ego entered the exit lane for good before station 2500 m: the
+                // rectangle centre's station at the first sample of the last stretch within
+                // lane 0 (none if it was not in the lane at 2500 m).
+                let exit_entry = (name == "exit").then(|| {
+                    let mut entry: Option<f64> = None;
+                    for e in &r.ego {
+                        let rect = Rect::ego(&p, &e.state);
+                        if rect.cx >= builtin::EXIT_STATION {
+                            break;
+                        }
+                        let (lo, hi) = rect.y_extent();
+                        if lo >= 0.0 && hi <= 4.0 {
+                            entry.get_or_insert(rect.cx);
+                        } else {
+                            entry = None;
+                        }
+                    }
+                    entry
+                });
                 // Lane keeping in the 400 m arcs: the ego's rectangle centre against the centre
                 // of its target lane, at samples where that target has not changed for
                 // KEEP_S (a lane change, or one begun and given up, is not lane keeping).
@@ -406,7 +426,8 @@ fn measure() {
                     "reached_end": m.reached_end, "travel_time_s": m.travel_time_s,
                     "collisions": m.collisions, "offroad_s": m.offroad_s,
                     "lane_changes": m.lane_changes, "fallbacks": m.fallbacks,
-                    "exit_lane_by_2500": exit_ok, "bend_max_offset_m": bend,
+                    "exit_lane_by_2500": exit_ok, "exit_lane_entry_m": exit_entry.flatten(),
+                    "bend_max_offset_m": bend,
                 });
                 println!("{line}");
                 out.lock().unwrap().push((i, line));
@@ -436,8 +457,12 @@ fn measure() {
             .iter()
             .filter_map(|l| l["bend_max_offset_m"].as_f64())
             .fold(0.0f64, f64::max);
+        let latest_entry = of
+            .iter()
+            .filter_map(|l| l["exit_lane_entry_m"].as_f64())
+            .fold(f64::NEG_INFINITY, f64::max);
         println!(
-            "{name} {planner}: {n} seeds, {finished} finished, {coll} collisions, {off:.2} s off-road, mean travel {mean:.2} s, exit lane by 2500 m in {exits}, largest offset in the 400 m arcs {bend:.3} m"
+            "{name} {planner}: {n} seeds, {finished} finished, {coll} collisions, {off:.2} s off-road, mean travel {mean:.2} s, exit lane by 2500 m in {exits} (latest entry at station {latest_entry:.0} m), largest offset in the 400 m arcs {bend:.3} m"
         );
     }
     if let Ok(path) = std::env::var("IAPLAN_ROADS_OUT") {
