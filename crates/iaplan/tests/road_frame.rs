@@ -249,6 +249,73 @@ fn the_error_of_the_straightened_frame_at_the_smallest_radius_accepted() {
     assert!(along < 0.02 && across < 0.02, "{along} {across}");
 }
 
+/// A lane change to the outside of a 400 m bend, planned in the frame (the planner's model on
+/// the straight road: 28 m/s braking at 0.8 m/s², steering right and back), mapped to the
+/// world: the world plan moves as its own states say — each state's velocity carries it
+/// across and along the road at the frame plan's rates, so a tracker that follows the
+/// positions keeps the headings too (a heading map that left the velocity's direction
+/// unstraightened made the world motion 1/(1 − κ·d) faster across the road than the states,
+/// and every replanning cycle took that back into the frame as a larger heading) — and the
+/// world model driven by the mapped inputs keeps the mapped speeds (the scale `1 − κ·d`
+/// changes as the car crosses the road; without that term the speed fell 0.16 m/s behind
+/// within 2.5 s).
+#[test]
+fn a_lane_change_in_a_bend_maps_to_a_world_plan_that_moves_as_its_states_say() {
+    let p = VehicleParams::default();
+    let radius = 400.0;
+    let road = arc_road(radius);
+    let frame = RoadFrame::new(road.clone()).unwrap();
+    let (n, dt, g) = (12, 0.5, 0.009);
+    let mut y0 = [0.0; vehicle::NX];
+    y0[X] = 300.0;
+    y0[Y] = 6.0;
+    y0[VX] = 28.0;
+    let inputs: Vec<Input> = (0..n)
+        .map(|k| {
+            let gamma = match k {
+                0 | 1 | 6 | 7 => -g,
+                2..=5 => g,
+                _ => 0.0,
+            };
+            [gamma, -0.8]
+        })
+        .collect();
+    let states = integrate(&p, &y0, &inputs, dt);
+    let end = states[n];
+    assert!(
+        (end[Y] - 2.0).abs() < 0.8 && end[DELTA].abs() < 1e-9,
+        "the frame plan changes to the right lane: {end:?}"
+    );
+    assert!((road.reference().point(300.0).curvature - 1.0 / radius).abs() < 1e-6);
+    let x0 = frame.state_to_world(&p, &states[0], 0.0);
+    let (ws, wu) = frame.plan_to_world(&p, &x0, &states, &inputs, dt);
+    let (mut across, mut along) = (0.0f64, 0.0f64);
+    for (x, y) in ws.iter().zip(&states) {
+        let f = road.to_frenet([x[X], x[Y]]);
+        let lp = road.reference().point(f.s);
+        let scale = 1.0 - lp.curvature * f.d;
+        let (sn, cs) = (x[THETA] - lp.heading).sin_cos();
+        let d_dot = x[VX] * sn + x[VY] * cs;
+        let s_dot = (x[VX] * cs - x[VY] * sn) / scale;
+        let (sf, cf) = y[THETA].sin_cos();
+        across = across.max((d_dot - (y[VX] * sf + y[VY] * cf)).abs());
+        along = along.max((s_dot - (y[VX] * cf - y[VY] * sf)).abs());
+    }
+    let sim = integrate(&p, &x0, &wu, dt);
+    let (mut speed, mut offset) = (0.0f64, 0.0f64);
+    for (a, b) in sim.iter().zip(&ws) {
+        speed = speed.max((a[VX] - b[VX]).abs());
+        let (fa, fb) = (road.to_frenet([a[X], a[Y]]), road.to_frenet([b[X], b[Y]]));
+        offset = offset.max((fa.d - fb.d).abs());
+    }
+    println!(
+        "lane change to the outside of a {radius} m bend over {} s: world states' rates against the frame's {across:.2e} m/s across, {along:.2e} m/s along; world model with the mapped inputs: speed within {speed:.4} m/s, offset within {offset:.3} m",
+        n as f64 * dt
+    );
+    assert!(across < 1e-3 && along < 5e-3, "{across} {along}");
+    assert!(speed < 0.02, "{speed}");
+}
+
 #[test]
 fn a_road_sharper_than_the_smallest_radius_is_refused_naming_it() {
     let e = RoadFrame::new(arc_road(200.0)).unwrap_err().to_string();

@@ -25,6 +25,19 @@
 //!   own model), and back in the world the plan's states get them added (and its inputs the
 //!   steering rate of the changing curvature and the cornering's longitudinal drag), so the
 //!   tracker's reference carries the curvature feed-forward;
+//! * the stretching of the station: a world displacement `(l_t, l_n)` along and across the
+//!   road at offset `d` is `(l_t/(1 − κ·d), l_n)` in the frame. The heading map straightens
+//!   the car's velocity the same way (its direction `χ` relative to the tangent becomes
+//!   `tan χ_f = (1 − κ·d)·tan χ`, and the frame's heading is that less the frame's own body
+//!   slip), and the yaw rate relative to the road's is scaled by `1 − κ·d`; so a world state
+//!   moves across the road at the rate its frame state says, and a mapped plan's positions,
+//!   headings and yaw rates agree with each other. (Without it, in a lane change in a bend a
+//!   tracker that holds the positions drove headings `1/(1 − κ·d)` times the plan's, and each
+//!   10 Hz cycle took them back into the frame as a larger heading than the last plan had:
+//!   on `e2-curved` seed 8 a change to the outside of the first 400 m bend overshot the lane
+//!   centre by 0.43 m, against 0.20 m for the same change on the straight road.) The frame's
+//!   speed `vx/(1 − κ·d)` also changes while the scale does (crossing the road, or a
+//!   curvature that changes under the car): the accelerations carry that term both ways;
 //! * the lateral acceleration `v²·κ` of that cornering in the slip and rollover limits of the
 //!   planner's own model. The world check below judges the mapped plan with it.
 //!
@@ -81,6 +94,29 @@ fn wrap(a: f64) -> f64 {
     a - t * ((a + std::f64::consts::PI) / t).floor()
 }
 
+/// The direction of a body velocity `(vx, vy)`, `atan2(vy, vx)` (0 at rest).
+fn slip(vx: f64, vy: f64) -> f64 {
+    if vx == 0.0 && vy == 0.0 {
+        0.0
+    } else {
+        vy.atan2(vx)
+    }
+}
+
+/// How much the straightening turns a direction `chi` relative to the tangent at a point
+/// where `scale = 1 − κ·d`: a displacement `(l_t, l_n)` there is `(l_t/scale, l_n)` in the
+/// frame, so `tan χ_f = scale·tan χ`; returns `χ_f − χ` (small, continuous across ±π).
+fn straightened_turn(chi: f64, scale: f64) -> f64 {
+    let (sn, cs) = chi.sin_cos();
+    wrap((scale * sn).atan2(cs) - chi)
+}
+
+/// The inverse of [`straightened_turn`]: `χ − χ_f` for a frame direction `chi_f`.
+fn unstraightened_turn(chi_f: f64, scale: f64) -> f64 {
+    let (sn, cs) = chi_f.sin_cos();
+    wrap(sn.atan2(scale * cs) - chi_f)
+}
+
 /// The steady-state cornering of the planner's bicycle model at speed `vx` and yaw rate `r`:
 /// the `(δ, v_y)` with `v̇_y = ṙ = 0`, from the small-angle solution refined by Newton steps on
 /// the model itself.
@@ -127,7 +163,6 @@ pub fn cornering(p: &VehicleParams, vx: f64, r: f64) -> (f64, f64) {
 #[derive(Debug, Clone, Copy, Default)]
 struct Turn {
     scale: f64,
-    beta: f64,
     r0: f64,
     delta: f64,
     vy: f64,
@@ -203,10 +238,9 @@ impl RoadFrame {
     }
 
     /// How the road turns under a car at `(s, d)` with world speed `vx` along its heading:
-    /// `(scale, r0, δ_ss, vy_ss, β_ss, drift)`, with `scale = 1 − κ·d` (the station rate
+    /// `(scale, r0, δ_ss, vy_ss, drift)`, with `scale = 1 − κ·d` (the station rate
     /// per metre travelled is `1/scale`), the yaw rate of following the road
-    /// `r0 = κ·vx / scale`, its steady-state steering, lateral speed and side-slip angle
-    /// ([`cornering`]), and `drift`, the longitudinal acceleration that cornering makes
+    /// `r0 = κ·vx / scale`, its steady-state steering and lateral speed ([`cornering`]), and `drift`, the longitudinal acceleration that cornering makes
     /// (`r·vy − F_yf·sin δ / m`) without any input.
     fn turn(&self, p: &VehicleParams, f: Frenet, vx: f64) -> Turn {
         let k = self.road.reference().point(f.s).curvature;
@@ -234,7 +268,6 @@ impl RoadFrame {
             r0,
             delta,
             vy,
-            beta: if vx > 0.0 { (vy / vx).atan() } else { 0.0 },
             drift,
         }
     }
@@ -250,28 +283,58 @@ impl RoadFrame {
         let psi = self.road.reference().point(f.s).heading;
         let vx = x[vehicle::VX];
         let t = self.turn(p, f, vx);
-        // The cornering's side slip turns the heading away from the velocity: the frame's
-        // heading is the one its straight road would need for the same velocity.
-        let th = wrap(x[vehicle::THETA] - psi + t.beta);
+        let vx_f = (vx / t.scale).min(p.vx_max);
+        let vy_f = x[vehicle::VY] - t.vy;
+        // The frame's heading is the one that gives the frame's velocity the direction of the
+        // car's velocity straightened: the cornering's side slip taken out, and the velocity's
+        // direction relative to the tangent mapped as a displacement is
+        // (`tan χ_f = (1 − κ·d)·tan χ`, the station stretched by 1/(1 − κ·d)).
+        let chi = wrap(x[vehicle::THETA] - psi) + slip(vx, x[vehicle::VY]);
+        let th = wrap(chi + straightened_turn(chi, t.scale) - slip(vx_f, vy_f));
         let mut y = *x;
         y[vehicle::X] = f.s;
         y[vehicle::Y] = f.d;
         y[vehicle::THETA] = th;
         y[vehicle::DELTA] = x[vehicle::DELTA] - t.delta;
-        y[vehicle::VX] = (vx / t.scale).min(p.vx_max);
-        y[vehicle::VY] = x[vehicle::VY] - t.vy;
-        y[vehicle::R] = x[vehicle::R] - t.r0;
+        y[vehicle::VX] = vx_f;
+        y[vehicle::VY] = vy_f;
+        y[vehicle::R] = (x[vehicle::R] - t.r0) * t.scale;
         y
     }
 
-    /// The acceleration in the frame of a world acceleration `a` at world state `x`.
+    /// The acceleration in the frame of a world acceleration `a` at world state `x`: the
+    /// frame's speed `vx / (1 − κ·d)` changes with the car's speed, with the cornering's drift
+    /// and with the scale itself as the car moves across the road (or the curvature under it
+    /// changes).
     pub fn accel_to_frame(&self, p: &VehicleParams, x: &State, a: f64, hint: Option<f64>) -> f64 {
         if self.identity {
             return a;
         }
         let f = self.frenet([x[vehicle::X], x[vehicle::Y]], hint);
         let t = self.turn(p, f, x[vehicle::VX]);
-        (a + t.drift) / t.scale
+        (a + t.drift - self.scale_rate(x, f, t.scale) * x[vehicle::VX] / t.scale) / t.scale
+    }
+
+    /// The world acceleration of a frame acceleration `a_f` at world state `x` (the inverse
+    /// of [`Self::accel_to_frame`]).
+    pub fn accel_to_world(&self, p: &VehicleParams, x: &State, a_f: f64, hint: Option<f64>) -> f64 {
+        if self.identity {
+            return a_f;
+        }
+        let f = self.frenet([x[vehicle::X], x[vehicle::Y]], hint);
+        let t = self.turn(p, f, x[vehicle::VX]);
+        a_f * t.scale - t.drift + self.scale_rate(x, f, t.scale) * x[vehicle::VX] / t.scale
+    }
+
+    /// The rate of `1 − κ·d` for a world state at `f`: `−κ'·ṡ·d − κ·ḋ`.
+    fn scale_rate(&self, x: &State, f: Frenet, scale: f64) -> f64 {
+        let lp = self.road.reference().point(f.s);
+        let alpha = x[vehicle::THETA] - lp.heading;
+        let (sn, cs) = alpha.sin_cos();
+        let (vx, vy) = (x[vehicle::VX], x[vehicle::VY]);
+        let s_dot = (vx * cs - vy * sn) / scale;
+        let d_dot = vx * sn + vy * cs;
+        -lp.dcurvature * s_dot * f.d - lp.curvature * d_dot
     }
 
     /// A frame state back in the world (the inverse of [`Self::state_to_frame`]), with the
@@ -299,14 +362,18 @@ impl RoadFrame {
         let scale = (1.0 - lp.curvature * f.d).max(crate::road::MIN_FRENET_SCALE);
         let vx = y[vehicle::VX] * scale;
         let t = self.turn(p, f, vx);
+        let vy = y[vehicle::VY] + t.vy;
+        // The inverse of the heading map of `state_to_frame`.
+        let chi_f = y[vehicle::THETA] + slip(y[vehicle::VX], y[vehicle::VY]);
+        let chi = chi_f + unstraightened_turn(chi_f, scale);
         let mut x = *y;
         x[vehicle::X] = w[0];
         x[vehicle::Y] = w[1];
-        x[vehicle::THETA] = y[vehicle::THETA] + lp.heading - t.beta + theta_offset;
+        x[vehicle::THETA] = chi - slip(vx, vy) + lp.heading + theta_offset;
         x[vehicle::DELTA] = y[vehicle::DELTA] + t.delta;
         x[vehicle::VX] = vx;
-        x[vehicle::VY] = y[vehicle::VY] + t.vy;
-        x[vehicle::R] = y[vehicle::R] + t.r0;
+        x[vehicle::VY] = vy;
+        x[vehicle::R] = y[vehicle::R] / t.scale + t.r0;
         (x, t)
     }
 
@@ -340,7 +407,10 @@ impl RoadFrame {
         for (k, u) in ins.iter_mut().enumerate() {
             if let (Some(a), Some(b)) = (turns.get(k), turns.get(k + 1)) {
                 u[vehicle::GAMMA] += (b.delta - a.delta) / dt;
-                u[vehicle::ACCEL] = u[vehicle::ACCEL] * a.scale - a.drift;
+                // vx = (1 − κ·d)·vx_f: the change of the scale over the interval is part of
+                // the world speed's change (a lane change in a bend, a curvature that changes).
+                let scale_change = states[k + 1][vehicle::VX] * (b.scale - a.scale) / dt;
+                u[vehicle::ACCEL] = u[vehicle::ACCEL] * a.scale - a.drift + scale_change;
             }
         }
         if let Some(first) = out.first_mut() {
@@ -606,6 +676,12 @@ impl<P: MotionPlanner> InRoadFrame<P> {
         plan.inputs = inputs;
         plan.predictions = predictions;
         plan.check = check;
+        if let vehicle::AccelProfile::Ramp { start } = plan.accel {
+            // The ramp starts from the world acceleration the frame's start stands for.
+            plan.accel = vehicle::AccelProfile::Ramp {
+                start: self.frame.accel_to_world(&p, &sc.ego, start, self.last_s),
+            };
+        }
         if plan.status != PlanStatus::Fallback && !check.collision_free() {
             let lane_d = self
                 .frame
