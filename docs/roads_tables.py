@@ -5,8 +5,9 @@
 reads OUT/cmp-<builtin>/compare_per_seed.json (``iaplan compare --builtin <builtin> --out
 OUT/cmp-<builtin>``, for e2, e2-curved and e2-3lane; any missing one is skipped) and
 OUT/measure-<builtin>.json (the ignored ``measure`` test of tests/roads_closed_loop.rs with
-IAPLAN_ROADS_OUT, for exit and e2-curved) and prints the Markdown tables. Standard library
-only.
+IAPLAN_ROADS_OUT, for exit and e2-curved) and prints the Markdown tables; without compare's
+folders, e2-curved's travel times are compared with OUT/e2-ia and OUT/e2-baseline
+(``iaplan e2 --planner P --seeds 0..50 --out OUT/e2-P``). Standard library only.
 """
 
 import json
@@ -88,10 +89,33 @@ def main():
     if m is not None:
         for planner, runs in m.items():
             worst = max(runs, key=lambda r: r["bend_max_offset_m"] or 0.0)
+            offs = [r["bend_max_offset_m"] or 0.0 for r in runs]
+            above = sum(1 for o in offs if o > 0.2)
             print(f"Lane keeping in the 400 m arcs of e2-curved, {planner}, {len(runs)} seeds "
                   f"(where the target lane has held for 10 s): largest offset of the ego's "
                   f"rectangle centre from the lane centre {worst['bend_max_offset_m']:.3f} m "
-                  f"(seed {worst['seed']}).")
+                  f"(seed {worst['seed']}), mean of the per-seed largest "
+                  f"{sum(offs) / len(offs):.3f} m, {above} seeds above 0.2 m.")
+        # Straight E2 from `iaplan e2 --planner P --seeds 0..50 --out OUT/e2-P` against the
+        # measurement's e2-curved runs, seed by seed (when compare's folders are absent).
+        for planner, runs in m.items():
+            key = next(k for k, v in NAMES.items() if v == planner and k in ("ia", "baseline"))
+            path = out / f"e2-{key}" / "e2_per_seed.json"
+            if curved or not path.exists():
+                continue
+            e2 = json.loads(path.read_text())["planners"][0]["runs"]
+            a = {r["seed"]: r["travel_time_s"] for r in e2}
+            b = {r["seed"]: r["travel_time_s"] for r in runs}
+            seeds = sorted(s for s in b if a.get(s) and b[s])
+            if not seeds:
+                continue
+            ratios = [(b[s] / a[s], s) for s in seeds]
+            ma = sum(a[s] for s in seeds) / len(seeds)
+            mb = sum(b[s] for s in seeds) / len(seeds)
+            print(f"Travel time, {planner}, {len(seeds)} seeds: E2 {ma:.2f} s, e2-curved "
+                  f"{mb:.2f} s, ratio of means {mb / ma:.4f}, per seed mean "
+                  f"{sum(r for r, _ in ratios) / len(ratios):.4f}, largest "
+                  f"{max(ratios)[0]:.4f} (seed {max(ratios)[1]}).")
         # The measurement's runs are compare's runs (same scenario, planner and options).
         if curved:
             ia = {r["seed"]: r["travel_time_s"] for r in curved.get("IA planner", [])}

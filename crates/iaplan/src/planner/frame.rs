@@ -240,8 +240,9 @@ impl RoadFrame {
     /// How the road turns under a car at `(s, d)` with world speed `vx` along its heading:
     /// `(scale, r0, δ_ss, vy_ss, drift)`, with `scale = 1 − κ·d` (the station rate
     /// per metre travelled is `1/scale`), the yaw rate of following the road
-    /// `r0 = κ·vx / scale`, its steady-state steering and lateral speed ([`cornering`]), and `drift`, the longitudinal acceleration that cornering makes
-    /// (`r·vy − F_yf·sin δ / m`) without any input.
+    /// `r0 = κ·vx / scale`, its steady-state steering and lateral speed ([`cornering`]), and
+    /// `drift`, the longitudinal acceleration that cornering makes (`r·vy − F_yf·sin δ / m`)
+    /// without any input.
     fn turn(&self, p: &VehicleParams, f: Frenet, vx: f64) -> Turn {
         let k = self.road.reference().point(f.s).curvature;
         let scale = (1.0 - k * f.d).max(crate::road::MIN_FRENET_SCALE);
@@ -285,10 +286,10 @@ impl RoadFrame {
         let t = self.turn(p, f, vx);
         let vx_f = (vx / t.scale).min(p.vx_max);
         let vy_f = x[vehicle::VY] - t.vy;
-        // The frame's heading is the one that gives the frame's velocity the direction of the
-        // car's velocity straightened: the cornering's side slip taken out, and the velocity's
-        // direction relative to the tangent mapped as a displacement is
-        // (`tan χ_f = (1 − κ·d)·tan χ`, the station stretched by 1/(1 − κ·d)).
+        // The frame's heading is the one that gives the frame's velocity (its lateral speed
+        // relative to the cornering's) the direction of the car's velocity straightened: the
+        // direction χ relative to the tangent mapped as a displacement is, with the station
+        // stretched by 1/(1 − κ·d): tan χ_f = (1 − κ·d)·tan χ.
         let chi = wrap(x[vehicle::THETA] - psi) + slip(vx, x[vehicle::VY]);
         let th = wrap(chi + straightened_turn(chi, t.scale) - slip(vx_f, vy_f));
         let mut y = *x;
