@@ -329,7 +329,8 @@ fn a_lane_that_ends_is_left_in_time() {
 /// largest offset of the ego's rectangle centre from its target lane's centre in the 400 m
 /// arcs wherever that target has held for 10 s (lane keeping, not lane changes) — and
 /// a total per planner. `IAPLAN_ROADS_JOBS` (default 2) runs that many at a time; with
-/// `IAPLAN_ROADS_OUT=FILE` the lines also go to FILE as JSON.
+/// `IAPLAN_ROADS_OUT=FILE` the lines also go to FILE as JSON (a relative FILE from the
+/// repository's root).
 #[test]
 #[ignore = "a measurement over many seeds; see its documentation"]
 fn measure() {
@@ -466,6 +467,16 @@ fn measure() {
         );
     }
     if let Ok(path) = std::env::var("IAPLAN_ROADS_OUT") {
-        std::fs::write(path, serde_json::to_string_pretty(&lines).unwrap()).unwrap();
+        // Tests run in crates/iaplan: a relative path is taken from the repository's root.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(path);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).unwrap_or_else(|e| {
+                panic!("IAPLAN_ROADS_OUT: cannot create {}: {e}", dir.display())
+            });
+        }
+        std::fs::write(&path, serde_json::to_string_pretty(&lines).unwrap())
+            .unwrap_or_else(|e| panic!("IAPLAN_ROADS_OUT: cannot write {}: {e}", path.display()));
     }
 }
