@@ -85,6 +85,24 @@
 //! Without a [`RouteCycle`] (no route, a lane demand without a station such as S1's, or a
 //! lane demanded because another ends) none of this runs and every lane is searched as
 //! before, bit for bit.
+//!
+//! # Passing
+//!
+//! A neighbouring lane's own X–T profile only says how fast the ego could go *in* it. A
+//! slower lane with a long gap is how a car passes its own lane's leader (in, past, back),
+//! and the lane's own profile, which ends behind that lane's slower cars, never shows it.
+//! With [`LaneChoiceSettings::passing`] (off by default) and no route demand, while the own
+//! lane's profile is limited by a slower car (its mean speed more than 1 m/s below the
+//! desired), each neighbour `m` is also judged as compound manoeuvres *own lane for `T_1`,
+//! `m` for `T_2`, own lane again* ([`PASS_LEAVE_S`], [`PASS_STAY_S`]; `T_2 = ∞` is a plain
+//! change), each one X–T search over [`PASS_HORIZON_S`] in which a lane's cars are present
+//! while the ego is in that lane (from the change into it, and for the merge window after
+//! leaving it). These searches keep [`PASS_BEHIND_GAP_M`] behind the ego (5 m of bumper gap
+//! after a cut-in) and have no comfort band; they are compared with the own lane searched
+//! the same way, and a compound's gain (less its lane changes) is taken off the own lane's
+//! score: a compound leaving now scores lane `m`, a later one the own lane (its speeds
+//! prepare the change), which hands its score to `m` as soon as `m` is safe now with the
+//! longer gap behind the ego.
 
 use super::route::RouteCycle;
 use crate::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
@@ -149,6 +167,10 @@ pub struct LaneChoiceSettings {
     /// Gap seeking's damping: the distance to the slot counts less by this time times the
     /// ego's speed relative to the gap \[s\]. Default 3.
     pub gap_damping_s: f64,
+    /// Judge compound manoeuvres (a pass through a neighbour's gap and back, a lane change
+    /// prepared by the speed; module doc, "Passing"). Default false: measured on E2 it
+    /// does not yet pay for its extra searches (see the README's driving section).
+    pub passing: bool,
 }
 
 /// Gap seeking keeps its gap unless another needs a speed change smaller by this \[m/s\].
@@ -182,6 +204,7 @@ impl Default for LaneChoiceSettings {
             gap_time_s: 5.0,
             gap_speed_band: 4.0,
             gap_damping_s: 3.0,
+            passing: false,
         }
     }
 }
@@ -308,6 +331,18 @@ pub(crate) fn evaluate_lanes(
         }
         used[lane - lo] = xt;
         out.push(o);
+    }
+    if s.passing && route.is_none() && route_lane.is_none() {
+        pass_options(
+            road,
+            ego,
+            desired,
+            route_lane,
+            current,
+            &mut out,
+            ls,
+            &mut merged,
+        )?;
     }
     let Some(r) = route.filter(|r| r.lane != current) else {
         *gap = None;
@@ -445,6 +480,241 @@ fn lane_option(
     }
     Ok(LaneOption {
         lane,
+        profile,
+        score,
+        safe,
+    })
+}
+
+/// When a compound manoeuvre of [`pass_options`] leaves the own lane \[s\]: now, or after
+/// the ego has prepared the change with its speed.
+pub const PASS_LEAVE_S: [f64; 2] = [0.0, 3.0];
+
+/// How long a compound manoeuvre of [`pass_options`] stays in the other lane before it
+/// returns \[s\]; infinity: it does not return (a lane change).
+pub const PASS_STAY_S: [f64; 3] = [7.0, 11.0, f64::INFINITY];
+
+/// How far [`pass_options`] looks ahead \[s\]: a pass takes longer than the plan's horizon.
+/// The predictions are continued at their last velocity.
+pub const PASS_HORIZON_S: f64 = 16.0;
+
+/// The gap kept between the ego's rear bumper and a car behind it in a compound manoeuvre of
+/// [`pass_options`] \[m\]: 5 m of bumper gap (the least this planner accepts next to another
+/// car) and 2 m for the lane change's lateral movement and the prediction's spread.
+pub const PASS_BEHIND_GAP_M: f64 = 7.0;
+
+/// Compound manoeuvres (module doc, "Passing"): where the ego's own lane `c` is limited by a
+/// slower car, each neighbouring lane `m` is judged as *stay in `c` for `T_1`, then in `m`
+/// for `T_2`, then back in `c`* for the `T_1` of [`PASS_LEAVE_S`] and `T_2` of
+/// [`PASS_STAY_S`], over [`PASS_HORIZON_S`], without the comfort band (a pass does not
+/// settle behind anyone) and with [`PASS_BEHIND_GAP_M`] behind the ego, against the own
+/// lane's plain profile searched the same way. A compound that gains on it by more than the
+/// lane changes it costs is an option: one leaving now (`T_1 = 0`) for lane `m`, scored as
+/// the own lane's option less the gain; a later one for the own lane (its speeds prepare
+/// the change). A change that the own lane's compound prepares is made as soon as lane `m`,
+/// searched with the longer gap behind the ego, is safe now: `m` then carries the
+/// compound's score and the own lane keeps its plain option.
+#[allow(clippy::too_many_arguments)]
+fn pass_options(
+    road: &Road,
+    ego: EgoStation,
+    desired: f64,
+    route_lane: Option<(usize, f64)>,
+    current: usize,
+    out: &mut [LaneOption],
+    ls: &LaneSearch<'_>,
+    merged: &mut Vec<ObstaclePrediction>,
+) -> Result<(), XtError> {
+    let s = ls.settings;
+    let Some(ci) = out.iter().position(|o| o.lane == current) else {
+        return Ok(());
+    };
+    if out.len() < 2 || !out[ci].safe {
+        return Ok(());
+    }
+    let own = &out[ci].profile;
+    let mean = own.v.iter().sum::<f64>() / own.v.len().max(1) as f64;
+    if mean >= desired - 1.0 {
+        return Ok(());
+    }
+    let xt = XtParams {
+        behind_gap: ls.xt.behind_gap.max(PASS_BEHIND_GAP_M),
+        w_comfort: 0.0,
+        ..*ls.xt
+    };
+    let n_ext = ((PASS_HORIZON_S / ls.dt).round() as usize).max(ls.n);
+    let never = usize::MAX / 4;
+    // The own lane alone over the longer horizon: what a compound must gain on.
+    let base = compound_option(
+        road, current, current, never, never, n_ext, ego, desired, None, &xt, ls, merged,
+    )?
+    .profile
+    .cost;
+    let plain_own = out[ci].clone();
+    let mut own_best: Option<(LaneOption, usize)> = None;
+    for mi in 0..out.len() {
+        let m = out[mi].lane;
+        if m == current {
+            continue;
+        }
+        for t1 in PASS_LEAVE_S {
+            for t2 in PASS_STAY_S {
+                let k1 = (t1 / ls.dt).round() as usize;
+                let k2 = if t2.is_finite() {
+                    k1 + (t2 / ls.dt).round() as usize
+                } else {
+                    never
+                };
+                let mut o = compound_option(
+                    road, current, m, k1, k2, n_ext, ego, desired, route_lane, &xt, ls, merged,
+                )?;
+                o.score += plain_own.score - base;
+                if !o.safe {
+                    continue;
+                }
+                if k1 == 0 {
+                    if o.score < out[mi].score {
+                        out[mi] = LaneOption {
+                            lane: m,
+                            ..cut(o, ls.n)
+                        };
+                    }
+                } else if own_best.as_ref().is_none_or(|b| o.score < b.0.score) {
+                    own_best = Some((o, mi));
+                }
+            }
+        }
+    }
+    let Some((o, mi)) = own_best.filter(|b| b.0.score < plain_own.score) else {
+        return Ok(());
+    };
+    let o = cut(o, ls.n);
+    // The change the compound prepares, if it can be made now with the longer gap behind.
+    let m = out[mi].lane;
+    let now = lane_option(
+        road,
+        m,
+        current,
+        ego,
+        desired,
+        route_lane,
+        &xt,
+        s.merge_follower_brake,
+        ls,
+        merged,
+    )?;
+    if now.safe {
+        if o.score < out[mi].score {
+            out[mi] = LaneOption {
+                score: o.score,
+                ..now
+            };
+        }
+    } else {
+        out[ci] = o;
+    }
+    Ok(())
+}
+
+/// `o` with its profile cut to the plan's `n` steps.
+fn cut(mut o: LaneOption, n: usize) -> LaneOption {
+    o.profile.s.truncate(n + 1);
+    o.profile.v.truncate(n + 1);
+    o.profile.a.truncate(n);
+    o
+}
+
+/// One compound manoeuvre's search and score over `n_ext` steps: the ego in `current` until
+/// step `k1`, in `other` until step `k2`, then back in `current`. A car of either lane is
+/// present while the ego is in its lane or moving over (the merge window on each change),
+/// the predictions continued at their last velocity beyond their end. The score pays a lane
+/// change for each change and the route's cost of the lanes used; the option is safe when
+/// its profile is and, when it leaves now (`k1 = 0`), the merge is courteous.
+#[allow(clippy::too_many_arguments)]
+fn compound_option(
+    road: &Road,
+    current: usize,
+    other: usize,
+    k1: usize,
+    k2: usize,
+    n_ext: usize,
+    ego: EgoStation,
+    desired: f64,
+    route: Option<(usize, f64)>,
+    xt: &XtParams,
+    ls: &LaneSearch<'_>,
+    merged: &mut Vec<ObstaclePrediction>,
+) -> Result<LaneOption, XtError> {
+    let (obstacles, n, dt, s) = (ls.obstacles, ls.n, ls.dt, ls.settings);
+    let w = ((s.merge_window_s / dt).round() as usize).min(n);
+    let c = road.lanes[current];
+    let m = road.lanes[other];
+    merged.clear();
+    for o in obstacles {
+        let y0 = o.poses[0][1];
+        let in_c = (y0 - c.center).abs() < 0.5 * c.width;
+        let in_m = other != current && (y0 - m.center).abs() < 0.5 * m.width;
+        if !(in_c || in_m) || o.poses.len() < n + 1 {
+            continue;
+        }
+        let last = o.poses[n];
+        let vx = if n > 0 {
+            (last[0] - o.poses[n - 1][0]) / dt
+        } else {
+            0.0
+        };
+        let cov_last = o.cov.get(n).copied().unwrap_or([0.0; 3]);
+        let mut p = ObstaclePrediction {
+            id: o.id,
+            length: o.length,
+            width: o.width,
+            poses: Vec::with_capacity(n_ext + 1),
+            cov: Vec::with_capacity(n_ext + 1),
+        };
+        for k in 0..=n_ext {
+            let mut q = if k <= n {
+                o.poses[k]
+            } else {
+                [last[0] + vx * (k - n) as f64 * dt, last[1], last[2]]
+            };
+            // As in a plain lane change: the lane moved into counts from the change on, the
+            // lane left for the merge window after it.
+            let present = if in_c {
+                k < k1 + w || k >= k2
+            } else {
+                k >= k1 && k < k2.saturating_add(w)
+            };
+            // Outside its window a car sits far off the road, so it occupies nothing.
+            q[1] = if present { c.center } else { 1e6 };
+            p.poses.push(q);
+            p.cov.push(o.cov.get(k).copied().unwrap_or(cov_last));
+        }
+        merged.push(p);
+    }
+    let profile = search_lane(
+        ego.s0, ego.v0, ego.a0, desired, c.center, c.width, merged, n_ext, dt, ls.xt_ego, xt,
+    )?;
+    let changes = if k1 >= n_ext || other == current {
+        0
+    } else if k2 >= n_ext {
+        1
+    } else {
+        2
+    };
+    let mut score = profile.cost + s.lane_change_cost * changes as f64;
+    if let Some((r, route_cost)) = route {
+        let far = if changes > 0 { other.abs_diff(r) } else { 0 };
+        score += route_cost * (current.abs_diff(r) + far) as f64;
+    }
+    let courteous = k1 > 0
+        || merge_follower_brake(m, ego, ls.xt_ego.length, obstacles, dt, &s.follower_idm)
+            <= s.merge_follower_brake;
+    let safe = profile.violation <= s.violation_tolerance && courteous;
+    if !safe {
+        score += s.risk_cost;
+    }
+    Ok(LaneOption {
+        lane: current,
         profile,
         score,
         safe,
@@ -854,6 +1124,141 @@ mod tests {
             matches!(none, Some((None, Some(_))) | Some((Some(_), None))),
             "{none:?}"
         );
+    }
+
+    /// A car at a constant speed over `n` steps of 0.5 s, with an id.
+    fn cruising(id: u64, x: f64, y: f64, v: f64, n: usize) -> ObstaclePrediction {
+        ObstaclePrediction {
+            id,
+            length: 4.8,
+            width: 1.9,
+            poses: (0..=n).map(|k| [x + v * 0.5 * k as f64, y, 0.0]).collect(),
+            cov: vec![[0.0, 0.0, 0.0]; n + 1],
+        }
+    }
+
+    #[test]
+    fn a_pass_through_a_free_lane_gains_and_a_close_car_behind_forbids_it() {
+        let road = Road::two_lane();
+        let n = 20;
+        let s = LaneChoiceSettings {
+            passing: true,
+            ..LaneChoiceSettings::default()
+        };
+        let params = crate::vehicle::VehicleParams::default();
+        let xt_ego = XtEgo::of(&params);
+        let plain = XtParams::default();
+        let xt = XtParams {
+            behind_gap: PASS_BEHIND_GAP_M,
+            w_comfort: 0.0,
+            ..plain
+        };
+        let ego = EgoStation {
+            s0: 100.0,
+            v0: 25.0,
+            a0: 0.0,
+            y: 2.0,
+        };
+        // The own lane: a car 60 m ahead (bumper to bumper) at 22 m/s; the left lane free.
+        let own_lane = vec![cruising(1, 100.0 + 60.0 + 2.4, 2.0, 22.0, n)];
+        let ls = LaneSearch {
+            obstacles: &own_lane,
+            n,
+            dt: 0.5,
+            xt_ego: &xt_ego,
+            xt: &plain,
+            settings: &s,
+        };
+        let mut merged = Vec::new();
+        let never = usize::MAX / 4;
+        let n_ext = (PASS_HORIZON_S / 0.5) as usize;
+        let stay = compound_option(
+            &road,
+            0,
+            0,
+            never,
+            never,
+            n_ext,
+            ego,
+            33.0,
+            None,
+            &xt,
+            &ls,
+            &mut merged,
+        )
+        .unwrap();
+        // In now, back after 11 s: past the car and back with the gap behind the ego.
+        let pass = compound_option(
+            &road,
+            0,
+            1,
+            0,
+            22,
+            n_ext,
+            ego,
+            33.0,
+            None,
+            &xt,
+            &ls,
+            &mut merged,
+        )
+        .unwrap();
+        assert!(
+            stay.safe && pass.safe,
+            "{} {}",
+            stay.profile.violation,
+            pass.profile.violation
+        );
+        assert_eq!(pass.profile.v.len(), n_ext + 1);
+        let gain = stay.profile.cost - (pass.score - 2.0 * s.lane_change_cost);
+        assert!(gain > 2.0 * s.lane_change_cost, "gain {gain}");
+        // It ends ahead of the car it passed, by the longer gap behind the ego.
+        let car_end = own_lane[0].poses[n][0] + 22.0 * 0.5 * (n_ext - n) as f64;
+        let ego_rear = pass.profile.s[n_ext] - xt_ego.length;
+        assert!(
+            ego_rear >= car_end + 2.4 + PASS_BEHIND_GAP_M - 1e-6,
+            "{ego_rear} vs {car_end}"
+        );
+        // The own lane's options: with passing the left lane scores lower than without.
+        let mut gap = None;
+        let opts = |s: &LaneChoiceSettings, gap: &mut Option<GapKey>| {
+            let ls = LaneSearch { settings: s, ..ls };
+            evaluate_lanes(&road, ego, 33.0, None, None, None, gap, &ls).unwrap()
+        };
+        let off = opts(&LaneChoiceSettings::default(), &mut gap);
+        let on = opts(&s, &mut gap);
+        assert_eq!(off[0], on[0]);
+        assert!(
+            on[1].safe && on[1].score < off[1].score,
+            "{} vs {}",
+            on[1].score,
+            off[1].score
+        );
+        assert_eq!(on[1].profile.v.len(), n + 1);
+        // A car close behind in the left lane, faster than the ego: entering now is not
+        // courteous, so no compound leaving now is an option.
+        let mut both = own_lane.clone();
+        both.push(cruising(2, 100.0 - 4.8 - 6.0 - 2.4, 6.0, 30.0, n));
+        let ls = LaneSearch {
+            obstacles: &both,
+            ..ls
+        };
+        let pass = compound_option(
+            &road,
+            0,
+            1,
+            0,
+            22,
+            n_ext,
+            ego,
+            33.0,
+            None,
+            &xt,
+            &ls,
+            &mut merged,
+        )
+        .unwrap();
+        assert!(!pass.safe);
     }
 
     #[test]
