@@ -168,8 +168,10 @@ pub struct LaneChoiceSettings {
     /// ego's speed relative to the gap \[s\]. Default 3.
     pub gap_damping_s: f64,
     /// Judge compound manoeuvres (a pass through a neighbour's gap and back, a lane change
-    /// prepared by the speed; module doc, "Passing"). Default false: measured on E2 it
-    /// does not yet pay for its extra searches (see the README's driving section).
+    /// prepared by the speed; module doc, "Passing"). Default false: measured on E2 seeds
+    /// 0..20 (`iaplan e2 --seeds 0..20 --jobs 2 --json`, a build with it on) it gains 0.1 s
+    /// of mean travel time (109.42 s against 109.54 s) for 0.5 more decision switches per
+    /// run and several times the heuristic's time.
     pub passing: bool,
 }
 
