@@ -24,11 +24,6 @@
 use crate::dense::{dot, norm_inf};
 use crate::riccati::{Dims, Fixed, Riccati, Runtime};
 
-/// Iterations after a cold start from which a complementarity that has not halved over
-/// the last three iterations restarts the solve from the even split (once): the pairs of a
-/// soft row whose multiplier lies near its weight can otherwise trade it back and forth.
-const RESTART_AFTER: usize = 8;
-
 /// Stage data of one QP, borrowed from the SQP workspace.
 pub(crate) struct QpData<'a> {
     /// `(n+1)·nz²` Hessian blocks (already regularised).
@@ -330,8 +325,8 @@ impl Ipm {
         let scale = 1.0f64.max(norm_inf(qp.q)).max(norm_inf(qp.c));
         let tol = st.tol * scale;
 
-        // Warm: the previous solve's iterate, floored. Cold: slacks at max(current value, 1)
-        // and every complementarity product about 1 (see `cold_start`).
+        // Cold start: slacks at max(current value, 1), multipliers 1/slack; soft rows dual
+        // feasible in s (λ_lo + λ_hi + λ_s = ρ).
         let mut ncomp = 0usize;
         if warm {
             let (r, s) = (&self.rows, &mut self.st);
@@ -353,12 +348,32 @@ impl Ipm {
                 }
             }
         } else {
-            ncomp = self.cold_start(false);
+            let (r, s) = (&self.rows, &mut self.st);
+            for i in 0..m {
+                let (has_lo, has_hi, rho, v) = (r.has_lo[i], r.has_hi[i], r.rho[i], r.g0[i]);
+                let soft = rho > 0.0;
+                let viol = if has_lo { r.lo[i] - v } else { 0.0 }.max(if has_hi {
+                    v - r.hi[i]
+                } else {
+                    0.0
+                });
+                // Soft rows start dual feasible in s with the weight shared evenly,
+                // λ_lo + λ_hi + λ_s = ρ, and s one above the current violation.
+                ncomp += soft as usize + has_lo as usize + has_hi as usize;
+                let share = rho / (1.0 + has_lo as u8 as f64 + has_hi as u8 as f64);
+                let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
+                s.s[i] = sv;
+                s.l_s[i] = if soft { share } else { 0.0 };
+                if has_lo {
+                    s.t_lo[i] = (v - r.lo[i] + sv).max(1.0);
+                    s.l_lo[i] = if soft { share } else { 1.0 / s.t_lo[i] };
+                }
+                if has_hi {
+                    s.t_hi[i] = (r.hi[i] - v + sv).max(1.0);
+                    s.l_hi[i] = if soft { share } else { 1.0 / s.t_hi[i] };
+                }
+            }
         }
-        // Restarts once from the even split of the soft weights when complementarity stops
-        // falling after a cold start (see `cold_start`).
-        let mut restart = !warm;
-        let mut mu_hist = [f64::INFINITY; 3];
         let ncomp = ncomp.max(1) as f64;
         let (mut best_res, mut stall, mut res0) = (f64::INFINITY, 0usize, f64::INFINITY);
 
@@ -493,16 +508,6 @@ impl Ipm {
             if it == 0 {
                 res0 = res;
             }
-            if restart && it >= RESTART_AFTER && mu > 0.5 * mu_hist[it % 3] {
-                restart = false;
-                self.w.fill(0.0);
-                self.pi.fill(0.0);
-                self.cold_start(true);
-                (best_res, stall) = (f64::INFINITY, 0);
-                mu_hist = [f64::INFINITY; 3];
-                continue;
-            }
-            mu_hist[it % 3] = mu;
             // Stalled at the rounding floor (the barrier scaling of nearly active rows limits
             // what the factorisation resolves): the iterate is as good as it gets.
             if mu <= tol {
@@ -584,65 +589,6 @@ impl Ipm {
             }
         }
         (QpStatus::MaxIter, st.max_iter)
-    }
-
-    /// Cold-start slacks and multipliers; returns the number of complementarity pairs. Each
-    /// side's slack is `max(current value, 1)`. Hard rows take the multiplier 1/slack. Soft
-    /// rows start dual feasible in their slack `s`, `λ_lo + λ_hi + λ_s = ρ`: with `even`
-    /// the weight is shared evenly and `s` starts one above the current violation (the
-    /// soft pairs then start at about ρ/2); otherwise a row met at the current point starts
-    /// as a hard row would, with `λ_s` the rest of ρ and `s = 1/ρ`, so that every
-    /// complementarity product starts at about 1 (on the 20-car bench 5.2 interior-point
-    /// iterations per cold QP instead of 9.8), and a violated row is shared evenly.
-    fn cold_start(&mut self, even: bool) -> usize {
-        let m = self.rows.len();
-        let (r, s) = (&self.rows, &mut self.st);
-        let mut ncomp = 0;
-        for i in 0..m {
-            let (has_lo, has_hi, rho, v) = (r.has_lo[i], r.has_hi[i], r.rho[i], r.g0[i]);
-            let soft = rho > 0.0;
-            let viol =
-                if has_lo { r.lo[i] - v } else { 0.0 }.max(if has_hi { v - r.hi[i] } else { 0.0 });
-            ncomp += soft as usize + has_lo as usize + has_hi as usize;
-            let share = rho / (1.0 + has_lo as u8 as f64 + has_hi as u8 as f64);
-            let split = soft && (even || viol > 0.0);
-            let sv = if !soft {
-                0.0
-            } else if split {
-                viol.max(0.0) + 1.0
-            } else {
-                1.0 / rho
-            };
-            let side = |t: f64| {
-                if split {
-                    share
-                } else if soft {
-                    (1.0 / t).min(share)
-                } else {
-                    1.0 / t
-                }
-            };
-            let (mut l_lo, mut l_hi) = (0.0, 0.0);
-            if has_lo {
-                s.t_lo[i] = (v - r.lo[i] + sv).max(1.0);
-                l_lo = side(s.t_lo[i]);
-            }
-            if has_hi {
-                s.t_hi[i] = (r.hi[i] - v + sv).max(1.0);
-                l_hi = side(s.t_hi[i]);
-            }
-            s.l_lo[i] = l_lo;
-            s.l_hi[i] = l_hi;
-            s.s[i] = sv;
-            s.l_s[i] = if !soft {
-                0.0
-            } else if split {
-                share
-            } else {
-                rho - l_lo - l_hi
-            };
-        }
-        ncomp
     }
 
     /// Solves the Newton system for the given complementarity targets and writes every
