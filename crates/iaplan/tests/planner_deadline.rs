@@ -99,10 +99,11 @@ fn a_deadline_already_passed_gives_the_checked_fallback_every_cycle() {
         );
         // Nothing after the boundary ran: no lanes scored, no solve.
         assert!(plan.lanes.is_empty() && plan.solver.is_none(), "cycle {i}");
-        // The first cycle has no previous plan to reuse; every answer is checked and, on
-        // this scene (four cars, 78 m or more away), clear of them.
+        // The first cycle has no previous plan to reuse: on this scene (four cars, 78 m or
+        // more away) the gentlest checked braking passes, so it is that and not the
+        // emergency stop; every answer is checked and clear of the cars.
         if i == 0 {
-            assert_eq!(f.kind, FallbackKind::EmergencyStop);
+            assert_eq!(f.kind, FallbackKind::Brake);
         }
         assert!(plan.check.collision_free(), "cycle {i}: {:?}", plan.check);
         assert_eq!(plan.states.len(), 21);

@@ -52,6 +52,16 @@ pub struct FallbackSettings {
     /// every cut-in: 18 of 200 dense scenes of `tests/planner_suite.rs` start with such a
     /// car ahead and get the emergency stop instead of a plan.
     pub way_out_leader_braking: bool,
+    /// Before the emergency stop, the fallback tries braking in lane at 1, 2, … m/s² up to
+    /// this deceleration (a positive magnitude \[m/s²\]; 0 = never), with the acceleration
+    /// ramping continuously from the one being driven at [`Self::comfort_jerk`]: the gentlest
+    /// of these that passes the same check as a plan (collision-free against the
+    /// predictions, within the limits, with a way out) is returned ([`comfort_brake`]).
+    /// Default 3. A car that cuts in close ahead while the solver's plan fails the check
+    /// then gets a braking plan as hard as needed instead of the stop.
+    pub comfort_decel: f64,
+    /// Jerk of that braking \[m/s³\]. Default 2.
+    pub comfort_jerk: f64,
 }
 
 impl FallbackSettings {
@@ -65,10 +75,18 @@ impl FallbackSettings {
                 format!("must lie in (0, a_brake_max = {}] m/s²", params.a_brake_max),
             ));
         }
+        if !(self.comfort_decel >= 0.0 && self.comfort_decel <= params.a_brake_max) {
+            return Err(invalid(
+                "fallback.comfort_decel",
+                self.comfort_decel,
+                format!("must lie in [0, a_brake_max = {}] m/s²", params.a_brake_max),
+            ));
+        }
         check_fields(
             "fallback.",
             Allowed::Positive,
             &[
+                ("comfort_jerk", self.comfort_jerk),
                 ("stop_margin_m", self.stop_margin_m),
                 ("lead_decel", self.lead_decel),
                 ("jerk", self.jerk),
@@ -91,6 +109,8 @@ impl Default for FallbackSettings {
             stop_margin_m: 1.0,
             lead_decel: 8.0,
             way_out_leader_braking: false,
+            comfort_decel: 3.0,
+            comfort_jerk: 2.0,
         }
     }
 }
@@ -228,7 +248,36 @@ pub fn emergency_stop(
     let mut states = Vec::with_capacity(n + 1);
     let mut inputs = Vec::with_capacity(n);
     states.push(*x0);
-    stop_steps(p, x0, a_prev, lane_y, n, dt, s, |_, u, x| {
+    stop_steps(p, x0, a_prev, lane_y, n, dt, s, false, |_, u, x| {
+        inputs.push(*u);
+        states.push(*x);
+        true
+    });
+    (states, inputs)
+}
+
+/// A lane-keeping brake from `x0` at up to `decel` \[m/s²\]: the acceleration ramps
+/// continuously (first-order hold, [`vehicle::AccelProfile::Ramp`] from `a_prev`) towards
+/// `−decel` at `jerk` \[m/s³\] and is then held, down to standstill at most; the steering
+/// as in [`emergency_stop`]. Input `k` is the acceleration at the end of interval `k`.
+/// Returns the `n + 1` states and `n` inputs.
+#[allow(clippy::too_many_arguments)]
+pub fn comfort_brake(
+    p: &VehicleParams,
+    x0: &State,
+    a_prev: f64,
+    lane_y: f64,
+    n: usize,
+    dt: f64,
+    decel: f64,
+    jerk: f64,
+    s: &FallbackSettings,
+) -> (Vec<State>, Vec<Input>) {
+    let s = FallbackSettings { decel, jerk, ..*s };
+    let mut states = Vec::with_capacity(n + 1);
+    let mut inputs = Vec::with_capacity(n);
+    states.push(*x0);
+    stop_steps(p, x0, a_prev, lane_y, n, dt, &s, true, |_, u, x| {
         inputs.push(*u);
         states.push(*x);
         true
@@ -252,8 +301,9 @@ fn straight_step(x: &State, v: f64, a: f64, dt: f64) -> State {
     y
 }
 
-/// The steps of [`emergency_stop`] without storing them: `visit(k, u_k, x_{k+1})` for
-/// `k = 0..n`, stopping early when it returns false. Allocates nothing.
+/// The steps of [`emergency_stop`] (held inputs) or, with `ramp`, of [`comfort_brake`]
+/// (ramped inputs) without storing them: `visit(k, u_k, x_{k+1})` for `k = 0..n`, stopping
+/// early when it returns false. Allocates nothing.
 #[allow(clippy::too_many_arguments)]
 fn stop_steps(
     p: &VehicleParams,
@@ -263,6 +313,7 @@ fn stop_steps(
     n: usize,
     dt: f64,
     s: &FallbackSettings,
+    ramp: bool,
     mut visit: impl FnMut(usize, &Input, &State) -> bool,
 ) {
     let decel = s.decel.min(p.a_brake_max).max(0.0);
@@ -270,14 +321,30 @@ fn stop_steps(
     // A measured steering angle beyond the car's limit (a request may carry up to π/2) is
     // held at the limit: integrated at speed it made the stop's states overflow to NaN.
     x[vehicle::DELTA] = x[vehicle::DELTA].clamp(-p.delta_max, p.delta_max);
-    let mut a = a_prev.clamp(-decel, p.a_max);
+    let mut a = if ramp {
+        a_prev.clamp(-p.a_brake_max, p.a_max)
+    } else {
+        a_prev.clamp(-decel, p.a_max)
+    };
     for k in 0..n {
         let v = x[vehicle::VX].max(0.0);
-        a = (a - s.jerk * dt).max(-decel);
-        if v + a * dt < 0.0 {
-            a = -v / dt;
-        }
-        let dynamic = v > p.vx_min + 1.0 && v + a * dt >= p.vx_min;
+        let a_start = a;
+        // The mean acceleration over the interval, which sets the speed at its end.
+        let mean = if ramp {
+            // Towards −decel from either side at the jerk, then held.
+            a += (-decel - a).clamp(-s.jerk * dt, s.jerk * dt);
+            if v + 0.5 * (a_start + a) * dt < 0.0 {
+                a = (-2.0 * v / dt - a_start).clamp(-p.a_brake_max, 0.0);
+            }
+            0.5 * (a_start + a)
+        } else {
+            a = (a - s.jerk * dt).max(-decel);
+            if v + a * dt < 0.0 {
+                a = -v / dt;
+            }
+            a
+        };
+        let dynamic = v > p.vx_min + 1.0 && v + mean * dt >= p.vx_min;
         let gamma = if dynamic {
             let look = (s.lookahead_s * v).max(s.min_lookahead_m);
             let (sn, cs) = x[vehicle::THETA].sin_cos();
@@ -292,10 +359,14 @@ fn stop_steps(
         };
         let u = [gamma, a];
         x = if dynamic {
-            let d = Discretisation::for_speed(p, v + a * dt - 1.0, dt);
-            vehicle::step(p, &d, &x, &u)
+            let d = Discretisation::for_speed(p, v + mean.min(a) * dt - 1.0, dt);
+            if ramp {
+                vehicle::step_ramp(p, &d, &x, &u, a_start)
+            } else {
+                vehicle::step(p, &d, &x, &u)
+            }
         } else {
-            straight_step(&x, v, a, dt)
+            straight_step(&x, v, mean, dt)
         };
         if !visit(k, &u, &x) {
             return;
@@ -436,7 +507,7 @@ pub fn safe_stop_after(
     };
     lanes_y.iter().any(|&lane_y| {
         let mut clear = true;
-        stop_steps(p, &x1, a1, lane_y, n - 1, dt, &hard, |k, _, x| {
+        stop_steps(p, &x1, a1, lane_y, n - 1, dt, &hard, false, |k, _, x| {
             let ego = Rect::ego(p, x);
             clear = obstacles.iter().all(|o| {
                 !is_ahead(&x1, o, 1)
@@ -510,6 +581,7 @@ pub fn resample_plan(
 #[derive(Debug, Clone)]
 pub(crate) struct FallbackChoice {
     pub kind: FallbackKind,
+    pub accel: vehicle::AccelProfile,
     pub states: Vec<State>,
     pub inputs: Vec<Input>,
     pub check: PlanCheck,
@@ -537,7 +609,7 @@ impl FallbackChoice {
             dt,
             states: self.states,
             inputs: self.inputs,
-            accel: vehicle::AccelProfile::Held,
+            accel: self.accel,
             target_lane,
             v_pre,
             lanes,
@@ -567,14 +639,20 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
     }
 }
 
-/// The fallback of every planner: the `previous` plan `(t, states, inputs)` resampled to the
-/// scene's time, if the ego is where it said (within the reuse tolerances) and it is still
-/// collision-free with its near-horizon limit ratio at most `lim` and leaves a way out
-/// ([`safe_stop_after`]), else the lane-keeping
+/// The fallback of every planner: the gentlest [`comfort_brake`] (1, 2, … m/s² up to
+/// [`FallbackSettings::comfort_decel`]) that is collision-free with its near-horizon limit
+/// ratio at most `lim` and leaves a way out ([`safe_stop_after`]) — the check a plan must
+/// pass; else the `previous` plan `(t, states, inputs)` resampled to the
+/// scene's time, if the ego is where it said (within the reuse tolerances) and it passes
+/// that check; else the lane-keeping
 /// emergency stop at [`FallbackSettings::decel`] — or at the car's `a_brake_max` when the
 /// firm stop is not collision-free and the hard one keeps a larger gap. Followers (when `followers_yield`) are checked at the candidate's own
-/// speed. A scene already in collision or too slow for the model never reuses the previous
-/// plan. `grid` is `(n, dt, near_steps)`.
+/// speed. A scene already in collision or too slow for the model gets the emergency stop
+/// (neither the braking nor the previous plan). The braking comes first because a plan that
+/// fails the check is most often one that meets a car cutting in close ahead: braking as
+/// hard as needed answers it with a continuous acceleration, where the previous plan made
+/// for the scene before the cut-in passes that car by centimetres and ends in the stop a few
+/// cycles later. `grid` is `(n, dt, near_steps)`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn choose_fallback(
     p: &VehicleParams,
@@ -619,59 +697,90 @@ pub(crate) fn choose_fallback(
                 && c.near_limit_ratio <= lim
                 && safe_stop_after(p, fs, xs, us, sc.obstacles, &[lane_y], dt)
         });
-    let (kind, states, inputs, check, predictions) = match reused {
-        Some((xs, us, c, preds)) => (FallbackKind::PreviousPlan, xs, us, c, preds),
-        None => {
-            let stop = |decel: f64| {
-                let settings = FallbackSettings { decel, ..*fs };
-                let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, &settings);
-                let preds = against(&xs);
-                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-                (xs, us, c, preds)
-            };
-            let firm = stop(fs.decel);
-            // How long each stop stays clear of the cars, where they are predicted and, for
-            // the ones ahead, had they braked at `lead_decel` from now: the predictions carry
-            // a braking leader on at about its speed, so against them alone the firm stop
-            // looks clear of a car that is stopping in front of it.
-            let outcome = |s: &(Vec<State>, Vec<Input>, PlanCheck, Vec<ObstaclePrediction>)| {
-                stop_outcome(
-                    p,
-                    &s.0,
-                    &s.3,
-                    sc.obstacles,
-                    dt,
-                    fs.lead_decel,
-                    fs.stop_margin_m,
-                )
-            };
-            let firm_outcome = outcome(&firm);
-            // The firm stop would hit something, or come within the margin of a car ahead
-            // that brakes hard: brake at the car's limit instead, if that stays clear for
-            // longer, or as long with a larger gap to the cars ahead (a stopped car ahead
-            // needed 6 m/s² where 4 ran into it).
-            let short = !firm.2.collision_free() || firm_outcome.0 < firm.0.len();
-            let (xs, us, c, preds) = if short && fs.decel < p.a_brake_max {
-                let hard = stop(p.a_brake_max);
-                let (hard_first, hard_gap) = outcome(&hard);
-                let (firm_first, firm_gap) = firm_outcome;
-                let better = hard_first > firm_first
-                    || (hard_first == firm_first
-                        && (hard_gap > firm_gap
-                            || (hard_gap == firm_gap && hard.2.min_gap > firm.2.min_gap)));
-                if better {
-                    hard
-                } else {
-                    firm
-                }
+    // The emergency stop.
+    let stop_choice = || {
+        let stop = |decel: f64| {
+            let settings = FallbackSettings { decel, ..*fs };
+            let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, &settings);
+            let preds = against(&xs);
+            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+            (xs, us, c, preds)
+        };
+        let firm = stop(fs.decel);
+        // How long each stop stays clear of the cars, where they are predicted and, for
+        // the ones ahead, had they braked at `lead_decel` from now: the predictions carry
+        // a braking leader on at about its speed, so against them alone the firm stop
+        // looks clear of a car that is stopping in front of it.
+        let outcome = |s: &(Vec<State>, Vec<Input>, PlanCheck, Vec<ObstaclePrediction>)| {
+            stop_outcome(
+                p,
+                &s.0,
+                &s.3,
+                sc.obstacles,
+                dt,
+                fs.lead_decel,
+                fs.stop_margin_m,
+            )
+        };
+        let firm_outcome = outcome(&firm);
+        // The firm stop would hit something, or come within the margin of a car ahead
+        // that brakes hard: brake at the car's limit instead, if that stays clear for
+        // longer, or as long with a larger gap to the cars ahead (a stopped car ahead
+        // needed 6 m/s² where 4 ran into it).
+        let short = !firm.2.collision_free() || firm_outcome.0 < firm.0.len();
+        if short && fs.decel < p.a_brake_max {
+            let hard = stop(p.a_brake_max);
+            let (hard_first, hard_gap) = outcome(&hard);
+            let (firm_first, firm_gap) = firm_outcome;
+            let better = hard_first > firm_first
+                || (hard_first == firm_first
+                    && (hard_gap > firm_gap
+                        || (hard_gap == firm_gap && hard.2.min_gap > firm.2.min_gap)));
+            if better {
+                hard
             } else {
                 firm
-            };
-            (FallbackKind::EmergencyStop, xs, us, c, preds)
+            }
+        } else {
+            firm
         }
     };
+    let held = vehicle::AccelProfile::Held;
+    // The gentlest in-lane braking that passes the check a plan must pass.
+    let braked = || {
+        let steps = (fs.comfort_decel + 1e-9).floor() as usize;
+        (1..=steps).find_map(|i| {
+            let (xs, us) = comfort_brake(
+                p,
+                &sc.ego,
+                sc.a_prev,
+                lane_y,
+                n,
+                dt,
+                i as f64,
+                fs.comfort_jerk,
+                fs,
+            );
+            let preds = against(&xs);
+            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+            (c.collision_free()
+                && c.near_limit_ratio <= lim
+                && safe_stop_after(p, fs, &xs, &us, sc.obstacles, &[lane_y], dt))
+            .then_some((xs, us, c, preds))
+        })
+    };
+    let ramp = vehicle::AccelProfile::Ramp { start: sc.a_prev };
+    let (kind, accel, (states, inputs, check, predictions)) =
+        if let Some(b) = reusable.then(braked).flatten() {
+            (FallbackKind::Brake, ramp, b)
+        } else if let Some(r) = reused {
+            (FallbackKind::PreviousPlan, held, r)
+        } else {
+            (FallbackKind::EmergencyStop, held, stop_choice())
+        };
     FallbackChoice {
         kind,
+        accel,
         states,
         inputs,
         check,
@@ -740,7 +849,11 @@ mod tests {
     #[test]
     fn the_emergency_stop_brakes_at_the_limit_when_the_firm_stop_would_hit() {
         let p = VehicleParams::default();
-        let fs = FallbackSettings::default();
+        // The stop's own choice of deceleration, without the comfortable braking before it.
+        let fs = FallbackSettings {
+            comfort_decel: 0.0,
+            ..FallbackSettings::default()
+        };
         let road = crate::scene::Road::two_lane();
         let (n, dt) = (20, 0.25);
         let stopped = |x: f64| ObstaclePrediction {
@@ -786,7 +899,11 @@ mod tests {
     #[test]
     fn the_emergency_stop_brakes_at_the_limit_for_a_car_ahead_that_may_brake_hard() {
         let p = VehicleParams::default();
-        let fs = FallbackSettings::default();
+        // The stop's own choice of deceleration, without the comfortable braking before it.
+        let fs = FallbackSettings {
+            comfort_decel: 0.0,
+            ..FallbackSettings::default()
+        };
         let road = crate::scene::Road::two_lane();
         let (n, dt) = (20, 0.5);
         let moving = |x0: f64, y: f64, speed: f64| ObstaclePrediction {
@@ -842,6 +959,115 @@ mod tests {
             .map(|u| u[vehicle::ACCEL])
             .fold(0.0, f64::min);
         assert!((hardest + fs.decel).abs() < 1e-9, "{hardest}");
+    }
+
+    #[test]
+    fn the_comfortable_brake_ramps_from_the_driven_acceleration_at_its_jerk() {
+        let p = VehicleParams::default();
+        let s = FallbackSettings::default();
+        let (n, dt) = (20, 0.5);
+        for a_prev in [1.0, 0.0, -1.0, -3.5] {
+            let (xs, us) = comfort_brake(&p, &ego(2.0, 25.0), a_prev, 2.0, n, dt, 2.0, 2.0, &s);
+            assert_eq!((xs.len(), us.len()), (n + 1, n));
+            assert!(xs.iter().flatten().all(|v| v.is_finite()));
+            let mut a = a_prev;
+            for (k, u) in us.iter().enumerate() {
+                assert!(
+                    (u[vehicle::ACCEL] - a).abs() <= 2.0 * dt + 1e-9,
+                    "a_prev {a_prev}, step {k}: {a} -> {}",
+                    u[vehicle::ACCEL]
+                );
+                a = u[vehicle::ACCEL];
+            }
+            // It reaches the deceleration asked for and holds it.
+            assert!((a + 2.0).abs() < 1e-9, "a_prev {a_prev}: ends at {a}");
+            // The speeds follow the ramped acceleration: the mean of each interval.
+            let mut a0 = a_prev.clamp(-p.a_brake_max, p.a_max);
+            for k in 0..n {
+                let a1 = us[k][vehicle::ACCEL];
+                let dv = xs[k + 1][vehicle::VX] - xs[k][vehicle::VX];
+                assert!(
+                    (dv - 0.5 * (a0 + a1) * dt).abs() < 0.02,
+                    "step {k}: dv {dv}"
+                );
+                a0 = a1;
+            }
+            for x in &xs {
+                assert!(
+                    (x[vehicle::Y] - 2.0).abs() < 1e-6,
+                    "keeps its lane: {}",
+                    x[vehicle::Y]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_fallback_brakes_only_as_hard_as_the_check_needs() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.25);
+        let stopped = |x: f64| ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: vec![[x, 2.0, 0.0]; n + 1],
+            cov: vec![[0.0; 3]; n + 1],
+        };
+        let failed = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        let choose_for =
+            |reason: &FallbackReason, obstacles: &[ObstaclePrediction], a_prev: f64| {
+                let sc = Scene {
+                    t: 0.0,
+                    road: &road,
+                    ego: ego(2.0, 20.0),
+                    a_prev,
+                    obstacles,
+                    desired_speed: 20.0,
+                    route_lane: None,
+                };
+                choose_fallback(&p, &fs, &sc, reason, None, false, (n, dt, 4), 1.0)
+            };
+        let choose =
+            |obstacles: &[ObstaclePrediction], a_prev: f64| choose_for(&failed, obstacles, a_prev);
+        let x0 = ego(2.0, 20.0);
+        let obstacles = [stopped(90.0)];
+        // 1 m/s² runs into the car stopped 90 m ahead within the horizon; 2 m/s² does not.
+        let (xs, us) = comfort_brake(&p, &x0, 0.5, 2.0, n, dt, 1.0, fs.comfort_jerk, &fs);
+        let gentle = check_plan(&p, &xs, &us, &obstacles, road.edges(), 4);
+        assert!(!gentle.collision_free(), "the case needs more than 1 m/s²");
+        let c = choose(&obstacles, 0.5);
+        assert_eq!(c.kind, FallbackKind::Brake);
+        assert!(c.check.collision_free(), "{:?}", c.check);
+        assert_eq!(c.accel, vehicle::AccelProfile::Ramp { start: 0.5 });
+        let hardest = c
+            .inputs
+            .iter()
+            .map(|u| u[vehicle::ACCEL])
+            .fold(0.0, f64::min);
+        assert!(
+            (hardest + 2.0).abs() < 1e-9,
+            "brakes at 2 m/s², not {hardest}"
+        );
+        assert!((c.inputs[0][vehicle::ACCEL] - (0.5 - fs.comfort_jerk * dt)).abs() < 1e-9);
+        // 50 m ahead no comfortable braking stops short: the emergency stop at the limit.
+        let near = choose(&[stopped(50.0)], 0.0);
+        assert_eq!(near.kind, FallbackKind::EmergencyStop);
+        assert_eq!(near.accel, vehicle::AccelProfile::Held);
+        let hardest = near
+            .inputs
+            .iter()
+            .map(|u| u[vehicle::ACCEL])
+            .fold(0.0, f64::min);
+        assert!((hardest + p.a_brake_max).abs() < 1e-9, "{hardest}");
+        // A scene that is already too slow for the model gets the emergency stop, even where
+        // the braking would pass.
+        let slow = choose_for(&FallbackReason::TooSlow, &obstacles, 0.5);
+        assert_eq!(slow.kind, FallbackKind::EmergencyStop);
+        // A scene already in collision gets the emergency stop.
+        let hit = choose_for(&FallbackReason::InCollision, &[stopped(3.0)], 0.0);
+        assert_eq!(hit.kind, FallbackKind::EmergencyStop);
     }
 
     #[test]

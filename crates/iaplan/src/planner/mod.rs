@@ -23,8 +23,9 @@
 //!   [`PlannerSettings::limit_tolerance`] within [`PlannerSettings::near_horizon_s`], by any
 //!   amount beyond it (later cycles refine the far part of the plan).
 //! * [`PlanStatus::Fallback`]: anything else; [`Plan::fallback`] says what was returned and
-//!   why. The scene already in collision, or an ego slower than the model's `vx_min`, go
-//!   straight to the emergency stop.
+//!   why: the gentlest checked in-lane braking ([`comfort_brake`]), else the previous plan,
+//!   else the emergency stop. The scene already in collision, or an ego slower than the
+//!   model's `vx_min`, go straight to the emergency stop.
 //!
 //! Invalid input (NaN, negative speeds, an empty road, predictions of the wrong length, …)
 //! is an error naming the field and value, not a plan.
@@ -41,8 +42,8 @@ use iaplan_optim::{Ocp, OptimError, SolveReport, SolveStatus, SqpSettings, SqpSo
 use thiserror::Error;
 
 pub use fallback::{
-    check_plan, emergency_stop, in_collision, resample_plan, safe_stop_after, FallbackSettings,
-    PlanCheck,
+    check_plan, comfort_brake, emergency_stop, in_collision, resample_plan, safe_stop_after,
+    FallbackSettings, PlanCheck,
 };
 pub(crate) use fallback::{choose_fallback, early_exit};
 pub(crate) use lane::{gap_speed, shorter_gaps, urgency, EgoStation, GapKey, GapSearch};
@@ -237,6 +238,10 @@ pub enum FallbackKind {
     PreviousPlan,
     /// A lane-keeping emergency stop ([`emergency_stop`]).
     EmergencyStop,
+    /// Lane-keeping braking as hard as needed, up to
+    /// [`FallbackSettings::comfort_decel`], with a continuous acceleration
+    /// ([`comfort_brake`]); it passed the same check as a plan.
+    Brake,
 }
 
 /// Why the optimiser's plan was not used.

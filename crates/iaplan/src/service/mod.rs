@@ -585,6 +585,7 @@ impl Response {
             kind: match f.kind {
                 FallbackKind::PreviousPlan => "previous_plan",
                 FallbackKind::EmergencyStop => "emergency_stop",
+                FallbackKind::Brake => "brake",
             }
             .into(),
             reason: describe(&f.reason),
