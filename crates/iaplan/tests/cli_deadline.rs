@@ -55,7 +55,8 @@ fn serve_reports_a_passed_deadline_and_only_then() {
     let tight = answers(&["serve", "--deadline-ms", "1e-300"]);
     assert_eq!(tight[0]["deadline"], "before_heuristic", "{}", tight[0]);
     assert_eq!(tight[0]["status"], "fallback");
-    assert_eq!(tight[0]["fallback"]["kind"], "emergency_stop");
+    // No previous plan on the first cycle, and the gentlest checked braking passes.
+    assert_eq!(tight[0]["fallback"]["kind"], "brake");
     let why = tight[0]["fallback"]["reason"].as_str().unwrap();
     assert!(why.contains("deadline"), "{why}");
     assert_eq!(tight[0]["trajectory"].as_array().unwrap().len(), 21);

@@ -203,7 +203,7 @@ pub struct TrajectoryPoint {
 /// What was returned instead of the optimiser's plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FallbackMsg {
-    /// `previous_plan` or `emergency_stop`.
+    /// `brake` (checked in-lane braking up to 3 m/s²), `previous_plan` or `emergency_stop`.
     pub kind: String,
     /// Why, in words.
     pub reason: String,
