@@ -160,6 +160,16 @@ pub struct PlannerSettings {
     /// plan leads to by then, at that time, against the predictions seen from then
     /// (`planner/latency.rs`); the returned plan's `t` is that later time.
     pub latency_s: f64,
+    /// A solve stopped at its iteration cap whose plan strays further from the target lane's
+    /// centre than both the ego now and the rest of the previous plan, by more than this
+    /// \[m\], is not followed: the previous plan is (when it may be reused), and the solver goes
+    /// on from the stopped iterate in the next cycle. Default 0.1; `f64::INFINITY` follows
+    /// every checked plan. A capped iterate is not the optimum of the cycle's problem: on
+    /// `e2-curved` seed 42 a reference speed that changed by 0.5 m/s between cycles left 17
+    /// solves in a row at the cap, with iterates up to 1.05 m towards the next lane while the
+    /// converged plans of the same cycles keep the lane; followed, they took the car 0.61 m
+    /// off the lane centre.
+    pub detour_tolerance: f64,
 }
 
 impl Default for PlannerSettings {
@@ -183,6 +193,7 @@ impl Default for PlannerSettings {
             max_lateral_sigma: 0.3,
             deadline_ms: None,
             latency_s: 0.0,
+            detour_tolerance: 0.1,
         }
     }
 }
@@ -264,6 +275,15 @@ pub enum FallbackReason {
     /// [`PlannerSettings::deadline_ms`] had passed at this stage boundary, before the solver
     /// gave a point to check.
     Deadline(DeadlineStage),
+    /// The solve stopped at its cap with a checked plan that strays `deviation` \[m\] from the
+    /// target lane's centre, more than the ego and the previous plan (`previous`) by over
+    /// [`PlannerSettings::detour_tolerance`].
+    Detour {
+        /// The plan's largest distance from the target lane's centre \[m\].
+        deviation: f64,
+        /// The larger of the ego's and the rest of the previous plan's \[m\].
+        previous: f64,
+    },
 }
 
 /// Where a cycle found the clock past [`PlannerSettings::deadline_ms`].
@@ -1068,11 +1088,43 @@ impl Planner {
                 }
             }
         };
-        match verdict {
+        let verdict = match verdict {
             Ok(r) => {
-                let status = if r.status == SolveStatus::Converged
-                    && r.max_soft_violation <= self.settings.soft_tolerance
-                {
+                let optimal = r.status == SolveStatus::Converged
+                    && r.max_soft_violation <= self.settings.soft_tolerance;
+                let y_target = sc.road.lanes[target_lane].center;
+                match self.detour(sc, &states, y_target).filter(|_| !optimal) {
+                    Some(reason) => {
+                        let plan = self.fallback(
+                            sc,
+                            reason,
+                            target_lane,
+                            v_pre.clone(),
+                            options.clone(),
+                            Some(r),
+                            start,
+                        );
+                        match plan.fallback.as_ref().map(|f| f.kind) {
+                            Some(FallbackKind::PreviousPlan) => Err(plan),
+                            _ => Ok((r, optimal)),
+                        }
+                    }
+                    None => Ok((r, optimal)),
+                }
+            }
+            Err(reason) => Err(self.fallback(
+                sc,
+                reason,
+                target_lane,
+                v_pre.clone(),
+                options.clone(),
+                report.ok(),
+                start,
+            )),
+        };
+        match verdict {
+            Ok((r, optimal)) => {
+                let status = if optimal {
                     PlanStatus::Optimal
                 } else {
                     PlanStatus::Approximate
@@ -1105,16 +1157,43 @@ impl Planner {
                 };
                 self.remember(sc.t, Some(traj), plan)
             }
-            Err(reason) => {
-                let mut plan =
-                    self.fallback(sc, reason, target_lane, v_pre, options, report.ok(), start);
+            Err(mut plan) => {
                 plan.timings.heuristic_ms = timings.heuristic_ms;
                 plan.timings.formulation_ms = timings.formulation_ms;
                 plan.timings.solve_ms = timings.solve_ms;
                 plan.timings.check_ms = ms(t3);
-                self.remember_fallback(sc.t, plan)
+                if matches!(
+                    plan.fallback.as_ref().map(|f| &f.reason),
+                    Some(FallbackReason::Detour { .. })
+                ) {
+                    // The stopped iterate is the next cycle's start: real-time iterations go
+                    // on refining it while the car follows the previous plan.
+                    self.remember(sc.t, Some(traj), plan)
+                } else {
+                    self.remember_fallback(sc.t, plan)
+                }
             }
         }
+    }
+
+    /// The detour of a capped solve's `states` (see [`PlannerSettings::detour_tolerance`]):
+    /// its largest distance from `y_target`, when it exceeds the ego's and the rest of the
+    /// previous plan's by more than the tolerance.
+    fn detour(&self, sc: &Scene<'_>, states: &[State], y_target: f64) -> Option<FallbackReason> {
+        let off = |x: &State| (x[vehicle::Y] - y_target).abs();
+        let deviation = states.iter().map(off).fold(0.0, f64::max);
+        let ego = off(&sc.ego);
+        if deviation <= ego + self.settings.detour_tolerance {
+            return None;
+        }
+        let dt = self.settings.formulation.dt;
+        let (tp, xs, _) = self.memory.as_ref()?.plan.as_ref()?;
+        let skip = ((sc.t - tp) / dt).floor().max(0.0) as usize;
+        let previous = xs.iter().skip(skip).map(off).fold(ego, f64::max);
+        (deviation > previous + self.settings.detour_tolerance).then_some(FallbackReason::Detour {
+            deviation,
+            previous,
+        })
     }
 
     /// Remembers a fallback `plan`: a failed solve is not a warm start; a plan reused from

@@ -640,6 +640,9 @@ pub fn describe(r: &FallbackReason) -> String {
             "the planning deadline had passed {} (no solved plan to check)",
             stage.as_str().replace('_', " ")
         ),
+        FallbackReason::Detour { deviation, previous } => format!(
+            "the solve stopped at its cap with a plan {deviation:.2} m from the target lane's centre (the previous plan {previous:.2} m); the previous plan is kept"
+        ),
     }
 }
 
