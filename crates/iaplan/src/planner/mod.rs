@@ -1167,7 +1167,13 @@ impl Planner {
                     Some(FallbackReason::Detour { .. })
                 ) {
                     // The stopped iterate is the next cycle's start: real-time iterations go
-                    // on refining it while the car follows the previous plan.
+                    // on refining it while the car follows the previous plan, its acceleration
+                    // ramped from the applied one as the solver's plans are.
+                    if self.settings.formulation.continuous_accel {
+                        plan.accel = vehicle::AccelProfile::Ramp {
+                            start: sc.a_prev.clamp(p.a_min, p.a_max),
+                        };
+                    }
                     self.remember(sc.t, Some(traj), plan)
                 } else {
                     self.remember_fallback(sc.t, plan)
