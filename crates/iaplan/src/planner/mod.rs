@@ -1093,7 +1093,14 @@ impl Planner {
                 let optimal = r.status == SolveStatus::Converged
                     && r.max_soft_violation <= self.settings.soft_tolerance;
                 let y_target = sc.road.lanes[target_lane].center;
-                match self.detour(sc, &states, y_target).filter(|_| !optimal) {
+                let previous = self
+                    .memory
+                    .as_ref()
+                    .and_then(|m| m.plan.as_ref())
+                    .map(|(tp, xs, _)| (*tp, xs.as_slice()));
+                let tol = self.settings.detour_tolerance;
+                let found = detour(&states, &sc.ego, previous, sc.t, dt, y_target, tol);
+                match found.filter(|_| !optimal) {
                     Some(reason) => {
                         let plan = self.fallback(
                             sc,
@@ -1182,26 +1189,6 @@ impl Planner {
         }
     }
 
-    /// The detour of a capped solve's `states` (see [`PlannerSettings::detour_tolerance`]):
-    /// its largest distance from `y_target`, when it exceeds the ego's and the rest of the
-    /// previous plan's by more than the tolerance.
-    fn detour(&self, sc: &Scene<'_>, states: &[State], y_target: f64) -> Option<FallbackReason> {
-        let off = |x: &State| (x[vehicle::Y] - y_target).abs();
-        let deviation = states.iter().map(off).fold(0.0, f64::max);
-        let ego = off(&sc.ego);
-        if deviation <= ego + self.settings.detour_tolerance {
-            return None;
-        }
-        let dt = self.settings.formulation.dt;
-        let (tp, xs, _) = self.memory.as_ref()?.plan.as_ref()?;
-        let skip = ((sc.t - tp) / dt).floor().max(0.0) as usize;
-        let previous = xs.iter().skip(skip).map(off).fold(ego, f64::max);
-        (deviation > previous + self.settings.detour_tolerance).then_some(FallbackReason::Detour {
-            deviation,
-            previous,
-        })
-    }
-
     /// Remembers a fallback `plan`: a failed solve is not a warm start; a plan reused from
     /// before keeps its own.
     fn remember_fallback(&mut self, t: f64, plan: Plan) -> Plan {
@@ -1269,6 +1256,34 @@ impl Planner {
         });
         plan
     }
+}
+
+/// The detour of a capped solve's `states` (see [`PlannerSettings::detour_tolerance`]): their
+/// largest distance from `y_target`, when it exceeds the `ego`'s and that of the rest of the
+/// `previous` plan (planned at its time, `dt` apart, seen at `t`) by more than `tol`. Without a
+/// previous plan there is nothing to prefer, and no detour.
+fn detour(
+    states: &[State],
+    ego: &State,
+    previous: Option<(f64, &[State])>,
+    t: f64,
+    dt: f64,
+    y_target: f64,
+    tol: f64,
+) -> Option<FallbackReason> {
+    let off = |x: &State| (x[vehicle::Y] - y_target).abs();
+    let deviation = states.iter().map(off).fold(0.0, f64::max);
+    let ego = off(ego);
+    if deviation <= ego + tol {
+        return None;
+    }
+    let (tp, xs) = previous?;
+    let skip = ((t - tp) / dt).floor().max(0.0) as usize;
+    let previous = xs.iter().skip(skip).map(off).fold(ego, f64::max);
+    (deviation > previous + tol).then_some(FallbackReason::Detour {
+        deviation,
+        previous,
+    })
 }
 
 /// Checks a scene as both planners need it (the IA planner and the baseline): finite time,
@@ -1409,4 +1424,50 @@ fn split(traj: &Trajectory, n: usize) -> (Vec<State>, Vec<Input>) {
         .map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]])
         .collect();
     (states, inputs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn path(ys: &[f64]) -> Vec<State> {
+        ys.iter()
+            .map(|&y| {
+                let mut x = [0.0; vehicle::NX];
+                x[vehicle::Y] = y;
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_capped_plan_that_strays_further_than_the_ego_and_the_previous_plan_is_a_detour() {
+        let ego = path(&[1.8])[0];
+        let keeping = path(&[1.8, 1.9, 2.0, 2.0]);
+        let weaving = path(&[1.8, 2.3, 3.0, 2.0]);
+        let previous = (0.0, keeping.as_slice());
+        // Back towards the centre: no detour, with or without a previous plan.
+        assert!(detour(&keeping, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1).is_none());
+        // Out to 1.0 m from the centre against 0.2 m: a detour, with both distances.
+        match detour(&weaving, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1) {
+            Some(FallbackReason::Detour {
+                deviation,
+                previous,
+            }) => {
+                assert!((deviation - 1.0).abs() < 1e-12);
+                assert!((previous - 0.2).abs() < 1e-12);
+            }
+            other => panic!("expected a detour, got {other:?}"),
+        }
+        // A previous plan that went as far (a manoeuvre under way) allows it; so does none.
+        let wide = path(&[1.8, 2.5, 3.0, 2.0]);
+        assert!(detour(&weaving, &ego, Some((0.0, &wide)), 0.1, 0.1, 2.0, 0.1).is_none());
+        assert!(detour(&weaving, &ego, None, 0.1, 0.1, 2.0, 0.1).is_none());
+        // Only the part of the previous plan still ahead counts.
+        let passed = path(&[3.0, 2.0, 2.0, 2.0]);
+        assert!(detour(&weaving, &ego, Some((0.0, &passed)), 0.1, 0.1, 2.0, 0.1).is_some());
+        // The tolerance: within it of the ego's own distance is not a detour.
+        let near = path(&[1.8, 1.71, 2.0]);
+        assert!(detour(&near, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1).is_none());
+    }
 }
