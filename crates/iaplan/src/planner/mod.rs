@@ -161,6 +161,16 @@ pub struct PlannerSettings {
     /// plan leads to by then, at that time, against the predictions seen from then
     /// (`planner/latency.rs`); the returned plan's `t` is that later time.
     pub latency_s: f64,
+    /// A solve stopped at its iteration cap whose plan strays further from the target lane's
+    /// centre than both the ego now and the rest of the previous plan, by more than this
+    /// \[m\], is not followed: the previous plan is (when it may be reused), and the solver goes
+    /// on from the stopped iterate in the next cycle. Default 0.1; `f64::INFINITY` follows
+    /// every checked plan. A capped iterate is not the optimum of the cycle's problem: on
+    /// `e2-curved` seed 42 a reference speed that changed by 0.5 m/s between cycles left 17
+    /// solves in a row at the cap, with iterates up to 1.05 m towards the next lane while the
+    /// converged plans of the same cycles keep the lane; followed, they took the car 0.61 m
+    /// off the lane centre.
+    pub detour_tolerance: f64,
 }
 
 impl Default for PlannerSettings {
@@ -184,6 +194,7 @@ impl Default for PlannerSettings {
             max_lateral_sigma: 0.3,
             deadline_ms: None,
             latency_s: 0.0,
+            detour_tolerance: 0.1,
         }
     }
 }
@@ -269,6 +280,15 @@ pub enum FallbackReason {
     /// [`PlannerSettings::deadline_ms`] had passed at this stage boundary, before the solver
     /// gave a point to check.
     Deadline(DeadlineStage),
+    /// The solve stopped at its cap with a checked plan that strays `deviation` \[m\] from the
+    /// target lane's centre, more than the ego and the previous plan (`previous`) by over
+    /// [`PlannerSettings::detour_tolerance`].
+    Detour {
+        /// The plan's largest distance from the target lane's centre \[m\].
+        deviation: f64,
+        /// The larger of the ego's and the rest of the previous plan's \[m\].
+        previous: f64,
+    },
 }
 
 /// Where a cycle found the clock past [`PlannerSettings::deadline_ms`].
@@ -1073,11 +1093,50 @@ impl Planner {
                 }
             }
         };
-        match verdict {
+        let verdict = match verdict {
             Ok(r) => {
-                let status = if r.status == SolveStatus::Converged
-                    && r.max_soft_violation <= self.settings.soft_tolerance
-                {
+                let optimal = r.status == SolveStatus::Converged
+                    && r.max_soft_violation <= self.settings.soft_tolerance;
+                let y_target = sc.road.lanes[target_lane].center;
+                let previous = self
+                    .memory
+                    .as_ref()
+                    .and_then(|m| m.plan.as_ref())
+                    .map(|(tp, xs, _)| (*tp, xs.as_slice()));
+                let tol = self.settings.detour_tolerance;
+                let found = detour(&states, &sc.ego, previous, sc.t, dt, y_target, tol);
+                match found.filter(|_| !optimal) {
+                    Some(reason) => {
+                        let plan = self.fallback(
+                            sc,
+                            reason,
+                            target_lane,
+                            v_pre.clone(),
+                            options.clone(),
+                            Some(r),
+                            start,
+                        );
+                        match plan.fallback.as_ref().map(|f| f.kind) {
+                            Some(FallbackKind::PreviousPlan) => Err(plan),
+                            _ => Ok((r, optimal)),
+                        }
+                    }
+                    None => Ok((r, optimal)),
+                }
+            }
+            Err(reason) => Err(self.fallback(
+                sc,
+                reason,
+                target_lane,
+                v_pre.clone(),
+                options.clone(),
+                report.ok(),
+                start,
+            )),
+        };
+        match verdict {
+            Ok((r, optimal)) => {
+                let status = if optimal {
                     PlanStatus::Optimal
                 } else {
                     PlanStatus::Approximate
@@ -1110,14 +1169,27 @@ impl Planner {
                 };
                 self.remember(sc.t, Some(traj), plan)
             }
-            Err(reason) => {
-                let mut plan =
-                    self.fallback(sc, reason, target_lane, v_pre, options, report.ok(), start);
+            Err(mut plan) => {
                 plan.timings.heuristic_ms = timings.heuristic_ms;
                 plan.timings.formulation_ms = timings.formulation_ms;
                 plan.timings.solve_ms = timings.solve_ms;
                 plan.timings.check_ms = ms(t3);
-                self.remember_fallback(sc.t, plan)
+                if matches!(
+                    plan.fallback.as_ref().map(|f| &f.reason),
+                    Some(FallbackReason::Detour { .. })
+                ) {
+                    // The stopped iterate is the next cycle's start: real-time iterations go
+                    // on refining it while the car follows the previous plan, its acceleration
+                    // ramped from the applied one as the solver's plans are.
+                    if self.settings.formulation.continuous_accel {
+                        plan.accel = vehicle::AccelProfile::Ramp {
+                            start: sc.a_prev.clamp(p.a_min, p.a_max),
+                        };
+                    }
+                    self.remember(sc.t, Some(traj), plan)
+                } else {
+                    self.remember_fallback(sc.t, plan)
+                }
             }
         }
     }
@@ -1189,6 +1261,34 @@ impl Planner {
         });
         plan
     }
+}
+
+/// The detour of a capped solve's `states` (see [`PlannerSettings::detour_tolerance`]): their
+/// largest distance from `y_target`, when it exceeds the `ego`'s and that of the rest of the
+/// `previous` plan (planned at its time, `dt` apart, seen at `t`) by more than `tol`. Without a
+/// previous plan there is nothing to prefer, and no detour.
+fn detour(
+    states: &[State],
+    ego: &State,
+    previous: Option<(f64, &[State])>,
+    t: f64,
+    dt: f64,
+    y_target: f64,
+    tol: f64,
+) -> Option<FallbackReason> {
+    let off = |x: &State| (x[vehicle::Y] - y_target).abs();
+    let deviation = states.iter().map(off).fold(0.0, f64::max);
+    let ego = off(ego);
+    if deviation <= ego + tol {
+        return None;
+    }
+    let (tp, xs) = previous?;
+    let skip = ((t - tp) / dt).floor().max(0.0) as usize;
+    let previous = xs.iter().skip(skip).map(off).fold(ego, f64::max);
+    (deviation > previous + tol).then_some(FallbackReason::Detour {
+        deviation,
+        previous,
+    })
 }
 
 /// Checks a scene as both planners need it (the IA planner and the baseline): finite time,
@@ -1329,4 +1429,50 @@ fn split(traj: &Trajectory, n: usize) -> (Vec<State>, Vec<Input>) {
         .map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]])
         .collect();
     (states, inputs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn path(ys: &[f64]) -> Vec<State> {
+        ys.iter()
+            .map(|&y| {
+                let mut x = [0.0; vehicle::NX];
+                x[vehicle::Y] = y;
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_capped_plan_that_strays_further_than_the_ego_and_the_previous_plan_is_a_detour() {
+        let ego = path(&[1.8])[0];
+        let keeping = path(&[1.8, 1.9, 2.0, 2.0]);
+        let weaving = path(&[1.8, 2.3, 3.0, 2.0]);
+        let previous = (0.0, keeping.as_slice());
+        // Back towards the centre: no detour, with or without a previous plan.
+        assert!(detour(&keeping, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1).is_none());
+        // Out to 1.0 m from the centre against 0.2 m: a detour, with both distances.
+        match detour(&weaving, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1) {
+            Some(FallbackReason::Detour {
+                deviation,
+                previous,
+            }) => {
+                assert!((deviation - 1.0).abs() < 1e-12);
+                assert!((previous - 0.2).abs() < 1e-12);
+            }
+            other => panic!("expected a detour, got {other:?}"),
+        }
+        // A previous plan that went as far (a manoeuvre under way) allows it; so does none.
+        let wide = path(&[1.8, 2.5, 3.0, 2.0]);
+        assert!(detour(&weaving, &ego, Some((0.0, &wide)), 0.1, 0.1, 2.0, 0.1).is_none());
+        assert!(detour(&weaving, &ego, None, 0.1, 0.1, 2.0, 0.1).is_none());
+        // Only the part of the previous plan still ahead counts.
+        let passed = path(&[3.0, 2.0, 2.0, 2.0]);
+        assert!(detour(&weaving, &ego, Some((0.0, &passed)), 0.1, 0.1, 2.0, 0.1).is_some());
+        // The tolerance: within it of the ego's own distance is not a detour.
+        let near = path(&[1.8, 1.71, 2.0]);
+        assert!(detour(&near, &ego, Some(previous), 0.1, 0.1, 2.0, 0.1).is_none());
+    }
 }
