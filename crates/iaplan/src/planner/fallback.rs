@@ -648,7 +648,9 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
 /// emergency stop at [`FallbackSettings::decel`] — or at the car's `a_brake_max` when the
 /// firm stop is not collision-free and the hard one keeps a larger gap. Followers (when `followers_yield`) are checked at the candidate's own
 /// speed. A scene already in collision or too slow for the model gets the emergency stop
-/// (neither the braking nor the previous plan). The braking comes first because a plan that
+/// (neither the braking nor the previous plan); a capped solve's detour
+/// ([`FallbackReason::Detour`]) is answered by the previous plan, not the braking. The braking
+/// comes first because a plan that
 /// fails the check is most often one that meets a car cutting in close ahead: braking as
 /// hard as needed answers it with a continuous acceleration, where the previous plan made
 /// for the scene before the cut-in passes that car by centimetres and ends in the stop a few
@@ -770,8 +772,11 @@ pub(crate) fn choose_fallback(
         })
     };
     let ramp = vehicle::AccelProfile::Ramp { start: sc.a_prev };
+    // A capped solve's detour is no hazard ahead: its answer is the previous plan, and the
+    // braking would slow a car that needs no slowing.
+    let brake_first = reusable && !matches!(reason, FallbackReason::Detour { .. });
     let (kind, accel, (states, inputs, check, predictions)) =
-        if let Some(b) = reusable.then(braked).flatten() {
+        if let Some(b) = brake_first.then(braked).flatten() {
             (FallbackKind::Brake, ramp, b)
         } else if let Some(r) = reused {
             (FallbackKind::PreviousPlan, held, r)
