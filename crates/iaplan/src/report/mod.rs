@@ -246,9 +246,5 @@ pub fn write_bench_figure(
     bench: &serde_json::Value,
 ) -> Result<Vec<PathBuf>, ReportError> {
     let series = crate::plot::bench_series_from_json(bench)?;
-    Ok(crate::plot::write_bench_figure(
-        out,
-        "Planning time per cycle (Fig. 15)",
-        &series,
-    )?)
+    Ok(crate::plot::write_bench_figure(out, "Fig. 15", &series)?)
 }
