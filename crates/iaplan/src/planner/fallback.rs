@@ -1076,6 +1076,45 @@ mod tests {
     }
 
     #[test]
+    fn a_detour_is_answered_by_the_previous_plan_where_a_failed_solve_brakes() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.25);
+        let x0 = ego(2.0, 20.0);
+        // The previous plan: a gentle braking along the lane, made at this very time.
+        let (xs, us) = comfort_brake(&p, &x0, 0.0, 2.0, n, dt, 1.0, fs.comfort_jerk, &fs);
+        let sc = Scene {
+            t: 0.0,
+            road: &road,
+            ego: x0,
+            a_prev: 0.0,
+            obstacles: &[],
+            desired_speed: 20.0,
+            route_lane: None,
+        };
+        let choose = |reason: &FallbackReason| {
+            choose_fallback(
+                &p,
+                &fs,
+                &sc,
+                reason,
+                Some((0.0, &xs, &us)),
+                false,
+                (n, dt, 4),
+                1.0,
+            )
+        };
+        let failed = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        assert_eq!(choose(&failed).kind, FallbackKind::Brake);
+        let detour = FallbackReason::Detour {
+            deviation: 1.0,
+            previous: 0.2,
+        };
+        assert_eq!(choose(&detour).kind, FallbackKind::PreviousPlan);
+    }
+
+    #[test]
     fn a_plan_leaves_a_way_out_only_when_braking_from_its_next_step_stops_short() {
         let p = VehicleParams::default();
         let fs = FallbackSettings::default();
