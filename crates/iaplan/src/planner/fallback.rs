@@ -797,6 +797,24 @@ pub(crate) fn choose_fallback(
 mod tests {
     use super::*;
 
+    /// A scene at t = 0 on `road`: the ego in the right lane at `v`, its desired speed.
+    fn scene<'a>(
+        road: &'a crate::scene::Road,
+        v: f64,
+        a_prev: f64,
+        obstacles: &'a [ObstaclePrediction],
+    ) -> Scene<'a> {
+        Scene {
+            t: 0.0,
+            road,
+            ego: ego(2.0, v),
+            a_prev,
+            obstacles,
+            desired_speed: v,
+            route_lane: None,
+        }
+    }
+
     fn ego(y: f64, v: f64) -> State {
         let mut x = [0.0; vehicle::NX];
         x[vehicle::Y] = y;
@@ -870,15 +888,7 @@ mod tests {
         };
         let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let choose = |obstacles: &[ObstaclePrediction]| {
-            let sc = Scene {
-                t: 0.0,
-                road: &road,
-                ego: ego(2.0, 20.0),
-                a_prev: 0.0,
-                obstacles,
-                desired_speed: 20.0,
-                route_lane: None,
-            };
+            let sc = scene(&road, 20.0, 0.0, obstacles);
             choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0)
         };
         let min_accel = |c: &FallbackChoice| {
@@ -924,15 +934,7 @@ mod tests {
         // alongside in the next lane at the ego's 25 m/s (the smallest gap of either stop:
         // about 2 m across, the same for both).
         let obstacles = [moving(12.0, 2.0, 22.0), moving(0.0, 6.0, 25.0)];
-        let sc = Scene {
-            t: 0.0,
-            road: &road,
-            ego: ego(2.0, 25.0),
-            a_prev: 0.0,
-            obstacles: &obstacles,
-            desired_speed: 25.0,
-            route_lane: None,
-        };
+        let sc = scene(&road, 25.0, 0.0, &obstacles);
         let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let firm = emergency_stop(&p, &sc.ego, 0.0, 2.0, n, dt, &fs);
         let firm_check = check_plan(&p, &firm.0, &firm.1, &obstacles, road.edges(), 4);
@@ -1023,15 +1025,7 @@ mod tests {
         let failed = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let choose_for =
             |reason: &FallbackReason, obstacles: &[ObstaclePrediction], a_prev: f64| {
-                let sc = Scene {
-                    t: 0.0,
-                    road: &road,
-                    ego: ego(2.0, 20.0),
-                    a_prev,
-                    obstacles,
-                    desired_speed: 20.0,
-                    route_lane: None,
-                };
+                let sc = scene(&road, 20.0, a_prev, obstacles);
                 choose_fallback(&p, &fs, &sc, reason, None, false, (n, dt, 4), 1.0)
             };
         let choose =
@@ -1084,15 +1078,7 @@ mod tests {
         let x0 = ego(2.0, 20.0);
         // The previous plan: a gentle braking along the lane, made at this very time.
         let (xs, us) = comfort_brake(&p, &x0, 0.0, 2.0, n, dt, 1.0, fs.comfort_jerk, &fs);
-        let sc = Scene {
-            t: 0.0,
-            road: &road,
-            ego: x0,
-            a_prev: 0.0,
-            obstacles: &[],
-            desired_speed: 20.0,
-            route_lane: None,
-        };
+        let sc = scene(&road, 20.0, 0.0, &[]);
         let choose = |reason: &FallbackReason| {
             choose_fallback(
                 &p,

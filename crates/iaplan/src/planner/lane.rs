@@ -1174,37 +1174,16 @@ mod tests {
         let mut merged = Vec::new();
         let never = usize::MAX / 4;
         let n_ext = (PASS_HORIZON_S / 0.5) as usize;
-        let stay = compound_option(
-            &road,
-            0,
-            0,
-            never,
-            never,
-            n_ext,
-            ego,
-            33.0,
-            None,
-            &xt,
-            &ls,
-            &mut merged,
-        )
-        .unwrap();
+        // From lane 0 into lane `to` after `leave` steps, back after `back`.
+        let compound = |to, leave, back, ls: &LaneSearch, merged: &mut Vec<_>| {
+            compound_option(
+                &road, 0, to, leave, back, n_ext, ego, 33.0, None, &xt, ls, merged,
+            )
+            .unwrap()
+        };
+        let stay = compound(0, never, never, &ls, &mut merged);
         // In now, back after 11 s: past the car and back with the gap behind the ego.
-        let pass = compound_option(
-            &road,
-            0,
-            1,
-            0,
-            22,
-            n_ext,
-            ego,
-            33.0,
-            None,
-            &xt,
-            &ls,
-            &mut merged,
-        )
-        .unwrap();
+        let pass = compound(1, 0, 22, &ls, &mut merged);
         assert!(
             stay.safe && pass.safe,
             "{} {}",
@@ -1245,21 +1224,7 @@ mod tests {
             obstacles: &both,
             ..ls
         };
-        let pass = compound_option(
-            &road,
-            0,
-            1,
-            0,
-            22,
-            n_ext,
-            ego,
-            33.0,
-            None,
-            &xt,
-            &ls,
-            &mut merged,
-        )
-        .unwrap();
+        let pass = compound(1, 0, 22, &ls, &mut merged);
         assert!(!pass.safe);
     }
 
