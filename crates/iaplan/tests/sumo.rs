@@ -329,17 +329,14 @@ fn port_taken_and_sumo_exiting_mid_run_are_clear_errors() {
     assert!(e.to_string().contains("exited"), "{e}");
 }
 
-/// The ghost: the ego changes from lane 1 to lane `to` by `moveToXY(keepRoute = 2)` at
-/// 25 m/s; a car 110 m behind it in lane 1, at 30 m/s with no dawdling, has nobody ahead in
-/// its lane after the change. Returns the car's hardest deceleration after the ego's body
-/// has left lane 1.
-fn ghost_follower_decel(bin: &Path, to: usize, workaround: bool) -> f64 {
-    let dir = temp_dir(&format!("ghost-{to}-{workaround}"));
+/// SUMO on the empty network: the ego in lane 1 at 150 m and 25 m/s, and a steady car `f`
+/// (no dawdling) in lane 1 at `pos` and `speed`; neither changes lanes by itself.
+fn ego_and_follower(bin: &Path, dir: &Path, pos: &str, speed: &str) -> Sumo {
     let types = "  <vType id=\"steady\" length=\"4.8\" width=\"1.9\" maxSpeed=\"30\" sigma=\"0\" lcOvertakeRight=\"1\"/>\n";
-    let mut s = start_empty(bin, &dir, types, "3");
+    let mut s = start_empty(bin, dir, types, "3");
     let c = &mut s.conn;
     add(c, "ego", network::EGO_TYPE, "1", "150", "25");
-    add(c, "f", "steady", "1", "40", "30");
+    add(c, "f", "steady", "1", pos, speed);
     c.step(0.0).unwrap();
     c.set(&[
         traci::set_vehicle_i32(traci::VAR_SPEEDSETMODE, "ego", 0),
@@ -347,6 +344,17 @@ fn ghost_follower_decel(bin: &Path, to: usize, workaround: bool) -> f64 {
         traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, "f", 0),
     ])
     .unwrap();
+    s
+}
+
+/// The ghost: the ego changes from lane 1 to lane `to` by `moveToXY(keepRoute = 2)` at
+/// 25 m/s; a car 110 m behind it in lane 1, at 30 m/s with no dawdling, has nobody ahead in
+/// its lane after the change. Returns the car's hardest deceleration after the ego's body
+/// has left lane 1.
+fn ghost_follower_decel(bin: &Path, to: usize, workaround: bool) -> f64 {
+    let dir = temp_dir(&format!("ghost-{to}-{workaround}"));
+    let mut s = ego_and_follower(bin, &dir, "40", "30");
+    let c = &mut s.conn;
     let (mut x, _) = pos(c, "ego");
     let mut y = -6.0;
     let dy = if to == 2 { 4.0 } else { -4.0 };
@@ -430,18 +438,8 @@ fn the_ghost_of_move_to_xy_is_detected_and_re_placing_removes_it() {
 /// with the body in lane 1 and those of them at which SUMO had the ego ahead of the car.
 fn leader_while_in_lane(bin: &Path, hold: bool) -> (usize, usize) {
     let dir = temp_dir(&format!("hold-{hold}"));
-    let types = "  <vType id=\"steady\" length=\"4.8\" width=\"1.9\" maxSpeed=\"30\" sigma=\"0\" lcOvertakeRight=\"1\"/>\n";
-    let mut s = start_empty(bin, &dir, types, "3");
+    let mut s = ego_and_follower(bin, &dir, "120", "25");
     let c = &mut s.conn;
-    add(c, "ego", network::EGO_TYPE, "1", "150", "25");
-    add(c, "f", "steady", "1", "120", "25");
-    c.step(0.0).unwrap();
-    c.set(&[
-        traci::set_vehicle_i32(traci::VAR_SPEEDSETMODE, "ego", 0),
-        traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, "ego", 0),
-        traci::set_vehicle_i32(traci::VAR_LANECHANGE_MODE, "f", 0),
-    ])
-    .unwrap();
     let lane1 = c
         .get(&[traci::get_vehicle(traci::VAR_LANE_ID, "ego")])
         .unwrap()[0]
