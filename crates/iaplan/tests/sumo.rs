@@ -329,6 +329,25 @@ fn port_taken_and_sumo_exiting_mid_run_are_clear_errors() {
     assert!(e.to_string().contains("exited"), "{e}");
 }
 
+/// The ego moved to `(x, y)` heading east by `moveToXY(keepRoute = 2)`, at 25 m/s.
+fn move_xy_at_25(x: f64, y: f64) -> Vec<traci::Command> {
+    vec![
+        traci::move_to_xy(
+            "ego",
+            &MoveToXy {
+                edge: "",
+                lane: -1,
+                x,
+                y,
+                angle: 90.0,
+                keep_route: 2,
+                match_threshold: 100.0,
+            },
+        ),
+        traci::set_vehicle_f64(traci::VAR_SPEED, "ego", 25.0),
+    ]
+}
+
 /// SUMO on the empty network: the ego in lane 1 at 150 m and 25 m/s, and a steady car `f`
 /// (no dawdling) in lane 1 at `pos` and `speed`; neither changes lanes by itself.
 fn ego_and_follower(bin: &Path, dir: &Path, pos: &str, speed: &str) -> Sumo {
@@ -369,21 +388,7 @@ fn ghost_follower_decel(bin: &Path, to: usize, workaround: bool) -> f64 {
         } else if t >= 5.0 {
             y = target_y;
         }
-        let mv = vec![
-            traci::move_to_xy(
-                "ego",
-                &MoveToXy {
-                    edge: "",
-                    lane: -1,
-                    x,
-                    y,
-                    angle: 90.0,
-                    keep_route: 2,
-                    match_threshold: 100.0,
-                },
-            ),
-            traci::set_vehicle_f64(traci::VAR_SPEED, "ego", 25.0),
-        ];
+        let mv = move_xy_at_25(x, y);
         let inside = (y - target_y).abs() < 1e-9;
         if workaround && inside && !replaced {
             c.set(&replacement_commands(
@@ -469,21 +474,7 @@ fn leader_while_in_lane(bin: &Path, hold: bool) -> (usize, usize) {
         let cmds = if hold && across {
             hold_commands("ego", &lane1, x - start, y + 6.0, 25.0)
         } else {
-            vec![
-                traci::move_to_xy(
-                    "ego",
-                    &MoveToXy {
-                        edge: "",
-                        lane: -1,
-                        x,
-                        y,
-                        angle: 90.0,
-                        keep_route: 2,
-                        match_threshold: 100.0,
-                    },
-                ),
-                traci::set_vehicle_f64(traci::VAR_SPEED, "ego", 25.0),
-            ]
+            move_xy_at_25(x, y)
         };
         c.set(&cmds).unwrap();
         c.step(0.0).unwrap();

@@ -815,6 +815,17 @@ mod tests {
         }
     }
 
+    /// A car standing at `x` in the right lane, known exactly, over `n` steps.
+    fn stopped_car(x: f64, n: usize) -> ObstaclePrediction {
+        ObstaclePrediction {
+            id: 1,
+            length: 4.8,
+            width: 1.9,
+            poses: vec![[x, 2.0, 0.0]; n + 1],
+            cov: vec![[0.0; 3]; n + 1],
+        }
+    }
+
     fn ego(y: f64, v: f64) -> State {
         let mut x = [0.0; vehicle::NX];
         x[vehicle::Y] = y;
@@ -879,13 +890,7 @@ mod tests {
         };
         let road = crate::scene::Road::two_lane();
         let (n, dt) = (20, 0.25);
-        let stopped = |x: f64| ObstaclePrediction {
-            id: 1,
-            length: 4.8,
-            width: 1.9,
-            poses: vec![[x, 2.0, 0.0]; n + 1],
-            cov: vec![[0.0; 3]; n + 1],
-        };
+        let stopped = |x: f64| stopped_car(x, n);
         let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let choose = |obstacles: &[ObstaclePrediction]| {
             let sc = scene(&road, 20.0, 0.0, obstacles);
@@ -1015,13 +1020,7 @@ mod tests {
         let fs = FallbackSettings::default();
         let road = crate::scene::Road::two_lane();
         let (n, dt) = (20, 0.25);
-        let stopped = |x: f64| ObstaclePrediction {
-            id: 1,
-            length: 4.8,
-            width: 1.9,
-            poses: vec![[x, 2.0, 0.0]; n + 1],
-            cov: vec![[0.0; 3]; n + 1],
-        };
+        let stopped = |x: f64| stopped_car(x, n);
         let failed = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let choose_for =
             |reason: &FallbackReason, obstacles: &[ObstaclePrediction], a_prev: f64| {
