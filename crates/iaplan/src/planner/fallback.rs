@@ -245,10 +245,25 @@ pub fn emergency_stop(
     dt: f64,
     s: &FallbackSettings,
 ) -> (Vec<State>, Vec<Input>) {
+    stop_plan(p, x0, a_prev, lane_y, n, dt, s, false)
+}
+
+/// The states and inputs of [`stop_steps`] with or without the `ramp`, collected.
+#[allow(clippy::too_many_arguments)]
+fn stop_plan(
+    p: &VehicleParams,
+    x0: &State,
+    a_prev: f64,
+    lane_y: f64,
+    n: usize,
+    dt: f64,
+    s: &FallbackSettings,
+    ramp: bool,
+) -> (Vec<State>, Vec<Input>) {
     let mut states = Vec::with_capacity(n + 1);
     let mut inputs = Vec::with_capacity(n);
     states.push(*x0);
-    stop_steps(p, x0, a_prev, lane_y, n, dt, s, false, |_, u, x| {
+    stop_steps(p, x0, a_prev, lane_y, n, dt, s, ramp, |_, u, x| {
         inputs.push(*u);
         states.push(*x);
         true
@@ -274,15 +289,7 @@ pub fn comfort_brake(
     s: &FallbackSettings,
 ) -> (Vec<State>, Vec<Input>) {
     let s = FallbackSettings { decel, jerk, ..*s };
-    let mut states = Vec::with_capacity(n + 1);
-    let mut inputs = Vec::with_capacity(n);
-    states.push(*x0);
-    stop_steps(p, x0, a_prev, lane_y, n, dt, &s, true, |_, u, x| {
-        inputs.push(*u);
-        states.push(*x);
-        true
-    });
-    (states, inputs)
+    stop_plan(p, x0, a_prev, lane_y, n, dt, &s, true)
 }
 
 /// One step of `dt` straight along the heading of `x` from speed `v` at acceleration `a`,
