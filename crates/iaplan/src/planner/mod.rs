@@ -1097,15 +1097,20 @@ impl Planner {
             Ok(r) => {
                 let optimal = r.status == SolveStatus::Converged
                     && r.max_soft_violation <= self.settings.soft_tolerance;
-                let y_target = sc.road.lanes[target_lane].center;
-                let previous = self
-                    .memory
-                    .as_ref()
-                    .and_then(|m| m.plan.as_ref())
-                    .map(|(tp, xs, _)| (*tp, xs.as_slice()));
-                let tol = self.settings.detour_tolerance;
-                let found = detour(&states, &sc.ego, previous, sc.t, dt, y_target, tol);
-                match found.filter(|_| !optimal) {
+                // Only a capped (not optimal) solve can be a detour.
+                let found = (!optimal)
+                    .then(|| {
+                        let previous = self
+                            .memory
+                            .as_ref()
+                            .and_then(|m| m.plan.as_ref())
+                            .map(|(tp, xs, _)| (*tp, xs.as_slice()));
+                        let y_target = sc.road.lanes[target_lane].center;
+                        let tol = self.settings.detour_tolerance;
+                        detour(&states, &sc.ego, previous, sc.t, dt, y_target, tol)
+                    })
+                    .flatten();
+                match found {
                     Some(reason) => {
                         let plan = self.fallback(
                             sc,
