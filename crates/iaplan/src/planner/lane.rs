@@ -37,7 +37,10 @@
 //! * it is no longer a candidate (the ego is no longer in or beside it), or
 //! * its profile is not collision-free while another lane's is, or
 //! * it has been held for at least [`LaneChoiceSettings::min_hold_s`] and another lane's score
-//!   is lower by more than [`LaneChoiceSettings::switch_cost`].
+//!   has been lower by more than [`LaneChoiceSettings::switch_cost`] on every cycle for at
+//!   least [`LaneChoiceSettings::switch_persist_s`]: a score that jumps for a few cycles (a car
+//!   in the interactive traffic moving across a lane line, its prediction briefly in both
+//!   lanes) does not start a lane change that is given up once the hold has passed.
 //!
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
@@ -133,6 +136,13 @@ pub struct LaneChoiceSettings {
     pub switch_cost: f64,
     /// A chosen lane is held at least this long unless it becomes unsafe \[s\]. Default 3.
     pub min_hold_s: f64,
+    /// Another lane must be better by [`Self::switch_cost`] on every cycle for at least this
+    /// long before a held lane is given up for it, unless the held lane is unsafe \[s\].
+    /// Default 1. Measured over seeds 0..50 (`iaplan e2 --seeds 0..50 --json`, with and
+    /// without `--traffic interactive`): decision switches beyond lane changes per run 0.98
+    /// → 0.40 in the interactive traffic (0.60 with 0.5 s), mean travel time 113.76 → 113.84
+    /// s there and 108.88 → 108.92 s in the paper's E2, RMS jerk unchanged (0.36, 0.28).
+    pub switch_persist_s: f64,
     /// How long the current lane's obstacles also count in a neighbouring lane's search
     /// \[s\]. Default 4 (a lane change takes 3–5 s).
     pub merge_window_s: f64,
@@ -195,6 +205,7 @@ impl Default for LaneChoiceSettings {
             violation_tolerance: 0.1,
             switch_cost: 100.0,
             min_hold_s: 3.0,
+            switch_persist_s: 1.0,
             merge_window_s: 4.0,
             merge_follower_brake: 2.0,
             follower_idm: IdmParams::default(),
@@ -917,6 +928,9 @@ pub(crate) fn merge_follower_brake(
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LaneSelector {
     held: Option<(usize, f64)>,
+    /// The lane that has been better than the held one by the switching cost on every cycle
+    /// since the time given.
+    challenger: Option<(usize, f64)>,
     /// The gap that gap seeking lines the ego up with (module doc, "Routes").
     gap: Option<GapKey>,
 }
@@ -925,6 +939,7 @@ impl LaneSelector {
     /// Forgets the held lane (and the gap sought).
     pub fn reset(&mut self) {
         self.held = None;
+        self.challenger = None;
         self.gap = None;
     }
 
@@ -962,7 +977,17 @@ impl LaneSelector {
                     let (ho, bo) = (&options[h], &options[best]);
                     let unsafe_held = !ho.safe && bo.safe;
                     let held_long = t - since >= s.min_hold_s;
-                    if unsafe_held || (held_long && bo.score < ho.score - s.switch_cost) {
+                    let better = bo.score < ho.score - s.switch_cost;
+                    if !better {
+                        self.challenger = None;
+                    } else if self.challenger.is_none_or(|c| c.0 != bo.lane) {
+                        self.challenger = Some((bo.lane, t));
+                    }
+                    // Cycle times add up with rounding, so allow a microsecond.
+                    let persisted = self
+                        .challenger
+                        .is_some_and(|(_, from)| t - from >= s.switch_persist_s - 1e-6);
+                    if unsafe_held || (held_long && better && persisted) {
                         best
                     } else {
                         h
@@ -974,6 +999,7 @@ impl LaneSelector {
         let lane = options[choice].lane;
         if self.held.map(|h| h.0) != Some(lane) {
             self.held = Some((lane, t));
+            self.challenger = None;
         }
         choice
     }
@@ -1272,6 +1298,26 @@ mod tests {
         assert_eq!(sel.choose(3.5, 0, &b, &s), 1);
         // And then it is held again.
         assert_eq!(sel.choose(4.0, 0, &a, &s), 1);
+    }
+
+    #[test]
+    fn a_lane_better_for_a_few_cycles_only_is_not_taken() {
+        let mut sel = LaneSelector::default();
+        let s = LaneChoiceSettings::default();
+        let a = [option(0, 0.0, true), option(1, 50.0, true)];
+        let b = [option(0, 500.0, true), option(1, 50.0, true)];
+        assert_eq!(sel.choose(0.0, 0, &a, &s), 0);
+        // Long after the hold time, lane 1 is better for 0.9 s, then no longer.
+        for i in 0..10 {
+            assert_eq!(sel.choose(10.0 + 0.1 * i as f64, 0, &b, &s), 0);
+        }
+        assert_eq!(sel.choose(11.0, 0, &a, &s), 0);
+        // Better again: the 1 s count starts anew, and lane 1 is taken once it has passed.
+        for i in 0..10 {
+            assert_eq!(sel.choose(12.0 + 0.1 * i as f64, 0, &b, &s), 0);
+        }
+        assert_eq!(sel.choose(13.0, 0, &b, &s), 1);
+        assert_eq!(sel.held(), Some(1));
     }
 
     #[test]

@@ -557,6 +557,7 @@ impl PlannerSettings {
                 ("max_lateral_sigma", self.max_lateral_sigma),
                 ("soft_tolerance", self.soft_tolerance),
                 ("lanes.min_hold_s", self.lanes.min_hold_s),
+                ("lanes.switch_persist_s", self.lanes.switch_persist_s),
                 ("lanes.switch_cost", self.lanes.switch_cost),
                 ("lanes.merge_window_s", self.lanes.merge_window_s),
                 ("lanes.merge_headway_s", self.lanes.merge_headway_s),
