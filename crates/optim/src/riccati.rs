@@ -50,6 +50,13 @@ impl Dims for Runtime {
     }
 }
 
+/// Scratch of one factorisation step (`P[A B]`, `H + [A B]ᵀP[A B]`, one column of `K`).
+pub(crate) struct Scratch<'a> {
+    m: &'a mut [f64],
+    htot: &'a mut [f64],
+    col: &'a mut [f64],
+}
+
 /// Workspace of the recursion; sized by [`Riccati::resize`].
 #[derive(Debug, Default)]
 pub(crate) struct Riccati {
@@ -97,13 +104,40 @@ impl Riccati {
     /// is not positive definite.
     pub(crate) fn factor(&mut self, h: &[f64], ab: &[f64]) -> bool {
         match (self.nx, self.nu) {
-            (8, 2) => self.factor_in(Fixed::<8, 2>, h, ab),
-            (nx, nu) => self.factor_in(Runtime(nx, nu), h, ab),
+            // Scratch on the stack for the common size: the compiler then knows it does not
+            // alias the factors and keeps it in registers or L1 (same arithmetic either way).
+            (8, 2) => {
+                let mut sc = Scratch {
+                    m: &mut [0.0; 80],
+                    htot: &mut [0.0; 100],
+                    col: &mut [0.0; 2],
+                };
+                self.factor_in(Fixed::<8, 2>, h, ab, &mut sc)
+            }
+            (nx, nu) => {
+                let (mut m, mut htot, mut col) = (
+                    std::mem::take(&mut self.m),
+                    std::mem::take(&mut self.htot),
+                    std::mem::take(&mut self.col),
+                );
+                let ok = self.factor_in(
+                    Runtime(nx, nu),
+                    h,
+                    ab,
+                    &mut Scratch {
+                        m: &mut m,
+                        htot: &mut htot,
+                        col: &mut col,
+                    },
+                );
+                (self.m, self.htot, self.col) = (m, htot, col);
+                ok
+            }
         }
     }
 
     #[inline(always)]
-    fn factor_in<D: Dims>(&mut self, dims: D, h: &[f64], ab: &[f64]) -> bool {
+    fn factor_in<D: Dims>(&mut self, dims: D, h: &[f64], ab: &[f64], sc: &mut Scratch<'_>) -> bool {
         let (n, nx, nu) = (self.n, dims.nx(), dims.nu());
         let nz = nx + nu;
         // P_N = Q_N
@@ -119,25 +153,21 @@ impl Riccati {
             let (p_lo, p_hi) = self.p_mat.split_at_mut((k + 1) * nx * nx);
             let p_next = &p_hi[..nx * nx];
             // M = P_{k+1} [A B];  Htot = H + [A B]ᵀ M
-            matmul(p_next, abk, &mut self.m, nx, nx, nz);
-            self.htot
-                .copy_from_slice(&h[k * nz * nz..(k + 1) * nz * nz]);
-            matmul_tn_add(abk, &self.m, &mut self.htot, nx, nz, nz);
+            matmul(p_next, abk, sc.m, nx, nx, nz);
+            sc.htot.copy_from_slice(&h[k * nz * nz..(k + 1) * nz * nz]);
+            matmul_tn_add(abk, sc.m, sc.htot, nx, nz, nz);
             // R̃ = Htot[u,u] → L
             let l = &mut self.l_mat[k * nu * nu..(k + 1) * nu * nu];
             // R̃ is positive definite in exact arithmetic; when rounding (huge barrier
             // scalings) spoils that, shift its diagonal a little and retry.
-            let diag = (0..nu).fold(0.0f64, |m, i| {
-                m.max(self.htot[(nx + i) * nz + nx + i].abs())
-            });
+            let diag = (0..nu).fold(0.0f64, |m, i| m.max(sc.htot[(nx + i) * nz + nx + i].abs()));
             let mut shift = 0.0;
             let mut ok = false;
             for _ in 0..6 {
                 for i in 0..nu {
                     for j in 0..nu {
                         l[i * nu + j] = 0.5
-                            * (self.htot[(nx + i) * nz + nx + j]
-                                + self.htot[(nx + j) * nz + nx + i]);
+                            * (sc.htot[(nx + i) * nz + nx + j] + sc.htot[(nx + j) * nz + nx + i]);
                     }
                     l[i * nu + i] += shift;
                 }
@@ -158,20 +188,20 @@ impl Riccati {
             let kk = &mut self.k_mat[k * nu * nx..(k + 1) * nu * nx];
             for j in 0..nx {
                 for i in 0..nu {
-                    self.col[i] = -self.htot[(nx + i) * nz + j];
+                    sc.col[i] = -sc.htot[(nx + i) * nz + j];
                 }
-                cholesky_solve(l, &mut self.col, nu);
+                cholesky_solve(l, sc.col, nu);
                 for i in 0..nu {
-                    kk[i * nx + j] = self.col[i];
+                    kk[i * nx + j] = sc.col[i];
                 }
             }
             // P_k = Q̃ + S̃ᵀ K, symmetrised
             let pk = &mut p_lo[k * nx * nx..];
             for i in 0..nx {
                 for j in 0..nx {
-                    let mut v = self.htot[i * nz + j];
+                    let mut v = sc.htot[i * nz + j];
                     for l2 in 0..nu {
-                        v += self.htot[(nx + l2) * nz + i] * kk[l2 * nx + j];
+                        v += sc.htot[(nx + l2) * nz + i] * kk[l2 * nx + j];
                     }
                     pk[i * nx + j] = v;
                 }
@@ -199,12 +229,28 @@ impl Riccati {
         pi: &mut [f64],
     ) {
         match (self.nx, self.nu) {
-            (8, 2) => self.solve_in(Fixed::<8, 2>, ab, g, b, dw, pi),
-            (nx, nu) => self.solve_in(Runtime(nx, nu), ab, g, b, dw, pi),
+            (8, 2) => self.solve_in(
+                Fixed::<8, 2>,
+                ab,
+                g,
+                b,
+                dw,
+                pi,
+                (&mut [0.0; 8], &mut [0.0; 10]),
+            ),
+            (nx, nu) => {
+                let (mut pbar, mut gtot) = (
+                    std::mem::take(&mut self.pbar),
+                    std::mem::take(&mut self.gtot),
+                );
+                self.solve_in(Runtime(nx, nu), ab, g, b, dw, pi, (&mut pbar, &mut gtot));
+                (self.pbar, self.gtot) = (pbar, gtot);
+            }
         }
     }
 
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn solve_in<D: Dims>(
         &mut self,
         dims: D,
@@ -213,6 +259,7 @@ impl Riccati {
         b: &[f64],
         dw: &mut [f64],
         pi: &mut [f64],
+        (pbar, gtot): (&mut [f64], &mut [f64]),
     ) {
         let (n, nx, nu) = (self.n, dims.nx(), dims.nu());
         let nz = nx + nu;
@@ -221,24 +268,24 @@ impl Riccati {
             let abk = &ab[k * nx * nz..(k + 1) * nx * nz];
             let p_next = &self.p_mat[(k + 1) * nx * nx..(k + 2) * nx * nx];
             // p̄ = P_{k+1} b + p_{k+1}
-            matvec(p_next, &b[k * nx..(k + 1) * nx], &mut self.pbar, nx, nx);
+            matvec(p_next, &b[k * nx..(k + 1) * nx], pbar, nx, nx);
             for i in 0..nx {
-                self.pbar[i] += self.p_vec[(k + 1) * nx + i];
+                pbar[i] += self.p_vec[(k + 1) * nx + i];
             }
             // gtot = g + [A B]ᵀ p̄
-            self.gtot.copy_from_slice(&g[k * nz..(k + 1) * nz]);
-            matvec_t_add(abk, &self.pbar, &mut self.gtot, nx, nz);
+            gtot.copy_from_slice(&g[k * nz..(k + 1) * nz]);
+            matvec_t_add(abk, pbar, gtot, nx, nz);
             // k_ff = −R̃⁻¹ r̃ ;  p_k = q̃ + Kᵀ r̃
             let kff = &mut self.k_ff[k * nu..(k + 1) * nu];
             for i in 0..nu {
-                kff[i] = -self.gtot[nx + i];
+                kff[i] = -gtot[nx + i];
             }
             cholesky_solve(&self.l_mat[k * nu * nu..(k + 1) * nu * nu], kff, nu);
             let kk = &self.k_mat[k * nu * nx..(k + 1) * nu * nx];
             for j in 0..nx {
-                let mut v = self.gtot[j];
+                let mut v = gtot[j];
                 for i in 0..nu {
-                    v += kk[i * nx + j] * self.gtot[nx + i];
+                    v += kk[i * nx + j] * gtot[nx + i];
                 }
                 self.p_vec[k * nx + j] = v;
             }
