@@ -187,6 +187,12 @@ struct RowState {
     dlo: Vec<f64>,
     dhi: Vec<f64>,
     ds: Vec<f64>,
+    /// The rows' condensed weights `σ`, their values `ℓ` (then `Δℓ`) and the coefficients
+    /// of `Gᵀ` in the right-hand side: per-row results passed between the gather, the
+    /// element-wise and the scatter loops.
+    sigma: Vec<f64>,
+    lv: Vec<f64>,
+    coef: Vec<f64>,
 }
 
 impl RowState {
@@ -214,6 +220,9 @@ impl RowState {
             &mut self.dlo,
             &mut self.dhi,
             &mut self.ds,
+            &mut self.sigma,
+            &mut self.lv,
+            &mut self.coef,
         ] {
             v.clear();
             v.resize(m, 0.0);
@@ -272,19 +281,6 @@ impl Ipm {
     /// The soft slack `s` of row `i` (the linearised violation the QP pays for).
     pub(crate) fn soft_slack(&self, i: usize) -> f64 {
         self.st.s[i]
-    }
-
-    fn nz(&self) -> usize {
-        self.nx + self.nu
-    }
-
-    /// `y_{k(i)} += a · Gᵢᵀ`.
-    #[inline]
-    fn add_row_t(rows: &Rows, nz: usize, i: usize, a: f64, y: &mut [f64]) {
-        let base = rows.stage[i] as usize * nz;
-        for p in rows.ptr[i] as usize..rows.ptr[i + 1] as usize {
-            y[base + rows.cols[p] as usize] += a * rows.vals[p];
-        }
     }
 
     /// Solves the QP from a cold start.
@@ -399,8 +395,12 @@ impl Ipm {
                 *r = a + b;
             }
             {
-                // Every per-row array sliced to the row count once, so that the loop indexes
-                // without bounds checks.
+                // Every per-row array sliced to the row count once, so that the loops index
+                // without bounds checks. Three passes: the rows' values (a sparse gather),
+                // the element-wise residuals and scalings (no branches: the compiler
+                // vectorises it; absent sides keep their zeros), then in row order the
+                // sums (μ, the residual norm) and the scatter into r_w and H̃ — each sum
+                // and each entry takes its terms in the order one pass per row would.
                 let r = &self.rows;
                 let s = &mut self.st;
                 let (stage, ptr, cols, vals) =
@@ -417,45 +417,39 @@ impl Ipm {
                 );
                 let (e_lo, e_hi, r_s) = (&mut s.e_lo[..m], &mut s.e_hi[..m], &mut s.r_s[..m]);
                 let (dlo_, dhi_, ds_) = (&mut s.dlo[..m], &mut s.dhi[..m], &mut s.ds[..m]);
+                let (sig_, lv) = (&mut s.sigma[..m], &mut s.lv[..m]);
                 let w = &self.w[..];
+                for i in 0..m {
+                    let base = stage[i] as usize;
+                    let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
+                    let wk = &w[base * nz..(base + 1) * nz];
+                    let mut acc = 0.0;
+                    for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
+                        acc += v * wk[c as usize];
+                    }
+                    lv[i] = g0[i] + acc;
+                }
+                scalings(
+                    lv, sv_, has_lo, has_hi, rho, lo, hi, t_lo, t_hi, l_lo, l_hi, l_s, e_lo, e_hi,
+                    r_s, dlo_, dhi_, ds_, sig_,
+                );
+                // An absent side's product t·λ is 0·0 and a hard row's s·λ_s too: adding
+                // them leaves μ as it is.
+                for i in 0..m {
+                    res = res.max(e_lo[i].abs()).max(e_hi[i].abs());
+                    if rho[i] > 0.0 {
+                        res = res.max(r_s[i].abs() * scale / rho[i].max(1.0));
+                    }
+                    mu += t_lo[i] * l_lo[i];
+                    mu += t_hi[i] * l_hi[i];
+                    mu += sv_[i] * l_s[i];
+                }
                 let (htil, gtil) = (&mut self.htil[..], &mut self.gtil[..]);
                 for i in 0..m {
                     let base = stage[i] as usize;
                     let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
                     let (rc, rv) = (&cols[pa..pb], &vals[pa..pb]);
-                    let wk = &w[base * nz..(base + 1) * nz];
-                    let mut acc = 0.0;
-                    for (&c, &v) in rc.iter().zip(rv) {
-                        acc += v * wk[c as usize];
-                    }
-                    let l = g0[i] + acc;
-                    let sv = sv_[i];
-                    let (mut dlo, mut dhi) = (0.0, 0.0);
-                    if has_lo[i] {
-                        e_lo[i] = t_lo[i] - (l - lo[i] + sv);
-                        res = res.max(e_lo[i].abs());
-                        mu += t_lo[i] * l_lo[i];
-                        dlo = l_lo[i] / t_lo[i];
-                        dlo_[i] = dlo;
-                    }
-                    if has_hi[i] {
-                        e_hi[i] = t_hi[i] - (hi[i] - l + sv);
-                        res = res.max(e_hi[i].abs());
-                        mu += t_hi[i] * l_hi[i];
-                        dhi = l_hi[i] / t_hi[i];
-                        dhi_[i] = dhi;
-                    }
-                    let sigma = if rho[i] > 0.0 {
-                        r_s[i] = rho[i] - l_lo[i] - l_hi[i] - l_s[i];
-                        res = res.max(r_s[i].abs() * scale / rho[i].max(1.0));
-                        mu += sv * l_s[i];
-                        let ds = l_s[i] / sv;
-                        ds_[i] = ds;
-                        dlo + dhi - (dlo - dhi) * (dlo - dhi) / (dlo + dhi + ds)
-                    } else {
-                        dlo + dhi
-                    };
-                    let lam = l_hi[i] - l_lo[i];
+                    let (lam, sigma) = (l_hi[i] - l_lo[i], sig_[i]);
                     let hk = &mut htil[base * nz * nz..(base + 1) * nz * nz];
                     let gk = &mut gtil[base * nz..(base + 1) * nz];
                     for (&ca, &va) in rc.iter().zip(rv) {
@@ -539,7 +533,7 @@ impl Ipm {
             }
 
             // --- predictor ------------------------------------------------------------------
-            self.newton_direction(qp, Rc::Affine);
+            self.newton_direction(dims, qp, Rc::Affine);
             let alpha_aff = self.max_step();
             // Absent sides contribute (0 + α·0)·(0 + α·0) = 0.
             let mut mu_aff = 0.0;
@@ -564,12 +558,12 @@ impl Ipm {
             // residuals stall.
             let target = (sig * mu).max(1e-2 * res.min(mu)).max(1e-3 * tol);
             // --- corrector and step ---------------------------------------------------------
-            self.newton_direction(qp, Rc::Corrector(target));
+            self.newton_direction(dims, qp, Rc::Corrector(target));
             let mut alpha = (0.995 * self.max_step()).min(1.0);
             if alpha < 0.1 && alpha_aff < 0.1 {
                 // Both directions are blocked: the affine step's second-order term misleads
                 // the corrector (it then trades multipliers back and forth). Re-centre.
-                self.newton_direction(qp, Rc::Centring(mu.max(target)));
+                self.newton_direction(dims, qp, Rc::Centring(mu.max(target)));
                 alpha = (0.995 * self.max_step()).min(1.0);
             }
             for (w, d) in self.w.iter_mut().zip(&self.dw) {
@@ -595,8 +589,8 @@ impl Ipm {
     /// direction (`dw`, `pi_new` and the row deltas). With `Rc::Corrector(σμ)` the targets
     /// include Mehrotra's second-order term from the affine deltas still stored in the delta
     /// arrays.
-    fn newton_direction(&mut self, qp: &QpData<'_>, rc: Rc) {
-        let nz = self.nz();
+    fn newton_direction<D: Dims>(&mut self, dims: D, qp: &QpData<'_>, rc: Rc) {
+        let nz = dims.nx() + dims.nu();
         let m = self.rows.len();
         let (smu, second) = match rc {
             Rc::Affine => (0.0, 0.0),
@@ -607,10 +601,12 @@ impl Ipm {
         for (g, (a, b)) in self.gtil.iter_mut().zip(self.hw.iter().zip(qp.q)) {
             *g = a + b;
         }
+        let r = &self.rows;
+        let (stage, ptr, cols, vals) = (&r.stage[..m], &r.ptr[..=m], &r.cols[..], &r.vals[..]);
+        let (has_lo, has_hi, rho) = (&r.has_lo[..m], &r.has_hi[..m], &r.rho[..m]);
         {
-            let r = &self.rows;
+            // Element-wise (no branches, vectorised), then the scatter in row order.
             let s = &mut self.st;
-            let (has_lo, has_hi, rho) = (&r.has_lo[..m], &r.has_hi[..m], &r.rho[..m]);
             let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
                 &s.t_lo[..m],
                 &s.t_hi[..m],
@@ -629,40 +625,58 @@ impl Ipm {
                 &s.d_s[..m],
                 &s.d_ls[..m],
             );
-            let (tg0, tg1, tg2, bet) = (
+            let (tg0, tg1, tg2, bet, coef) = (
                 &mut s.tg0[..m],
                 &mut s.tg1[..m],
                 &mut s.tg2[..m],
                 &mut s.beta[..m],
+                &mut s.coef[..m],
             );
+            // The affine direction's targets have no second-order term: `0·Δt·Δλ` is `±0`
+            // for the finite deltas a step leaves (a non-finite one ends the solve first), and
+            // subtracting it leaves the target as it is, so the term is not formed.
+            let fill = if matches!(rc, Rc::Affine) {
+                targets::<false>
+            } else {
+                targets::<true>
+            };
+            fill(
+                (smu, second),
+                has_lo,
+                has_hi,
+                rho,
+                t_lo,
+                t_hi,
+                l_lo,
+                l_hi,
+                sv,
+                l_s,
+                dlo,
+                dhi,
+                ds,
+                e_lo,
+                e_hi,
+                r_s,
+                d_tlo,
+                d_thi,
+                d_llo,
+                d_lhi,
+                d_s,
+                d_ls,
+                tg0,
+                tg1,
+                tg2,
+                bet,
+                coef,
+            );
+            let g = &mut self.gtil[..];
             for i in 0..m {
-                // complementarity targets
-                let r0 = smu - t_lo[i] * l_lo[i] - second * d_tlo[i] * d_llo[i];
-                let r1 = smu - t_hi[i] * l_hi[i] - second * d_thi[i] * d_lhi[i];
-                let r2 = smu - sv[i] * l_s[i] - second * d_s[i] * d_ls[i];
-                let a_lo = if has_lo[i] {
-                    r0 / t_lo[i] + dlo[i] * e_lo[i]
-                } else {
-                    0.0
-                };
-                let a_hi = if has_hi[i] {
-                    r1 / t_hi[i] + dhi[i] * e_hi[i]
-                } else {
-                    0.0
-                };
-                let rt = if rho[i] > 0.0 {
-                    let dt = dlo[i] + dhi[i] + ds[i];
-                    let beta = a_lo + a_hi + r2 / sv[i] - r_s[i];
-                    bet[i] = beta;
-                    a_hi - a_lo + (dlo[i] - dhi[i]) * beta / dt
-                } else {
-                    bet[i] = 0.0;
-                    a_hi - a_lo
-                };
-                tg0[i] = r0;
-                tg1[i] = r1;
-                tg2[i] = r2;
-                Self::add_row_t(r, nz, i, l_hi[i] - l_lo[i] + rt, &mut self.gtil);
+                let base = stage[i] as usize * nz;
+                let (a, gk) = (coef[i], &mut g[base..base + nz]);
+                let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
+                for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
+                    gk[c as usize] += a * v;
+                }
             }
         }
         self.ric.solve(
@@ -672,10 +686,9 @@ impl Ipm {
             &mut self.dw,
             &mut self.pi_new,
         );
-        // Row deltas (every array sliced to the row count once: no bounds checks).
-        let (r, s) = (&self.rows, &mut self.st);
-        let (stage, ptr, cols, vals) = (&r.stage[..m], &r.ptr[..=m], &r.cols[..], &r.vals[..]);
-        let (rho, has_lo, has_hi) = (&r.rho[..m], &r.has_lo[..m], &r.has_hi[..m]);
+        // Row deltas: the gather Δℓ = G·Δw, then element-wise (every array sliced to the
+        // row count once: no bounds checks; no branches).
+        let s = &mut self.st;
         let (dlo_, dhi_, ds_, beta) = (&s.dlo[..m], &s.dhi[..m], &s.ds[..m], &s.beta[..m]);
         let (tg0, tg1, tg2) = (&s.tg0[..m], &s.tg1[..m], &s.tg2[..m]);
         let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
@@ -690,38 +703,22 @@ impl Ipm {
         let (d_s, d_ls) = (&mut s.d_s[..m], &mut s.d_ls[..m]);
         let (d_tlo, d_llo) = (&mut s.d_tlo[..m], &mut s.d_llo[..m]);
         let (d_thi, d_lhi) = (&mut s.d_thi[..m], &mut s.d_lhi[..m]);
+        let lv = &mut s.lv[..m];
         let dw = &self.dw[..];
         for i in 0..m {
             let base = stage[i] as usize * nz;
             let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
+            let dwk = &dw[base..base + nz];
             let mut dl = 0.0;
             for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
-                dl += v * dw[base + c as usize];
+                dl += v * dwk[c as usize];
             }
-            let (dlo, dhi) = (dlo_[i], dhi_[i]);
-            let soft = rho[i] > 0.0;
-            let dsv = if soft {
-                (beta[i] + (dhi - dlo) * dl) / (dlo + dhi + ds_[i])
-            } else {
-                0.0
-            };
-            d_s[i] = dsv;
-            d_ls[i] = if soft {
-                (tg2[i] - l_s[i] * dsv) / sv[i]
-            } else {
-                0.0
-            };
-            if has_lo[i] {
-                let dt = dl + dsv - e_lo[i];
-                d_tlo[i] = dt;
-                d_llo[i] = (tg0[i] - l_lo[i] * dt) / t_lo[i];
-            }
-            if has_hi[i] {
-                let dt = -dl + dsv - e_hi[i];
-                d_thi[i] = dt;
-                d_lhi[i] = (tg1[i] - l_hi[i] * dt) / t_hi[i];
-            }
+            lv[i] = dl;
         }
+        deltas(
+            lv, has_lo, has_hi, rho, dlo_, dhi_, ds_, beta, tg0, tg1, tg2, t_lo, t_hi, l_lo, l_hi,
+            sv, l_s, e_lo, e_hi, d_s, d_ls, d_tlo, d_llo, d_thi, d_lhi,
+        );
     }
 
     /// Largest step (up to 1/0.995) keeping every slack and multiplier positive. Absent
@@ -739,14 +736,287 @@ impl Ipm {
             (&s.s, &s.d_s),
             (&s.l_s, &s.d_ls),
         ] {
-            for (&v, &d) in v[..m].iter().zip(&d[..m]) {
-                // v + a·d < 0 ⇔ the step a crosses the boundary (only possible for d < 0);
-                // divide only then.
+            // v + a·d < 0 ⇔ the step a crosses the boundary (only possible for d < 0);
+            // divide only then. Most chunks cross nowhere at the current a: a branch-free
+            // test finds those, and only the others are scanned in order (a changes only
+            // where a test fires, so the result is the scan's over the whole array).
+            const C: usize = 8;
+            let (v, d) = (&v[..m], &d[..m]);
+            let (vc, dc) = (v.chunks_exact(C), d.chunks_exact(C));
+            let (vr, dr) = (vc.remainder(), dc.remainder());
+            for (vc, dc) in vc.zip(dc) {
+                let (vc, dc): (&[f64; C], &[f64; C]) = (
+                    vc.try_into().expect("chunk of C"),
+                    dc.try_into().expect("chunk of C"),
+                );
+                let mut any = 0u8;
+                for j in 0..C {
+                    any |= (vc[j] + a * dc[j] < 0.0) as u8;
+                }
+                if any != 0 {
+                    for j in 0..C {
+                        if vc[j] + a * dc[j] < 0.0 {
+                            a = -vc[j] / dc[j];
+                        }
+                    }
+                }
+            }
+            for (&v, &d) in vr.iter().zip(dr) {
                 if v + a * d < 0.0 {
                     a = -v / d;
                 }
             }
         }
         a
+    }
+}
+
+// The element-wise passes over the rows. Each is a function of its own so that its slices
+// are parameters, which the compiler knows do not overlap: only then does it vectorise the
+// loops (the same operations in the same order per row, two rows at a time).
+
+/// Residuals `e`, `r_s`, the scalings `D` and the condensed weight `σ` of every row at row
+/// values `lv`.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn scalings(
+    lv: &[f64],
+    sv: &[f64],
+    has_lo: &[bool],
+    has_hi: &[bool],
+    rho: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    t_lo: &[f64],
+    t_hi: &[f64],
+    l_lo: &[f64],
+    l_hi: &[f64],
+    l_s: &[f64],
+    e_lo: &mut [f64],
+    e_hi: &mut [f64],
+    r_s: &mut [f64],
+    dlo_: &mut [f64],
+    dhi_: &mut [f64],
+    ds_: &mut [f64],
+    sig_: &mut [f64],
+) {
+    let m = lv.len();
+    let (sv, has_lo, has_hi, rho, lo, hi) = (
+        &sv[..m],
+        &has_lo[..m],
+        &has_hi[..m],
+        &rho[..m],
+        &lo[..m],
+        &hi[..m],
+    );
+    let (t_lo, t_hi, l_lo, l_hi, l_s) = (&t_lo[..m], &t_hi[..m], &l_lo[..m], &l_hi[..m], &l_s[..m]);
+    let (e_lo, e_hi, r_s) = (&mut e_lo[..m], &mut e_hi[..m], &mut r_s[..m]);
+    let (dlo_, dhi_, ds_, sig_) = (
+        &mut dlo_[..m],
+        &mut dhi_[..m],
+        &mut ds_[..m],
+        &mut sig_[..m],
+    );
+    for i in 0..m {
+        let (l, sv) = (lv[i], sv[i]);
+        let (hl, hh, soft) = (has_lo[i], has_hi[i], rho[i] > 0.0);
+        e_lo[i] = if hl { t_lo[i] - (l - lo[i] + sv) } else { 0.0 };
+        e_hi[i] = if hh { t_hi[i] - (hi[i] - l + sv) } else { 0.0 };
+        let dlo = if hl { l_lo[i] / t_lo[i] } else { 0.0 };
+        let dhi = if hh { l_hi[i] / t_hi[i] } else { 0.0 };
+        dlo_[i] = dlo;
+        dhi_[i] = dhi;
+        r_s[i] = if soft {
+            rho[i] - l_lo[i] - l_hi[i] - l_s[i]
+        } else {
+            0.0
+        };
+        let ds = if soft { l_s[i] / sv } else { 0.0 };
+        ds_[i] = ds;
+        sig_[i] = if soft {
+            dlo + dhi - (dlo - dhi) * (dlo - dhi) / (dlo + dhi + ds)
+        } else {
+            dlo + dhi
+        };
+    }
+}
+
+/// The complementarity targets `tg`, `β` and the coefficient of `Gᵢᵀ` in the Newton
+/// right-hand side of every row, for target `smu` (with the affine deltas' second-order
+/// term times `second`).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn targets<const SECOND: bool>(
+    (smu, second): (f64, f64),
+    has_lo: &[bool],
+    has_hi: &[bool],
+    rho: &[f64],
+    t_lo: &[f64],
+    t_hi: &[f64],
+    l_lo: &[f64],
+    l_hi: &[f64],
+    sv: &[f64],
+    l_s: &[f64],
+    dlo: &[f64],
+    dhi: &[f64],
+    ds: &[f64],
+    e_lo: &[f64],
+    e_hi: &[f64],
+    r_s: &[f64],
+    d_tlo: &[f64],
+    d_thi: &[f64],
+    d_llo: &[f64],
+    d_lhi: &[f64],
+    d_s: &[f64],
+    d_ls: &[f64],
+    tg0: &mut [f64],
+    tg1: &mut [f64],
+    tg2: &mut [f64],
+    bet: &mut [f64],
+    coef: &mut [f64],
+) {
+    let m = coef.len();
+    let (has_lo, has_hi, rho) = (&has_lo[..m], &has_hi[..m], &rho[..m]);
+    let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
+        &t_lo[..m],
+        &t_hi[..m],
+        &l_lo[..m],
+        &l_hi[..m],
+        &sv[..m],
+        &l_s[..m],
+    );
+    let (dlo, dhi, ds, e_lo, e_hi, r_s) = (
+        &dlo[..m],
+        &dhi[..m],
+        &ds[..m],
+        &e_lo[..m],
+        &e_hi[..m],
+        &r_s[..m],
+    );
+    let (d_tlo, d_thi, d_llo, d_lhi, d_s, d_ls) = (
+        &d_tlo[..m],
+        &d_thi[..m],
+        &d_llo[..m],
+        &d_lhi[..m],
+        &d_s[..m],
+        &d_ls[..m],
+    );
+    let (tg0, tg1, tg2, bet) = (&mut tg0[..m], &mut tg1[..m], &mut tg2[..m], &mut bet[..m]);
+    for i in 0..m {
+        let (mut r0, mut r1, mut r2) = (
+            smu - t_lo[i] * l_lo[i],
+            smu - t_hi[i] * l_hi[i],
+            smu - sv[i] * l_s[i],
+        );
+        if SECOND {
+            r0 -= second * d_tlo[i] * d_llo[i];
+            r1 -= second * d_thi[i] * d_lhi[i];
+            r2 -= second * d_s[i] * d_ls[i];
+        }
+        let a_lo = if has_lo[i] {
+            r0 / t_lo[i] + dlo[i] * e_lo[i]
+        } else {
+            0.0
+        };
+        let a_hi = if has_hi[i] {
+            r1 / t_hi[i] + dhi[i] * e_hi[i]
+        } else {
+            0.0
+        };
+        let soft = rho[i] > 0.0;
+        let beta = a_lo + a_hi + r2 / sv[i] - r_s[i];
+        bet[i] = if soft { beta } else { 0.0 };
+        let rt = if soft {
+            a_hi - a_lo + (dlo[i] - dhi[i]) * beta / (dlo[i] + dhi[i] + ds[i])
+        } else {
+            a_hi - a_lo
+        };
+        tg0[i] = r0;
+        tg1[i] = r1;
+        tg2[i] = r2;
+        coef[i] = l_hi[i] - l_lo[i] + rt;
+    }
+}
+
+/// The slack and multiplier deltas of every row from its `Δℓ` (`lv`).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn deltas(
+    lv: &[f64],
+    has_lo: &[bool],
+    has_hi: &[bool],
+    rho: &[f64],
+    dlo_: &[f64],
+    dhi_: &[f64],
+    ds_: &[f64],
+    beta: &[f64],
+    tg0: &[f64],
+    tg1: &[f64],
+    tg2: &[f64],
+    t_lo: &[f64],
+    t_hi: &[f64],
+    l_lo: &[f64],
+    l_hi: &[f64],
+    sv: &[f64],
+    l_s: &[f64],
+    e_lo: &[f64],
+    e_hi: &[f64],
+    d_s: &mut [f64],
+    d_ls: &mut [f64],
+    d_tlo: &mut [f64],
+    d_llo: &mut [f64],
+    d_thi: &mut [f64],
+    d_lhi: &mut [f64],
+) {
+    let m = lv.len();
+    let (has_lo, has_hi, rho) = (&has_lo[..m], &has_hi[..m], &rho[..m]);
+    let (dlo_, dhi_, ds_, beta) = (&dlo_[..m], &dhi_[..m], &ds_[..m], &beta[..m]);
+    let (tg0, tg1, tg2) = (&tg0[..m], &tg1[..m], &tg2[..m]);
+    let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
+        &t_lo[..m],
+        &t_hi[..m],
+        &l_lo[..m],
+        &l_hi[..m],
+        &sv[..m],
+        &l_s[..m],
+    );
+    let (e_lo, e_hi) = (&e_lo[..m], &e_hi[..m]);
+    let (d_s, d_ls, d_tlo, d_llo, d_thi, d_lhi) = (
+        &mut d_s[..m],
+        &mut d_ls[..m],
+        &mut d_tlo[..m],
+        &mut d_llo[..m],
+        &mut d_thi[..m],
+        &mut d_lhi[..m],
+    );
+    for i in 0..m {
+        let dl = lv[i];
+        let (dlo, dhi) = (dlo_[i], dhi_[i]);
+        let soft = rho[i] > 0.0;
+        let dsv = if soft {
+            (beta[i] + (dhi - dlo) * dl) / (dlo + dhi + ds_[i])
+        } else {
+            0.0
+        };
+        d_s[i] = dsv;
+        d_ls[i] = if soft {
+            (tg2[i] - l_s[i] * dsv) / sv[i]
+        } else {
+            0.0
+        };
+        let dt = dl + dsv - e_lo[i];
+        d_tlo[i] = if has_lo[i] { dt } else { 0.0 };
+        d_llo[i] = if has_lo[i] {
+            (tg0[i] - l_lo[i] * dt) / t_lo[i]
+        } else {
+            0.0
+        };
+        let dt = -dl + dsv - e_hi[i];
+        d_thi[i] = if has_hi[i] { dt } else { 0.0 };
+        d_lhi[i] = if has_hi[i] {
+            (tg1[i] - l_hi[i] * dt) / t_hi[i]
+        } else {
+            0.0
+        };
     }
 }
