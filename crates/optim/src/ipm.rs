@@ -396,11 +396,11 @@ impl Ipm {
             }
             {
                 // Every per-row array sliced to the row count once, so that the loops index
-                // without bounds checks. Three passes: the rows' values (a sparse gather),
-                // the element-wise residuals and scalings (no branches: the compiler
-                // vectorises it; absent sides keep their zeros), then in row order the
-                // sums (μ, the residual norm) and the scatter into r_w and H̃ — each sum
-                // and each entry takes its terms in the order one pass per row would.
+                // without bounds checks. Four passes: the rows' values (a sparse gather),
+                // the element-wise residuals and scalings (absent sides keep their zeros),
+                // then in row order the sums (μ, the residual norm) and the scatter into r_w
+                // and H̃ — each sum and each entry takes its terms in the order one pass per
+                // row would.
                 let r = &self.rows;
                 let s = &mut self.st;
                 let (stage, ptr, cols, vals) =
@@ -605,7 +605,7 @@ impl Ipm {
         let (stage, ptr, cols, vals) = (&r.stage[..m], &r.ptr[..=m], &r.cols[..], &r.vals[..]);
         let (has_lo, has_hi, rho) = (&r.has_lo[..m], &r.has_hi[..m], &r.rho[..m]);
         {
-            // Element-wise (no branches, vectorised), then the scatter in row order.
+            // Element-wise, then the scatter in row order.
             let s = &mut self.st;
             let (t_lo, t_hi, l_lo, l_hi, sv, l_s) = (
                 &s.t_lo[..m],
@@ -687,7 +687,7 @@ impl Ipm {
             &mut self.pi_new,
         );
         // Row deltas: the gather Δℓ = G·Δw, then element-wise (every array sliced to the
-        // row count once: no bounds checks; no branches).
+        // row count once: no bounds checks).
         let s = &mut self.st;
         let (dlo_, dhi_, ds_, beta) = (&s.dlo[..m], &s.dhi[..m], &s.ds[..m], &s.beta[..m]);
         let (tg0, tg1, tg2) = (&s.tg0[..m], &s.tg1[..m], &s.tg2[..m]);
@@ -772,8 +772,9 @@ impl Ipm {
 }
 
 // The element-wise passes over the rows. Each is a function of its own so that its slices
-// are parameters, which the compiler knows do not overlap: only then does it vectorise the
-// loops (the same operations in the same order per row, two rows at a time).
+// are parameters, which the compiler knows do not overlap (local slices of one workspace it
+// cannot tell apart, and it reloads them around every store). On the baseline x86-64 target
+// the loops stay scalar: with SSE2 the selects cost more than the compiler's model gains.
 
 /// Residuals `e`, `r_s`, the scalings `D` and the condensed weight `σ` of every row at row
 /// values `lv`.
