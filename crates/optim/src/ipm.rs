@@ -423,11 +423,7 @@ impl Ipm {
                     let base = stage[i] as usize;
                     let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
                     let wk = &w[base * nz..(base + 1) * nz];
-                    let mut acc = 0.0;
-                    for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
-                        acc += v * wk[c as usize];
-                    }
-                    lv[i] = g0[i] + acc;
+                    lv[i] = g0[i] + sparse_dot(&cols[pa..pb], &vals[pa..pb], wk);
                 }
                 scalings(
                     lv, sv_, has_lo, has_hi, rho, lo, hi, t_lo, t_hi, l_lo, l_hi, l_s, e_lo, e_hi,
@@ -452,15 +448,7 @@ impl Ipm {
                     let (lam, sigma) = (l_hi[i] - l_lo[i], sig_[i]);
                     let hk = &mut htil[base * nz * nz..(base + 1) * nz * nz];
                     let gk = &mut gtil[base * nz..(base + 1) * nz];
-                    for (&ca, &va) in rc.iter().zip(rv) {
-                        let ca = ca as usize;
-                        gk[ca] += lam * va;
-                        let sva = sigma * va;
-                        let hrow = &mut hk[ca * nz..(ca + 1) * nz];
-                        for (&cb, &vb) in rc.iter().zip(rv) {
-                            hrow[cb as usize] += sva * vb;
-                        }
-                    }
+                    sparse_outer(rc, rv, (lam, sigma), gk, hk, nz);
                 }
             }
             mu /= ncomp;
@@ -674,9 +662,7 @@ impl Ipm {
                 let base = stage[i] as usize * nz;
                 let (a, gk) = (coef[i], &mut g[base..base + nz]);
                 let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
-                for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
-                    gk[c as usize] += a * v;
-                }
+                sparse_axpy(&cols[pa..pb], &vals[pa..pb], a, gk);
             }
         }
         self.ric.solve(
@@ -708,12 +694,7 @@ impl Ipm {
         for i in 0..m {
             let base = stage[i] as usize * nz;
             let (pa, pb) = (ptr[i] as usize, ptr[i + 1] as usize);
-            let dwk = &dw[base..base + nz];
-            let mut dl = 0.0;
-            for (&c, &v) in cols[pa..pb].iter().zip(&vals[pa..pb]) {
-                dl += v * dwk[c as usize];
-            }
-            lv[i] = dl;
+            lv[i] = sparse_dot(&cols[pa..pb], &vals[pa..pb], &dw[base..base + nz]);
         }
         deltas(
             lv, has_lo, has_hi, rho, dlo_, dhi_, ds_, beta, tg0, tg1, tg2, t_lo, t_hi, l_lo, l_hi,
@@ -768,6 +749,87 @@ impl Ipm {
             }
         }
         a
+    }
+}
+
+// A row's sparse products, written out for the short rows (one to four columns, nearly
+// every row) so that their loops unroll; the terms are taken in column order either way.
+
+/// `Σⱼ vals[j]·w[cols[j]]`, summed from 0 in column order.
+#[inline(always)]
+fn sparse_dot(cols: &[u16], vals: &[f64], w: &[f64]) -> f64 {
+    #[inline(always)]
+    fn of(cols: &[u16], vals: &[f64], w: &[f64]) -> f64 {
+        let mut acc = 0.0;
+        for (&c, &v) in cols.iter().zip(vals) {
+            acc += v * w[c as usize];
+        }
+        acc
+    }
+    match cols.len() {
+        1 => of(&cols[..1], &vals[..1], w),
+        2 => of(&cols[..2], &vals[..2], w),
+        3 => of(&cols[..3], &vals[..3], w),
+        4 => of(&cols[..4], &vals[..4], w),
+        _ => of(cols, vals, w),
+    }
+}
+
+/// `y[cols[j]] += a·vals[j]` in column order.
+#[inline(always)]
+fn sparse_axpy(cols: &[u16], vals: &[f64], a: f64, y: &mut [f64]) {
+    #[inline(always)]
+    fn of(cols: &[u16], vals: &[f64], a: f64, y: &mut [f64]) {
+        for (&c, &v) in cols.iter().zip(vals) {
+            y[c as usize] += a * v;
+        }
+    }
+    match cols.len() {
+        1 => of(&cols[..1], &vals[..1], a, y),
+        2 => of(&cols[..2], &vals[..2], a, y),
+        3 => of(&cols[..3], &vals[..3], a, y),
+        4 => of(&cols[..4], &vals[..4], a, y),
+        _ => of(cols, vals, a, y),
+    }
+}
+
+/// A row's part of the condensed problem: `g += λ·Gᵢᵀ` and `H += σ·GᵢᵀGᵢ` (`H` an `nz × nz`
+/// block), entry by entry in column order.
+#[inline(always)]
+fn sparse_outer(
+    cols: &[u16],
+    vals: &[f64],
+    (lam, sigma): (f64, f64),
+    g: &mut [f64],
+    h: &mut [f64],
+    nz: usize,
+) {
+    #[inline(always)]
+    fn of(
+        cols: &[u16],
+        vals: &[f64],
+        lam: f64,
+        sigma: f64,
+        g: &mut [f64],
+        h: &mut [f64],
+        nz: usize,
+    ) {
+        for (&ca, &va) in cols.iter().zip(vals) {
+            let ca = ca as usize;
+            g[ca] += lam * va;
+            let sva = sigma * va;
+            let hrow = &mut h[ca * nz..(ca + 1) * nz];
+            for (&cb, &vb) in cols.iter().zip(vals) {
+                hrow[cb as usize] += sva * vb;
+            }
+        }
+    }
+    match cols.len() {
+        1 => of(&cols[..1], &vals[..1], lam, sigma, g, h, nz),
+        2 => of(&cols[..2], &vals[..2], lam, sigma, g, h, nz),
+        3 => of(&cols[..3], &vals[..3], lam, sigma, g, h, nz),
+        4 => of(&cols[..4], &vals[..4], lam, sigma, g, h, nz),
+        _ => of(cols, vals, lam, sigma, g, h, nz),
     }
 }
 
