@@ -15,8 +15,8 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
 /// Allocations per steady planning cycle as measured (see
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 32;
-const DENSE_MEASURED: usize = 107;
+const S1_MEASURED: usize = 16;
+const DENSE_MEASURED: usize = 57;
 
 struct Counting;
 
@@ -98,7 +98,7 @@ fn a_repeated_solve_allocates_nothing() {
     }
 }
 
-/// Allocations of each [`Planner::plan`] call of a warm-started closed loop on `scene` after
+/// Allocations of each [`Planner::plan_into`] call of a warm-started closed loop on `scene` after
 /// `warm_up` cycles (the ego moved to each plan's next state, the traffic on at constant
 /// speed, as `iaplan bench` drives it).
 fn plan_allocations(
@@ -118,6 +118,7 @@ fn plan_allocations(
     let desired: Vec<f64> = scene.vehicles.iter().map(|v| v.speed).collect();
     let (mut ego, mut a_prev) = (scene.ego, 0.0);
     let mut counts = Vec::new();
+    let mut answer: Option<iaplan::planner::Plan> = None;
     for cycle in 0..warm_up + cycles {
         keep_in_window(&mut scene, ego[vehicle::X]);
         let preds: Vec<_> = scene
@@ -134,9 +135,12 @@ fn plan_allocations(
             desired_speed: scene.desired_speed,
             route_lane: None,
         };
-        let mut plan = None;
-        let count = allocations_during(|| plan = Some(planner.plan(&sc).unwrap()));
-        let plan = plan.unwrap();
+        // The answer is written over the last one, as a loop that keeps one `Plan` does.
+        let count = allocations_during(|| match answer.as_mut() {
+            Some(p) => planner.plan_into(&sc, p).unwrap(),
+            None => answer = Some(planner.plan(&sc).unwrap()),
+        });
+        let plan = answer.as_ref().unwrap();
         assert_ne!(plan.status, PlanStatus::Fallback, "cycle {cycle}");
         if cycle >= warm_up {
             counts.push(count);
@@ -149,15 +153,18 @@ fn plan_allocations(
     counts
 }
 
-/// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars. The
-/// goal is none at all. What still allocates per cycle (20 cars, 207): the planner's copies of
-/// the predictions (the capped spreads, the obstacles searched, the followers at the plan's
-/// speed for the check: two vectors per car each), the answer itself (`Plan`: states,
-/// inputs, `v_pre`, the scored lanes with their X–T profiles, the checked predictions), the
-/// remembered plan and warm start, and the NLP's own tables (`IaProblem::new`: its row list
-/// grows by doubling). The X–T search's working memory and the formulation's circle
-/// coverings no longer allocate. This test holds the count where it was measured, so that a
-/// new allocation in the loop is seen.
+/// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars, the
+/// answer written over the last one ([`Planner::plan_into`]). The goal is none at all. What
+/// still allocates per cycle (20 cars, 57; S1, 16) is all in the lane choice: its copy of
+/// the obstacles for each neighbouring lane's merge window (two vectors per car, and the
+/// vector of them growing), the current lane's cars moved into that lane (two vectors
+/// each), the three vectors of each X–T profile it searches, the copies of the options it
+/// compares, and the vector of scored lanes, which becomes the answer's `lanes`. The
+/// planner's copies of the predictions (capped, searched, checked with the followers at the
+/// plan's speed), the answer's states, inputs and `v_pre`, the remembered plan and warm
+/// start, the NLP (rebuilt in place), the solver, the X–T search's working memory and the
+/// formulation's circle coverings allocate nothing. This test holds the count where it was
+/// measured, so that a new allocation in the loop is seen.
 #[test]
 fn a_steady_planning_cycle_allocates_no_more_than_measured() {
     let params = VehicleParams::default();

@@ -219,27 +219,39 @@ fn the_previous_plan_is_reused_while_it_is_safe_and_dropped_when_it_is_not() {
 /// Runs `cycles` planning cycles on a seeded dense scene with the ego driven along its plan
 /// for `period` seconds each; returns the plans.
 fn closed_loop(seed: u64, count: usize, cycles: usize, period: f64) -> Vec<Plan> {
+    closed_loop_with(seed, count, cycles, period, false)
+}
+
+/// [`closed_loop`], each cycle's answer written over the last one ([`Planner::plan_into`])
+/// when `reuse` is set.
+fn closed_loop_with(seed: u64, count: usize, cycles: usize, period: f64, reuse: bool) -> Vec<Plan> {
     let p = VehicleParams::default();
     let mut planner = planner();
     let mut sc = dense_two_lane(seed, count);
     let desired: Vec<f64> = sc.vehicles.iter().map(|v| v.speed).collect();
     let mut x = sc.ego;
     let mut a_prev = 0.0;
-    let mut plans = Vec::new();
+    let mut plans: Vec<Plan> = Vec::new();
     for i in 0..cycles {
         keep_in_window(&mut sc, x[X]);
         let preds = predict(&sc.vehicles, 20, 0.5);
-        let plan = planner
-            .plan(&Scene {
-                t: i as f64 * period,
-                road: &sc.road,
-                ego: x,
-                a_prev,
-                obstacles: &preds,
-                desired_speed: sc.desired_speed,
-                route_lane: None,
-            })
-            .unwrap();
+        let scene = Scene {
+            t: i as f64 * period,
+            road: &sc.road,
+            ego: x,
+            a_prev,
+            obstacles: &preds,
+            desired_speed: sc.desired_speed,
+            route_lane: None,
+        };
+        let plan = match plans.last().filter(|_| reuse) {
+            Some(last) => {
+                let mut out = last.clone();
+                planner.plan_into(&scene, &mut out).unwrap();
+                out
+            }
+            None => planner.plan(&scene).unwrap(),
+        };
         // The ego follows the plan's first input for one period.
         let u = plan.inputs[0];
         let v = x[VX];
@@ -304,6 +316,29 @@ fn warm_started_sequences_stay_safe_at_the_planning_step_and_at_10_hz() {
             fallbacks * 50 <= total,
             "fallback rate above 2 %: {fallbacks}/{total}"
         );
+    }
+}
+
+#[test]
+fn an_answer_written_over_the_last_is_the_plan_bit_for_bit() {
+    for (seed, period) in [(3, 0.5), (5, 0.1)] {
+        let fresh = closed_loop_with(seed, 20, 30, period, false);
+        let reused = closed_loop_with(seed, 20, 30, period, true);
+        let mut fallbacks = 0;
+        for (i, (mut a, mut b)) in fresh.into_iter().zip(reused).enumerate() {
+            fallbacks += usize::from(a.fallback.is_some());
+            // Only the wall-clock timings may differ.
+            for p in [&mut a, &mut b] {
+                p.timings = Default::default();
+                if let Some(r) = p.solver.as_mut() {
+                    r.solve_time_s = 0.0;
+                    r.timings = Default::default();
+                }
+            }
+            assert_eq!(a, b, "seed {seed}, cycle {i}");
+            assert!(!b.predictions.is_empty() && !b.v_pre.is_empty());
+        }
+        eprintln!("seed {seed}: {fallbacks} fallbacks");
     }
 }
 

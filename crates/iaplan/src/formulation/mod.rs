@@ -540,11 +540,25 @@ impl IaProblem {
     /// solution with other dimensions, a negative or non-finite shift, or one past the
     /// previous horizon gives [`Self::initial_guess`].
     pub fn warm_start_shifted(&self, previous: &Trajectory, shift: f64) -> Trajectory {
+        let mut t = Trajectory::zeros(&self.dims);
+        self.warm_start_shifted_into(previous, shift, &mut t);
+        t
+    }
+
+    /// [`Self::warm_start_shifted`] written into `t`, in its allocations when it has this
+    /// problem's dimensions.
+    pub fn warm_start_shifted_into(&self, previous: &Trajectory, shift: f64, t: &mut Trajectory) {
         let n = self.dims.n;
         if !previous.matches(&self.dims) || !(0.0..(n as f64)).contains(&shift) {
-            return self.initial_guess();
+            self.initial_guess_into(t);
+            return;
         }
-        let mut t = previous.clone();
+        if t.matches(&self.dims) {
+            t.x.copy_from_slice(&previous.x);
+            t.u.copy_from_slice(&previous.u);
+        } else {
+            *t = previous.clone();
+        }
         let last_u = n.saturating_sub(1);
         for k in 0..=n {
             let src = k as f64 + shift;
@@ -571,13 +585,25 @@ impl IaProblem {
                 t.xk_mut(0).copy_from_slice(&self.x0);
             }
         }
-        t
     }
 
     /// A dynamically consistent initial guess: stay straight in the current lane and track
     /// `v_pre` with a saturated proportional speed controller.
     pub fn initial_guess(&self) -> Trajectory {
         let mut t = Trajectory::zeros(&self.dims);
+        self.initial_guess_into(&mut t);
+        t
+    }
+
+    /// [`Self::initial_guess`] written into `t`, in its allocations when it has this
+    /// problem's dimensions.
+    pub fn initial_guess_into(&self, t: &mut Trajectory) {
+        if t.matches(&self.dims) {
+            t.x.fill(0.0);
+            t.u.fill(0.0);
+        } else {
+            *t = Trajectory::zeros(&self.dims);
+        }
         t.xk_mut(0).copy_from_slice(&self.x0);
         let mut f = [0.0; NX];
         for k in 0..self.dims.n {
@@ -589,7 +615,6 @@ impl IaProblem {
             dynamics::step(self, k, &x, &u, &mut f, None);
             t.xk_mut(k + 1).copy_from_slice(&f);
         }
-        t
     }
 }
 

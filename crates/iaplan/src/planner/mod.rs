@@ -54,7 +54,7 @@ use crate::formulation::{
 };
 use crate::geometry::ego_centre_offset;
 use crate::heuristic::{XtEgo, XtError, XtParams};
-use crate::predict::interaction::{self, with_followers};
+use crate::predict::interaction;
 use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
 use crate::vehicle::{self, Input, State, VehicleError, VehicleParams};
@@ -594,6 +594,14 @@ impl PlannerSettings {
     }
 }
 
+/// What the check works in: the followers, a buffer for the plan's speeds, and the answer's
+/// vectors to fill again.
+struct CheckBuffers<'a> {
+    followers: &'a [bool],
+    speeds: &'a mut Vec<f64>,
+    answer: &'a mut Answer,
+}
+
 /// What the heuristic stage chose: the target lane, its reference speeds and every lane it
 /// scored.
 struct LaneStage {
@@ -614,6 +622,9 @@ pub struct Planner {
     curvature_lag: f64,
     /// Prediction buffers kept between cycles (see [`PlanBuffers`]).
     buffers: PlanBuffers,
+    /// The warm start before the remembered one: the next warm start is written in its
+    /// allocations.
+    spare_warm: Option<Trajectory>,
     /// The route's next lane change, for the call under way ([`Self::plan_on_route`]).
     route: Option<route::RouteCycle>,
 }
@@ -629,6 +640,40 @@ struct PlanBuffers {
     lane_obstacles: Vec<ObstaclePrediction>,
     /// The last cycle's NLP, rebuilt in place by the next ([`IaProblem::rebuild`]).
     problem: Option<IaProblem>,
+    /// Which obstacles follow the ego in its lane ([`followers_of`]).
+    followers: Vec<bool>,
+    /// The plan's speeds, which the followers are capped at for the check.
+    speeds: Vec<f64>,
+    /// The vectors of the caller's previous answer ([`Planner::plan_into`]), filled again.
+    answer: Answer,
+}
+
+/// The vectors of a [`Plan`] that a cycle fills again (empty unless given by
+/// [`Planner::plan_into`]).
+#[derive(Debug, Default)]
+struct Answer {
+    states: Vec<State>,
+    inputs: Vec<Input>,
+    v_pre: Vec<f64>,
+    predictions: Vec<ObstaclePrediction>,
+}
+
+impl Answer {
+    /// Takes `plan`'s vectors.
+    fn take_from(&mut self, plan: &mut Plan) {
+        self.states = std::mem::take(&mut plan.states);
+        self.inputs = std::mem::take(&mut plan.inputs);
+        self.v_pre = std::mem::take(&mut plan.v_pre);
+        self.predictions = std::mem::take(&mut plan.predictions);
+    }
+
+    /// Gives back to `plan` the vectors not used.
+    fn give_back(&mut self, plan: &mut Plan) {
+        plan.states = std::mem::take(&mut self.states);
+        plan.inputs = std::mem::take(&mut self.inputs);
+        plan.v_pre = std::mem::take(&mut self.v_pre);
+        plan.predictions = std::mem::take(&mut self.predictions);
+    }
 }
 
 /// `dst` becomes a copy of `src`, in `dst`'s allocations.
@@ -679,6 +724,7 @@ impl Planner {
             lanes: LaneSelector::default(),
             curvature_lag: 0.0,
             buffers: PlanBuffers::default(),
+            spare_warm: None,
             route: None,
         })
     }
@@ -717,6 +763,26 @@ impl Planner {
         plan
     }
 
+    /// [`Self::plan`] written into `out`, a previous answer: its vectors of states,
+    /// inputs, reference speeds and checked predictions are filled again in their
+    /// allocations, so that a steady cycle of a caller that keeps one `Plan` allocates less.
+    /// The plan is the one [`Self::plan`] returns, bit for bit. On an error `out` is as it
+    /// was, except that some of those vectors may be empty.
+    pub fn plan_into(&mut self, sc: &Scene<'_>, out: &mut Plan) -> Result<(), PlanError> {
+        self.buffers.answer.take_from(out);
+        let plan = self.plan(sc);
+        match plan {
+            Ok(plan) => {
+                *out = plan;
+                Ok(())
+            }
+            Err(e) => {
+                self.buffers.answer.give_back(out);
+                Err(e)
+            }
+        }
+    }
+
     /// [`Self::plan`] on a route: `route` is what the route needs of the next lane change
     /// towards the scene's `route_lane` (the road left for it). With it the lane choice seeks
     /// a gap in the next lane while that lane is not safe to enter, and accepts shorter gaps
@@ -742,6 +808,9 @@ impl Planner {
             xt_obstacles,
             lane_obstacles,
             problem: spare_problem,
+            followers,
+            speeds,
+            answer,
         } = buffers;
         cap_uncertainty(
             sc.obstacles,
@@ -786,12 +855,18 @@ impl Planner {
             let plan = self.fallback(sc, reason, lane, Vec::new(), Vec::new(), None, start);
             return Ok(self.remember(sc.t, None, plan));
         }
-        let followers = followers_of(&self.params, sc, current, self.settings.followers_yield);
+        followers_into(
+            &self.params,
+            sc,
+            current,
+            self.settings.followers_yield,
+            followers,
+        );
         copy_predictions(
             xt_obstacles,
             sc.obstacles
                 .iter()
-                .zip(&followers)
+                .zip(followers.iter())
                 .filter(|(_, &f)| !f)
                 .map(|(o, _)| o),
         );
@@ -818,9 +893,9 @@ impl Planner {
             copy_predictions(lane_obstacles, xt_obstacles);
             let dt = self.settings.formulation.dt;
             interaction::floor_at_leaders(lane_obstacles, sc.road, dt);
-            self.choose_lane(sc, current, lane_obstacles)?
+            self.choose_lane(sc, current, lane_obstacles, &mut answer.v_pre)?
         } else {
-            self.choose_lane(sc, current, xt_obstacles)?
+            self.choose_lane(sc, current, xt_obstacles, &mut answer.v_pre)?
         };
         timings.heuristic_ms = ms(t0);
         if passed() {
@@ -829,7 +904,9 @@ impl Planner {
         }
 
         let t1 = Instant::now();
-        let formulated = self.formulate(sc, &choice, xt_obstacles, spare_problem.take());
+        let spare_warm = self.spare_warm.take();
+        let formulated =
+            self.formulate(sc, &choice, xt_obstacles, spare_problem.take(), spare_warm);
         let (problem, mut traj, warm) = match formulated {
             Ok(f) => f,
             Err(e) => {
@@ -855,7 +932,12 @@ impl Planner {
         *spare_problem = Some(problem);
         let stopped = passed().then_some(DeadlineStage::DuringSolve);
 
-        let mut plan = self.check(sc, choice, &followers, traj, report, timings, start);
+        let cycle = CheckBuffers {
+            followers,
+            speeds,
+            answer,
+        };
+        let mut plan = self.check(sc, choice, cycle, traj, report, timings, start);
         plan.deadline = stopped;
         Ok(plan)
     }
@@ -893,6 +975,7 @@ impl Planner {
         sc: &Scene<'_>,
         current: usize,
         xt_obstacles: &[ObstaclePrediction],
+        v_pre: &mut Vec<f64>,
     ) -> Result<LaneStage, PlanError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let p = self.params;
@@ -927,12 +1010,15 @@ impl Planner {
             .lanes
             .choose(sc.t, current, &options, &self.settings.lanes);
         let target_lane = options[chosen].lane;
-        let v_pre: Vec<f64> = options[chosen]
-            .profile
-            .v
-            .iter()
-            .map(|v| v.clamp(p.vx_min, p.vx_max))
-            .collect();
+        let mut v_pre = std::mem::take(v_pre);
+        v_pre.clear();
+        v_pre.extend(
+            options[chosen]
+                .profile
+                .v
+                .iter()
+                .map(|v| v.clamp(p.vx_min, p.vx_max)),
+        );
         Ok(LaneStage {
             target_lane,
             v_pre,
@@ -942,13 +1028,15 @@ impl Planner {
 
     /// The formulation: the NLP towards the chosen lane (built in `spare`'s allocations when
     /// given), and its start — the previous solution shifted by the elapsed time (with the
-    /// shift in steps), or a cold initial guess (`None`).
+    /// shift in steps), or a cold initial guess (`None`) — written in `spare_warm`'s when
+    /// given.
     fn formulate(
         &self,
         sc: &Scene<'_>,
         choice: &LaneStage,
         xt_obstacles: &[ObstaclePrediction],
         spare: Option<IaProblem>,
+        spare_warm: Option<Trajectory>,
     ) -> Result<(IaProblem, Trajectory, Option<f64>), FormulationError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let target_lane = choice.target_lane;
@@ -979,15 +1067,24 @@ impl Planner {
             .filter(|(_, prev)| {
                 prev.n() == n && (prev.xk(n)[vehicle::Y] - y_target).abs() < 0.5 * lane_w
             });
-        let (traj, shift) = match warm {
-            Some((tw, prev)) => {
+        let (traj, shift) = match (warm, spare_warm) {
+            (Some((tw, prev)), Some(mut t)) => {
+                let shift_steps = (sc.t - tw) / dt;
+                problem.warm_start_shifted_into(prev, shift_steps, &mut t);
+                (t, Some(shift_steps))
+            }
+            (Some((tw, prev)), None) => {
                 let shift_steps = (sc.t - tw) / dt;
                 (
                     problem.warm_start_shifted(prev, shift_steps),
                     Some(shift_steps),
                 )
             }
-            None => (problem.initial_guess(), None),
+            (None, Some(mut t)) => {
+                problem.initial_guess_into(&mut t);
+                (t, None)
+            }
+            (None, None) => (problem.initial_guess(), None),
         };
         Ok((problem, traj, shift))
     }
@@ -1049,7 +1146,7 @@ impl Planner {
         &mut self,
         sc: &Scene<'_>,
         choice: LaneStage,
-        followers: &[bool],
+        cycle: CheckBuffers<'_>,
         traj: Trajectory,
         report: Result<SolveReport, OptimError>,
         mut timings: Timings,
@@ -1063,9 +1160,27 @@ impl Planner {
             options,
         } = choice;
         let t3 = Instant::now();
-        let (states, inputs) = split(&traj, n);
-        let speeds: Vec<f64> = states.iter().map(|x| x[vehicle::VX]).collect();
-        let predictions = with_followers(sc.obstacles, followers, &speeds, dt);
+        let CheckBuffers {
+            followers,
+            speeds,
+            answer,
+        } = cycle;
+        let mut states = std::mem::take(&mut answer.states);
+        let mut inputs = std::mem::take(&mut answer.inputs);
+        split_into(&traj, n, &mut states, &mut inputs);
+        speeds.clear();
+        speeds.extend(states.iter().map(|x| x[vehicle::VX]));
+        // The scene's predictions with the followers' capped at the plan's speeds
+        // (`with_followers`), in the answer's allocations.
+        let mut predictions = std::mem::take(&mut answer.predictions);
+        copy_predictions(&mut predictions, sc.obstacles);
+        for (o, _) in predictions
+            .iter_mut()
+            .zip(followers.iter())
+            .filter(|(_, &f)| f)
+        {
+            interaction::yield_to_leader(o, speeds, dt);
+        }
         let lim = 1.0 + self.settings.limit_tolerance;
         let near = ((self.settings.near_horizon_s / dt).round() as usize).max(1);
         let check = check_plan(&p, &states, &inputs, &predictions, sc.road.edges(), near);
@@ -1204,7 +1319,7 @@ impl Planner {
     /// before keeps its own.
     fn remember_fallback(&mut self, t: f64, plan: Plan) -> Plan {
         let keep = match plan.fallback.as_ref().map(|f| f.kind) {
-            Some(FallbackKind::PreviousPlan) => self.memory.as_ref().and_then(|m| m.warm.clone()),
+            Some(FallbackKind::PreviousPlan) => self.memory.as_mut().and_then(|m| m.warm.take()),
             _ => None,
         };
         let m = self.remember(t, None, plan);
@@ -1259,12 +1374,27 @@ impl Planner {
         )
     }
 
+    /// Remembers `plan` and the warm start `warm` as of `t`, in the allocations of what was
+    /// remembered before (the warm start replaced becomes the spare for the next).
     fn remember(&mut self, t: f64, warm: Option<Trajectory>, plan: Plan) -> Plan {
-        self.memory = Some(Memory {
+        let mut m = self.memory.take().unwrap_or(Memory {
             t,
-            warm: warm.map(|w| (t, w)),
-            plan: Some((t, plan.states.clone(), plan.inputs.clone())),
+            warm: None,
+            plan: None,
         });
+        m.t = t;
+        if let Some((_, old)) = std::mem::replace(&mut m.warm, warm.map(|w| (t, w))) {
+            self.spare_warm = Some(old);
+        }
+        match m.plan.as_mut() {
+            Some((tp, xs, us)) => {
+                *tp = t;
+                xs.clone_from(&plan.states);
+                us.clone_from(&plan.inputs);
+            }
+            None => m.plan = Some((t, plan.states.clone(), plan.inputs.clone())),
+        }
+        self.memory = Some(m);
         plan
     }
 }
@@ -1358,6 +1488,24 @@ pub(crate) fn validate_scene(
 }
 
 /// Which obstacles of the scene follow the ego in `lane` (all false unless `enabled`).
+/// [`followers_of`] written into `dst`.
+fn followers_into(
+    params: &VehicleParams,
+    sc: &Scene<'_>,
+    lane: usize,
+    enabled: bool,
+    dst: &mut Vec<bool>,
+) {
+    let ego_x = crate::geometry::Rect::ego(params, &sc.ego).cx;
+    let lane = sc.road.lanes[lane];
+    dst.clear();
+    dst.extend(
+        sc.obstacles
+            .iter()
+            .map(|o| enabled && interaction::is_follower(o, lane, ego_x)),
+    );
+}
+
 pub(crate) fn followers_of(
     params: &VehicleParams,
     sc: &Scene<'_>,
@@ -1422,19 +1570,17 @@ pub(crate) fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// The vehicle states and inputs of an NLP trajectory (dropping the augmented entry).
-fn split(traj: &Trajectory, n: usize) -> (Vec<State>, Vec<Input>) {
-    let states = (0..=n)
-        .map(|k| {
-            let mut x = [0.0; vehicle::NX];
-            x.copy_from_slice(&traj.xk(k)[..A_PREV]);
-            x
-        })
-        .collect();
-    let inputs = (0..n)
-        .map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]])
-        .collect();
-    (states, inputs)
+/// The vehicle states and inputs of an NLP trajectory (dropping the augmented entry), written
+/// into `states` and `inputs`.
+fn split_into(traj: &Trajectory, n: usize, states: &mut Vec<State>, inputs: &mut Vec<Input>) {
+    states.clear();
+    states.extend((0..=n).map(|k| {
+        let mut x = [0.0; vehicle::NX];
+        x.copy_from_slice(&traj.xk(k)[..A_PREV]);
+        x
+    }));
+    inputs.clear();
+    inputs.extend((0..n).map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]]));
 }
 
 #[cfg(test)]
