@@ -17,6 +17,10 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
 const S1_MEASURED: usize = 16;
 const DENSE_MEASURED: usize = 57;
+/// The same through [`Planner::plan`], which returns a new answer each cycle (its states,
+/// inputs, `v_pre` and checked predictions: two vectors per car).
+const PLAN_S1_MEASURED: usize = 26;
+const PLAN_DENSE_MEASURED: usize = 101;
 
 struct Counting;
 
@@ -98,13 +102,14 @@ fn a_repeated_solve_allocates_nothing() {
     }
 }
 
-/// Allocations of each [`Planner::plan_into`] call of a warm-started closed loop on `scene` after
-/// `warm_up` cycles (the ego moved to each plan's next state, the traffic on at constant
-/// speed, as `iaplan bench` drives it).
+/// Allocations of each [`Planner::plan_into`] call (with `reuse`, else [`Planner::plan`]) of
+/// a warm-started closed loop on `scene` after `warm_up` cycles (the ego moved to each plan's
+/// next state, the traffic on at constant speed, as `iaplan bench` drives it).
 fn plan_allocations(
     mut scene: iaplan::scene::generate::DenseScene,
     warm_up: usize,
     cycles: usize,
+    reuse: bool,
 ) -> Vec<usize> {
     use iaplan::bench::{advance_traffic, keep_in_window};
     use iaplan::planner::{PlanStatus, Planner, PlannerSettings, Scene};
@@ -136,7 +141,7 @@ fn plan_allocations(
             route_lane: None,
         };
         // The answer is written over the last one, as a loop that keeps one `Plan` does.
-        let count = allocations_during(|| match answer.as_mut() {
+        let count = allocations_during(|| match answer.as_mut().filter(|_| reuse) {
             Some(p) => planner.plan_into(&sc, p).unwrap(),
             None => answer = Some(planner.plan(&sc).unwrap()),
         });
@@ -163,8 +168,9 @@ fn plan_allocations(
 /// planner's copies of the predictions (capped, searched, checked with the followers at the
 /// plan's speed), the answer's states, inputs and `v_pre`, the remembered plan and warm
 /// start, the NLP (rebuilt in place), the solver, the X–T search's working memory and the
-/// formulation's circle coverings allocate nothing. This test holds the count where it was
-/// measured, so that a new allocation in the loop is seen.
+/// formulation's circle coverings allocate nothing. Through [`Planner::plan`] (a new answer
+/// each cycle) the count is 101 at 20 cars and 26 on S1. This test holds both counts where
+/// they were measured, so that a new allocation in the loop is seen.
 #[test]
 fn a_steady_planning_cycle_allocates_no_more_than_measured() {
     let params = VehicleParams::default();
@@ -175,17 +181,25 @@ fn a_steady_planning_cycle_allocates_no_more_than_measured() {
         vehicles: s1.vehicles,
         desired_speed: s1.desired_speed,
     };
-    for (name, scene, most) in [
-        ("S1", s1, S1_MEASURED),
-        ("20 cars", dense_two_lane(3, 20), DENSE_MEASURED),
+    for (name, scene, most, most_plan) in [
+        ("S1", s1, S1_MEASURED, PLAN_S1_MEASURED),
+        (
+            "20 cars",
+            dense_two_lane(3, 20),
+            DENSE_MEASURED,
+            PLAN_DENSE_MEASURED,
+        ),
     ] {
-        let counts = plan_allocations(scene, 5, 15);
-        let worst = *counts.iter().max().unwrap();
-        eprintln!("{name}: allocations per cycle {counts:?}");
-        assert!(
-            worst <= most,
-            "{name}: {worst} allocations in a cycle, more than the {most} measured: {counts:?}"
-        );
+        for (call, reuse, most) in [("plan_into", true, most), ("plan", false, most_plan)] {
+            let counts = plan_allocations(scene.clone(), 5, 15, reuse);
+            let worst = *counts.iter().max().unwrap();
+            eprintln!("{name}, {call}: allocations per cycle {counts:?}");
+            assert!(
+                worst <= most,
+                "{name}, {call}: {worst} allocations in a cycle, more than the {most} measured: \
+                 {counts:?}"
+            );
+        }
     }
 }
 

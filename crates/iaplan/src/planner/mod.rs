@@ -1173,6 +1173,7 @@ impl Planner {
         // The scene's predictions with the followers' capped at the plan's speeds
         // (`with_followers`), in the answer's allocations.
         let mut predictions = std::mem::take(&mut answer.predictions);
+        predictions.reserve_exact(sc.obstacles.len().saturating_sub(predictions.len()));
         copy_predictions(&mut predictions, sc.obstacles);
         for (o, _) in predictions
             .iter_mut()
