@@ -419,6 +419,10 @@ fn fmin(a: f64, b: f64) -> f64 {
 /// rounding of the check positions, far below any distance that matters.
 const BOUND_SLACK: f64 = 1e-6;
 
+/// Room of the tail's screening in [`Occupancy::tail_sums`] \[m\]: far above the rounding of
+/// the tail's positions, far below any distance that matters.
+const TAIL_SLACK: f64 = 1e-6;
+
 /// Most checks per step for which [`Occupancy::step_depth`] keeps per-check sums on the
 /// stack (more take the general loop).
 const MAX_CHECKS: usize = 16;
@@ -459,6 +463,9 @@ struct Occupancy {
     tail_start: Vec<usize>,
     /// Time of check `j` within a step, `Δt·j/m`, `j = 1..=m` (index `j − 1`).
     taus: Vec<f64>,
+    /// The first [`MAX_CHECKS`] of `taus`, zero beyond `m`: a fixed-size copy for the
+    /// unrolled sums of [`Occupancy::span_sums`].
+    taus_fixed: [f64; MAX_CHECKS],
 }
 
 impl Occupancy {
@@ -586,6 +593,13 @@ impl Occupancy {
             edges,
             tail,
             tail_start,
+            taus_fixed: std::array::from_fn(|q| {
+                if q < m {
+                    dt * (q + 1) as f64 / m as f64
+                } else {
+                    0.0
+                }
+            }),
             taus: {
                 let mut taus = std::mem::take(&mut ws.taus);
                 taus.clear();
@@ -628,13 +642,14 @@ impl Occupancy {
     }
 
     /// Penetration and comfort-band depth cost `d²/w` (see [`XtParams::comfort_headway`])
-    /// at tail check `q` (from 0), in one pass over its intervals.
+    /// at tail check `q` (from 0), in one pass over its intervals: all of them, or only those
+    /// numbered in `only` (by their place among the check's intervals, ascending).
     #[inline]
-    fn tail_terms(&self, q: usize, s: f64, v: f64) -> (f64, f64) {
+    fn tail_terms(&self, q: usize, s: f64, v: f64, only: Option<&[u32]>) -> (f64, f64) {
         let w = ((self.comfort_headway - self.headway) * v).max(1.0);
         let (lo_h, lo_c) = (self.headway * v, self.comfort_headway * v);
         let (mut d, mut c) = (0.0, 0.0);
-        for e in &self.tail[self.tail_start[q]..self.tail_start[q + 1]] {
+        let mut add = |e: &[f64; 2]| {
             if s < e[1] {
                 let lo = e[0] - lo_h;
                 if s > lo {
@@ -646,8 +661,51 @@ impl Occupancy {
                     c += x * x / w;
                 }
             }
+        };
+        let intervals = &self.tail[self.tail_start[q]..self.tail_start[q + 1]];
+        match only {
+            None => intervals.iter().for_each(&mut add),
+            Some(js) => js.iter().for_each(|&j| add(&intervals[j as usize])),
         }
         (d, c)
+    }
+
+    /// The tail's summed penetration and comfort-band depth cost of the ego front at
+    /// `s + v·τ_q`, `τ_q = tail_time·q/checks`, `q = 1..=checks` (the layout
+    /// [`Occupancy::new`] built with the same `tail_time` and `checks`).
+    ///
+    /// An obstacle's tail edges and the ego's station are both linear in `τ`, so an obstacle
+    /// that the ego is clear of (ahead of its upper edge, or behind its comfort-band edge) at
+    /// the first and the last check with room to spare is clear of it at every check and adds
+    /// nothing: only the others are summed, in their order (the same sums bit for bit).
+    fn tail_sums(&self, s: f64, v: f64, tail_time: f64, checks: usize) -> (f64, f64) {
+        const MAX_TAIL: usize = 64;
+        let tau = |i: usize| tail_time * i as f64 / checks as f64;
+        let count = self.tail_start[1] - self.tail_start[0];
+        let mut only = [0u32; MAX_TAIL];
+        let mut nc = 0;
+        if count <= MAX_TAIL {
+            let (sa, sb) = (s + v * tau(1), s + v * tau(checks));
+            let lo_c = self.comfort_headway * v;
+            let last = self.tail_start[checks - 1];
+            for j in 0..count {
+                let (ea, eb) = (self.tail[j], self.tail[last + j]);
+                let ahead = sa - ea[1] > TAIL_SLACK && sb - eb[1] > TAIL_SLACK;
+                let behind = (ea[0] - lo_c) - sa > TAIL_SLACK && (eb[0] - lo_c) - sb > TAIL_SLACK;
+                if !(ahead || behind) {
+                    only[nc] = j as u32;
+                    nc += 1;
+                }
+            }
+        }
+        let only = (count <= MAX_TAIL).then_some(&only[..nc]);
+        let (mut pen, mut soft) = (0.0, 0.0);
+        for i in 1..=checks {
+            let (d, c) = self.tail_terms(i - 1, s + v * tau(i), v, only);
+            pen += d;
+            soft += c;
+        }
+        (pen, soft)
     }
 
     /// The sums of [`Self::step_depth`] over `m ≤ M` checks per step, span by span: the
@@ -671,7 +729,8 @@ impl Occupancy {
         // the checks add up in check order, so the result is the same bit for bit.
         // Terms that do not apply add nothing (+0.0, and every sum is ≥ +0.0).
         let (mut sj, mut lo_h, mut lo_c, mut w) = ([0.0; M], [0.0; M], [0.0; M], [1.0; M]);
-        for (q, &tau) in self.taus.iter().enumerate().take(m) {
+        // Over all `M` checks (those beyond `m` are not summed), so that the loop unrolls.
+        for (q, &tau) in self.taus_fixed.iter().enumerate().take(M) {
             sj[q] = s + v * tau + 0.5 * a * tau * tau;
             let vj = v + a * tau;
             w[q] = fmax(band * vj, 1.0);
@@ -757,23 +816,26 @@ impl Occupancy {
                     nc = usize::MAX;
                     break;
                 }
-                cand[nc] = i;
+                // Kept in span order (inserted in place; there are few), so that the depths
+                // add up in the same order as over all spans.
+                let mut at = nc;
+                while at > 0 && cand[at - 1] > i {
+                    cand[at] = cand[at - 1];
+                    at -= 1;
+                }
+                cand[at] = i;
                 nc += 1;
             }
         }
         if nc == 0 {
             return (0.0, 0.0);
         }
-        if nc != usize::MAX {
-            // In span order, so that the depths add up in the same order as over all spans.
-            cand[..nc].sort_unstable();
-        }
         let m = self.m;
         let band = self.comfort_headway - self.headway;
         let (mut pen, mut soft) = (0.0, 0.0);
-        if nc == 1 {
-            // The common case, one span: the loop below with its sums over one term, without
-            // the indirection.
+        if nc == 1 && m != 10 {
+            // One span: the loop below with its sums over one term, without the indirection
+            // (the default 10 checks take the unrolled sums, faster even for one span).
             let i = cand[0] as usize;
             for (&tau, e) in self.taus.iter().zip(&self.edges[i * m..(i + 1) * m]) {
                 let sj = s + v * tau + 0.5 * a * tau * tau;
@@ -1159,13 +1221,7 @@ impl Search<'_> {
         if p.tail_time <= 0.0 {
             return 0.0;
         }
-        let (mut pen, mut soft) = (0.0, 0.0);
-        for i in 1..=p.tail_checks {
-            let tau = p.tail_time * i as f64 / p.tail_checks as f64;
-            let (d, c) = self.occ.tail_terms(i - 1, s + v * tau, v);
-            pen += d;
-            soft += c;
-        }
+        let (pen, soft) = self.occ.tail_sums(s, v, p.tail_time, p.tail_checks);
         // The comfort band costs the same per second in the tail as inside the horizon.
         let per_second = (p.tail_time / p.tail_checks as f64) / (self.dt / p.substeps as f64);
         p.w_tail_collision * pen + p.w_comfort * per_second * soft
@@ -1418,14 +1474,14 @@ mod tests {
         assert_eq!(popped, [3, 4, 1, 5, 0, 2]);
     }
 
-    #[test]
-    fn fixed_size_span_sums_match_the_general_ones_bit_for_bit() {
-        let (n, dt) = (20, 0.5);
-        let obstacles: Vec<ObstaclePrediction> = (0..12)
+    /// Predictions of `count` cars in a row at `n + 1` steps of `dt`, some of them in the lane
+    /// at `y = 0`.
+    fn row_of_cars(count: usize, n: usize, dt: f64) -> Vec<ObstaclePrediction> {
+        (0..count)
             .map(|i| {
                 let (x, v) = (-60.0 + 17.0 * i as f64, 18.0 + (i % 5) as f64 * 3.0);
                 ObstaclePrediction {
-                    id: i,
+                    id: i as u64,
                     length: 4.8,
                     width: 1.9,
                     poses: (0..=n)
@@ -1436,7 +1492,48 @@ mod tests {
                         .collect(),
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn the_screened_tail_sums_match_the_sums_over_every_interval_bit_for_bit() {
+        let (n, dt) = (20, 0.5);
+        let obstacles = row_of_cars(12, n, dt);
+        let p = XtParams::default();
+        let mut ws = Workspace::default();
+        let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
+        let (time, checks) = (p.tail_time, p.tail_checks);
+        let mut st = 0x7A11u64;
+        let mut next = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut touched, mut clear) = (0, 0);
+        for _ in 0..4000 {
+            let (s, v) = (-100.0 + 700.0 * next(), 35.0 * next());
+            let screened = occ.tail_sums(s, v, time, checks);
+            let (mut pen, mut soft) = (0.0, 0.0);
+            for i in 1..=checks {
+                let tau = time * i as f64 / checks as f64;
+                let (d, c) = occ.tail_terms(i - 1, s + v * tau, v, None);
+                pen += d;
+                soft += c;
+            }
+            assert_eq!(screened.0.to_bits(), pen.to_bits(), "{s} {v}");
+            assert_eq!(screened.1.to_bits(), soft.to_bits(), "{s} {v}");
+            touched += usize::from(pen > 0.0);
+            clear += usize::from(soft == 0.0);
+        }
+        // Both kinds of end must be common for the comparison to say something.
+        assert!(touched > 400 && clear > 400, "{touched} {clear}");
+    }
+
+    #[test]
+    fn fixed_size_span_sums_match_the_general_ones_bit_for_bit() {
+        let (n, dt) = (20, 0.5);
+        let obstacles = row_of_cars(12, n, dt);
         let p = XtParams::default();
         let mut ws = Workspace::default();
         let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
