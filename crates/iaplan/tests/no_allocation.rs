@@ -15,12 +15,12 @@ use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
 /// Allocations per steady planning cycle as measured (see
 /// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 16;
-const DENSE_MEASURED: usize = 57;
+const S1_MEASURED: usize = 7;
+const DENSE_MEASURED: usize = 7;
 /// The same through [`Planner::plan`], which returns a new answer each cycle (its states,
 /// inputs, `v_pre` and checked predictions: two vectors per car).
-const PLAN_S1_MEASURED: usize = 26;
-const PLAN_DENSE_MEASURED: usize = 101;
+const PLAN_S1_MEASURED: usize = 17;
+const PLAN_DENSE_MEASURED: usize = 51;
 
 struct Counting;
 
@@ -160,16 +160,14 @@ fn plan_allocations(
 
 /// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars, the
 /// answer written over the last one ([`Planner::plan_into`]). The goal is none at all. What
-/// still allocates per cycle (20 cars, 57; S1, 16) is all in the lane choice: its copy of
-/// the obstacles for each neighbouring lane's merge window (two vectors per car, and the
-/// vector of them growing), the current lane's cars moved into that lane (two vectors
-/// each), the three vectors of each X–T profile it searches, the copies of the options it
-/// compares, and the vector of scored lanes, which becomes the answer's `lanes`. The
-/// planner's copies of the predictions (capped, searched, checked with the followers at the
-/// plan's speed), the answer's states, inputs and `v_pre`, the remembered plan and warm
-/// start, the NLP (rebuilt in place), the solver, the X–T search's working memory and the
-/// formulation's circle coverings allocate nothing. Through [`Planner::plan`] (a new answer
-/// each cycle) the count is 101 at 20 cars and 26 on S1. This test holds both counts where
+/// still allocates per cycle (20 cars and S1, 7) is all in the lane choice: the three
+/// vectors of each X–T profile it searches (two lanes) and the vector of scored lanes, which
+/// becomes the answer's `lanes`. The lane choice's copy of the predictions for a neighbouring
+/// lane's merge window, the planner's copies of the predictions (capped, searched, checked
+/// with the followers at the plan's speed), the answer's states, inputs and `v_pre`, the
+/// remembered plan and warm start, the NLP (rebuilt in place), the solver, the X–T search's
+/// working memory and the formulation's circle coverings allocate nothing. Through [`Planner::plan`] (a new answer
+/// each cycle) the count is 51 at 20 cars and 17 on S1. This test holds both counts where
 /// they were measured, so that a new allocation in the loop is seen.
 #[test]
 fn a_steady_planning_cycle_allocates_no_more_than_measured() {

@@ -274,12 +274,12 @@ pub(crate) fn evaluate_lanes(
     held: Option<usize>,
     gap: &mut Option<GapKey>,
     ls: &LaneSearch<'_>,
+    merged: &mut Vec<ObstaclePrediction>,
 ) -> Result<Vec<LaneOption>, XtError> {
     let current = road.nearest_lane(ego.y);
     let lo = current.saturating_sub(1);
     let hi = (current + 1).min(road.lanes.len() - 1);
     let mut out = Vec::with_capacity(hi - lo + 1);
-    let mut merged: Vec<ObstaclePrediction> = Vec::new();
     let route = route.filter(|r| route_lane == Some(r.lane));
     let s = ls.settings;
     // The route's cost per lane grows with the urgency of its next change.
@@ -297,16 +297,7 @@ pub(crate) fn evaluate_lanes(
         let mut xt = *ls.xt;
         let brake = s.merge_follower_brake;
         let mut o = lane_option(
-            road,
-            lane,
-            current,
-            ego,
-            desired,
-            route_lane,
-            &xt,
-            brake,
-            ls,
-            &mut merged,
+            road, lane, current, ego, desired, route_lane, &xt, brake, ls, merged,
         )?;
         if let Some(r) = route.filter(|r| !o.safe && on_the_way(lane, current, r.lane)) {
             // The lane the ego is in, or is moving into, is judged at full urgency (and the
@@ -326,16 +317,7 @@ pub(crate) fn evaluate_lanes(
             if u > 0.0 {
                 let shorter = shorter_gaps(ls.xt, u, s);
                 let again = lane_option(
-                    road,
-                    lane,
-                    current,
-                    ego,
-                    desired,
-                    route_lane,
-                    &shorter,
-                    brake,
-                    ls,
-                    &mut merged,
+                    road, lane, current, ego, desired, route_lane, &shorter, brake, ls, merged,
                 )?;
                 if again.safe {
                     (o, xt) = (again, shorter);
@@ -347,14 +329,7 @@ pub(crate) fn evaluate_lanes(
     }
     if s.passing && route.is_none() && route_lane.is_none() {
         pass_options(
-            road,
-            ego,
-            desired,
-            route_lane,
-            current,
-            &mut out,
-            ls,
-            &mut merged,
+            road, ego, desired, route_lane, current, &mut out, ls, merged,
         )?;
     }
     let Some(r) = route.filter(|r| r.lane != current) else {
@@ -397,7 +372,7 @@ pub(crate) fn evaluate_lanes(
                 &used[i],
                 s.merge_follower_brake,
                 ls,
-                &mut merged,
+                merged,
             )?;
         }
     }
@@ -462,19 +437,17 @@ fn lane_option(
     } else {
         // Obstacles of the current lane, moved into this one for the merge window.
         let cur = road.lanes[current];
-        merged.clear();
-        merged.extend_from_slice(obstacles);
-        for o in obstacles {
-            let inside = (o.poses[0][1] - cur.center).abs() < 0.5 * cur.width;
-            if !inside {
-                continue;
-            }
-            let mut p = o.clone();
+        // Copied into the scratch's own allocations, kept from the cycle before.
+        let inside = |o: &&ObstaclePrediction| (o.poses[0][1] - cur.center).abs() < 0.5 * cur.width;
+        super::copy_predictions(
+            merged,
+            obstacles.iter().chain(obstacles.iter().filter(inside)),
+        );
+        for p in &mut merged[obstacles.len()..] {
             for (k, q) in p.poses.iter_mut().enumerate() {
                 // Beyond the window the copy sits far off the road, so it occupies nothing.
                 q[1] = if k <= k_merge { l.center } else { 1e6 };
             }
-            merged.push(p);
         }
         search_lane(
             ego.s0, ego.v0, ego.a0, desired, l.center, l.width, merged, n, dt, ls.xt_ego, xt,
@@ -1230,7 +1203,18 @@ mod tests {
         let mut gap = None;
         let opts = |s: &LaneChoiceSettings, gap: &mut Option<GapKey>| {
             let ls = LaneSearch { settings: s, ..ls };
-            evaluate_lanes(&road, ego, 33.0, None, None, None, gap, &ls).unwrap()
+            evaluate_lanes(
+                &road,
+                ego,
+                33.0,
+                None,
+                None,
+                None,
+                gap,
+                &ls,
+                &mut Vec::new(),
+            )
+            .unwrap()
         };
         let off = opts(&LaneChoiceSettings::default(), &mut gap);
         let on = opts(&s, &mut gap);

@@ -644,6 +644,9 @@ struct PlanBuffers {
     followers: Vec<bool>,
     /// The plan's speeds, which the followers are capped at for the check.
     speeds: Vec<f64>,
+    /// The lane choice's scratch: the predictions with the current lane's cars moved into a
+    /// neighbouring lane for the merge window ([`lane::evaluate_lanes`]).
+    merged: Vec<ObstaclePrediction>,
     /// The vectors of the caller's previous answer ([`Planner::plan_into`]), filled again.
     answer: Answer,
 }
@@ -810,6 +813,7 @@ impl Planner {
             problem: spare_problem,
             followers,
             speeds,
+            merged,
             answer,
         } = buffers;
         cap_uncertainty(
@@ -893,9 +897,9 @@ impl Planner {
             copy_predictions(lane_obstacles, xt_obstacles);
             let dt = self.settings.formulation.dt;
             interaction::floor_at_leaders(lane_obstacles, sc.road, dt);
-            self.choose_lane(sc, current, lane_obstacles, &mut answer.v_pre)?
+            self.choose_lane(sc, current, lane_obstacles, merged, &mut answer.v_pre)?
         } else {
-            self.choose_lane(sc, current, xt_obstacles, &mut answer.v_pre)?
+            self.choose_lane(sc, current, xt_obstacles, merged, &mut answer.v_pre)?
         };
         timings.heuristic_ms = ms(t0);
         if passed() {
@@ -975,6 +979,7 @@ impl Planner {
         sc: &Scene<'_>,
         current: usize,
         xt_obstacles: &[ObstaclePrediction],
+        merged: &mut Vec<ObstaclePrediction>,
         v_pre: &mut Vec<f64>,
     ) -> Result<LaneStage, PlanError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
@@ -1005,6 +1010,7 @@ impl Planner {
             self.lanes.held(),
             self.lanes.gap_mut(),
             &ls,
+            merged,
         )?;
         let chosen = self
             .lanes
