@@ -38,9 +38,10 @@
 //! * its profile is not collision-free while another lane's is, or
 //! * it has been held for at least [`LaneChoiceSettings::min_hold_s`] and another lane's score
 //!   has been lower by more than [`LaneChoiceSettings::switch_cost`] on every cycle for at
-//!   least [`LaneChoiceSettings::switch_persist_s`]: a score that jumps for a few cycles (a car
-//!   in the interactive traffic moving across a lane line, its prediction briefly in both
-//!   lanes) does not start a lane change that is given up once the hold has passed.
+//!   least [`LaneChoiceSettings::switch_persist_s`] (default 0: at once). With a wait, a
+//!   score that jumps for a few cycles (a car in the interactive traffic moving across a lane
+//!   line, its prediction briefly in both lanes) does not start a lane change that is given
+//!   up once the hold has passed.
 //!
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
@@ -138,10 +139,12 @@ pub struct LaneChoiceSettings {
     pub min_hold_s: f64,
     /// Another lane must be better by [`Self::switch_cost`] on every cycle for at least this
     /// long before a held lane is given up for it, unless the held lane is unsafe \[s\].
-    /// Default 1. Measured over seeds 0..50 (`iaplan e2 --seeds 0..50 --json`, with and
-    /// without `--traffic interactive`): decision switches beyond lane changes per run 0.98
-    /// → 0.40 in the interactive traffic (0.60 with 0.5 s), mean travel time 113.76 → 113.84
-    /// s there and 108.88 → 108.92 s in the paper's E2, RMS jerk unchanged (0.36, 0.28).
+    /// Default 0 (no wait). Measured with 1 s (`iaplan e2 --seeds 0..50 --json`, with and
+    /// without `--traffic interactive`): decision switches beyond lane changes per run 0.98 →
+    /// 0.40 in the interactive traffic (0.64 over seeds 0..100), travel time and jerk within
+    /// noise in both traffic models; but the soak (`iaplan soak --scenes 1000`) had 49
+    /// at-fault collisions against 41 without the wait (14 scenes newly colliding, 5 no
+    /// longer), so it is off.
     pub switch_persist_s: f64,
     /// How long the current lane's obstacles also count in a neighbouring lane's search
     /// \[s\]. Default 4 (a lane change takes 3–5 s).
@@ -205,7 +208,7 @@ impl Default for LaneChoiceSettings {
             violation_tolerance: 0.1,
             switch_cost: 100.0,
             min_hold_s: 3.0,
-            switch_persist_s: 1.0,
+            switch_persist_s: 0.0,
             merge_window_s: 4.0,
             merge_follower_brake: 2.0,
             follower_idm: IdmParams::default(),
@@ -1287,7 +1290,10 @@ mod tests {
     #[test]
     fn a_lane_better_for_a_few_cycles_only_is_not_taken() {
         let mut sel = LaneSelector::default();
-        let s = LaneChoiceSettings::default();
+        let s = LaneChoiceSettings {
+            switch_persist_s: 1.0,
+            ..LaneChoiceSettings::default()
+        };
         let a = [option(0, 0.0, true), option(1, 50.0, true)];
         let b = [option(0, 500.0, true), option(1, 50.0, true)];
         assert_eq!(sel.choose(0.0, 0, &a, &s), 0);
