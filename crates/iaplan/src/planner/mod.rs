@@ -1073,24 +1073,19 @@ impl Planner {
             .filter(|(_, prev)| {
                 prev.n() == n && (prev.xk(n)[vehicle::Y] - y_target).abs() < 0.5 * lane_w
             });
-        let (traj, shift) = match (warm, spare_warm) {
-            (Some((tw, prev)), Some(mut t)) => {
+        // Without a spare the start gets its own allocation (the `_into` calls fill any
+        // trajectory of the wrong size anew).
+        let mut traj = spare_warm.unwrap_or_else(|| Trajectory::zeros(problem.dims()));
+        let shift = match warm {
+            Some((tw, prev)) => {
                 let shift_steps = (sc.t - tw) / dt;
-                problem.warm_start_shifted_into(prev, shift_steps, &mut t);
-                (t, Some(shift_steps))
+                problem.warm_start_shifted_into(prev, shift_steps, &mut traj);
+                Some(shift_steps)
             }
-            (Some((tw, prev)), None) => {
-                let shift_steps = (sc.t - tw) / dt;
-                (
-                    problem.warm_start_shifted(prev, shift_steps),
-                    Some(shift_steps),
-                )
+            None => {
+                problem.initial_guess_into(&mut traj);
+                None
             }
-            (None, Some(mut t)) => {
-                problem.initial_guess_into(&mut t);
-                (t, None)
-            }
-            (None, None) => (problem.initial_guess(), None),
         };
         Ok((problem, traj, shift))
     }
@@ -1495,7 +1490,18 @@ pub(crate) fn validate_scene(
 }
 
 /// Which obstacles of the scene follow the ego in `lane` (all false unless `enabled`).
-/// [`followers_of`] written into `dst`.
+pub(crate) fn followers_of(
+    params: &VehicleParams,
+    sc: &Scene<'_>,
+    lane: usize,
+    enabled: bool,
+) -> Vec<bool> {
+    let mut dst = Vec::with_capacity(sc.obstacles.len());
+    followers_into(params, sc, lane, enabled, &mut dst);
+    dst
+}
+
+/// [`followers_of`] written into `dst`, in its allocation.
 fn followers_into(
     params: &VehicleParams,
     sc: &Scene<'_>,
@@ -1504,23 +1510,7 @@ fn followers_into(
     dst: &mut Vec<bool>,
 ) {
     let ego_x = crate::geometry::Rect::ego(params, &sc.ego).cx;
-    let lane = sc.road.lanes[lane];
-    dst.clear();
-    dst.extend(
-        sc.obstacles
-            .iter()
-            .map(|o| enabled && interaction::is_follower(o, lane, ego_x)),
-    );
-}
-
-pub(crate) fn followers_of(
-    params: &VehicleParams,
-    sc: &Scene<'_>,
-    lane: usize,
-    enabled: bool,
-) -> Vec<bool> {
-    let ego_x = crate::geometry::Rect::ego(params, &sc.ego).cx;
-    interaction::followers(sc.obstacles, sc.road.lanes[lane], ego_x, enabled)
+    interaction::followers_into(sc.obstacles, sc.road.lanes[lane], ego_x, enabled, dst);
 }
 
 /// How far ahead a prediction's position decides the lane a car is going to \[s\] (see

@@ -27,10 +27,25 @@ pub fn followers(
     ego_x: f64,
     enabled: bool,
 ) -> Vec<bool> {
-    obstacles
-        .iter()
-        .map(|o| enabled && is_follower(o, lane, ego_x))
-        .collect()
+    let mut dst = Vec::with_capacity(obstacles.len());
+    followers_into(obstacles, lane, ego_x, enabled, &mut dst);
+    dst
+}
+
+/// [`followers`] written into `dst`, in its allocation.
+pub fn followers_into(
+    obstacles: &[ObstaclePrediction],
+    lane: Lane,
+    ego_x: f64,
+    enabled: bool,
+    dst: &mut Vec<bool>,
+) {
+    dst.clear();
+    dst.extend(
+        obstacles
+            .iter()
+            .map(|o| enabled && is_follower(o, lane, ego_x)),
+    );
 }
 
 /// The obstacles with the followers' predictions capped at the ego's `speeds`
