@@ -353,20 +353,37 @@ impl Ipm {
                 } else {
                     0.0
                 });
-                // Soft rows start dual feasible in s with the weight shared evenly,
-                // λ_lo + λ_hi + λ_s = ρ, and s one above the current violation.
                 ncomp += soft as usize + has_lo as usize + has_hi as usize;
-                let share = rho / (1.0 + has_lo as u8 as f64 + has_hi as u8 as f64);
+                // Each side's slack one above its distance to the bound (and at least 1),
+                // with the violation covered by s for a soft row. A side's multiplier is
+                // 1/t, so t·λ = 1, as on a hard row; a soft row's weight not taken by its
+                // sides goes to λ_s (dual feasible in s: λ_lo + λ_hi + λ_s = ρ), and s is
+                // the violation plus 1/λ_s, so s·λ_s = 1 as well (s at most one above the
+                // violation). Every pair starts near μ = 1; sharing ρ evenly instead
+                // started the soft rows' pairs at about ρ/3 (10³–10⁴ in the planner) and
+                // took four more iterations on a cold QP. A side takes at most ρ/3, so
+                // λ_s ≥ ρ/3 stays positive for any weight.
                 let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
-                s.s[i] = sv;
-                s.l_s[i] = if soft { share } else { 0.0 };
+                let mut taken = 0.0;
                 if has_lo {
                     s.t_lo[i] = (v - r.lo[i] + sv).max(1.0);
-                    s.l_lo[i] = if soft { share } else { 1.0 / s.t_lo[i] };
+                    let l = 1.0 / s.t_lo[i];
+                    s.l_lo[i] = if soft { l.min(rho / 3.0) } else { l };
+                    taken += s.l_lo[i];
                 }
                 if has_hi {
                     s.t_hi[i] = (r.hi[i] - v + sv).max(1.0);
-                    s.l_hi[i] = if soft { share } else { 1.0 / s.t_hi[i] };
+                    let l = 1.0 / s.t_hi[i];
+                    s.l_hi[i] = if soft { l.min(rho / 3.0) } else { l };
+                    taken += s.l_hi[i];
+                }
+                if soft {
+                    let ls = rho - taken;
+                    s.l_s[i] = ls;
+                    s.s[i] = viol.max(0.0) + (1.0 / ls).min(1.0);
+                } else {
+                    s.s[i] = 0.0;
+                    s.l_s[i] = 0.0;
                 }
             }
         }
@@ -548,7 +565,14 @@ impl Ipm {
             // --- corrector and step ---------------------------------------------------------
             self.newton_direction(dims, qp, Rc::Corrector(target));
             let mut alpha = (0.995 * self.max_step()).min(1.0);
-            if alpha < 0.1 && alpha_aff < 0.1 {
+            if self.mu_after(alpha) > 100.0 * mu.max(target) * ncomp {
+                // The step would raise the complementarity a hundredfold: the affine step's
+                // second-order term misleads the corrector (it moves a soft row's weight
+                // from its slack's multiplier to its side's and back, and the iterates
+                // cycle without converging). Take the centred Newton step instead.
+                self.newton_direction(dims, qp, Rc::Centring(target));
+                alpha = (0.995 * self.max_step()).min(1.0);
+            } else if alpha < 0.1 && alpha_aff < 0.1 {
                 // Both directions are blocked: the affine step's second-order term misleads
                 // the corrector (it then trades multipliers back and forth). Re-centre.
                 self.newton_direction(dims, qp, Rc::Centring(mu.max(target)));
@@ -705,6 +729,23 @@ impl Ipm {
     /// Largest step (up to 1/0.995) keeping every slack and multiplier positive. Absent
     /// sides and hard rows' soft slacks have zero values and zero deltas, so the scan needs no
     /// branches per row.
+    /// Σ (t + α·Δt)(λ + α·Δλ) over every complementarity pair of the stored directions.
+    fn mu_after(&self, alpha: f64) -> f64 {
+        let s = &self.st;
+        let m = self.rows.len();
+        let mut sum = 0.0;
+        for (t, dt, l, dl) in [
+            (&s.t_lo, &s.d_tlo, &s.l_lo, &s.d_llo),
+            (&s.t_hi, &s.d_thi, &s.l_hi, &s.d_lhi),
+            (&s.s, &s.d_s, &s.l_s, &s.d_ls),
+        ] {
+            for i in 0..m {
+                sum += (t[i] + alpha * dt[i]) * (l[i] + alpha * dl[i]);
+            }
+        }
+        sum
+    }
+
     fn max_step(&self) -> f64 {
         let s = &self.st;
         let m = self.rows.len();

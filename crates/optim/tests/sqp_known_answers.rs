@@ -144,6 +144,16 @@ fn reachable_soft_row_is_met_exactly() {
     p.add_row(n, &[1.0, 0.0, 0.0], f64::NEG_INFINITY, 2.0, 1e3);
     let (t, r) = solve(&p);
     assert_eq!(r.status, SolveStatus::Converged);
+    // Every QP converged well inside its iteration cap: an interior-point method whose
+    // corrector trades the row's weight between its side and its slack cycles to the cap
+    // here and stops short of the solution.
+    let cap = SqpSettings::default().max_qp_iter;
+    assert!(
+        r.qp_iterations <= r.iterations * cap / 2,
+        "{} QP iterations in {} SQP iterations",
+        r.qp_iterations,
+        r.iterations
+    );
     let mut hard = p.clone();
     hard.gsoft[n][0] = 0.0;
     let (x, _) = dense_reference(&hard, &[]);
