@@ -6,10 +6,17 @@
 //!
 //! ```text
 //! score = J_xt                                   (progress, speed, comfort, collision depth)
-//!       + lane_change_cost · |lane − current|    (each lane change is a manoeuvre)
-//!       + route_cost · |lane − route|            (the route's demand, when it has one)
+//!       + lane_change_cost · |y_lane − y_ego| / w   (each lane change is a manoeuvre)
+//!       + route_cost · |lane − route|               (the route's demand, when it has one)
 //!       + risk_cost · [profile not safe, or the merge not courteous]
 //! ```
+//!
+//! `y_lane` is the lane's centre, `y_ego` the ego's and `w` the current lane's width: the
+//! lanes still to cross, 0 for the current lane with the ego on its centre and 1 for a
+//! neighbour. Counted from the ego's position rather than by lane index, the cost moves
+//! continuously from one lane's score to the other's during a lane change (by index it
+//! jumped by twice the cost as the ego's centre crossed the line, and at the line a change
+//! half done cost nothing to give up and the full cost to finish).
 //!
 //! A profile is *safe* when its total penetration into the occupied regions is at most
 //! [`LaneChoiceSettings::violation_tolerance`]: the search's optimum often grazes the edge
@@ -117,8 +124,12 @@ use crate::scene::{Lane, Road};
 /// How lanes are scored and how long a choice is held.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LaneChoiceSettings {
-    /// Cost of each lane of distance from the current lane. Default 30 (a lane change must
-    /// gain about 1 m/s over 10 s to be worth it).
+    /// Cost per lane of lateral distance from the ego's centre to a lane's centre (the
+    /// distance over the current lane's width): 0 for the current lane with the ego on its
+    /// centre, this much for a neighbour. Measured from where the ego is, so a lane change
+    /// half done costs as much to finish as to give up, and neither lane's score jumps as
+    /// the ego crosses the line. Default 30 (a lane change must gain about 1 m/s over 10 s
+    /// to be worth it).
     pub lane_change_cost: f64,
     /// Cost of each lane of distance from the route's lane, when the route demands one.
     /// Default 3000: it outweighs any speed gain, but not a collision.
@@ -456,7 +467,10 @@ fn lane_option(
             ego.s0, ego.v0, ego.a0, desired, l.center, l.width, merged, n, dt, ls.xt_ego, xt,
         )?
     };
-    let mut score = profile.cost + s.lane_change_cost * lane.abs_diff(current) as f64;
+    // The lanes still to cross, measured from where the ego is: continuous as its centre
+    // crosses a line, so a lane change half done costs as much to finish as to give up.
+    let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
+    let mut score = profile.cost + s.lane_change_cost * lanes_away;
     if let Some((r, route_cost)) = route {
         score += route_cost * lane.abs_diff(r) as f64;
     }
