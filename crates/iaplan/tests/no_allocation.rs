@@ -13,10 +13,10 @@ use iaplan::scene::generate::dense_two_lane;
 use iaplan::vehicle::{self, VehicleParams};
 use iaplan_optim::{Ocp, SqpSettings, SqpSolver};
 
-/// Allocations per steady planning cycle as measured (see
-/// `a_steady_planning_cycle_allocates_no_more_than_measured`).
-const S1_MEASURED: usize = 7;
-const DENSE_MEASURED: usize = 7;
+/// Allocations per steady planning cycle through [`Planner::plan_into`] (see
+/// `a_steady_planning_cycle_allocates_no_more_than_measured`): none.
+const S1_MEASURED: usize = 0;
+const DENSE_MEASURED: usize = 0;
 /// The same through [`Planner::plan`], which returns a new answer each cycle (its states,
 /// inputs, `v_pre` and checked predictions: two vectors per car).
 const PLAN_S1_MEASURED: usize = 17;
@@ -159,16 +159,16 @@ fn plan_allocations(
 }
 
 /// The whole planning cycle in steady state, on S1 and on a dense scene with 20 cars, the
-/// answer written over the last one ([`Planner::plan_into`]). The goal is none at all. What
-/// still allocates per cycle (20 cars and S1, 7) is all in the lane choice: the three
-/// vectors of each X–T profile it searches (two lanes) and the vector of scored lanes, which
-/// becomes the answer's `lanes`. The lane choice's copy of the predictions for a neighbouring
+/// answer written over the last one ([`Planner::plan_into`]): it allocates nothing. The X–T
+/// profiles are found in the vectors of the last answer's scored lanes (and the scored lanes
+/// in that answer's vector), the lane choice's copy of the predictions for a neighbouring
 /// lane's merge window, the planner's copies of the predictions (capped, searched, checked
 /// with the followers at the plan's speed), the answer's states, inputs and `v_pre`, the
 /// remembered plan and warm start, the NLP (rebuilt in place), the solver, the X–T search's
-/// working memory and the formulation's circle coverings allocate nothing. Through [`Planner::plan`] (a new answer
-/// each cycle) the count is 51 at 20 cars and 17 on S1. This test holds both counts where
-/// they were measured, so that a new allocation in the loop is seen.
+/// working memory and the formulation's circle coverings in their own kept allocations.
+/// Through [`Planner::plan`] (a new answer each cycle) the count is 51 at 20 cars and 17 on
+/// S1. This test holds both counts where they were measured, so that a new allocation in the
+/// loop is seen.
 #[test]
 fn a_steady_planning_cycle_allocates_no_more_than_measured() {
     let params = VehicleParams::default();
@@ -239,6 +239,30 @@ fn a_repeated_xt_search_allocates_only_its_profile() {
             std::hint::black_box(search(lane, s0));
         });
         assert_eq!(n, 3, "lane {lane} from {s0}: {n} allocations");
+    }
+    // Written into a profile of an earlier search, it allocates nothing, and finds the same.
+    let mut out = search(0, x0);
+    for (lane, s0) in [(1, x0), (0, x0 + 0.5), (1, x0 - 0.5)] {
+        let l = scene.road.lanes[lane];
+        let n = allocations_during(|| {
+            iaplan::heuristic::search_lane_into(
+                s0,
+                scene.ego[vehicle::VX],
+                0.0,
+                scene.desired_speed,
+                l.center,
+                l.width,
+                &preds,
+                fs.n,
+                fs.dt,
+                &ego,
+                &xt,
+                &mut out,
+            )
+            .unwrap();
+        });
+        assert_eq!(n, 0, "lane {lane} from {s0}: {n} allocations");
+        assert_eq!(out, search(lane, s0));
     }
 }
 

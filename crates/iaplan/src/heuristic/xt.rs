@@ -207,7 +207,7 @@ impl Default for XtParams {
 }
 
 /// The profile found for one lane.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct XtProfile {
     /// Front-bumper station at `t_k`, `k = 0..=n` \[m\].
     pub s: Vec<f64>,
@@ -1244,6 +1244,7 @@ impl Search<'_> {
 /// Inputs are validated, not clamped: NaN or infinite values, a negative `v0`, a non-positive
 /// `desired`, `lane_w` or `dt`, invalid parameters or predictions shorter than `n + 1` steps
 /// give an [`XtError`] naming the field. `n = 0` gives the one-point profile.
+#[allow(clippy::too_many_arguments)]
 pub fn search_lane(
     s0: f64,
     v0: f64,
@@ -1257,6 +1258,31 @@ pub fn search_lane(
     ego: &XtEgo,
     p: &XtParams,
 ) -> Result<XtProfile, XtError> {
+    let mut out = XtProfile::default();
+    search_lane_into(
+        s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p, &mut out,
+    )?;
+    Ok(out)
+}
+
+/// [`search_lane`], writing the profile into `out` in its vectors' allocations (a planning
+/// cycle that passes the last cycle's profiles back allocates nothing here). On an error
+/// `out` is left as it was.
+#[allow(clippy::too_many_arguments)]
+pub fn search_lane_into(
+    s0: f64,
+    v0: f64,
+    a0: f64,
+    desired: f64,
+    lane_y: f64,
+    lane_w: f64,
+    obstacles: &[ObstaclePrediction],
+    n: usize,
+    dt: f64,
+    ego: &XtEgo,
+    p: &XtParams,
+    out: &mut XtProfile,
+) -> Result<(), XtError> {
     validate(
         s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p,
     )?;
@@ -1401,9 +1427,11 @@ pub fn search_lane(
         }
     };
 
-    let mut s = vec![0.0; n + 1];
-    let mut v = vec![0.0; n + 1];
-    let mut acc = vec![0.0; n];
+    let (s, v, acc) = (&mut out.s, &mut out.v, &mut out.a);
+    for (x, len) in [(&mut *s, n + 1), (&mut *v, n + 1), (&mut *acc, n)] {
+        x.clear();
+        x.resize(len, 0.0);
+    }
     let mut cur = end;
     loop {
         let node = nodes[cur as usize];
@@ -1423,16 +1451,12 @@ pub fn search_lane(
     cells.recycle(&mut ws);
     occ.recycle(&mut ws);
     WORKSPACE.set(ws);
-    Ok(XtProfile {
-        s,
-        v,
-        a: acc,
-        collision_free: last.viol == 0.0,
-        violation: last.viol,
-        cost: last.g,
-        expansions,
-        truncated,
-    })
+    out.collision_free = last.viol == 0.0;
+    out.violation = last.viol;
+    out.cost = last.g;
+    out.expansions = expansions;
+    out.truncated = truncated;
+    Ok(())
 }
 
 #[cfg(test)]

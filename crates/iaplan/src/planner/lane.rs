@@ -116,7 +116,7 @@
 //! longer gap behind the ego.
 
 use super::route::RouteCycle;
-use crate::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
+use crate::heuristic::{search_lane, search_lane_into, XtEgo, XtError, XtParams, XtProfile};
 use crate::predict::ObstaclePrediction;
 use crate::scene::idm::IdmParams;
 use crate::scene::{Lane, Road};
@@ -289,11 +289,14 @@ pub(crate) fn evaluate_lanes(
     gap: &mut Option<GapKey>,
     ls: &LaneSearch<'_>,
     merged: &mut Vec<ObstaclePrediction>,
-) -> Result<Vec<LaneOption>, XtError> {
+    out: &mut Vec<LaneOption>,
+    pool: &mut Vec<XtProfile>,
+) -> Result<(), XtError> {
     let current = road.nearest_lane(ego.y);
     let lo = current.saturating_sub(1);
     let hi = (current + 1).min(road.lanes.len() - 1);
-    let mut out = Vec::with_capacity(hi - lo + 1);
+    // The last cycle's options give their profiles' vectors to this cycle's searches.
+    pool.extend(out.drain(..).map(|o| o.profile));
     let route = route.filter(|r| route_lane == Some(r.lane));
     let s = ls.settings;
     // The route's cost per lane grows with the urgency of its next change.
@@ -311,7 +314,7 @@ pub(crate) fn evaluate_lanes(
         let mut xt = *ls.xt;
         let brake = s.merge_follower_brake;
         let mut o = lane_option(
-            road, lane, current, ego, desired, route_lane, &xt, brake, ls, merged,
+            road, lane, current, ego, desired, route_lane, &xt, brake, ls, merged, pool,
         )?;
         if let Some(r) = route.filter(|r| !o.safe && on_the_way(lane, current, r.lane)) {
             // The lane the ego is in, or is moving into, is judged at full urgency (and the
@@ -332,9 +335,13 @@ pub(crate) fn evaluate_lanes(
                 let shorter = shorter_gaps(ls.xt, u, s);
                 let again = lane_option(
                     road, lane, current, ego, desired, route_lane, &shorter, brake, ls, merged,
+                    pool,
                 )?;
                 if again.safe {
-                    (o, xt) = (again, shorter);
+                    pool.push(std::mem::replace(&mut o, again).profile);
+                    xt = shorter;
+                } else {
+                    pool.push(again.profile);
                 }
             }
         }
@@ -343,12 +350,12 @@ pub(crate) fn evaluate_lanes(
     }
     if s.passing && route.is_none() && route_lane.is_none() {
         pass_options(
-            road, ego, desired, route_lane, current, &mut out, ls, merged,
+            road, ego, desired, route_lane, current, out, ls, merged, pool,
         )?;
     }
     let Some(r) = route.filter(|r| r.lane != current) else {
         *gap = None;
-        return Ok(out);
+        return Ok(());
     };
     let next = if r.lane > current {
         current + 1
@@ -376,7 +383,7 @@ pub(crate) fn evaluate_lanes(
         None => *gap = None,
         Some(v) => {
             let i = current - lo;
-            out[i] = lane_option(
+            let seeking = lane_option(
                 road,
                 current,
                 current,
@@ -387,10 +394,12 @@ pub(crate) fn evaluate_lanes(
                 s.merge_follower_brake,
                 ls,
                 merged,
+                pool,
             )?;
+            pool.push(std::mem::replace(&mut out[i], seeking).profile);
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Whether `lane` lies between `current` and `target` (both included).
@@ -440,14 +449,28 @@ fn lane_option(
     follower_brake: f64,
     ls: &LaneSearch<'_>,
     merged: &mut Vec<ObstaclePrediction>,
+    pool: &mut Vec<XtProfile>,
 ) -> Result<LaneOption, XtError> {
     let (obstacles, n, dt, s) = (ls.obstacles, ls.n, ls.dt, ls.settings);
     let k_merge = ((s.merge_window_s / dt).round() as usize).min(n);
     let l = road.lanes[lane];
-    let profile = if lane == current || k_merge == 0 {
-        search_lane(
-            ego.s0, ego.v0, ego.a0, desired, l.center, l.width, obstacles, n, dt, ls.xt_ego, xt,
-        )?
+    // Found in the vectors of a profile of an earlier cycle.
+    let mut profile = pool.pop().unwrap_or_default();
+    if lane == current || k_merge == 0 {
+        search_lane_into(
+            ego.s0,
+            ego.v0,
+            ego.a0,
+            desired,
+            l.center,
+            l.width,
+            obstacles,
+            n,
+            dt,
+            ls.xt_ego,
+            xt,
+            &mut profile,
+        )?;
     } else {
         // Obstacles of the current lane, moved into this one for the merge window.
         let cur = road.lanes[current];
@@ -463,10 +486,21 @@ fn lane_option(
                 q[1] = if k <= k_merge { l.center } else { 1e6 };
             }
         }
-        search_lane(
-            ego.s0, ego.v0, ego.a0, desired, l.center, l.width, merged, n, dt, ls.xt_ego, xt,
-        )?
-    };
+        search_lane_into(
+            ego.s0,
+            ego.v0,
+            ego.a0,
+            desired,
+            l.center,
+            l.width,
+            merged,
+            n,
+            dt,
+            ls.xt_ego,
+            xt,
+            &mut profile,
+        )?;
+    }
     // The lanes still to cross, measured from where the ego is: continuous as its centre
     // crosses a line, so a lane change half done costs as much to finish as to give up.
     let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
@@ -527,6 +561,7 @@ fn pass_options(
     out: &mut [LaneOption],
     ls: &LaneSearch<'_>,
     merged: &mut Vec<ObstaclePrediction>,
+    pool: &mut Vec<XtProfile>,
 ) -> Result<(), XtError> {
     let s = ls.settings;
     let Some(ci) = out.iter().position(|o| o.lane == current) else {
@@ -605,6 +640,7 @@ fn pass_options(
         s.merge_follower_brake,
         ls,
         merged,
+        pool,
     )?;
     if now.safe {
         if o.score < out[mi].score {
@@ -1220,6 +1256,7 @@ mod tests {
         let mut gap = None;
         let opts = |s: &LaneChoiceSettings, gap: &mut Option<GapKey>| {
             let ls = LaneSearch { settings: s, ..ls };
+            let mut out = Vec::new();
             evaluate_lanes(
                 &road,
                 ego,
@@ -1230,8 +1267,11 @@ mod tests {
                 gap,
                 &ls,
                 &mut Vec::new(),
+                &mut out,
+                &mut Vec::new(),
             )
-            .unwrap()
+            .unwrap();
+            out
         };
         let off = opts(&LaneChoiceSettings::default(), &mut gap);
         let on = opts(&s, &mut gap);

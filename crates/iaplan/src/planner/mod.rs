@@ -53,7 +53,7 @@ use crate::formulation::{
     validate_obstacles, FormulationError, FormulationSettings, IaProblem, PlanRequest, A_PREV,
 };
 use crate::geometry::ego_centre_offset;
-use crate::heuristic::{XtEgo, XtError, XtParams};
+use crate::heuristic::{XtEgo, XtError, XtParams, XtProfile};
 use crate::predict::interaction;
 use crate::predict::ObstaclePrediction;
 use crate::scene::Road;
@@ -647,6 +647,8 @@ struct PlanBuffers {
     /// The lane choice's scratch: the predictions with the current lane's cars moved into a
     /// neighbouring lane for the merge window ([`lane::evaluate_lanes`]).
     merged: Vec<ObstaclePrediction>,
+    /// X–T profiles whose vectors the next searches fill ([`lane::evaluate_lanes`]).
+    profiles: Vec<XtProfile>,
     /// The vectors of the caller's previous answer ([`Planner::plan_into`]), filled again.
     answer: Answer,
 }
@@ -659,6 +661,8 @@ struct Answer {
     inputs: Vec<Input>,
     v_pre: Vec<f64>,
     predictions: Vec<ObstaclePrediction>,
+    /// The scored lanes, whose profiles' vectors the lane choice fills again.
+    lanes: Vec<LaneOption>,
 }
 
 impl Answer {
@@ -668,6 +672,7 @@ impl Answer {
         self.inputs = std::mem::take(&mut plan.inputs);
         self.v_pre = std::mem::take(&mut plan.v_pre);
         self.predictions = std::mem::take(&mut plan.predictions);
+        self.lanes = std::mem::take(&mut plan.lanes);
     }
 
     /// Gives back to `plan` the vectors not used.
@@ -676,6 +681,7 @@ impl Answer {
         plan.inputs = std::mem::take(&mut self.inputs);
         plan.v_pre = std::mem::take(&mut self.v_pre);
         plan.predictions = std::mem::take(&mut self.predictions);
+        plan.lanes = std::mem::take(&mut self.lanes);
     }
 }
 
@@ -814,6 +820,7 @@ impl Planner {
             followers,
             speeds,
             merged,
+            profiles,
             answer,
         } = buffers;
         cap_uncertainty(
@@ -897,9 +904,9 @@ impl Planner {
             copy_predictions(lane_obstacles, xt_obstacles);
             let dt = self.settings.formulation.dt;
             interaction::floor_at_leaders(lane_obstacles, sc.road, dt);
-            self.choose_lane(sc, current, lane_obstacles, merged, &mut answer.v_pre)?
+            self.choose_lane(sc, current, lane_obstacles, merged, profiles, answer)?
         } else {
-            self.choose_lane(sc, current, xt_obstacles, merged, &mut answer.v_pre)?
+            self.choose_lane(sc, current, xt_obstacles, merged, profiles, answer)?
         };
         timings.heuristic_ms = ms(t0);
         if passed() {
@@ -980,7 +987,8 @@ impl Planner {
         current: usize,
         xt_obstacles: &[ObstaclePrediction],
         merged: &mut Vec<ObstaclePrediction>,
-        v_pre: &mut Vec<f64>,
+        profiles: &mut Vec<XtProfile>,
+        answer: &mut Answer,
     ) -> Result<LaneStage, PlanError> {
         let (n, dt) = (self.settings.formulation.n, self.settings.formulation.dt);
         let p = self.params;
@@ -1001,7 +1009,8 @@ impl Planner {
             xt: &self.settings.xt,
             settings: &self.settings.lanes,
         };
-        let options = lane::evaluate_lanes(
+        let mut options = std::mem::take(&mut answer.lanes);
+        lane::evaluate_lanes(
             sc.road,
             station,
             desired,
@@ -1011,12 +1020,14 @@ impl Planner {
             self.lanes.gap_mut(),
             &ls,
             merged,
+            &mut options,
+            profiles,
         )?;
         let chosen = self
             .lanes
             .choose(sc.t, current, &options, &self.settings.lanes);
         let target_lane = options[chosen].lane;
-        let mut v_pre = std::mem::take(v_pre);
+        let mut v_pre = std::mem::take(&mut answer.v_pre);
         v_pre.clear();
         v_pre.extend(
             options[chosen]
