@@ -360,9 +360,9 @@ impl Ipm {
                 // sides goes to λ_s (dual feasible in s: λ_lo + λ_hi + λ_s = ρ), and s is
                 // the violation plus 1/λ_s, so s·λ_s = 1 as well (s at most one above the
                 // violation). Every pair starts near μ = 1; sharing ρ evenly instead
-                // started the soft rows' pairs at about ρ/3 (10³–10⁴ in the planner) and
-                // took four more iterations on a cold QP. A side takes at most ρ/3, so
-                // λ_s ≥ ρ/3 stays positive for any weight.
+                // started the soft rows' pairs at ρ/3 times their slack (10³ and more in
+                // the planner) and took four more iterations on a cold QP. A side takes at
+                // most ρ/3, so λ_s ≥ ρ/3 stays positive for any weight.
                 let sv = if soft { viol.max(0.0) + 1.0 } else { 0.0 };
                 let mut taken = 0.0;
                 if has_lo {
@@ -726,9 +726,6 @@ impl Ipm {
         );
     }
 
-    /// Largest step (up to 1/0.995) keeping every slack and multiplier positive. Absent
-    /// sides and hard rows' soft slacks have zero values and zero deltas, so the scan needs no
-    /// branches per row.
     /// Σ (t + α·Δt)(λ + α·Δλ) over every complementarity pair of the stored directions.
     fn mu_after(&self, alpha: f64) -> f64 {
         let s = &self.st;
@@ -746,6 +743,9 @@ impl Ipm {
         sum
     }
 
+    /// Largest step (up to 1/0.995) keeping every slack and multiplier positive. Absent
+    /// sides and hard rows' soft slacks have zero values and zero deltas, so the scan needs no
+    /// branches per row.
     fn max_step(&self) -> f64 {
         let s = &self.st;
         let m = self.rows.len();
