@@ -454,23 +454,8 @@ fn lane_option(
     let (obstacles, n, dt, s) = (ls.obstacles, ls.n, ls.dt, ls.settings);
     let k_merge = ((s.merge_window_s / dt).round() as usize).min(n);
     let l = road.lanes[lane];
-    // Found in the vectors of a profile of an earlier cycle.
-    let mut profile = pool.pop().unwrap_or_default();
-    if lane == current || k_merge == 0 {
-        search_lane_into(
-            ego.s0,
-            ego.v0,
-            ego.a0,
-            desired,
-            l.center,
-            l.width,
-            obstacles,
-            n,
-            dt,
-            ls.xt_ego,
-            xt,
-            &mut profile,
-        )?;
+    let searched: &[ObstaclePrediction] = if lane == current || k_merge == 0 {
+        obstacles
     } else {
         // Obstacles of the current lane, moved into this one for the merge window.
         let cur = road.lanes[current];
@@ -486,21 +471,24 @@ fn lane_option(
                 q[1] = if k <= k_merge { l.center } else { 1e6 };
             }
         }
-        search_lane_into(
-            ego.s0,
-            ego.v0,
-            ego.a0,
-            desired,
-            l.center,
-            l.width,
-            merged,
-            n,
-            dt,
-            ls.xt_ego,
-            xt,
-            &mut profile,
-        )?;
-    }
+        merged
+    };
+    // Found in the vectors of a profile of an earlier cycle.
+    let mut profile = pool.pop().unwrap_or_default();
+    search_lane_into(
+        ego.s0,
+        ego.v0,
+        ego.a0,
+        desired,
+        l.center,
+        l.width,
+        searched,
+        n,
+        dt,
+        ls.xt_ego,
+        xt,
+        &mut profile,
+    )?;
     // The lanes still to cross, measured from where the ego is: continuous as its centre
     // crosses a line, so a lane change half done costs as much to finish as to give up.
     let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
