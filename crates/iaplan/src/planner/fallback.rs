@@ -527,8 +527,8 @@ pub fn safe_stop_after(
 }
 
 /// The previous plan (`states`, `inputs` at steps of `dt`) seen `elapsed` seconds later:
-/// states interpolated linearly at `elapsed + k·dt`, inputs from the interval containing
-/// that time; beyond the previous horizon the car is simulated on with zero steering rate and
+/// states interpolated linearly at `elapsed + k·dt`, each input the mean of the previous
+/// inputs over its interval `[elapsed + k·dt, elapsed + (k+1)·dt]`; beyond the previous horizon the car is simulated on with zero steering rate and
 /// no acceleration above zero. Returns `None` when `elapsed` is negative or not within the
 /// previous horizon.
 pub fn resample_plan(
@@ -572,12 +572,21 @@ pub fn resample_plan(
             }
         }
         if k < n {
-            let i = (src.floor() as usize).min(n - 1);
-            let mut u = inputs[i];
-            if src >= n as f64 {
-                u = [0.0, u[vehicle::ACCEL].min(0.0)];
-            }
-            us.push(u);
+            // The mean of the previous inputs over the new interval `[src, src + 1]`: the
+            // input of the interval containing `src` alone would never move on when a plan
+            // is resampled again every cycle (0.1 s is a fifth of an interval), and a stop
+            // that ramps to a harder braking would be followed at its first acceleration.
+            let at = |i: usize| {
+                if i < n {
+                    inputs[i]
+                } else {
+                    [0.0, inputs[n - 1][vehicle::ACCEL].min(0.0)]
+                }
+            };
+            let i = src.floor() as usize;
+            let w = src - i as f64;
+            let (a, b) = (at(i), at(i + 1));
+            us.push([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])]);
         }
     }
     Some((xs, us))
@@ -1204,6 +1213,44 @@ mod tests {
         assert!((hs[0][vehicle::X] - 0.5 * (xs[0][0] + xs[1][0])).abs() < 1e-12);
         assert!(resample_plan(&p, &xs, &us, 0.5, 10.0).is_none());
         assert!(resample_plan(&p, &xs, &us, 0.5, -0.1).is_none());
+    }
+
+    #[test]
+    fn a_plan_resampled_every_cycle_moves_on_to_its_later_inputs() {
+        // Interval 0 brakes at 2 m/s², the rest at 6 (a stop ramping to a harder braking).
+        let p = VehicleParams::default();
+        let n = 20;
+        let xs = vec![ego(2.0, 20.0); n + 1];
+        let mut us = vec![[0.0, -6.0]; n];
+        us[0] = [0.1, -2.0];
+        // Half an interval on: the mean over [0.25, 0.75] s.
+        let (_, ru) = resample_plan(&p, &xs, &us, 0.5, 0.25).unwrap();
+        assert!((ru[0][vehicle::ACCEL] + 4.0).abs() < 1e-12, "{:?}", ru[0]);
+        assert!((ru[0][0] - 0.05).abs() < 1e-12, "{:?}", ru[0]);
+        assert_eq!(ru[1], us[1]);
+        // Resampled again every 0.1 s, as a fallback to the previous plan is, for 1 s: each
+        // resample keeps 0.8 of interval 0's input, so 0.8¹⁰ of the −2 is left and the rest
+        // is the later −6 (before, the first input stayed at −2 however long the chain).
+        let (mut rx, mut ru) = (xs.clone(), us.clone());
+        for _ in 0..10 {
+            (rx, ru) = resample_plan(&p, &rx, &ru, 0.5, 0.1).unwrap();
+        }
+        let left = 0.8f64.powi(10);
+        assert!(
+            (ru[0][vehicle::ACCEL] - (-6.0 + 4.0 * left)).abs() < 1e-9,
+            "{:?}",
+            ru[0]
+        );
+        assert!((ru[0][0] - 0.1 * left).abs() < 1e-9, "{:?}", ru[0]);
+        // The mean braking over the first second of the chain is the plan's: 2 m/s² for
+        // 0.5 s, then 6.
+        let mut chain = (xs.clone(), us.clone());
+        let mut sum = 0.0;
+        for _ in 0..10 {
+            sum += chain.1[0][vehicle::ACCEL] * 0.1;
+            chain = resample_plan(&p, &chain.0, &chain.1, 0.5, 0.1).unwrap();
+        }
+        assert!((sum - (-2.0 * 0.5 - 6.0 * 0.5)).abs() < 0.45, "{sum}");
     }
 
     #[test]
