@@ -122,6 +122,21 @@ pub struct GpParams {
     pub forget_time: f64,
     /// Noise of the constant-velocity fallback. Default [`CvNoise::default`].
     pub cv_noise: CvNoise,
+    /// Hard braking seen in the last samples \[m/s²\] ([`hard_braking`]): a vehicle whose
+    /// observed speed fell faster than this over the last [`GpParams::brake_window`] is
+    /// predicted to keep braking at that rate to a stop, and one at a standstill to stay
+    /// there. 0 turns both off. Default 0 (off). The GP alone, whose prior makes a jump of
+    /// the acceleration unlikely, takes about 0.6 s to carry a braking at 8 m/s² on, and
+    /// after a stop its smooth acceleration rebounds, so that it predicts the stopped car
+    /// driving off again (or back). 4.0 (above the 2 m/s² of normal driving and IDM's
+    /// comfortable braking) sees a car braking at 8 m/s² within 0.1–0.2 s; it is off by
+    /// default because over soak scenes 0..1000 it did not lower the at-fault collisions
+    /// (36 in 34 scenes against 37 in 36) and put more scenes off the road (13 against 7):
+    /// the earlier, harder stops it asks for run into the low-friction and low-speed
+    /// weaknesses of the fallback (README, "Faults and the soak").
+    pub brake_accel: f64,
+    /// Window of the hard-braking test \[s\]. Default 0.25 (three samples at 10 Hz).
+    pub brake_window: f64,
 }
 
 impl Default for GpParams {
@@ -139,6 +154,8 @@ impl Default for GpParams {
             min_points: 5,
             forget_time: 1.0,
             cv_noise: CvNoise::default(),
+            brake_accel: 0.0,
+            brake_window: 0.25,
         }
     }
 }
@@ -194,6 +211,8 @@ impl GpParams {
         let c = self.cv_noise;
         let non_negative = [
             ("forget_time", self.forget_time),
+            ("brake_accel", self.brake_accel),
+            ("brake_window", self.brake_window),
             ("cv_noise.long0", c.long0),
             ("cv_noise.long_rate", c.long_rate),
             ("cv_noise.lat0", c.lat0),
@@ -322,9 +341,130 @@ impl Predictor {
                     (&step_x, &step_y),
                 )
             };
-            out.push(pred.unwrap_or_else(|| cv_from(id, last, t_last, n, dt, p.cv_noise)));
+            let mut pred = pred.unwrap_or_else(|| cv_from(id, last, t_last, n, dt, p.cv_noise));
+            if let Some((v0, a)) = hard_braking(samples, p.brake_accel, p.brake_window) {
+                brake_to_stop(&mut pred, v0, a, t_last - last.t, dt);
+            }
+            out.push(pred);
         }
         out
+    }
+}
+
+/// Fewest samples of the hard-braking and standstill tests.
+const BRAKE_MIN_SAMPLES: usize = 3;
+/// Significance of the hard-braking test, in standard errors of the fitted slope.
+const BRAKE_SIGMAS: f64 = 3.5;
+/// Largest deceleration carried on by [`brake_to_stop`] \[m/s²\] (a car's hard braking on a
+/// dry road, with margin).
+const BRAKE_MAX: f64 = 10.0;
+/// A vehicle whose fitted speed is below this \[m/s\], and not rising faster than
+/// [`STANDSTILL_ACCEL`], is at a standstill ([`hard_braking`]).
+const STANDSTILL_SPEED: f64 = 0.5;
+/// See [`STANDSTILL_SPEED`] \[m/s²\].
+const STANDSTILL_ACCEL: f64 = 0.5;
+
+/// Least-squares line through the observed speed along x (`speed·cos θ`) of the last `k`
+/// samples: its value at the last sample, its slope and the times' sum of squares about
+/// their mean (the slope's variance is σ² over it), or `None` if the times do not spread.
+fn speed_line(samples: &VecDeque<Sample>, k: usize) -> Option<(f64, f64, f64)> {
+    let n = samples.len();
+    let t_last = samples[n - 1].t;
+    let speed = |s: &Sample| s.speed * s.heading.cos();
+    let tail = samples.range(n - k..);
+    let (mut st, mut sv) = (0.0, 0.0);
+    for s in tail.clone() {
+        st += s.t - t_last;
+        sv += speed(s);
+    }
+    let (tm, vm) = (st / k as f64, sv / k as f64);
+    let (mut stt, mut stv) = (0.0, 0.0);
+    for s in tail {
+        let dt = s.t - t_last - tm;
+        stt += dt * dt;
+        stv += dt * (speed(s) - vm);
+    }
+    (stt > 0.0).then(|| {
+        let slope = stv / stt;
+        (vm - slope * tm, slope, stt)
+    })
+}
+
+/// What the last samples (oldest first) say that the GP's smooth acceleration would miss:
+/// a hard braking or a standstill. Returns `(v0, a)`: the vehicle is to be predicted braking
+/// from `v0` at `a` to a stop and staying there ([`brake_to_stop`]); `None` otherwise.
+///
+/// * **Hard braking:** the least-squares slope of the observed speed along x over the
+///   samples of the last `window` seconds (each tail of 3 up to all of them is tried; the
+///   last three always, however far apart) lies
+///   below `−accel` and below `−3.5` standard errors of that slope. The speed noise is
+///   estimated from the whole history's second differences (`Var(v_{i+1} − 2v_i + v_{i−1})
+///   = 6σ²` for white noise; a smooth speed adds nearly nothing at 10 Hz), so noisy
+///   perception needs a longer tail or a harder braking to pass. `a` is the steepest slope
+///   that passes (at most 10 m/s²). The GP, whose prior makes a jump of the acceleration
+///   unlikely, takes about 0.6 s to carry a braking at 8 m/s² on.
+/// * **Standstill:** over the same window the fitted speed is below 0.5 m/s and rises by
+///   less than 0.5 m/s². The GP's smooth acceleration rebounds after a stop, so it would
+///   predict a car that has just braked to a standstill driving off again at up to
+///   1.5 m/s²; `(0, 1)` keeps it where it is.
+///
+/// `accel = 0` turns both off. Allocates nothing.
+pub fn hard_braking(samples: &VecDeque<Sample>, accel: f64, window: f64) -> Option<(f64, f64)> {
+    let n = samples.len();
+    if accel <= 0.0 || n < BRAKE_MIN_SAMPLES {
+        return None;
+    }
+    let speed = |s: &Sample| s.speed * s.heading.cos();
+    let t_last = samples[n - 1].t;
+    let mut e2 = 0.0;
+    let mut m = 0usize;
+    for i in 1..n - 1 {
+        let e = speed(&samples[i + 1]) - 2.0 * speed(&samples[i]) + speed(&samples[i - 1]);
+        e2 += e * e;
+        m += 1;
+    }
+    let sigma = if m > 0 {
+        (e2 / (6.0 * m as f64)).sqrt()
+    } else {
+        0.0
+    };
+    let mut best: Option<(f64, f64)> = None;
+    let mut widest = None;
+    for k in BRAKE_MIN_SAMPLES..=n {
+        if k > BRAKE_MIN_SAMPLES && t_last - samples[n - k].t > window + 1e-9 {
+            break;
+        }
+        let Some((v0, slope, stt)) = speed_line(samples, k) else {
+            continue;
+        };
+        widest = Some((v0, slope));
+        let se = sigma / stt.sqrt();
+        if slope < -accel && slope < -BRAKE_SIGMAS * se {
+            let a = (-slope).min(BRAKE_MAX);
+            if best.is_none_or(|b| a > b.1) {
+                best = Some((v0.max(0.0), a));
+            }
+        }
+    }
+    best.or_else(|| {
+        widest
+            .filter(|&(v0, slope)| v0 < STANDSTILL_SPEED && slope < STANDSTILL_ACCEL)
+            .map(|_| (0.0, 1.0))
+    })
+}
+
+/// Sets a prediction's x to where braking at `a` from `v0` (the speed `lag` seconds before its
+/// first pose) to a stop takes it, from its first pose on (which stays). Lateral positions,
+/// headings and covariances are kept.
+fn brake_to_stop(o: &mut ObstaclePrediction, v0: f64, a: f64, lag: f64, dt: f64) {
+    let dist = |t: f64| {
+        let t = t.min(v0 / a);
+        v0 * t - 0.5 * a * t * t
+    };
+    let x0 = o.poses[0][0] - dist(lag);
+    let dir = o.poses[0][2].cos().signum();
+    for (k, pose) in o.poses.iter_mut().enumerate().skip(1) {
+        pose[0] = x0 + dir * dist(lag + k as f64 * dt);
     }
 }
 
