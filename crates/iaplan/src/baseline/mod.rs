@@ -65,9 +65,9 @@ use crate::heuristic::{XtParams, XtProfile};
 use crate::planner::route::RouteCycle;
 use crate::planner::{
     check_fields, check_plan, choose_fallback, early_exit, followers_of, gap_speed, invalid, ms,
-    shorter_gaps, urgency, validate_scene, Allowed, EgoStation, FallbackReason, FallbackSettings,
-    GapKey, GapSearch, LaneChoiceSettings, LaneOption, MotionPlanner, Plan, PlanCheck, PlanError,
-    PlanStatus, Scene, Timings,
+    shorter_gaps, urgency, validate_scene, Allowed, EgoStation, FallbackKind, FallbackReason,
+    FallbackSettings, GapKey, GapSearch, LaneChoiceSettings, LaneOption, MotionPlanner, Plan,
+    PlanCheck, PlanError, PlanStatus, Scene, Timings,
 };
 use crate::predict::interaction::{with_followers, yield_to_leader};
 use crate::predict::ObstaclePrediction;
@@ -800,12 +800,23 @@ impl BaselinePlanner {
     }
 
     fn remember(&mut self, plan: Plan) -> Plan {
-        self.memory = Some(Memory {
-            t: plan.t,
-            states: plan.states.clone(),
-            inputs: plan.inputs.clone(),
-            lane: plan.target_lane,
-        });
+        // A reused previous plan keeps the plan as it was made (see the IA planner's
+        // `remember`): the next reuse resamples that, not its resample.
+        let reused = matches!(
+            plan.fallback.as_ref().map(|f| f.kind),
+            Some(FallbackKind::PreviousPlan)
+        );
+        match self.memory.as_mut() {
+            Some(m) if reused => m.lane = plan.target_lane,
+            _ => {
+                self.memory = Some(Memory {
+                    t: plan.t,
+                    states: plan.states.clone(),
+                    inputs: plan.inputs.clone(),
+                    lane: plan.target_lane,
+                })
+            }
+        }
         plan
     }
 }
@@ -914,6 +925,32 @@ mod tests {
             poses: (0..=n).map(|k| [x + v * dt * k as f64, y, 0.0]).collect(),
             cov: vec![[0.0, 0.0, 0.0]; n + 1],
         }
+    }
+
+    #[test]
+    fn a_reused_previous_plan_is_remembered_as_it_was_made() {
+        use crate::planner::{plan_for_tests, FallbackKind};
+        let mut planner =
+            BaselinePlanner::new(VehicleParams::default(), BaselineSettings::default()).unwrap();
+        let at = |y: f64| {
+            let mut x = [0.0; vehicle::NX];
+            x[vehicle::Y] = y;
+            vec![x, x]
+        };
+        let remembered = |p: &BaselinePlanner| {
+            let m = p.memory.as_ref().unwrap();
+            (m.t, m.states[1][vehicle::Y])
+        };
+        planner.remember(plan_for_tests(0.0, at(2.1), None));
+        let reused = plan_for_tests(0.1, at(2.5), Some(FallbackKind::PreviousPlan));
+        planner.remember(reused);
+        assert_eq!(remembered(&planner), (0.0, 2.1));
+        planner.remember(plan_for_tests(
+            0.2,
+            at(2.7),
+            Some(FallbackKind::EmergencyStop),
+        ));
+        assert_eq!(remembered(&planner), (0.2, 2.7));
     }
 
     #[test]

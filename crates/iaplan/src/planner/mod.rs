@@ -1399,7 +1399,18 @@ impl Planner {
         if let Some((_, old)) = std::mem::replace(&mut m.warm, warm.map(|w| (t, w))) {
             self.spare_warm = Some(old);
         }
+        // A reused previous plan is that plan, resampled from the ego's state: the plan is
+        // kept as it was made, so that the next reuse resamples it (not its resample, whose
+        // first state is the ego's) and its position test measures how far the ego has left
+        // it since it was made. Resampling the resample again and again moved each first
+        // state to the ego while the rest stayed: the test passed while the plan's stop fell
+        // behind the ego.
+        let reused = matches!(
+            plan.fallback.as_ref().map(|f| f.kind),
+            Some(FallbackKind::PreviousPlan)
+        );
         match m.plan.as_mut() {
+            Some(_) if reused => {}
             Some((tp, xs, us)) => {
                 *tp = t;
                 xs.clone_from(&plan.states);
@@ -1591,6 +1602,44 @@ fn split_into(traj: &Trajectory, n: usize, states: &mut Vec<State>, inputs: &mut
     inputs.extend((0..n).map(|k| [traj.uk(k)[vehicle::GAMMA], traj.uk(k)[vehicle::ACCEL]]));
 }
 
+/// A plan at `t` through `states` (0.5 s apart, braking at 1 m/s²), from the optimiser or,
+/// with `fallback`, of that kind: for the planners' unit tests.
+#[cfg(test)]
+pub(crate) fn plan_for_tests(t: f64, states: Vec<State>, fallback: Option<FallbackKind>) -> Plan {
+    let inputs = vec![[0.0, -1.0]; states.len().saturating_sub(1)];
+    Plan {
+        t,
+        dt: 0.5,
+        states,
+        inputs,
+        accel: vehicle::AccelProfile::Held,
+        target_lane: 0,
+        v_pre: Vec::new(),
+        lanes: Vec::new(),
+        status: if fallback.is_some() {
+            PlanStatus::Fallback
+        } else {
+            PlanStatus::Optimal
+        },
+        fallback: fallback.map(|kind| FallbackInfo {
+            kind,
+            reason: FallbackReason::TooSlow,
+        }),
+        solver: None,
+        check: PlanCheck {
+            finite: true,
+            min_gap: 1.0,
+            road_margin: 1.0,
+            slip_ratio: 0.0,
+            rollover_ratio: 0.0,
+            near_limit_ratio: 0.0,
+        },
+        predictions: Vec::new(),
+        timings: Timings::default(),
+        deadline: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1603,6 +1652,32 @@ mod tests {
                 x
             })
             .collect()
+    }
+
+    fn plan_at(t: f64, ys: &[f64], fallback: Option<FallbackKind>) -> Plan {
+        plan_for_tests(t, path(ys), fallback)
+    }
+
+    #[test]
+    fn a_reused_previous_plan_is_remembered_as_it_was_made() {
+        let mut planner = Planner::new(VehicleParams::default(), PlannerSettings::default())
+            .expect("default planner");
+        let remembered = |p: &Planner| {
+            let (t, xs, _) = p.memory.as_ref().and_then(|m| m.plan.clone()).unwrap();
+            (t, xs[1][vehicle::Y])
+        };
+        planner.remember(0.0, None, plan_at(0.0, &[2.0, 2.1, 2.2], None));
+        // Reused twice: the plan made at 0 s stays the one to resample.
+        for t in [0.1, 0.2] {
+            let reused = plan_at(t, &[2.0, 2.5, 2.6], Some(FallbackKind::PreviousPlan));
+            planner.remember_fallback(t, reused);
+            assert_eq!(remembered(&planner), (0.0, 2.1), "at {t} s");
+            assert_eq!(planner.memory.as_ref().unwrap().t, t);
+        }
+        // Any other plan replaces it.
+        let brake = plan_at(0.3, &[2.0, 2.7, 2.8], Some(FallbackKind::Brake));
+        planner.remember_fallback(0.3, brake);
+        assert_eq!(remembered(&planner), (0.3, 2.7));
     }
 
     #[test]
