@@ -1,5 +1,5 @@
 //! The GP predictor's hard-braking and standstill tests (`predict::gp::hard_braking`,
-//! `GpParams::brake_accel`, off by default): a car that brakes hard is predicted to stop
+//! `GpParams::brake_accel`, on by default): a car that brakes hard is predicted to stop
 //! where it will, a stopped car to stay, and neither normal braking nor perception noise sets
 //! them off.
 
@@ -29,15 +29,16 @@ fn car(x: f64, speed: f64) -> ObservedVehicle {
     }
 }
 
-/// The tests on (4 m/s², the documented setting) and off (the default).
+/// The tests on (the default, 4 m/s²) and off.
 fn predictors() -> (Predictor, Predictor) {
-    let on = GpParams {
-        brake_accel: 4.0,
+    let off = GpParams {
+        brake_accel: 0.0,
         ..GpParams::default()
     };
+    assert_eq!(GpParams::default().brake_accel, 4.0);
     (
-        Predictor::new(on).unwrap(),
         Predictor::new(GpParams::default()).unwrap(),
+        Predictor::new(off).unwrap(),
     )
 }
 

@@ -125,15 +125,13 @@ pub struct GpParams {
     /// Hard braking seen in the last samples \[m/s²\] ([`hard_braking`]): a vehicle whose
     /// observed speed fell faster than this over the last [`GpParams::brake_window`] is
     /// predicted to keep braking at that rate to a stop, and one at a standstill to stay
-    /// there. 0 turns both off. Default 0 (off). The GP alone, whose prior makes a jump of
-    /// the acceleration unlikely, takes about 0.6 s to carry a braking at 8 m/s² on, and
-    /// after a stop its smooth acceleration rebounds, so that it predicts the stopped car
-    /// driving off again (or back). 4.0 (above the 2 m/s² of normal driving and IDM's
-    /// comfortable braking) sees a car braking at 8 m/s² within 0.1–0.2 s; it is off by
-    /// default because over soak scenes 0..1000 it did not lower the at-fault collisions
-    /// (36 in 34 scenes against 37 in 36) and put more scenes off the road (13 against 7):
-    /// the earlier, harder stops it asks for run into the low-friction and low-speed
-    /// weaknesses of the fallback (README, "Faults and the soak").
+    /// there. 0 turns both off. Default 4.0: above the 2 m/s² of normal driving and IDM's
+    /// comfortable braking; it sees a car braking at 8 m/s² within 0.1–0.2 s (through
+    /// perception noise of 0.3 m/s, within 0.5 s in 97 of 100 runs). The GP alone, whose
+    /// prior makes a jump of the acceleration unlikely, takes about 0.6 s to carry such a
+    /// braking on, and after a stop its smooth acceleration rebounds, so that it predicts
+    /// the stopped car driving off again (or back). Over soak scenes 0..1000 the at-fault
+    /// collisions went from 38 in 37 scenes to 29 in 27 (README, "Faults and the soak").
     pub brake_accel: f64,
     /// Window of the hard-braking test \[s\]. Default 0.25 (three samples at 10 Hz).
     pub brake_window: f64,
@@ -154,7 +152,7 @@ impl Default for GpParams {
             min_points: 5,
             forget_time: 1.0,
             cv_noise: CvNoise::default(),
-            brake_accel: 0.0,
+            brake_accel: 4.0,
             brake_window: 0.25,
         }
     }
