@@ -362,25 +362,29 @@ const STANDSTILL_SPEED: f64 = 0.5;
 /// See [`STANDSTILL_SPEED`] \[m/s²\].
 const STANDSTILL_ACCEL: f64 = 0.5;
 
+/// Observed speed along x, `speed·cos θ` \[m/s\].
+fn speed_along(s: &Sample) -> f64 {
+    s.speed * s.heading.cos()
+}
+
 /// Least-squares line through the observed speed along x (`speed·cos θ`) of the last `k`
 /// samples: its value at the last sample, its slope and the times' sum of squares about
 /// their mean (the slope's variance is σ² over it), or `None` if the times do not spread.
 fn speed_line(samples: &VecDeque<Sample>, k: usize) -> Option<(f64, f64, f64)> {
     let n = samples.len();
     let t_last = samples[n - 1].t;
-    let speed = |s: &Sample| s.speed * s.heading.cos();
     let tail = samples.range(n - k..);
     let (mut st, mut sv) = (0.0, 0.0);
     for s in tail.clone() {
         st += s.t - t_last;
-        sv += speed(s);
+        sv += speed_along(s);
     }
     let (tm, vm) = (st / k as f64, sv / k as f64);
     let (mut stt, mut stv) = (0.0, 0.0);
     for s in tail {
         let dt = s.t - t_last - tm;
         stt += dt * dt;
-        stv += dt * (speed(s) - vm);
+        stv += dt * (speed_along(s) - vm);
     }
     (stt > 0.0).then(|| {
         let slope = stv / stt;
@@ -412,12 +416,12 @@ pub fn hard_braking(samples: &VecDeque<Sample>, accel: f64, window: f64) -> Opti
     if accel <= 0.0 || n < BRAKE_MIN_SAMPLES {
         return None;
     }
-    let speed = |s: &Sample| s.speed * s.heading.cos();
     let t_last = samples[n - 1].t;
     let mut e2 = 0.0;
     let mut m = 0usize;
     for i in 1..n - 1 {
-        let e = speed(&samples[i + 1]) - 2.0 * speed(&samples[i]) + speed(&samples[i - 1]);
+        let e = speed_along(&samples[i + 1]) - 2.0 * speed_along(&samples[i])
+            + speed_along(&samples[i - 1]);
         e2 += e * e;
         m += 1;
     }
