@@ -173,6 +173,48 @@ fn slower_leader_is_approached_by_one_monotone_deceleration() {
 }
 
 #[test]
+fn a_leader_closer_than_the_gap_is_stayed_behind_not_driven_through() {
+    // Ego front at 0 at 29.7 m/s (desired 32.1), the leader's rear bumper 15.8 m ahead at
+    // 25 m/s: inside the 1.5 s gap from the start, so no profile is collision-free. The least
+    // bad one brakes and stays behind the leader; counting the depth from the nearer edge,
+    // the search accelerated through the leader and out of its front edge instead.
+    let n = 20;
+    let obs = vec![car(1, 15.8 + 2.4, 0.0, 25.0, n)];
+    let rear = |k: usize| obs[0].poses[k][0] - 2.4;
+    let prof = search(0.0, 29.7, 32.1, &obs, n, &XtParams::default());
+    assert!(!prof.collision_free, "{prof:?}");
+    for k in 0..=n {
+        assert!(
+            prof.s[k] < rear(k),
+            "k = {k}: front {} past the rear {}",
+            prof.s[k],
+            rear(k)
+        );
+    }
+    assert!(
+        prof.v[1] < prof.v[0] && prof.v[n] <= 25.0 + 1e-9,
+        "{:?}",
+        prof.v
+    );
+    let old = search(
+        0.0,
+        29.7,
+        32.1,
+        &obs,
+        n,
+        &XtParams {
+            keep_behind_leaders: false,
+            ..XtParams::default()
+        },
+    );
+    assert!(
+        old.s[n] > rear(n) + 4.8,
+        "the old rule passes through: {:?}",
+        old.s
+    );
+}
+
+#[test]
 fn follower_behind_at_the_same_speed_changes_nothing() {
     let p = XtParams::default();
     let n = 20;

@@ -177,6 +177,17 @@ pub struct XtParams {
     pub w_jerk: f64,
     /// Collision weight `w_c` per metre of penetration per check. Default 1000.
     pub w_collision: f64,
+    /// An obstacle in the lane over the whole horizon whose rear lies ahead of the ego's
+    /// front at `t = 0` stays ahead: the penetration into its interval is counted from behind
+    /// only, however far the station goes, instead of from the nearer edge (a car that enters
+    /// or leaves the lane within the horizon keeps the nearer edge: the ego may be ahead of
+    /// it before it enters or after it has left). Default true. It changes only profiles that
+    /// are in collision anyway (a collision-free profile never enters an interval, and the
+    /// depth only grows), but it changes which of those is the least bad: with the nearer
+    /// edge, an ego that starts inside a leader's headway gap (a cut-in, a dense start) found
+    /// it cheaper to accelerate through the leader and out of its front edge than to brake,
+    /// because the gap `T·v` behind it is deeper than the car and its front gap.
+    pub keep_behind_leaders: bool,
 }
 
 impl Default for XtParams {
@@ -202,6 +213,7 @@ impl Default for XtParams {
             w_accel: 1.0,
             w_jerk: 2.0,
             w_collision: 1000.0,
+            keep_behind_leaders: true,
         }
     }
 }
@@ -423,6 +435,10 @@ const BOUND_SLACK: f64 = 1e-6;
 /// the tail's positions, far below any distance that matters.
 const TAIL_SLACK: f64 = 1e-6;
 
+/// The upper edge of an obstacle the ego must stay behind ([`XtParams::keep_behind_leaders`])
+/// \[m\]: beyond any station, finite so that the edges' interpolation and sums stay finite.
+const NO_FRONT_EDGE: f64 = 1e9;
+
 /// Most checks per step for which [`Occupancy::step_depth`] keeps per-check sums on the
 /// stack (more take the general loop).
 const MAX_CHECKS: usize = 16;
@@ -472,6 +488,7 @@ impl Occupancy {
     /// The occupancy, built in the buffers of `ws` (their contents are replaced).
     #[allow(clippy::too_many_arguments)]
     fn new(
+        s0: f64,
         lane_y: f64,
         lane_w: f64,
         obstacles: &[ObstaclePrediction],
@@ -485,18 +502,34 @@ impl Occupancy {
         let per = &mut ws.per;
         per.clear();
         per.reserve(obstacles.len() * (n + 1));
+        let half_length = |pose: [f64; 3], o: &ObstaclePrediction| {
+            let th = pose[2];
+            0.5 * (o.length * th.cos().abs() + o.width * th.sin().abs())
+        };
+        let in_lane = |pose: [f64; 3], o: &ObstaclePrediction| {
+            let th = pose[2];
+            let hw = 0.5 * (o.length * th.sin().abs() + o.width * th.cos().abs());
+            (pose[1] - lane_y).abs() < 0.5 * lane_w + hw - p.min_lateral_overlap
+        };
         for o in obstacles {
+            // In the lane over the whole horizon and ahead of the ego's front at t = 0: its
+            // interval has no front edge to leave by.
+            let ahead = p.keep_behind_leaders
+                && o.poses[0][0] - half_length(o.poses[0], o) >= s0
+                && o.poses[..=n].iter().all(|&pose| in_lane(pose, o));
             for k in 0..=n {
-                let [x, y, th] = o.poses[k];
-                let (c, s) = (th.cos().abs(), th.sin().abs());
-                let hl = 0.5 * (o.length * c + o.width * s);
-                let hw = 0.5 * (o.length * s + o.width * c);
-                let present = (y - lane_y).abs() < 0.5 * lane_w + hw - p.min_lateral_overlap;
+                let x = o.poses[k][0];
+                let hl = half_length(o.poses[k], o);
+                let present = in_lane(o.poses[k], o);
                 let m = p.kappa * o.cov[k][0].max(0.0).sqrt();
                 per.push((
                     present,
                     x - hl - m - p.standstill_gap,
-                    x + hl + m + p.behind_gap + ego.length,
+                    if ahead {
+                        NO_FRONT_EDGE
+                    } else {
+                        x + hl + m + p.behind_gap + ego.length
+                    },
                 ));
             }
         }
@@ -1287,7 +1320,7 @@ pub fn search_lane_into(
         s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p,
     )?;
     let mut ws = WORKSPACE.take();
-    let occ = Occupancy::new(lane_y, lane_w, obstacles, n, dt, ego, p, &mut ws);
+    let occ = Occupancy::new(s0, lane_y, lane_w, obstacles, n, dt, ego, p, &mut ws);
     let sr = Search {
         occ: &occ,
         ego,
@@ -1525,7 +1558,17 @@ mod tests {
         let obstacles = row_of_cars(12, n, dt);
         let p = XtParams::default();
         let mut ws = Workspace::default();
-        let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
+        let occ = Occupancy::new(
+            0.0,
+            0.0,
+            3.5,
+            &obstacles,
+            n,
+            dt,
+            &XtEgo::default(),
+            &p,
+            &mut ws,
+        );
         let (time, checks) = (p.tail_time, p.tail_checks);
         let mut st = 0x7A11u64;
         let mut next = || {
@@ -1560,7 +1603,17 @@ mod tests {
         let obstacles = row_of_cars(12, n, dt);
         let p = XtParams::default();
         let mut ws = Workspace::default();
-        let occ = Occupancy::new(0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, &mut ws);
+        let occ = Occupancy::new(
+            0.0,
+            0.0,
+            3.5,
+            &obstacles,
+            n,
+            dt,
+            &XtEgo::default(),
+            &p,
+            &mut ws,
+        );
         assert_eq!(occ.m, 10);
         let mut st = 0x5EEDu64;
         let mut next = || {
