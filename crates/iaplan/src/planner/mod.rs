@@ -171,6 +171,16 @@ pub struct PlannerSettings {
     /// converged plans of the same cycles keep the lane; followed, they took the car 0.61 m
     /// off the lane centre.
     pub detour_tolerance: f64,
+    /// Braking beyond the vehicle's planned bound `a_min` when the lane kept is blocked
+    /// \[m/s²\, positive\]. Default 4. When the current lane is the one chosen and its X–T
+    /// profile is not collision-free (a car ahead is closer than its gap, after a cut-in or
+    /// where the ego closed up too fast), that lane is searched again with the acceleration
+    /// range reaching down to `−urgent_decel`, and if that profile intrudes less, it is the
+    /// reference and the NLP of the cycle may brake that hard. Every other cycle is unchanged.
+    /// At or below `−a_min` it is off. Before it the planned braking stopped at 2 m/s² and
+    /// the fallback's braking ramped in at 2 m/s³: the soak's scene 288 closed from 24.5 m
+    /// at 8.2 m/s to 5 m behind its leader before the leader braked.
+    pub urgent_decel: f64,
 }
 
 impl Default for PlannerSettings {
@@ -195,6 +205,7 @@ impl Default for PlannerSettings {
             deadline_ms: None,
             latency_s: 0.0,
             detour_tolerance: 0.1,
+            urgent_decel: 4.0,
         }
     }
 }
@@ -547,6 +558,13 @@ impl PlannerSettings {
         if !(0.0..=2.0).contains(&self.latency_s) {
             return Err(invalid("latency_s", self.latency_s, "must lie in [0, 2] s"));
         }
+        if !(self.urgent_decel >= 0.0 && self.urgent_decel <= params.a_brake_max) {
+            return Err(invalid(
+                "urgent_decel",
+                self.urgent_decel,
+                format!("must lie in [0, a_brake_max = {}] m/s²", params.a_brake_max),
+            ));
+        }
         check_fields(
             "",
             Allowed::NonNegative,
@@ -608,6 +626,9 @@ struct LaneStage {
     target_lane: usize,
     v_pre: Vec<f64>,
     options: Vec<LaneOption>,
+    /// The lowest acceleration the NLP may plan: the vehicle's `a_min`, or
+    /// `−urgent_decel` ([`PlannerSettings::urgent_decel`]).
+    a_min: f64,
 }
 
 /// The IA planner: call [`Planner::plan`] once per cycle.
@@ -894,6 +915,7 @@ impl Planner {
                 target_lane: lane,
                 v_pre: Vec::new(),
                 options: Vec::new(),
+                a_min: self.params.a_min,
             };
             let stop = DeadlineStage::BeforeHeuristic;
             return Ok(self.deadline_fallback(sc, stop, stage, timings, start));
@@ -926,6 +948,7 @@ impl Planner {
                     target_lane,
                     v_pre,
                     options,
+                    ..
                 } = choice;
                 let plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
                 return Ok(self.remember(sc.t, None, plan));
@@ -968,6 +991,7 @@ impl Planner {
             target_lane,
             v_pre,
             options,
+            ..
         } = choice;
         let reason = FallbackReason::Deadline(stage);
         let mut plan = self.fallback(sc, reason, target_lane, v_pre, options, None, start);
@@ -1027,6 +1051,36 @@ impl Planner {
             .lanes
             .choose(sc.t, current, &options, &self.settings.lanes);
         let target_lane = options[chosen].lane;
+        // The lane kept is blocked: search it again with harder braking allowed.
+        let mut a_min = p.a_min;
+        let urgent = -self.settings.urgent_decel;
+        if target_lane == current && !options[chosen].profile.collision_free && urgent < p.a_min {
+            let lane = sc.road.lanes[current];
+            let mut again = profiles.pop().unwrap_or_default();
+            let xt_ego = XtEgo {
+                a_min: urgent,
+                ..XtEgo::of(&p)
+            };
+            crate::heuristic::search_lane_into(
+                station.s0,
+                station.v0,
+                station.a0,
+                desired,
+                lane.center,
+                lane.width,
+                xt_obstacles,
+                n,
+                dt,
+                &xt_ego,
+                &self.settings.xt,
+                &mut again,
+            )?;
+            if again.violation < options[chosen].profile.violation {
+                std::mem::swap(&mut options[chosen].profile, &mut again);
+                a_min = urgent;
+            }
+            profiles.push(again);
+        }
         let mut v_pre = std::mem::take(&mut answer.v_pre);
         v_pre.clear();
         v_pre.extend(
@@ -1040,6 +1094,7 @@ impl Planner {
             target_lane,
             v_pre,
             options,
+            a_min,
         })
     }
 
@@ -1065,12 +1120,16 @@ impl Planner {
             road: sc.road.edges(),
             obstacles: xt_obstacles,
         };
+        let params = VehicleParams {
+            a_min: choice.a_min,
+            ..self.params
+        };
         let problem = match spare {
             Some(mut p) => {
-                p.rebuild(&self.params, &self.settings.formulation, &req)?;
+                p.rebuild(&params, &self.settings.formulation, &req)?;
                 p
             }
-            None => IaProblem::new(&self.params, &self.settings.formulation, &req)?,
+            None => IaProblem::new(&params, &self.settings.formulation, &req)?,
         };
         // A previous solution that ends in another lane than the target (the target has just
         // changed) is a poor start for a capped solve: it would keep the old manoeuvre for
@@ -1170,6 +1229,7 @@ impl Planner {
             target_lane,
             v_pre,
             options,
+            ..
         } = choice;
         let t3 = Instant::now();
         let CheckBuffers {
