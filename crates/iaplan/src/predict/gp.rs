@@ -135,6 +135,17 @@ pub struct GpParams {
     pub brake_accel: f64,
     /// Window of the hard-braking test \[s\]. Default 0.25 (three samples at 10 Hz).
     pub brake_window: f64,
+    /// A vehicle missing from the last observation is still predicted, from its history, for
+    /// this long after its last sample \[s\], if it was seen at least
+    /// [`GpParams::coast_min_points`] times (a confirmed track, not a one-cycle ghost).
+    /// 0 turns it off. Default 1.0 (the forget time): a tracker coasts a track through a
+    /// missed detection. Without it, a car that perception drops for half a second vanished
+    /// from the planner's world: in the soak's scene 913 the car stopped 51 m ahead was
+    /// dropped, its lane looked free, and the ego turned back into it mid-change at 20 m/s.
+    pub coast_time: f64,
+    /// Fewest samples of a track that is coasted ([`GpParams::coast_time`]). Default 5
+    /// ([`GpParams::min_points`]).
+    pub coast_min_points: usize,
 }
 
 impl Default for GpParams {
@@ -154,6 +165,8 @@ impl Default for GpParams {
             cv_noise: CvNoise::default(),
             brake_accel: 4.0,
             brake_window: 0.25,
+            coast_time: 1.0,
+            coast_min_points: 5,
         }
     }
 }
@@ -211,6 +224,7 @@ impl GpParams {
             ("forget_time", self.forget_time),
             ("brake_accel", self.brake_accel),
             ("brake_window", self.brake_window),
+            ("coast_time", self.coast_time),
             ("cv_noise.long0", c.long0),
             ("cv_noise.long_rate", c.long_rate),
             ("cv_noise.lat0", c.lat0),
@@ -298,7 +312,8 @@ impl Predictor {
 
     /// Predictions at `t_last + k·dt`, `k = 0..=n`, for every vehicle of the last
     /// [`observe`](Self::observe) call, in that call's order (vehicles with no usable sample
-    /// left out); [`constant_velocity`] with [`GpParams::cv_noise`] for histories shorter
+    /// left out), then for the coasted tracks missing from it ([`GpParams::coast_time`]), by
+    /// id; [`constant_velocity`] with [`GpParams::cv_noise`] for histories shorter
     /// than [`GpParams::min_points`].
     ///
     /// # Panics
@@ -319,8 +334,15 @@ impl Predictor {
         };
         let step_x = models.x.disc(dt);
         let step_y = models.y.disc(dt);
-        let mut out = Vec::with_capacity(self.history.last_ids().len());
-        for &id in self.history.last_ids() {
+        let mut out =
+            Vec::with_capacity(self.history.last_ids().len() + self.history.unseen_ids().len());
+        let coasted = self.history.unseen_ids().iter().filter(|&&id| {
+            self.history.track(id).is_some_and(|tr| {
+                tr.samples().len() >= p.coast_min_points.max(1)
+                    && tr.last().is_some_and(|l| t_last - l.t <= p.coast_time)
+            })
+        });
+        for &id in self.history.last_ids().iter().chain(coasted) {
             let Some(track) = self.history.track(id) else {
                 continue;
             };

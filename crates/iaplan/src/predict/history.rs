@@ -92,6 +92,8 @@ pub struct History {
     spare: Vec<VecDeque<Sample>>,
     /// Ids of the last call, in its order, each once.
     last_ids: Vec<u64>,
+    /// Ids with a track that the last call did not list, ascending.
+    unseen: Vec<u64>,
     last_t: Option<f64>,
     calls: u64,
     window: f64,
@@ -107,6 +109,7 @@ impl History {
             tracks: HashMap::new(),
             spare: Vec::new(),
             last_ids: Vec::new(),
+            unseen: Vec::new(),
             last_t: None,
             calls: 0,
             window,
@@ -125,6 +128,7 @@ impl History {
             }
         }
         self.last_ids.clear();
+        self.unseen.clear();
         self.last_t = None;
     }
 
@@ -136,6 +140,12 @@ impl History {
     /// Ids of the last call, in its order (a repeated id listed once).
     pub fn last_ids(&self) -> &[u64] {
         &self.last_ids
+    }
+
+    /// Ids that have a track (seen within the forget time) but were not listed by the last
+    /// call, ascending.
+    pub fn unseen_ids(&self) -> &[u64] {
+        &self.unseen
     }
 
     /// The track of `id`, if it has one.
@@ -220,5 +230,14 @@ impl History {
                 }
             }
         }
+        let calls = self.calls;
+        self.unseen.clear();
+        self.unseen.extend(
+            self.tracks
+                .iter()
+                .filter(|(_, tr)| tr.seen_in != calls)
+                .map(|(&id, _)| id),
+        );
+        self.unseen.sort_unstable();
     }
 }
