@@ -791,6 +791,7 @@ impl BaselinePlanner {
             sc,
             &reason,
             previous,
+            target_lane,
             self.settings.followers_yield,
             (self.settings.n, dt, near),
             f64::INFINITY,

@@ -62,6 +62,15 @@ pub struct FallbackSettings {
     pub comfort_decel: f64,
     /// Jerk of that braking \[m/s³\]. Default 2.
     pub comfort_jerk: f64,
+    /// Whether the braking and the emergency stop may keep to the lane the plan was heading
+    /// for when the ego's body is already over the line into it and moving towards it (the
+    /// next lane only). Default
+    /// true: the one that stays clear of the cars longer is taken, the ego's own lane on a
+    /// tie (for the braking: the gentlest that passes, the own lane first). Before, both
+    /// always steered back to the lane nearest the ego's centre, which in the middle of a
+    /// change away from a stopped car is that car's lane (soak scene 696: back from 1.7 m
+    /// across at 14 m/s into the car stopped 14 m ahead).
+    pub stop_in_target_lane: bool,
 }
 
 impl FallbackSettings {
@@ -111,6 +120,7 @@ impl Default for FallbackSettings {
             way_out_leader_braking: false,
             comfort_decel: 3.0,
             comfort_jerk: 2.0,
+            stop_in_target_lane: true,
         }
     }
 }
@@ -678,6 +688,7 @@ pub(crate) fn choose_fallback(
     sc: &Scene<'_>,
     reason: &FallbackReason,
     previous: Option<(f64, &[State], &[Input])>,
+    target: usize,
     followers_yield: bool,
     grid: (usize, f64, usize),
     lim: f64,
@@ -686,6 +697,29 @@ pub(crate) fn choose_fallback(
     let road_edges = sc.road.edges();
     let current = sc.road.nearest_lane(sc.ego[vehicle::Y]);
     let lane_y = sc.road.lanes[current].center;
+    // Mid-change (the ego's body already over the line into the lane next to its own that
+    // the plan was heading for, and moving towards it), the braking and the stop may also
+    // keep to that lane.
+    let (sn, cs) = sc.ego[vehicle::THETA].sin_cos();
+    let lateral = sc.ego[vehicle::VX] * sn + sc.ego[vehicle::VY] * cs;
+    let into = sc
+        .road
+        .lanes
+        .get(target)
+        .filter(|l| {
+            let dy = l.center - sc.ego[vehicle::Y];
+            fs.stop_in_target_lane
+                && target.abs_diff(current) == 1
+                && dy.abs() < 0.5 * (l.width + p.width)
+                && dy * lateral > 0.0
+        })
+        .map(|l| l.center);
+    let both = [lane_y, into.unwrap_or(lane_y)];
+    let lanes_y = if into.is_some() {
+        &both[..]
+    } else {
+        &both[..1]
+    };
     let followers = followers_of(p, sc, current, followers_yield);
     let against = |xs: &[State]| {
         let v: Vec<f64> = xs.iter().map(|x| x[vehicle::VX]).collect();
@@ -715,8 +749,8 @@ pub(crate) fn choose_fallback(
                 && c.near_limit_ratio <= lim
                 && safe_stop_after(p, fs, xs, us, sc.obstacles, &[lane_y], dt)
         });
-    // The emergency stop.
-    let stop_choice = || {
+    // The emergency stop towards the lane centre `lane_y`, and how long it stays clear.
+    let stop_towards = |lane_y: f64| {
         let stop = |decel: f64| {
             let settings = FallbackSettings { decel, ..*fs };
             let (xs, us) = emergency_stop(p, &sc.ego, sc.a_prev, lane_y, n, dt, &settings);
@@ -755,36 +789,50 @@ pub(crate) fn choose_fallback(
                     && (hard_gap > firm_gap
                         || (hard_gap == firm_gap && hard.2.min_gap > firm.2.min_gap)));
             if better {
-                hard
+                (hard, (hard_first, hard_gap))
             } else {
-                firm
+                (firm, firm_outcome)
             }
         } else {
-            firm
+            (firm, firm_outcome)
         }
+    };
+    // The stop towards the lane where it stays clear longer (or as long with a larger gap
+    // to the cars ahead); the ego's own lane on a tie.
+    let stop_choice = || {
+        let mut best = stop_towards(lanes_y[0]);
+        for &y in &lanes_y[1..] {
+            let other = stop_towards(y);
+            if other.1 .0 > best.1 .0 || (other.1 .0 == best.1 .0 && other.1 .1 > best.1 .1) {
+                best = other;
+            }
+        }
+        best.0
     };
     let held = vehicle::AccelProfile::Held;
     // The gentlest in-lane braking that passes the check a plan must pass.
     let braked = || {
         let steps = (fs.comfort_decel + 1e-9).floor() as usize;
         (1..=steps).find_map(|i| {
-            let (xs, us) = comfort_brake(
-                p,
-                &sc.ego,
-                sc.a_prev,
-                lane_y,
-                n,
-                dt,
-                i as f64,
-                fs.comfort_jerk,
-                fs,
-            );
-            let preds = against(&xs);
-            let c = check_plan(p, &xs, &us, &preds, road_edges, near);
-            (c.collision_free()
-                && c.near_limit_ratio <= lim
-                && safe_stop_after(p, fs, &xs, &us, sc.obstacles, &[lane_y], dt))
-            .then_some((xs, us, c, preds))
+            lanes_y.iter().find_map(|&lane_y| {
+                let (xs, us) = comfort_brake(
+                    p,
+                    &sc.ego,
+                    sc.a_prev,
+                    lane_y,
+                    n,
+                    dt,
+                    i as f64,
+                    fs.comfort_jerk,
+                    fs,
+                );
+                let preds = against(&xs);
+                let c = check_plan(p, &xs, &us, &preds, road_edges, near);
+                (c.collision_free()
+                    && c.near_limit_ratio <= lim
+                    && safe_stop_after(p, fs, &xs, &us, sc.obstacles, &[lane_y], dt))
+                .then_some((xs, us, c, preds))
+            })
         })
     };
     let ramp = vehicle::AccelProfile::Ramp { start: sc.a_prev };
@@ -897,6 +945,56 @@ mod tests {
     }
 
     #[test]
+    fn mid_change_the_stop_keeps_to_the_lane_it_was_heading_for_when_that_is_clear() {
+        let p = VehicleParams::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.25);
+        // The ego 2.3 m into the left lane's half (centre 1.7 m from the right lane's), at
+        // 14 m/s, changing to the right lane; a car stopped 14 m ahead in the left lane (the
+        // one nearest the ego's centre), the right lane free.
+        let mut blocker = stopped_car(4.2 + 14.0 + 2.4, n);
+        for pose in &mut blocker.poses {
+            pose[1] = 6.0;
+        }
+        let obstacles = [blocker];
+        let mut x0 = ego(4.3, 14.0);
+        x0[vehicle::THETA] = -0.03;
+        let sc = Scene {
+            ego: x0,
+            ..scene(&road, 14.0, 0.0, &obstacles)
+        };
+        let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        let choose = |fs: &FallbackSettings, target: usize| {
+            choose_fallback(&p, fs, &sc, &reason, None, target, false, (n, dt, 4), 1.0)
+        };
+        let on = FallbackSettings::default();
+        let off = FallbackSettings {
+            stop_in_target_lane: false,
+            ..on
+        };
+        let into = choose(&on, 0);
+        assert!(into.check.collision_free(), "{:?}", into.check);
+        assert!(into.states.last().unwrap()[vehicle::Y] < 3.0);
+        // Towards the left lane's centre it runs into the stopped car.
+        let back = choose(&off, 0);
+        assert!(!back.check.collision_free(), "{:?}", back.check);
+        assert!(back.states.last().unwrap()[vehicle::Y] > 5.0);
+        // The target lane the ego is in already changes nothing, and neither does a target
+        // lane the ego is moving away from.
+        assert_eq!(choose(&on, 1).states, back.states);
+        let away = Scene {
+            ego: ego(4.3, 14.0),
+            ..sc
+        };
+        let mut x1 = away.ego;
+        x1[vehicle::THETA] = 0.03;
+        let away = Scene { ego: x1, ..away };
+        let away_on = choose_fallback(&p, &on, &away, &reason, None, 0, false, (n, dt, 4), 1.0);
+        let away_off = choose_fallback(&p, &off, &away, &reason, None, 0, false, (n, dt, 4), 1.0);
+        assert_eq!(away_on.states, away_off.states);
+    }
+
+    #[test]
     fn the_emergency_stop_brakes_at_the_limit_when_the_firm_stop_would_hit() {
         let p = VehicleParams::default();
         // The stop's own choice of deceleration, without the comfortable braking before it.
@@ -910,7 +1008,7 @@ mod tests {
         let reason = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
         let choose = |obstacles: &[ObstaclePrediction]| {
             let sc = scene(&road, 20.0, 0.0, obstacles);
-            choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0)
+            choose_fallback(&p, &fs, &sc, &reason, None, 0, false, (n, dt, 4), 1.0)
         };
         let min_accel = |c: &FallbackChoice| {
             c.inputs
@@ -963,7 +1061,7 @@ mod tests {
             firm_check.collision_free(),
             "against the predictions alone the firm stop is clear: {firm_check:?}"
         );
-        let c = choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0);
+        let c = choose_fallback(&p, &fs, &sc, &reason, None, 0, false, (n, dt, 4), 1.0);
         assert_eq!(c.kind, FallbackKind::EmergencyStop);
         let hardest = c
             .inputs
@@ -980,7 +1078,7 @@ mod tests {
             obstacles: &alone,
             ..sc
         };
-        let c = choose_fallback(&p, &fs, &sc, &reason, None, false, (n, dt, 4), 1.0);
+        let c = choose_fallback(&p, &fs, &sc, &reason, None, 0, false, (n, dt, 4), 1.0);
         let hardest = c
             .inputs
             .iter()
@@ -1041,7 +1139,7 @@ mod tests {
         let choose_for =
             |reason: &FallbackReason, obstacles: &[ObstaclePrediction], a_prev: f64| {
                 let sc = scene(&road, 20.0, a_prev, obstacles);
-                choose_fallback(&p, &fs, &sc, reason, None, false, (n, dt, 4), 1.0)
+                choose_fallback(&p, &fs, &sc, reason, None, 0, false, (n, dt, 4), 1.0)
             };
         let choose =
             |obstacles: &[ObstaclePrediction], a_prev: f64| choose_for(&failed, obstacles, a_prev);
@@ -1101,6 +1199,7 @@ mod tests {
                 &sc,
                 reason,
                 Some((0.0, &xs, &us)),
+                0,
                 false,
                 (n, dt, 4),
                 1.0,

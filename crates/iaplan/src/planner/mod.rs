@@ -1428,6 +1428,7 @@ impl Planner {
             sc,
             &reason,
             previous,
+            target_lane,
             self.settings.followers_yield,
             (self.settings.formulation.n, dt, near),
             1.0 + self.settings.limit_tolerance,
