@@ -2,6 +2,9 @@
 //! selection on hand-made scenes with known answers, a short closed loop on S1 with
 //! constant-velocity traffic, determinism, and (ignored) the plan time.
 
+mod common;
+
+use common::observed_car as car;
 use iaplan::baseline::mpdm::Policy;
 use iaplan::baseline::polynomial::Poly;
 use iaplan::baseline::{BaselinePlanner, BaselineSettings};
@@ -30,18 +33,6 @@ fn ego_at(x: f64, y: f64, v: f64) -> State {
     s[vehicle::Y] = y;
     s[vehicle::VX] = v;
     s
-}
-
-fn car(id: u64, x: f64, y: f64, v: f64) -> ObservedVehicle {
-    ObservedVehicle {
-        id,
-        x,
-        y,
-        heading: 0.0,
-        speed: v,
-        length: 4.8,
-        width: 1.9,
-    }
 }
 
 fn plan_once(

@@ -3,22 +3,13 @@
 //! `a_min`; with the setting off it may not; a scene whose lane is free plans bit for bit as
 //! with it off; and the setting is validated by name.
 
+mod common;
+
+use common::observed_car as car;
 use iaplan::planner::{PlanError, Planner, PlannerSettings, Scene};
-use iaplan::scene::{ObservedVehicle, Road};
+use iaplan::scene::Road;
 use iaplan::service::predict;
 use iaplan::vehicle::{self, VehicleParams};
-
-fn car(id: u64, x: f64, y: f64, speed: f64) -> ObservedVehicle {
-    ObservedVehicle {
-        id,
-        x,
-        y,
-        heading: 0.0,
-        speed,
-        length: 4.8,
-        width: 1.9,
-    }
-}
 
 /// The ego in the left lane at 27.7 m/s; `leader_gap` \[m\] bumper to bumper ahead of it a
 /// car at 19.5 m/s; a car beside it in the right lane at its speed, so that it keeps its lane.

@@ -3,24 +3,14 @@
 //! still predicted where it is going, for up to the coast time; a car seen once (a ghost) is
 //! not; the observed cars come first in their order, the coasted ones after, by id.
 
+mod common;
+
+use common::observed_car as car;
 use iaplan::predict::{GpParams, ObstaclePrediction, Predictor};
-use iaplan::scene::ObservedVehicle;
 
 const N: usize = 20;
 const DT: f64 = 0.5;
 const H: f64 = 0.1;
-
-fn car(id: u64, x: f64, y: f64, speed: f64) -> ObservedVehicle {
-    ObservedVehicle {
-        id,
-        x,
-        y,
-        heading: 0.0,
-        speed,
-        length: 4.8,
-        width: 1.9,
-    }
-}
 
 /// Cars 7 (y = 2, 25 m/s from x = 50) and 3 (y = 6, 20 m/s from x = 0) observed every 0.1 s
 /// for 2 s; then, for `missing` cycles, only car 3 (car 7 dropped), plus a car 9 seen once

@@ -1552,23 +1552,20 @@ mod tests {
             .collect()
     }
 
+    /// The occupancy of [`row_of_cars`]`(12, n, dt)` for the ego at station 0 in a 3.5 m lane
+    /// at y = 0, default parameters.
+    fn row_occupancy(n: usize, dt: f64, ws: &mut Workspace) -> Occupancy {
+        let obstacles = row_of_cars(12, n, dt);
+        let p = XtParams::default();
+        Occupancy::new(0.0, 0.0, 3.5, &obstacles, n, dt, &XtEgo::default(), &p, ws)
+    }
+
     #[test]
     fn the_screened_tail_sums_match_the_sums_over_every_interval_bit_for_bit() {
         let (n, dt) = (20, 0.5);
-        let obstacles = row_of_cars(12, n, dt);
         let p = XtParams::default();
         let mut ws = Workspace::default();
-        let occ = Occupancy::new(
-            0.0,
-            0.0,
-            3.5,
-            &obstacles,
-            n,
-            dt,
-            &XtEgo::default(),
-            &p,
-            &mut ws,
-        );
+        let occ = row_occupancy(n, dt, &mut ws);
         let (time, checks) = (p.tail_time, p.tail_checks);
         let mut st = 0x7A11u64;
         let mut next = || {
@@ -1600,20 +1597,8 @@ mod tests {
     #[test]
     fn fixed_size_span_sums_match_the_general_ones_bit_for_bit() {
         let (n, dt) = (20, 0.5);
-        let obstacles = row_of_cars(12, n, dt);
-        let p = XtParams::default();
         let mut ws = Workspace::default();
-        let occ = Occupancy::new(
-            0.0,
-            0.0,
-            3.5,
-            &obstacles,
-            n,
-            dt,
-            &XtEgo::default(),
-            &p,
-            &mut ws,
-        );
+        let occ = row_occupancy(n, dt, &mut ws);
         assert_eq!(occ.m, 10);
         let mut st = 0x5EEDu64;
         let mut next = || {

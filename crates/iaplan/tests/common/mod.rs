@@ -8,7 +8,21 @@ use iaplan::bench::cycle_inputs;
 use iaplan::formulation::{FormulationSettings, IaProblem, PlanRequest};
 use iaplan::predict::ObstaclePrediction;
 use iaplan::scene::generate::{dense_two_lane, DenseScene};
+use iaplan::scene::ObservedVehicle;
 use iaplan::vehicle::{self, VehicleParams};
+
+/// A 4.8 × 1.9 m car observed at `(x, y)`, heading along the road at `speed`.
+pub fn observed_car(id: u64, x: f64, y: f64, speed: f64) -> ObservedVehicle {
+    ObservedVehicle {
+        id,
+        x,
+        y,
+        heading: 0.0,
+        speed,
+        length: 4.8,
+        width: 1.9,
+    }
+}
 
 /// The library's seeded generator (splitmix64).
 #[allow(unused_imports)]
