@@ -2,7 +2,9 @@
 //! acceleration, occupancy checked by code independent of the search, and agreement with an
 //! exhaustive search over acceleration sequences on random X–T maps.
 
-use iaplan::heuristic::{search_lane, XtEgo, XtError, XtParams, XtProfile};
+use iaplan::heuristic::{
+    search_lane, search_lane_bounded_into, XtEgo, XtError, XtParams, XtProfile,
+};
 use iaplan::predict::ObstaclePrediction;
 
 const DT: f64 = 0.5;
@@ -447,7 +449,12 @@ fn invalid_inputs_name_the_field_and_results_are_deterministic() {
 
 /// Twenty cars on three lanes around the ego (lane centres −3.5, 0, 3.5).
 fn scene20(n: usize) -> Vec<ObstaclePrediction> {
-    let mut st = 77u64;
+    scene20_seeded(n, 77)
+}
+
+/// [`scene20`] drawn from `seed`.
+fn scene20_seeded(n: usize, seed: u64) -> Vec<ObstaclePrediction> {
+    let mut st = seed;
     (0..20)
         .map(|i| {
             let lane = [-3.5, 0.0, 3.5][i % 3];
@@ -506,4 +513,73 @@ fn twenty_obstacle_search_time() {
         let (median, p95, exp) = time_searches(&p, 201);
         eprintln!("20 obstacles, {name}: median {median:.1} µs, p95 {p95:.1} µs, {exp} expansions");
     }
+}
+
+/// The search with a cost bound (what the lane choice uses for lanes that cannot win): on
+/// random 20-car scenes, default parameters, with bounds below, at and above the lane's
+/// cost, it either returns the full search's profile bit for bit or stops with a lower bound
+/// that lies above the bound and not above the full search's cost.
+#[test]
+fn a_bounded_search_is_the_full_one_or_stops_at_a_lower_bound_above_its_bound() {
+    let p = XtParams::default();
+    let n = 20;
+    let (mut pruned, mut full_kept, mut saved) = (0, 0, 0usize);
+    for seed in 0..40u64 {
+        let mut st = seed ^ 0xB0B0;
+        let obs = scene20_seeded(n, seed.wrapping_mul(31) + 5);
+        let v0 = uniform(&mut st, 15.0, 32.0);
+        let desired = uniform(&mut st, 25.0, 35.0);
+        let lane_y = [-3.5, 0.0, 3.5][(seed % 3) as usize];
+        let ego = XtEgo::default();
+        let run = |bound: f64| {
+            let mut out = XtProfile::default();
+            search_lane_bounded_into(
+                0.0, v0, 0.0, desired, lane_y, LANE_W, &obs, n, DT, &ego, &p, bound, &mut out,
+            )
+            .unwrap();
+            out
+        };
+        let full =
+            search_lane(0.0, v0, 0.0, desired, lane_y, LANE_W, &obs, n, DT, &ego, &p).unwrap();
+        assert!(!full.truncated && !full.pruned, "seed {seed}");
+        assert_eq!(run(f64::INFINITY), full, "seed {seed}");
+        let c = full.cost;
+        for bound in [
+            c - 300.0,
+            c - 30.0,
+            c - 1.0,
+            c - 1e-6 * c.abs().max(1.0),
+            c,
+            c + 1.0,
+            c + 1e6,
+        ] {
+            let b = run(bound);
+            if b.pruned {
+                pruned += 1;
+                saved += full.expansions - b.expansions;
+                assert!(b.cost > bound, "seed {seed}: {} <= bound {bound}", b.cost);
+                // Up to the rounding of g + h (the room the bound keeps is a thousand times more).
+                let rounding = 1e-12 * c.abs().max(1.0);
+                assert!(
+                    b.cost <= c + rounding,
+                    "seed {seed}: lower bound {} above cost {c}",
+                    b.cost
+                );
+                assert!(!b.collision_free && b.expansions <= full.expansions);
+                assert_eq!((b.s.len(), b.v.len(), b.a.len()), (n + 1, n + 1, n));
+            } else {
+                full_kept += 1;
+                assert!(
+                    bound >= c - 1e-6,
+                    "seed {seed}: not pruned at {bound} < {c}"
+                );
+                assert_eq!(b, full, "seed {seed}, bound {bound}");
+            }
+        }
+        // Just below the cost the search must give up (at the latest at the last node).
+        assert!(run(c - 1e-6 * c.abs().max(1.0)).pruned, "seed {seed}");
+    }
+    eprintln!("pruned {pruned}, full {full_kept}, expansions saved {saved}");
+    assert!(pruned >= 150 && full_kept >= 100, "{pruned} {full_kept}");
+    assert!(saved > 0);
 }

@@ -906,6 +906,7 @@ fn lane_option(o: &mpdm::Outcome) -> LaneOption {
             cost: o.score,
             expansions: 0,
             truncated: false,
+            pruned: false,
         },
         score: o.score,
         safe: o.valid,

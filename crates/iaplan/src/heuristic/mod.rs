@@ -6,4 +6,6 @@ mod follow;
 mod xt;
 
 pub use follow::{follow_lane, reference_idm};
-pub use xt::{search_lane, search_lane_into, XtEgo, XtError, XtParams, XtProfile};
+pub use xt::{
+    search_lane, search_lane_bounded_into, search_lane_into, XtEgo, XtError, XtParams, XtProfile,
+};

@@ -80,6 +80,16 @@
 //! cost back at the price of the later braking).
 //! If [`XtParams::max_expansions`] is reached first, the deepest expanded node (cheapest `f`
 //! among those) is completed greedily (one-step look-ahead on stage cost plus heuristic).
+//!
+//! The heuristic is also consistent (each of its two bounds is the optimum of a relaxation
+//! that every step of the search is a step of), so the `f` of the nodes popped never
+//! decreases (up to rounding) and the cheapest open `f` bounds the cost of every profile
+//! left. [`search_lane_bounded_into`] uses that: given a cost bound, it stops as soon as that
+//! `f` exceeds it, and reports the `f` as a lower bound ([`XtProfile::pruned`]). Below the
+//! bound it is the same search, bit for bit. The one exception: a search that reaches
+//! [`XtParams::max_expansions`] completes its deepest node greedily, and that completion may
+//! cost less than the bound; the default 20 000 is about twenty times what a lane of a dense
+//! 20-car scene needs.
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
@@ -238,6 +248,12 @@ pub struct XtProfile {
     /// The search stopped at [`XtParams::max_expansions`] and the profile was completed
     /// greedily.
     pub truncated: bool,
+    /// The search stopped because every profile left costs more than the bound it was
+    /// given ([`search_lane_bounded_into`]): [`Self::cost`] is then a lower bound of the
+    /// lane's cost (above the bound), not a profile's; the vectors hold the path to the
+    /// cheapest node reached, then that node's speed held, and [`Self::collision_free`] is
+    /// false.
+    pub pruned: bool,
 }
 
 /// Invalid input to [`search_lane`].
@@ -1316,9 +1332,58 @@ pub fn search_lane_into(
     p: &XtParams,
     out: &mut XtProfile,
 ) -> Result<(), XtError> {
+    search_lane_bounded_into(
+        s0,
+        v0,
+        a0,
+        desired,
+        lane_y,
+        lane_w,
+        obstacles,
+        n,
+        dt,
+        ego,
+        p,
+        f64::INFINITY,
+        out,
+    )
+}
+
+/// Relative room of the bound in [`search_lane_bounded_into`]: far above the rounding of
+/// the nodes' `f`, far below any cost difference that matters.
+const BOUND_ROOM: f64 = 1e-9;
+
+/// [`search_lane_into`] that gives up once the lane's cost is certain to exceed `bound`: as
+/// soon as the cheapest open node's `f` (a lower bound of every profile left, the heuristic
+/// being consistent) exceeds `bound` by more than its rounding, the search stops and returns
+/// that `f` as [`XtProfile::cost`] with [`XtProfile::pruned`] set. Otherwise the result is
+/// bit for bit [`search_lane_into`]'s. An infinite `bound` never prunes.
+#[allow(clippy::too_many_arguments)]
+pub fn search_lane_bounded_into(
+    s0: f64,
+    v0: f64,
+    a0: f64,
+    desired: f64,
+    lane_y: f64,
+    lane_w: f64,
+    obstacles: &[ObstaclePrediction],
+    n: usize,
+    dt: f64,
+    ego: &XtEgo,
+    p: &XtParams,
+    bound: f64,
+    out: &mut XtProfile,
+) -> Result<(), XtError> {
     validate(
         s0, v0, a0, desired, lane_y, lane_w, obstacles, n, dt, ego, p,
     )?;
+    if bound.is_nan() {
+        return Err(XtError::NotFinite {
+            field: "bound",
+            value: bound,
+        });
+    }
+    let stop_above = bound + BOUND_ROOM * bound.abs().max(1.0);
     let mut ws = WORKSPACE.take();
     let occ = Occupancy::new(s0, lane_y, lane_w, obstacles, n, dt, ego, p, &mut ws);
     let sr = Search {
@@ -1362,11 +1427,16 @@ pub fn search_lane_into(
     let mut expansions = 0usize;
     let mut leaf = None;
     let mut deepest = 0u32;
+    let mut pruned = None;
     while let Some(o) = heap.pop() {
         let node = nodes[o.idx as usize];
         let key = sr.cell(node.k as usize, node.s, node.v);
         if cells.get(key) != o.idx {
             continue;
+        }
+        if node.f > stop_above {
+            pruned = Some(o.idx);
+            break;
         }
         cells.set(key, o.idx | CLOSED);
         if node.k as usize == n {
@@ -1423,10 +1493,11 @@ pub fn search_lane_into(
         }
     }
 
-    let truncated = leaf.is_none();
-    let end = match leaf {
-        Some(l) => l,
-        None => {
+    let truncated = leaf.is_none() && pruned.is_none();
+    let end = match (leaf, pruned) {
+        (Some(l), _) => l,
+        (None, Some(l)) => l,
+        (None, None) => {
             // Complete the deepest node greedily.
             let mut cur = deepest;
             while (nodes[cur as usize].k as usize) < n {
@@ -1478,17 +1549,23 @@ pub fn search_lane_into(
         cur = node.parent;
     }
     let last = nodes[end as usize];
+    // A pruned search's node holds its speed to the horizon.
+    for k in last.k as usize + 1..=n {
+        s[k] = s[k - 1] + last.v * dt;
+        v[k] = last.v;
+    }
     ws.actions = actions;
     ws.nodes = nodes;
     ws.heap = heap;
     cells.recycle(&mut ws);
     occ.recycle(&mut ws);
     WORKSPACE.set(ws);
-    out.collision_free = last.viol == 0.0;
+    out.collision_free = last.viol == 0.0 && pruned.is_none();
     out.violation = last.viol;
-    out.cost = last.g;
+    out.cost = if pruned.is_some() { last.f } else { last.g };
     out.expansions = expansions;
     out.truncated = truncated;
+    out.pruned = pruned.is_some();
     Ok(())
 }
 

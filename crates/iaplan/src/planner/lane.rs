@@ -38,6 +38,21 @@
 //! into it for the first [`LaneChoiceSettings::merge_window_s`] seconds: while the ego moves
 //! over, it still has to stay behind its current leader (and ahead of its current follower).
 //!
+//! # Lanes that cannot win
+//!
+//! The current lane is searched first, then its neighbours, each against the lowest score so
+//! far ([`LaneChoiceSettings::prune_losing_lanes`]): the search stops as soon as the cheapest
+//! profile it has left, plus the lane's change and route costs, scores above it
+//! ([`crate::heuristic::search_lane_bounded_into`]). The search's heuristic is consistent, so
+//! that cheapest `f` is a lower bound of the lane's cost, and a lane stopped this way cannot be
+//! the lowest score; the hysteresis only ever compares the held lane with the lowest, so the
+//! choice is the one every lane searched to the end gives (`tests/planner_prune.rs`: every plan
+//! bit for bit, in closed loop). The held lane of a change under way is searched to the end (its
+//! score and safety decide whether the change goes on), and so is every lane on a route or with
+//! passing on (they search again on what they find). In dense traffic the lane the ego keeps
+//! usually scores far below its neighbour's least-bad profile, so the neighbour's search stops
+//! after a fraction of its expansions.
+//!
 //! # Hysteresis
 //!
 //! The chosen lane is held. A held lane is given up when
@@ -116,7 +131,9 @@
 //! longer gap behind the ego.
 
 use super::route::RouteCycle;
-use crate::heuristic::{search_lane, search_lane_into, XtEgo, XtError, XtParams, XtProfile};
+use crate::heuristic::{
+    search_lane, search_lane_bounded_into, XtEgo, XtError, XtParams, XtProfile,
+};
 use crate::predict::ObstaclePrediction;
 use crate::scene::idm::IdmParams;
 use crate::scene::{Lane, Road};
@@ -197,6 +214,15 @@ pub struct LaneChoiceSettings {
     /// of mean travel time (109.42 s against 109.54 s) for 0.5 more decision switches per
     /// run and several times the heuristic's time.
     pub passing: bool,
+    /// Stop a neighbouring lane's search as soon as it cannot be the best lane: once its
+    /// X–T search's cheapest open node, with the lane's change and route costs, scores above
+    /// the best lane searched so far (the current lane is searched first). The choice is the
+    /// same as with every lane searched to the end (the search's heuristic is consistent, so
+    /// the cost it stops at is a lower bound); such a lane's [`LaneOption`] then carries that
+    /// lower bound as its score, is not safe, and its profile is marked
+    /// [`XtProfile::pruned`]. The lane held by a lane change under way, and every lane on a
+    /// route or with passing on, are always searched to the end. Default true.
+    pub prune_losing_lanes: bool,
 }
 
 /// Gap seeking keeps its gap unless another needs a speed change smaller by this \[m/s\].
@@ -232,6 +258,7 @@ impl Default for LaneChoiceSettings {
             gap_speed_band: 4.0,
             gap_damping_s: 3.0,
             passing: false,
+            prune_losing_lanes: true,
         }
     }
 }
@@ -310,12 +337,24 @@ pub(crate) fn evaluate_lanes(
     let route_lane = route_lane.map(|r| (r, route_cost));
     // The parameters each lane's profile was found with (at most three lanes).
     let mut used = [*ls.xt; 3];
-    for lane in lo..=hi {
+    // Lanes that cannot win need not be searched to the end: the current lane first, then
+    // its neighbours against the best score so far.
+    let prune = s.prune_losing_lanes && route.is_none() && !s.passing;
+    let mut best = f64::INFINITY;
+    let first = if prune { current } else { lo };
+    let order = std::iter::once(first).chain((lo..=hi).filter(|&l| l != first));
+    for lane in order {
         let mut xt = *ls.xt;
         let brake = s.merge_follower_brake;
+        let bound = if prune && lane != current && held != Some(lane) {
+            best
+        } else {
+            f64::INFINITY
+        };
         let mut o = lane_option(
-            road, lane, current, ego, desired, route_lane, &xt, brake, ls, merged, pool,
+            road, lane, current, ego, desired, route_lane, &xt, brake, bound, ls, merged, pool,
         )?;
+        best = best.min(o.score);
         if let Some(r) = route.filter(|r| !o.safe && on_the_way(lane, current, r.lane)) {
             // The lane the ego is in, or is moving into, is judged at full urgency (and the
             // one moved into at the commit limit), so that a change begun is not given up
@@ -334,7 +373,17 @@ pub(crate) fn evaluate_lanes(
             if u > 0.0 {
                 let shorter = shorter_gaps(ls.xt, u, s);
                 let again = lane_option(
-                    road, lane, current, ego, desired, route_lane, &shorter, brake, ls, merged,
+                    road,
+                    lane,
+                    current,
+                    ego,
+                    desired,
+                    route_lane,
+                    &shorter,
+                    brake,
+                    f64::INFINITY,
+                    ls,
+                    merged,
                     pool,
                 )?;
                 if again.safe {
@@ -348,6 +397,8 @@ pub(crate) fn evaluate_lanes(
         used[lane - lo] = xt;
         out.push(o);
     }
+    // Back in lane order.
+    out.sort_by_key(|o| o.lane);
     if s.passing && route.is_none() && route_lane.is_none() {
         pass_options(
             road, ego, desired, route_lane, current, out, ls, merged, pool,
@@ -392,6 +443,7 @@ pub(crate) fn evaluate_lanes(
                 route_lane,
                 &used[i],
                 s.merge_follower_brake,
+                f64::INFINITY,
                 ls,
                 merged,
                 pool,
@@ -436,7 +488,8 @@ pub(crate) fn shorter_gaps(xt: &XtParams, u: f64, s: &LaneChoiceSettings) -> XtP
 /// One lane's search and score (module doc, "Score"): a lane other than `current` with the
 /// current lane's obstacles moved into it for the merge window (`merged` is scratch space);
 /// `route` is the demanded lane and its cost per lane of distance, `follower_brake` the
-/// courtesy limit of the merge.
+/// courtesy limit of the merge. The search stops once the score is certain to exceed
+/// `score_bound` ([`LaneChoiceSettings::prune_losing_lanes`]; infinity searches to the end).
 #[allow(clippy::too_many_arguments)]
 fn lane_option(
     road: &Road,
@@ -447,6 +500,7 @@ fn lane_option(
     route: Option<(usize, f64)>,
     xt: &XtParams,
     follower_brake: f64,
+    score_bound: f64,
     ls: &LaneSearch<'_>,
     merged: &mut Vec<ObstaclePrediction>,
     pool: &mut Vec<XtProfile>,
@@ -473,9 +527,16 @@ fn lane_option(
         }
         merged
     };
+    // The lanes still to cross, measured from where the ego is: continuous as its centre
+    // crosses a line, so a lane change half done costs as much to finish as to give up.
+    let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
+    let mut extra = s.lane_change_cost * lanes_away;
+    if let Some((r, route_cost)) = route {
+        extra += route_cost * lane.abs_diff(r) as f64;
+    }
     // Found in the vectors of a profile of an earlier cycle.
     let mut profile = pool.pop().unwrap_or_default();
-    search_lane_into(
+    search_lane_bounded_into(
         ego.s0,
         ego.v0,
         ego.a0,
@@ -487,14 +548,21 @@ fn lane_option(
         dt,
         ls.xt_ego,
         xt,
+        score_bound - extra,
         &mut profile,
     )?;
-    // The lanes still to cross, measured from where the ego is: continuous as its centre
-    // crosses a line, so a lane change half done costs as much to finish as to give up.
-    let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
+    // Summed as the terms always were, so that a score is the same bit for bit.
     let mut score = profile.cost + s.lane_change_cost * lanes_away;
     if let Some((r, route_cost)) = route {
         score += route_cost * lane.abs_diff(r) as f64;
+    }
+    if profile.pruned {
+        return Ok(LaneOption {
+            lane,
+            profile,
+            score,
+            safe: false,
+        });
     }
     let courteous = lane == current
         || merge_follower_brake(l, ego, ls.xt_ego.length, obstacles, dt, &s.follower_idm)
@@ -626,6 +694,7 @@ fn pass_options(
         route_lane,
         &xt,
         s.merge_follower_brake,
+        f64::INFINITY,
         ls,
         merged,
         pool,
@@ -1035,6 +1104,7 @@ mod tests {
                 cost: score,
                 expansions: 0,
                 truncated: false,
+                pruned: false,
             },
             score,
             safe: free,

@@ -234,6 +234,12 @@ pub struct LaneMsgOut {
     pub collision_free: bool,
     /// Speed the lane's profile reaches at the horizon \[m/s\].
     pub end_speed: f64,
+    /// The lane's search stopped once it could not beat the chosen lane
+    /// (`LaneChoiceSettings::prune_losing_lanes`): `score` is then a lower bound of its score,
+    /// `collision_free` is false and `end_speed` is that of the cheapest partial profile.
+    /// Absent when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub pruned: bool,
 }
 
 /// A planning response (SPEC §10).
@@ -611,6 +617,7 @@ impl Response {
                     score: o.score,
                     collision_free: o.safe,
                     end_speed: o.profile.v.last().copied().unwrap_or(0.0),
+                    pruned: o.profile.pruned,
                 })
                 .collect(),
             warnings,
