@@ -150,7 +150,9 @@ pub struct BenchRow {
     /// Cycles whose plan pays for a soft-constraint violation above 1e-4 (an intrusion into
     /// an obstacle's inflated circle, the road edge, slip, rollover or jerk limits).
     pub soft_violations: usize,
-    /// Cycles that ended converged (the rest hit the iteration cap or stopped early).
+    /// Cycles that ended converged, or on a full step of a converged QP that lands feasible
+    /// ([`iaplan_optim::SqpSettings::stop_after_full_step`], the real-time mode; the rest hit
+    /// the iteration cap or stopped early).
     pub converged: usize,
     /// Median time of the X–T searches and lane choice \[ms\] (planner rows only).
     pub heuristic_p50_ms: Option<f64>,
@@ -328,7 +330,7 @@ fn run_sequence(cfg: &BenchConfig, seed: u64, count: usize, per: &mut [Samples])
                     if r.max_soft_violation > 1e-4 {
                         samples.soft_violations += 1;
                     }
-                    if r.status == iaplan_optim::SolveStatus::Converged {
+                    if r.status == iaplan_optim::SolveStatus::Converged || r.full_step {
                         samples.converged += 1;
                     }
                 }
@@ -424,9 +426,11 @@ fn run_planner_cycles(
                 samples.soft_violations += 1;
             }
         }
+        let full_step = plan.solver.is_some_and(|r| r.full_step);
         match plan.status {
             PlanStatus::Optimal => samples.converged += 1,
             PlanStatus::Fallback => samples.failures += 1,
+            PlanStatus::Approximate if full_step => samples.converged += 1,
             PlanStatus::Approximate => {}
         }
         ego = plan.states[1];

@@ -217,6 +217,7 @@ pub fn solve_detailed<P: Ocp + ?Sized>(
             max_soft_violation: ev.max_soft,
             solve_time_s: start.elapsed().as_secs_f64(),
             timings: Default::default(),
+            full_step: false,
         },
         slacks,
         ipopt_objective,

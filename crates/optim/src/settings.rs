@@ -49,6 +49,19 @@ pub struct SqpSettings {
     /// Add a damped-BFGS estimate of the constraint curvature to each stage's Gauss–Newton
     /// Hessian. Default true.
     pub quasi_newton: bool,
+    /// End the solve after an iteration whose QP converged and whose full step the line
+    /// search took, when the point it reaches meets every hard and soft row within
+    /// [`Self::full_step_tol`], without solving the next QP to confirm that it predicts no
+    /// further decrease (a point that pays for a soft row goes on iterating). The solve then
+    /// reports [`crate::SolveStatus::Approximate`] with [`crate::SolveReport::full_step`]
+    /// set. Default false.
+    pub stop_after_full_step: bool,
+    /// The violation of any row below which a full step ends the solve
+    /// ([`Self::stop_after_full_step`]). Default 1e-7: measured on the planner's problems, a
+    /// step that lands within it leaves a next step below 1 cm (and below 0.1 mm in most
+    /// cycles), while one landing near 1e-5 (still feasible) was followed by steps of up to
+    /// 0.24 in the busiest scenes.
+    pub full_step_tol: f64,
 }
 
 impl Default for SqpSettings {
@@ -72,6 +85,8 @@ impl Default for SqpSettings {
             rollout_on_stop: true,
             warm_qp: false,
             warm_qp_floor: 1e-2,
+            stop_after_full_step: false,
+            full_step_tol: 1e-7,
         }
     }
 }
@@ -102,6 +117,7 @@ impl SqpSettings {
         pos("max_line_search", self.max_line_search as f64)?;
         pos("lm_min", self.lm_min)?;
         pos("warm_qp_floor", self.warm_qp_floor)?;
+        pos("full_step_tol", self.full_step_tol)?;
         pos("lm_max", self.lm_max)?;
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(OptimError::Setting {

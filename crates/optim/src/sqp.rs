@@ -253,18 +253,22 @@ impl SqpSolver {
         };
         let (max_iter, max_time_s, tol_feas_approx) =
             (st.max_iter, st.max_time_s, st.tol_feas_approx);
+        let (stop_after_full_step, full_step_tol) = (st.stop_after_full_step, st.full_step_tol);
         let mut pr = Progress {
             cur: merit(p, &mut self.ws, false),
             damping: 0.0,
             use_curvature: st.quasi_newton,
             iters: 0,
             qp_iters: 0,
+            qp_converged: false,
+            full_step: false,
         };
         let mut timings = SolveTimings {
             setup_s: start.elapsed().as_secs_f64(),
             ..SolveTimings::default()
         };
         let mut status = None;
+        let mut full_step = false;
         while pr.iters < max_iter {
             let mut it = IterationTiming::default();
             let stop = match self.direction(p, &mut pr, ipm_st, &mut it) {
@@ -279,6 +283,15 @@ impl SqpSolver {
             timings.record(pr.iters, &it);
             if stop.is_some() {
                 status = stop;
+                break;
+            }
+            if stop_after_full_step
+                && pr.full_step
+                && pr.cur.max_hard <= full_step_tol
+                && pr.cur.max_soft <= full_step_tol
+            {
+                full_step = true;
+                status = Some(SolveStatus::Approximate);
                 break;
             }
             if start.elapsed().as_secs_f64() > max_time_s
@@ -310,6 +323,7 @@ impl SqpSolver {
             max_soft_violation: cur.max_soft,
             solve_time_s: start.elapsed().as_secs_f64(),
             timings,
+            full_step,
         })
     }
 
@@ -420,6 +434,7 @@ impl SqpSolver {
             let (qs, it) = ws.ipm.solve(&qp, ipm_st, st.warm_qp && pr.iters > 0);
             time.qp_s += t1.elapsed().as_secs_f64();
             pr.qp_iters += it;
+            pr.qp_converged = qs == QpStatus::Converged;
             if qs != QpStatus::Failed {
                 break;
             }
@@ -522,6 +537,7 @@ impl SqpSolver {
         // the step back onto the curved constraints instead of shortening it.
         let mut alpha = 1.0;
         let mut accepted = false;
+        pr.full_step = false;
         for ls in 0..st.max_line_search {
             if ls == 1 && st.second_order_correction {
                 if let Some(trial) = second_order_correction(p, ws, ipm_st, &mut pr.qp_iters) {
@@ -546,6 +562,7 @@ impl SqpSolver {
                 std::mem::swap(&mut ws.z, &mut ws.ztrial);
                 pr.cur = trial;
                 accepted = true;
+                pr.full_step = ls == 0 && pr.qp_converged;
                 break;
             }
             alpha *= 0.5;
@@ -621,6 +638,10 @@ struct Progress {
     iters: usize,
     /// Interior-point iterations so far.
     qp_iters: usize,
+    /// The last QP converged.
+    qp_converged: bool,
+    /// The last iteration's QP converged and the line search took its full step.
+    full_step: bool,
 }
 
 impl SolveTimings {

@@ -61,6 +61,9 @@ pub struct SolveReport {
     pub solve_time_s: f64,
     /// The solve's time by stage (all zero for solvers that do not measure it).
     pub timings: SolveTimings,
+    /// The solve ended after a full, feasible step of a converged QP without confirming
+    /// convergence ([`crate::SqpSettings::stop_after_full_step`]). False otherwise.
+    pub full_step: bool,
 }
 
 /// Iterations whose stage times [`SolveTimings`] keeps one by one; later ones are only summed.

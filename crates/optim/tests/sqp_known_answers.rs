@@ -394,3 +394,87 @@ fn bad_input_is_an_error_not_a_panic() {
         .to_string()
         .contains("tol_feas"));
 }
+
+/// `SqpSettings::stop_after_full_step`: an LQ problem is solved by its first QP, so the solve
+/// ends after that one iteration (not two: the second QP would only confirm it) at the same
+/// point as the converged solve; a nonlinear problem warm-started from the solution of a
+/// nearby one ends on a full, feasible step at the second order of the change from the
+/// converged solution (objective within 1e-6); and from a guess far off, the solve ends
+/// sooner than the converged one, within 1e-5 of its objective.
+#[test]
+fn a_full_feasible_step_ends_the_solve_near_the_converged_point() {
+    let stop = SqpSettings {
+        stop_after_full_step: true,
+        ..SqpSettings::default()
+    };
+    // LQ with an active input box.
+    let mut p = LinearOcp::double_integrator(20, 2.0);
+    p.uhi = vec![0.8];
+    let run = |p: &dyn Ocp, st: &SqpSettings, guess: &Trajectory| {
+        let mut s = SqpSolver::new(p.dims(), st.clone()).unwrap();
+        let mut t = guess.clone();
+        let r = s.solve(p, &mut t).unwrap();
+        (t, r)
+    };
+    let zero = Trajectory::zeros(p.dims());
+    let (tc, rc) = run(&p, &SqpSettings::default(), &zero);
+    let (ts, rs) = run(&p, &stop, &zero);
+    assert_eq!((rc.status, rc.full_step), (SolveStatus::Converged, false));
+    assert!(rc.iterations >= 2, "{rc:?}");
+    assert_eq!(
+        (rs.status, rs.full_step, rs.iterations),
+        (SolveStatus::Approximate, true, 1)
+    );
+    assert!(rs.max_violation <= 1e-6, "{rs:?}");
+    let diff = max_abs_diff(&ts.x, &tc.x).max(max_abs_diff(&ts.u, &tc.u));
+    assert!(diff < 1e-6, "{diff}");
+    // Nonlinear: the unicycle around an obstacle, then started from a slightly moved x0.
+    let n = 24;
+    let uni = |y0: f64| Unicycle {
+        dims: OcpDims {
+            n,
+            nx: 3,
+            nu: 1,
+            nr: vec![3; n + 1],
+            ng: vec![1; n + 1],
+        },
+        x0: [0.0, y0, 0.0],
+        obs: (3.0, 0.1, 0.8),
+    };
+    let first = uni(0.0);
+    let (sol, r0) = run(
+        &first,
+        &SqpSettings::default(),
+        &Trajectory::zeros(first.dims()),
+    );
+    assert_eq!(r0.status, SolveStatus::Converged);
+    let moved = uni(0.01);
+    let (tc, rc) = run(&moved, &SqpSettings::default(), &sol);
+    let (ts, rs) = run(&moved, &stop, &sol);
+    assert_eq!(rc.status, SolveStatus::Converged);
+    assert!(
+        rs.full_step && rs.status == SolveStatus::Approximate,
+        "{rs:?}"
+    );
+    assert!(rs.iterations < rc.iterations, "{rs:?} {rc:?}");
+    assert!(rs.max_violation <= 1e-6, "{rs:?}");
+    // One step from the solution of a problem 0.01 away: the distance left is of the second
+    // order in that, and the objective is the converged one to the same order.
+    let diff = max_abs_diff(&ts.x, &tc.x).max(max_abs_diff(&ts.u, &tc.u));
+    assert!(diff < 1e-3, "{diff}");
+    let dobj = (rs.objective - rc.objective).abs() / (1.0 + rc.objective.abs());
+    eprintln!("distance {diff:.2e}, objective {dobj:.2e}");
+    assert!(dobj < 1e-6, "{dobj}");
+    // From the zero guess the early steps are shortened or land infeasible; the solve ends on
+    // the first full feasible step, sooner than the converged one and within 1e-5 of its
+    // objective.
+    let (a, ra) = run(&first, &stop, &Trajectory::zeros(first.dims()));
+    assert!(
+        ra.full_step && ra.iterations < r0.iterations,
+        "{ra:?} {r0:?}"
+    );
+    assert!(ra.max_violation <= 1e-6);
+    assert!((ra.objective - r0.objective).abs() < 1e-5 * (1.0 + r0.objective.abs()));
+    let diff = max_abs_diff(&a.x, &sol.x).max(max_abs_diff(&a.u, &sol.u));
+    assert!(diff < 1e-3, "{diff}");
+}

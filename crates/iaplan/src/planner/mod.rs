@@ -71,14 +71,19 @@ pub fn planner_settings() -> SqpSettings {
 
 /// The real-time settings: at most `max_iter` SQP iterations per cycle (the next cycle goes on
 /// from the warm start, as in real-time iteration schemes), QPs solved to 1e-8 and started
-/// from the previous QP's iterate. A capped solve returns its inputs with the states
-/// simulated from them, reported `Approximate` when feasible within 1e-4.
+/// from the previous QP's iterate, and a solve ends after the first iteration whose QP
+/// converged and whose full step lands on a point that meets every row within 1e-7
+/// ([`SqpSettings::stop_after_full_step`]: the next QP would only confirm it, and costs a
+/// third of a cycle). A capped solve returns its inputs with the states simulated from them,
+/// reported `Approximate` when feasible within 1e-4; so does one ended on a full step, with
+/// [`iaplan_optim::SolveReport::full_step`] set.
 pub fn realtime_settings(max_iter: usize) -> SqpSettings {
     SqpSettings {
         max_iter,
         max_qp_iter: 15,
         tol_qp: 1e-8,
         warm_qp: true,
+        stop_after_full_step: true,
         ..planner_settings()
     }
 }
@@ -961,7 +966,14 @@ impl Planner {
         }
 
         let t2 = Instant::now();
-        let report = self.solve(&problem, &mut traj, warm, deadline)?;
+        // A full step may end the solve only in a calm cycle: the lane aimed at has a
+        // collision-free X–T profile and no harder braking was called for.
+        let calm = choice.a_min >= self.params.a_min
+            && choice
+                .options
+                .iter()
+                .any(|o| o.lane == choice.target_lane && o.profile.collision_free);
+        let report = self.solve(&problem, &mut traj, warm, calm, deadline)?;
         timings.solve_ms = ms(t2);
         *spare_problem = Some(problem);
         let stopped = passed().then_some(DeadlineStage::DuringSolve);
@@ -1162,12 +1174,15 @@ impl Planner {
 
     /// The solve: the curvature estimate shifted with the warm start (`warm` is its shift in
     /// steps; `None` for a cold start, which uses the converging `cold_solver` settings and
-    /// drops the learned curvature), then the SQP solver on `traj` in place.
+    /// drops the learned curvature), then the SQP solver on `traj` in place. Outside a `calm`
+    /// cycle a full step does not end the solve ([`SqpSettings::stop_after_full_step`]): when
+    /// the lane is blocked the next iterations still move the plan.
     fn solve(
         &mut self,
         problem: &IaProblem,
         traj: &mut Trajectory,
         warm: Option<f64>,
+        calm: bool,
         deadline: Option<Instant>,
     ) -> Result<Result<SolveReport, OptimError>, PlanError> {
         let n = self.settings.formulation.n;
@@ -1198,13 +1213,14 @@ impl Planner {
             solver.reset_curvature();
             self.curvature_lag = 0.0;
         }
-        let wanted = if cold {
-            &self.settings.cold_solver
+        let mut wanted = if cold {
+            self.settings.cold_solver.clone()
         } else {
-            &self.settings.solver
+            self.settings.solver.clone()
         };
-        if solver.settings() != wanted {
-            solver.set_settings(wanted.clone())?;
+        wanted.stop_after_full_step &= calm;
+        if solver.settings() != &wanted {
+            solver.set_settings(wanted)?;
         }
         Ok(solver.solve_until(problem, traj, deadline))
     }
@@ -1286,8 +1302,9 @@ impl Planner {
             Ok(r) => {
                 let optimal = r.status == SolveStatus::Converged
                     && r.max_soft_violation <= self.settings.soft_tolerance;
-                // Only a capped (not optimal) solve can be a detour.
-                let found = (!optimal)
+                // Only a capped (not optimal) solve can be a detour; one that ended on a
+                // full step of a converged QP is at that QP's optimum, not cut short.
+                let found = (!optimal && !r.full_step)
                     .then(|| {
                         let previous = self
                             .memory

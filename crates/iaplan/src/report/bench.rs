@@ -49,7 +49,7 @@ pub fn bench_table(rows: &[BenchRow]) -> String {
         ));
     }
     s.push_str(
-        "conv: cycles converged (planner: optimal); soft: cycles paying a soft violation; fail: unusable solves (planner: fallbacks)\n",
+        "conv: cycles converged or ended on a full feasible step (planner: optimal, or approximate on such a step); soft: cycles paying a soft violation; fail: unusable solves (planner: fallbacks)\n",
     );
     for r in rows {
         if let (Some(over), Some(plans)) = (r.over_deadline, r.deadline_plans) {

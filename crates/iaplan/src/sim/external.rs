@@ -500,6 +500,7 @@ impl ExternalPlanner {
             max_soft_violation: f64::NAN,
             solve_time_s: 0.0,
             timings: Default::default(),
+            full_step: false,
         };
         if let Some(last) = &self.last_good {
             let end = last.t + last.dt * last.inputs.len() as f64;
