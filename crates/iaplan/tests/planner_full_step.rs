@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::observed_car as car;
+use common::blocked_lane_cars;
 use iaplan::planner::{Plan, PlanStatus, Planner, PlannerSettings, Scene};
 use iaplan::scene::Road;
 use iaplan::service::predict;
@@ -96,14 +96,8 @@ fn blocked_cycles() -> Vec<Plan> {
     let mut plans = Vec::new();
     for k in 0..3 {
         let t = 0.1 * k as f64;
-        let shift = 27.7 * t;
-        ego[vehicle::X] = shift;
-        let cars = [
-            car(1, 24.5 + 4.8 + 19.5 * t, 6.0, 19.5),
-            car(2, shift, 2.0, 27.7),
-            car(3, shift - 30.0, 2.0, 27.7),
-            car(4, shift + 30.0, 2.0, 27.7),
-        ];
+        ego[vehicle::X] = 27.7 * t;
+        let cars = blocked_lane_cars(24.5, t);
         let preds = predict(&cars, n, dt);
         plans.push(
             planner

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::observed_car as car;
+use common::blocked_lane_cars;
 use iaplan::planner::{PlanError, Planner, PlannerSettings, Scene};
 use iaplan::scene::Road;
 use iaplan::service::predict;
@@ -24,12 +24,7 @@ fn plan(urgent_decel: f64, leader_gap: f64) -> iaplan::planner::Plan {
     let mut ego = [0.0; vehicle::NX];
     ego[vehicle::Y] = 6.0;
     ego[vehicle::VX] = 27.7;
-    let cars = [
-        car(1, leader_gap + 4.8, 6.0, 19.5),
-        car(2, 0.0, 2.0, 27.7),
-        car(3, -30.0, 2.0, 27.7),
-        car(4, 30.0, 2.0, 27.7),
-    ];
+    let cars = blocked_lane_cars(leader_gap, 0.0);
     let preds = predict(&cars, n, dt);
     let mut planner = Planner::new(params, settings).unwrap();
     planner

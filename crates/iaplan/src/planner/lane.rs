@@ -398,7 +398,7 @@ pub(crate) fn evaluate_lanes(
         out.push(o);
     }
     // Back in lane order.
-    out.sort_by_key(|o| o.lane);
+    out.sort_unstable_by_key(|o| o.lane);
     if s.passing && route.is_none() && route_lane.is_none() {
         pass_options(
             road, ego, desired, route_lane, current, out, ls, merged, pool,
@@ -530,10 +530,13 @@ fn lane_option(
     // The lanes still to cross, measured from where the ego is: continuous as its centre
     // crosses a line, so a lane change half done costs as much to finish as to give up.
     let lanes_away = (l.center - ego.y).abs() / road.lanes[current].width;
-    let mut extra = s.lane_change_cost * lanes_away;
-    if let Some((r, route_cost)) = route {
-        extra += route_cost * lane.abs_diff(r) as f64;
-    }
+    let score_of = |cost: f64| {
+        let mut score = cost + s.lane_change_cost * lanes_away;
+        if let Some((r, route_cost)) = route {
+            score += route_cost * lane.abs_diff(r) as f64;
+        }
+        score
+    };
     // Found in the vectors of a profile of an earlier cycle.
     let mut profile = pool.pop().unwrap_or_default();
     search_lane_bounded_into(
@@ -548,14 +551,10 @@ fn lane_option(
         dt,
         ls.xt_ego,
         xt,
-        score_bound - extra,
+        score_bound - score_of(0.0),
         &mut profile,
     )?;
-    // Summed as the terms always were, so that a score is the same bit for bit.
-    let mut score = profile.cost + s.lane_change_cost * lanes_away;
-    if let Some((r, route_cost)) = route {
-        score += route_cost * lane.abs_diff(r) as f64;
-    }
+    let mut score = score_of(profile.cost);
     if profile.pruned {
         return Ok(LaneOption {
             lane,

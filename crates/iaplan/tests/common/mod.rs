@@ -24,6 +24,19 @@ pub fn observed_car(id: u64, x: f64, y: f64, speed: f64) -> ObservedVehicle {
     }
 }
 
+/// A kept lane that is blocked, `t` seconds in: the ego (27.7 m/s, in the left lane at
+/// `x = 27.7·t`) has a car `leader_gap` metres ahead (bumper to bumper at `t = 0`) at
+/// 19.5 m/s, and the right lane holds cars beside it, 30 m behind and 30 m ahead, at its speed.
+pub fn blocked_lane_cars(leader_gap: f64, t: f64) -> [ObservedVehicle; 4] {
+    let shift = 27.7 * t;
+    [
+        observed_car(1, leader_gap + 4.8 + 19.5 * t, 6.0, 19.5),
+        observed_car(2, shift, 2.0, 27.7),
+        observed_car(3, shift - 30.0, 2.0, 27.7),
+        observed_car(4, shift + 30.0, 2.0, 27.7),
+    ]
+}
+
 /// The library's seeded generator (splitmix64).
 #[allow(unused_imports)]
 pub use iaplan::scene::generate::SplitMix64 as Rng;
