@@ -71,6 +71,15 @@ pub struct FallbackSettings {
     /// change away from a stopped car is that car's lane (soak scene 696: back from 1.7 m
     /// across at 14 m/s into the car stopped 14 m ahead).
     pub stop_in_target_lane: bool,
+    /// When no braking up to [`Self::comfort_decel`] passes, brake at [`Self::decel`] with
+    /// the acceleration ramping continuously at [`Self::jerk`] (the emergency stop's own
+    /// figures) and use it if it passes the same check, before the previous plan and the
+    /// stop. Default true. The stop holds each interval's acceleration, so its first
+    /// interval jumps to `decel` at once: a car cutting in 60 m ahead while braking hard
+    /// (predicted on to a stop) met a 3–4 m/s² step, 300–400 m/s³ at the 10 ms control rate
+    /// (`e2 --traffic interactive`, seeds 56, 79 and 88), where this brake reaches the same
+    /// deceleration within the interval.
+    pub firm_brake: bool,
 }
 
 impl FallbackSettings {
@@ -121,6 +130,7 @@ impl Default for FallbackSettings {
             comfort_decel: 3.0,
             comfort_jerk: 2.0,
             stop_in_target_lane: true,
+            firm_brake: true,
         }
     }
 }
@@ -666,7 +676,8 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
 }
 
 /// The fallback of every planner: the gentlest [`comfort_brake`] (1, 2, … m/s² up to
-/// [`FallbackSettings::comfort_decel`]) that is collision-free with its near-horizon limit
+/// [`FallbackSettings::comfort_decel`], then [`FallbackSettings::decel`] ramped at
+/// [`FallbackSettings::jerk`] when [`FallbackSettings::firm_brake`]) that is collision-free with its near-horizon limit
 /// ratio at most `lim` and leaves a way out ([`safe_stop_after`]) — the check a plan must
 /// pass; else the `previous` plan `(t, states, inputs)` resampled to the
 /// scene's time, if the ego is where it said (within the reuse tolerances) and it passes
@@ -813,19 +824,11 @@ pub(crate) fn choose_fallback(
     // The gentlest in-lane braking that passes the check a plan must pass.
     let braked = || {
         let steps = (fs.comfort_decel + 1e-9).floor() as usize;
-        (1..=steps).find_map(|i| {
+        let ladder = (1..=steps).map(|i| (i as f64, fs.comfort_jerk));
+        let firm = (fs.firm_brake && fs.decel > steps as f64).then_some((fs.decel, fs.jerk));
+        ladder.chain(firm).find_map(|(decel, jerk)| {
             lanes_y.iter().find_map(|&lane_y| {
-                let (xs, us) = comfort_brake(
-                    p,
-                    &sc.ego,
-                    sc.a_prev,
-                    lane_y,
-                    n,
-                    dt,
-                    i as f64,
-                    fs.comfort_jerk,
-                    fs,
-                );
+                let (xs, us) = comfort_brake(p, &sc.ego, sc.a_prev, lane_y, n, dt, decel, jerk, fs);
                 let preds = against(&xs);
                 let c = check_plan(p, &xs, &us, &preds, road_edges, near);
                 (c.collision_free()
@@ -997,9 +1000,10 @@ mod tests {
     #[test]
     fn the_emergency_stop_brakes_at_the_limit_when_the_firm_stop_would_hit() {
         let p = VehicleParams::default();
-        // The stop's own choice of deceleration, without the comfortable braking before it.
+        // The stop's own choice of deceleration, without the braking before it.
         let fs = FallbackSettings {
             comfort_decel: 0.0,
+            firm_brake: false,
             ..FallbackSettings::default()
         };
         let road = crate::scene::Road::two_lane();
@@ -1033,9 +1037,10 @@ mod tests {
     #[test]
     fn the_emergency_stop_brakes_at_the_limit_for_a_car_ahead_that_may_brake_hard() {
         let p = VehicleParams::default();
-        // The stop's own choice of deceleration, without the comfortable braking before it.
+        // The stop's own choice of deceleration, without the braking before it.
         let fs = FallbackSettings {
             comfort_decel: 0.0,
+            firm_brake: false,
             ..FallbackSettings::default()
         };
         let road = crate::scene::Road::two_lane();
@@ -1180,6 +1185,56 @@ mod tests {
         // A scene already in collision gets the emergency stop.
         let hit = choose_for(&FallbackReason::InCollision, &[stopped(3.0)], 0.0);
         assert_eq!(hit.kind, FallbackKind::EmergencyStop);
+    }
+
+    #[test]
+    fn past_the_comfortable_braking_the_firm_brake_ramps_where_the_stop_would_jump() {
+        let p = VehicleParams::default();
+        let fs = FallbackSettings::default();
+        let road = crate::scene::Road::two_lane();
+        let (n, dt) = (20, 0.5);
+        let obstacles = [stopped_car(75.0, n)];
+        let failed = FallbackReason::Solver(iaplan_optim::SolveStatus::Failed);
+        let a_prev = -0.5;
+        let choose = |fs: &FallbackSettings| {
+            let sc = scene(&road, 20.0, a_prev, &obstacles);
+            choose_fallback(&p, fs, &sc, &failed, None, 0, false, (n, dt, 4), 1.0)
+        };
+        // The comfortable braking (3 m/s² at 2 m/s³) runs into the car stopped ahead.
+        let x0 = ego(2.0, 20.0);
+        let (xs, us) = comfort_brake(&p, &x0, a_prev, 2.0, n, dt, 3.0, fs.comfort_jerk, &fs);
+        let gentle = check_plan(&p, &xs, &us, &obstacles, road.edges(), 4);
+        assert!(
+            !gentle.collision_free(),
+            "the case needs more than the comfortable braking"
+        );
+        // Without the firm brake: the stop, its first interval held at 4 m/s² at once.
+        let stop = choose(&FallbackSettings {
+            firm_brake: false,
+            ..fs
+        });
+        assert_eq!(stop.kind, FallbackKind::EmergencyStop);
+        assert_eq!(stop.accel, vehicle::AccelProfile::Held);
+        assert!((stop.inputs[0][vehicle::ACCEL] + fs.decel).abs() < 1e-9);
+        // With it: the same deceleration, reached by a ramp at the stop's jerk, that passes
+        // the check a plan must pass.
+        let c = choose(&fs);
+        assert_eq!(c.kind, FallbackKind::Brake);
+        assert!(c.check.collision_free(), "{:?}", c.check);
+        assert_eq!(c.accel, vehicle::AccelProfile::Ramp { start: a_prev });
+        let first = c.inputs[0][vehicle::ACCEL];
+        assert!((first + fs.decel).abs() < 1e-9, "{first}");
+        let mut a = a_prev;
+        for u in &c.inputs {
+            // Each interval's ramp: at most the stop's jerk.
+            assert!((u[vehicle::ACCEL] - a).abs() <= fs.jerk * dt + 1e-9);
+            assert!(u[vehicle::ACCEL] >= -fs.decel - 1e-9);
+            a = u[vehicle::ACCEL];
+        }
+        assert!(
+            c.states.last().unwrap()[vehicle::VX] < 1e-6,
+            "brakes to a stop"
+        );
     }
 
     #[test]
