@@ -608,7 +608,14 @@ impl SqpSolver {
             // rather than an iterate whose shooting nodes do not join up.
             rollout(p, ws, n, nx, nu);
             std::mem::swap(&mut ws.z, &mut ws.ztrial);
-            cur = merit(p, ws, false);
+            // Each state is the dynamics of the one before (the problem is deterministic),
+            // so the defects are zero without evaluating the dynamics again; a non-finite
+            // rollout takes the full evaluation, which reports it.
+            cur = if ws.z.iter().all(|v| v.is_finite()) {
+                merit_in(p, ws, false, false)
+            } else {
+                merit(p, ws, false)
+            };
             status = if cur.max_hard.max(box_violation(ws, nx)) <= self.settings.tol_feas_approx {
                 SolveStatus::Approximate
             } else {
@@ -952,6 +959,12 @@ fn load_rows(ws: &mut Workspace, n: usize, nx: usize, nu: usize) {
 
 /// Merit ingredients at `z` (or at `ztrial` when `trial`), without Jacobians.
 fn merit<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool) -> Merit {
+    merit_in(p, ws, trial, true)
+}
+
+/// [`merit`], with the dynamics' defects taken as zero unless `dynamics` (for a point whose
+/// states are a rollout of its inputs: the same figures, bit for bit, as evaluating them).
+fn merit_in<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool, dynamics: bool) -> Merit {
     let d = p.dims();
     let (n, nx, nu) = (d.n, d.nx, d.nu);
     let nz = nx + nu;
@@ -961,7 +974,9 @@ fn merit<P: Ocp + ?Sized>(p: &P, ws: &mut Workspace, trial: bool) -> Merit {
         let zk = &z[k * nz..(k + 1) * nz];
         let x = &zk[..nx];
         let u = if k < n { &zk[nx..] } else { &ws.zero_u[..] };
-        if k < n {
+        if k < n && !dynamics {
+            ws.dtrial[k * nx..(k + 1) * nx].fill(0.0);
+        } else if k < n {
             p.dynamics(k, x, u, &mut ws.f, None);
             for i in 0..nx {
                 let dv = ws.f[i] - z[(k + 1) * nz + i];

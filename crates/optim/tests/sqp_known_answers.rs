@@ -478,3 +478,58 @@ fn a_full_feasible_step_ends_the_solve_near_the_converged_point() {
     let diff = max_abs_diff(&a.x, &sol.x).max(max_abs_diff(&a.u, &sol.u));
     assert!(diff < 1e-3, "{diff}");
 }
+
+#[test]
+fn a_solve_stopped_early_returns_the_rollout_of_its_inputs_with_that_rollouts_figures() {
+    let n = 24;
+    let p = Unicycle {
+        dims: OcpDims {
+            n,
+            nx: 3,
+            nu: 1,
+            nr: vec![3; n + 1],
+            ng: vec![1; n + 1],
+        },
+        x0: [0.0, 0.0, 0.0],
+        obs: (3.0, 0.1, 0.8),
+    };
+    let mut stopped = 0;
+    for max_iter in 1..=6 {
+        let settings = SqpSettings {
+            max_iter,
+            ..SqpSettings::default()
+        };
+        let mut s = SqpSolver::new(p.dims(), settings).unwrap();
+        let mut t = Trajectory::zeros(p.dims());
+        let r = s.solve(&p, &mut t).unwrap();
+        if r.status == SolveStatus::Converged {
+            continue;
+        }
+        stopped += 1;
+        // Every state is the dynamics of the one before, bit for bit.
+        for k in 0..n {
+            let mut f = [0.0; 3];
+            p.dynamics(k, t.xk(k), t.uk(k), &mut f, None);
+            assert_eq!(t.xk(k + 1), &f[..], "max_iter {max_iter}, step {k}");
+        }
+        // The report's figures are those of the returned point, evaluated independently.
+        let e = evaluate(&p, &t);
+        assert_eq!(e.max_dynamics, 0.0);
+        let scale = 1.0 + e.objective().abs();
+        assert!(
+            (r.objective - e.objective()).abs() <= 1e-12 * scale,
+            "max_iter {max_iter}: {} against {}",
+            r.objective,
+            e.objective()
+        );
+        assert!(
+            (r.max_violation - e.max_violation()).abs() <= 1e-12,
+            "{r:?} {e:?}"
+        );
+        assert!(
+            (r.max_soft_violation - e.max_soft).abs() <= 1e-12,
+            "{r:?} {e:?}"
+        );
+    }
+    assert!(stopped >= 3, "the case must stop early: {stopped}");
+}
