@@ -103,4 +103,14 @@ fn interactive_traffic_is_safe_and_keeps_its_gap() {
     // 0.37 m/s³).
     let jerk = mean(&runs, |m| m.rms_jerk);
     assert!(jerk <= 0.5, "mean RMS jerk {jerk} m/s³");
+    // Decisions held here too: a lane change under way is finished unless its lane turns
+    // unsafe (`LaneChoiceSettings::commit_fraction`). Measured 3.3 switches per run for 3.2
+    // lane changes; giving changes up for a better score, 3.9 for 3.3 (most of the excess
+    // changes turned back with the ego's centre a few centimetres from the line).
+    let switches = mean(&runs, |m| m.decision_switches as f64);
+    let changes = mean(&runs, |m| m.lane_changes as f64);
+    assert!(
+        switches <= changes + 0.5,
+        "{switches} decision switches per run for {changes} lane changes"
+    );
 }

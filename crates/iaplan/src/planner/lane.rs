@@ -65,6 +65,16 @@
 //!   line, its prediction briefly in both lanes) does not start a lane change that is given
 //!   up once the hold has passed.
 //!
+//! The last reason does not apply while a change to the held lane is under way: from the
+//! moment the ego's centre has covered [`LaneChoiceSettings::commit_fraction`] (a quarter) of
+//! the way to the held lane's centre until it is within a tenth of a lane width of it
+//! ([`LaneSelector::choose_on`], which the planner calls), a change begun is finished unless its
+//! lane becomes unsafe. Giving up for a better score, the interactive traffic's changes turned
+//! back on 1.2 decisions per run more than they completed (`iaplan e2 --seeds 0..100 --traffic
+//! interactive`), most of them with the ego's centre a few centimetres from the line; with the
+//! commitment 0.1, at 113.74 against 113.63 s mean travel time, RMS jerk 0.37 against 0.38
+//! m/s³, and the soak's scenes 0..1000 colliding as before (the same 22 scenes).
+//!
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
 //!
@@ -174,6 +184,11 @@ pub struct LaneChoiceSettings {
     /// at-fault collisions against 41 without the wait (14 scenes newly colliding, 5 no
     /// longer), so it is off.
     pub switch_persist_s: f64,
+    /// A lane change under way is given up only when its lane is unsafe (not for a lower
+    /// score) once the ego's centre has covered this fraction of the way to its lane's
+    /// centre, until it is within a tenth of a lane width of it ([`LaneSelector::choose_on`]).
+    /// Default 0.25 (1 m of a 4 m lane); 1 never commits.
+    pub commit_fraction: f64,
     /// How long the current lane's obstacles also count in a neighbouring lane's search
     /// \[s\]. Default 4 (a lane change takes 3–5 s).
     pub merge_window_s: f64,
@@ -246,6 +261,7 @@ impl Default for LaneChoiceSettings {
             switch_cost: 100.0,
             min_hold_s: 3.0,
             switch_persist_s: 0.0,
+            commit_fraction: 0.25,
             merge_window_s: 4.0,
             merge_follower_brake: 2.0,
             follower_idm: IdmParams::default(),
@@ -1036,13 +1052,51 @@ impl LaneSelector {
     }
 
     /// Chooses the target lane at time `t` among `options` (the ego is nearest to `current`)
-    /// and returns its position in `options`.
+    /// and returns its position in `options`. The hysteresis of the module doc, without
+    /// [`LaneChoiceSettings::commit_fraction`] (which needs the ego's position:
+    /// [`Self::choose_on`]).
     pub fn choose(
         &mut self,
         t: f64,
         current: usize,
         options: &[LaneOption],
         s: &LaneChoiceSettings,
+    ) -> usize {
+        self.choose_committed(t, current, options, s, false)
+    }
+
+    /// [`Self::choose`] for the ego's centre at `ego_y` on `road`: while a change to the held
+    /// lane is under way (the ego's centre has covered at least
+    /// [`LaneChoiceSettings::commit_fraction`] of the way from a neighbouring lane's centre
+    /// to the held lane's and is not yet within a tenth of a lane width of it), the held lane
+    /// is given up only when it is unsafe and another lane is safe, not for a lower score:
+    /// a change begun is finished unless it has become a risk.
+    pub fn choose_on(
+        &mut self,
+        t: f64,
+        road: &Road,
+        ego_y: f64,
+        options: &[LaneOption],
+        s: &LaneChoiceSettings,
+    ) -> usize {
+        let current = road.nearest_lane(ego_y);
+        let w = road.lanes[current].width;
+        let under_way = self.held.is_some_and(|(lane, _)| {
+            road.lanes.get(lane).is_some_and(|l| {
+                let away = (l.center - ego_y).abs() / w;
+                away > 0.1 && away <= 1.0 - s.commit_fraction
+            })
+        });
+        self.choose_committed(t, current, options, s, under_way)
+    }
+
+    fn choose_committed(
+        &mut self,
+        t: f64,
+        current: usize,
+        options: &[LaneOption],
+        s: &LaneChoiceSettings,
+        committed: bool,
     ) -> usize {
         let mut best = 0;
         for (i, o) in options.iter().enumerate() {
@@ -1069,7 +1123,7 @@ impl LaneSelector {
                     let persisted = self
                         .challenger
                         .is_some_and(|(_, from)| t - from >= s.switch_persist_s - 1e-6);
-                    if unsafe_held || (held_long && better && persisted) {
+                    if unsafe_held || (!committed && held_long && better && persisted) {
                         best
                     } else {
                         h
@@ -1419,6 +1473,46 @@ mod tests {
         }
         assert_eq!(sel.choose(13.0, 0, &b, &s), 1);
         assert_eq!(sel.held(), Some(1));
+    }
+
+    #[test]
+    fn a_change_under_way_is_finished_unless_its_lane_turns_unsafe() {
+        let road = Road::two_lane();
+        let (from, to) = (road.lanes[0].center, road.lanes[1].center);
+        let w = road.lanes[0].width;
+        let s = LaneChoiceSettings::default();
+        // Lane 1 chosen with the ego on lane 0's centre; after the hold, lane 0 is better by
+        // far more than the switching cost. Where is the ego then?
+        let give_up = |y: f64, held_safe: bool, s: &LaneChoiceSettings| {
+            let mut sel = LaneSelector::default();
+            let a = [option(0, 500.0, true), option(1, 0.0, true)];
+            assert_eq!(sel.choose_on(0.0, &road, from, &a, s), 1);
+            let b = [option(0, 0.0, true), option(1, 500.0, held_safe)];
+            a[sel.choose_on(5.0, &road, y, &b, s)].lane == 0
+        };
+        // Not yet a quarter of the way over: given up for the better score, as before.
+        assert!(give_up(from + 0.2 * (to - from), true, &s));
+        // A quarter and more of the way, up to a tenth of a lane width from the centre: kept.
+        for f in [0.25, 0.5, 0.7, 0.85] {
+            let y = from + f * (to - from);
+            assert!(!give_up(y, true, &s), "{f} of the way");
+            // ... unless its lane has become unsafe while the other is safe.
+            assert!(give_up(y, false, &s), "{f} of the way, unsafe");
+        }
+        // Arrived (within a tenth of a width): the usual hysteresis again.
+        assert!(give_up(to - 0.05 * w, true, &s));
+        // A fraction of 1 never commits.
+        let never = LaneChoiceSettings {
+            commit_fraction: 1.0,
+            ..s
+        };
+        assert!(give_up(from + 0.5 * (to - from), true, &never));
+        // Without the ego's position (`choose`) nothing commits either.
+        let mut sel = LaneSelector::default();
+        let a = [option(0, 500.0, true), option(1, 0.0, true)];
+        let b = [option(0, 0.0, true), option(1, 500.0, true)];
+        assert_eq!(sel.choose(0.0, 0, &a, &s), 1);
+        assert_eq!(sel.choose(5.0, 0, &b, &s), 0);
     }
 
     #[test]

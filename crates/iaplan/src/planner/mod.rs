@@ -581,6 +581,7 @@ impl PlannerSettings {
                 ("soft_tolerance", self.soft_tolerance),
                 ("lanes.min_hold_s", self.lanes.min_hold_s),
                 ("lanes.switch_persist_s", self.lanes.switch_persist_s),
+                ("lanes.commit_fraction", self.lanes.commit_fraction),
                 ("lanes.switch_cost", self.lanes.switch_cost),
                 ("lanes.merge_window_s", self.lanes.merge_window_s),
                 ("lanes.merge_headway_s", self.lanes.merge_headway_s),
@@ -1061,7 +1062,7 @@ impl Planner {
         )?;
         let chosen = self
             .lanes
-            .choose(sc.t, current, &options, &self.settings.lanes);
+            .choose_on(sc.t, sc.road, station.y, &options, &self.settings.lanes);
         let target_lane = options[chosen].lane;
         // The lane kept is blocked: search it again with harder braking allowed.
         let mut a_min = p.a_min;
