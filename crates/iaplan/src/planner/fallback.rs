@@ -74,11 +74,16 @@ pub struct FallbackSettings {
     /// When no braking up to [`Self::comfort_decel`] passes, brake at [`Self::decel`] with
     /// the acceleration ramping continuously at [`Self::jerk`] (the emergency stop's own
     /// figures) and use it if it passes the same check, before the previous plan and the
-    /// stop. Default true. The stop holds each interval's acceleration, so its first
+    /// stop. Default false. The stop holds each interval's acceleration, so its first
     /// interval jumps to `decel` at once: a car cutting in 60 m ahead while braking hard
-    /// (predicted on to a stop) met a 3–4 m/s² step, 300–400 m/s³ at the 10 ms control rate
-    /// (`e2 --traffic interactive`, seeds 56, 79 and 88), where this brake reaches the same
-    /// deceleration within the interval.
+    /// (predicted on to a stop) met a 3–4 m/s² step, 310 and 400 m/s³ at the 10 ms control
+    /// rate (`e2 --traffic interactive`, seeds 56 and 79), where this brake reaches the same
+    /// deceleration within the interval: on, the interactive RMS jerk over seeds 0..100 fell
+    /// from 0.445 to 0.379 m/s³ (the paper's E2 unchanged), and the soak's scenes 0..1000 had
+    /// 22 at-fault scenes against 25; but all 10 000 scenes had 253 against 213. The brake
+    /// passes the check against the predictions alone, where the stop it replaces brakes at
+    /// `a_brake_max` when a car ahead braking at [`Self::lead_decel`] would catch the firm
+    /// stop, which is what the soak's braking leaders do.
     pub firm_brake: bool,
 }
 
@@ -130,7 +135,7 @@ impl Default for FallbackSettings {
             comfort_decel: 3.0,
             comfort_jerk: 2.0,
             stop_in_target_lane: true,
-            firm_brake: true,
+            firm_brake: false,
         }
     }
 }
@@ -677,7 +682,7 @@ pub(crate) fn early_exit(p: &VehicleParams, sc: &Scene<'_>) -> Option<FallbackRe
 
 /// The fallback of every planner: the gentlest [`comfort_brake`] (1, 2, … m/s² up to
 /// [`FallbackSettings::comfort_decel`], then [`FallbackSettings::decel`] ramped at
-/// [`FallbackSettings::jerk`] when [`FallbackSettings::firm_brake`]) that is collision-free with its near-horizon limit
+/// [`FallbackSettings::jerk`] if [`FallbackSettings::firm_brake`], off by default) that is collision-free with its near-horizon limit
 /// ratio at most `lim` and leaves a way out ([`safe_stop_after`]) — the check a plan must
 /// pass; else the `previous` plan `(t, states, inputs)` resampled to the
 /// scene's time, if the ego is where it said (within the reuse tolerances) and it passes
@@ -1190,7 +1195,10 @@ mod tests {
     #[test]
     fn past_the_comfortable_braking_the_firm_brake_ramps_where_the_stop_would_jump() {
         let p = VehicleParams::default();
-        let fs = FallbackSettings::default();
+        let fs = FallbackSettings {
+            firm_brake: true,
+            ..FallbackSettings::default()
+        };
         let road = crate::scene::Road::two_lane();
         let (n, dt) = (20, 0.5);
         let obstacles = [stopped_car(75.0, n)];

@@ -72,8 +72,8 @@
 //! lane becomes unsafe. Giving up for a better score, the interactive traffic's changes turned
 //! back on 1.2 decisions per run more than they completed (`iaplan e2 --seeds 0..100 --traffic
 //! interactive`), most of them with the ego's centre a few centimetres from the line; with the
-//! commitment 0.1, at 113.74 against 113.63 s mean travel time, RMS jerk 0.37 against 0.38
-//! m/s³, and the soak's scenes 0..1000 colliding as before (the same 22 scenes).
+//! commitment 0.1, at 113.74 against 113.63 s mean travel time, RMS jerk 0.440 against 0.445
+//! m/s³, and the soak's scenes colliding as before (`docs/soak.md`, the firm brake's section).
 //!
 //! Without a held lane the lowest score wins; ties go to the lane nearer the current one, then
 //! the lower index.
