@@ -181,6 +181,23 @@ struct Unicycle {
     obs: (f64, f64, f64),
 }
 
+impl Unicycle {
+    /// `n` steps from `(0, y0)` heading along x, past the obstacle of radius 0.8 at (3, 0.1).
+    fn around_the_obstacle(n: usize, y0: f64) -> Self {
+        Self {
+            dims: OcpDims {
+                n,
+                nx: 3,
+                nu: 1,
+                nr: vec![3; n + 1],
+                ng: vec![1; n + 1],
+            },
+            x0: [0.0, y0, 0.0],
+            obs: (3.0, 0.1, 0.8),
+        }
+    }
+}
+
 impl Ocp for Unicycle {
     fn dims(&self) -> &OcpDims {
         &self.dims
@@ -254,17 +271,7 @@ impl Ocp for Unicycle {
 #[test]
 fn nonlinear_obstacle_problem_converges_to_a_kkt_point_that_finite_perturbations_cannot_improve() {
     let n = 24;
-    let p = Unicycle {
-        dims: OcpDims {
-            n,
-            nx: 3,
-            nu: 1,
-            nr: vec![3; n + 1],
-            ng: vec![1; n + 1],
-        },
-        x0: [0.0, 0.0, 0.0],
-        obs: (3.0, 0.1, 0.8),
-    };
+    let p = Unicycle::around_the_obstacle(n, 0.0);
     let mut s = SqpSolver::new(p.dims(), SqpSettings::default()).unwrap();
     let mut t = Trajectory::zeros(p.dims());
     // Initial guess: rolled-out straight line (passes through the obstacle).
@@ -309,17 +316,7 @@ fn nonlinear_obstacle_problem_converges_to_a_kkt_point_that_finite_perturbations
 #[test]
 fn a_deadline_already_passed_stops_after_one_iteration_and_none_changes_nothing() {
     let n = 24;
-    let p = Unicycle {
-        dims: OcpDims {
-            n,
-            nx: 3,
-            nu: 1,
-            nr: vec![3; n + 1],
-            ng: vec![1; n + 1],
-        },
-        x0: [0.0, 0.0, 0.0],
-        obs: (3.0, 0.1, 0.8),
-    };
+    let p = Unicycle::around_the_obstacle(n, 0.0);
     let run = |deadline: Option<std::time::Instant>| {
         let mut s = SqpSolver::new(p.dims(), SqpSettings::default()).unwrap();
         let mut t = Trajectory::zeros(p.dims());
@@ -430,17 +427,7 @@ fn a_full_feasible_step_ends_the_solve_near_the_converged_point() {
     assert!(diff < 1e-6, "{diff}");
     // Nonlinear: the unicycle around an obstacle, then started from a slightly moved x0.
     let n = 24;
-    let uni = |y0: f64| Unicycle {
-        dims: OcpDims {
-            n,
-            nx: 3,
-            nu: 1,
-            nr: vec![3; n + 1],
-            ng: vec![1; n + 1],
-        },
-        x0: [0.0, y0, 0.0],
-        obs: (3.0, 0.1, 0.8),
-    };
+    let uni = |y0: f64| Unicycle::around_the_obstacle(n, y0);
     let first = uni(0.0);
     let (sol, r0) = run(
         &first,
@@ -482,17 +469,7 @@ fn a_full_feasible_step_ends_the_solve_near_the_converged_point() {
 #[test]
 fn a_solve_stopped_early_returns_the_rollout_of_its_inputs_with_that_rollouts_figures() {
     let n = 24;
-    let p = Unicycle {
-        dims: OcpDims {
-            n,
-            nx: 3,
-            nu: 1,
-            nr: vec![3; n + 1],
-            ng: vec![1; n + 1],
-        },
-        x0: [0.0, 0.0, 0.0],
-        obs: (3.0, 0.1, 0.8),
-    };
+    let p = Unicycle::around_the_obstacle(n, 0.0);
     let mut stopped = 0;
     for max_iter in 1..=6 {
         let settings = SqpSettings {
