@@ -217,6 +217,87 @@ fn a_leader_closer_than_the_gap_is_stayed_behind_not_driven_through() {
 }
 
 #[test]
+fn a_car_cutting_in_ahead_is_stayed_behind_not_overtaken_before_it_is_over_the_line() {
+    // Soak scene 24: the ego front at 0 at 16.8 m/s (desired 20); a car whose rear is 13 m
+    // ahead, 6.6 m/s slower, crosses from the next lane's centre into the ego's over 2 s and
+    // stays. No profile is collision-free (it cuts into the 1.5 s gap). The least-bad one
+    // stays behind it; counted from the nearer edge while it was entering, the search
+    // accelerated to get in front of it before it was over the line.
+    let n = 20;
+    let (v, x0) = (16.8 - 6.6, 13.0 + 2.4);
+    let cut_in = ObstaclePrediction {
+        id: 1,
+        length: 4.8,
+        width: 1.9,
+        poses: (0..=n)
+            .map(|k| {
+                let t = k as f64 * DT;
+                [
+                    x0 + v * t,
+                    LANE_Y + LANE_W * (1.0 - (t / 2.0).min(1.0)),
+                    0.0,
+                ]
+            })
+            .collect(),
+        cov: vec![[0.0; 3]; n + 1],
+    };
+    let obs = vec![cut_in];
+    let rear = |k: usize| obs[0].poses[k][0] - 2.4;
+    let p = XtParams::default();
+    let prof = search(0.0, 16.8, 20.0, &obs, n, &p);
+    assert!(!prof.collision_free, "{prof:?}");
+    for k in 0..=n {
+        assert!(
+            prof.s[k] < rear(k),
+            "k = {k}: front {} past the rear {}",
+            prof.s[k],
+            rear(k)
+        );
+    }
+    assert!(prof.v[1] < prof.v[0], "{:?}", prof.v);
+    // A car in the lane over the whole horizon is the rule of `keep_behind_leaders`, and the
+    // entering car is not: without `keep_behind_entering` the search gets ahead of it.
+    let old = search(
+        0.0,
+        16.8,
+        20.0,
+        &obs,
+        n,
+        &XtParams {
+            keep_behind_entering: false,
+            ..p
+        },
+    );
+    assert!(
+        old.v[1] > old.v[0] && old.s[n] > rear(n) + 4.8,
+        "the nearer edge lets the search pass it: {:?}",
+        old.s
+    );
+    // A car that leaves the lane instead keeps the nearer edge either way.
+    let mut leaving = obs[0].clone();
+    for (k, q) in leaving.poses.iter_mut().enumerate() {
+        let t = k as f64 * DT;
+        q[1] = LANE_Y + LANE_W * (t / 2.0).min(1.0);
+    }
+    let leaving = [leaving];
+    assert_eq!(
+        search(0.0, 16.8, 20.0, &leaving, n, &p).s,
+        search(
+            0.0,
+            16.8,
+            20.0,
+            &leaving,
+            n,
+            &XtParams {
+                keep_behind_entering: false,
+                ..p
+            }
+        )
+        .s
+    );
+}
+
+#[test]
 fn follower_behind_at_the_same_speed_changes_nothing() {
     let p = XtParams::default();
     let n = 20;

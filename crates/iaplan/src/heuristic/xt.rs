@@ -189,15 +189,25 @@ pub struct XtParams {
     pub w_collision: f64,
     /// An obstacle in the lane over the whole horizon whose rear lies ahead of the ego's
     /// front at `t = 0` stays ahead: the penetration into its interval is counted from behind
-    /// only, however far the station goes, instead of from the nearer edge (a car that enters
-    /// or leaves the lane within the horizon keeps the nearer edge: the ego may be ahead of
-    /// it before it enters or after it has left). Default true. It changes only profiles that
+    /// only, however far the station goes, instead of from the nearer edge (a car that leaves
+    /// the lane within the horizon keeps the nearer edge: the ego may pass it once it has
+    /// left; one that enters it is [`Self::keep_behind_entering`]'s). Default true. It changes only profiles that
     /// are in collision anyway (a collision-free profile never enters an interval, and the
     /// depth only grows), but it changes which of those is the least bad: with the nearer
     /// edge, an ego that starts inside a leader's headway gap (a cut-in, a dense start) found
     /// it cheaper to accelerate through the leader and out of its front edge than to brake,
     /// because the gap `T·v` behind it is deeper than the car and its front gap.
     pub keep_behind_leaders: bool,
+    /// The same for an obstacle that enters the lane within the horizon and stays in it from
+    /// then on: its rear ahead of the ego's front at `t = 0`, its interval has no front edge
+    /// while it is in the lane (one that leaves the lane keeps the nearer edge: the ego may
+    /// pass it once it has left). Default true. With the nearer edge, the least-bad profile
+    /// behind a car cutting in a few metres ahead often accelerated to get in front of it
+    /// before it was over the line (soak scene 24: 2 m/s² towards a car 13 m ahead and
+    /// 6.6 m/s slower that was crossing into the ego's lane); in the interactive traffic a
+    /// car changing into the ego's lane ahead of it came within 4.9 m (`e2 --traffic
+    /// interactive`, seed 58).
+    pub keep_behind_entering: bool,
 }
 
 impl Default for XtParams {
@@ -224,6 +234,7 @@ impl Default for XtParams {
             w_jerk: 2.0,
             w_collision: 1000.0,
             keep_behind_leaders: true,
+            keep_behind_entering: true,
         }
     }
 }
@@ -528,11 +539,7 @@ impl Occupancy {
             (pose[1] - lane_y).abs() < 0.5 * lane_w + hw - p.min_lateral_overlap
         };
         for o in obstacles {
-            // In the lane over the whole horizon and ahead of the ego's front at t = 0: its
-            // interval has no front edge to leave by.
-            let ahead = p.keep_behind_leaders
-                && o.poses[0][0] - half_length(o.poses[0], o) >= s0
-                && o.poses[..=n].iter().all(|&pose| in_lane(pose, o));
+            let first = per.len();
             for k in 0..=n {
                 let x = o.poses[k][0];
                 let hl = half_length(o.poses[k], o);
@@ -541,12 +548,21 @@ impl Occupancy {
                 per.push((
                     present,
                     x - hl - m - p.standstill_gap,
-                    if ahead {
-                        NO_FRONT_EDGE
-                    } else {
-                        x + hl + m + p.behind_gap + ego.length
-                    },
+                    x + hl + m + p.behind_gap + ego.length,
                 ));
+            }
+            // Ahead of the ego's front at t = 0 and, once in the lane, in it to the horizon's
+            // end (over the whole horizon, or entering it): its interval has no front edge to
+            // leave by.
+            let own = &mut per[first..];
+            let in_all = own.iter().all(|e| e.0);
+            let enters = !own[0].0 && own[n].0 && own.windows(2).all(|w| w[1].0 || !w[0].0);
+            let ahead = o.poses[0][0] - half_length(o.poses[0], o) >= s0
+                && ((p.keep_behind_leaders && in_all) || (p.keep_behind_entering && enters));
+            if ahead {
+                for e in own.iter_mut() {
+                    e.2 = NO_FRONT_EDGE;
+                }
             }
         }
         let per = &ws.per;
