@@ -238,6 +238,15 @@ pub struct LaneChoiceSettings {
     /// [`XtProfile::pruned`]. The lane held by a lane change under way, and every lane on a
     /// route or with passing on, are always searched to the end. Default true.
     pub prune_losing_lanes: bool,
+    /// A lower score makes the held lane give way only to a lane that is safe: between two
+    /// lanes whose profiles both intrude (or whose merge is not courteous) the held one is
+    /// kept and braked in, instead of a change into the other intrusion. Default false
+    /// (measured, not shipped; `docs/soak.md`, "A car cutting in ahead, kept behind"): over
+    /// seeds 0..100 of the interactive traffic it took the RMS jerk from 0.44 to 0.38 m/s³
+    /// (seeds 56 and 79: 3.59 and 4.13 → 0.49 and 0.46, whose emergency stops followed such
+    /// changes) and the smallest gap from 5.30 to 5.69 m, but added a hard-brake event (seed
+    /// 2), and over soak scenes 0..1000 it raised the fallback plans by two fifths.
+    pub safe_switches_only: bool,
 }
 
 /// Gap seeking keeps its gap unless another needs a speed change smaller by this \[m/s\].
@@ -275,6 +284,7 @@ impl Default for LaneChoiceSettings {
             gap_damping_s: 3.0,
             passing: false,
             prune_losing_lanes: true,
+            safe_switches_only: false,
         }
     }
 }
@@ -1113,7 +1123,8 @@ impl LaneSelector {
                     let (ho, bo) = (&options[h], &options[best]);
                     let unsafe_held = !ho.safe && bo.safe;
                     let held_long = t - since >= s.min_hold_s;
-                    let better = bo.score < ho.score - s.switch_cost;
+                    let better =
+                        bo.score < ho.score - s.switch_cost && (bo.safe || !s.safe_switches_only);
                     if !better {
                         self.challenger = None;
                     } else if self.challenger.is_none_or(|c| c.0 != bo.lane) {
@@ -1473,6 +1484,27 @@ mod tests {
         }
         assert_eq!(sel.choose(13.0, 0, &b, &s), 1);
         assert_eq!(sel.held(), Some(1));
+    }
+
+    #[test]
+    fn with_safe_switches_only_an_unsafe_lane_gives_way_only_to_a_safe_one() {
+        let s = LaneChoiceSettings::default();
+        let only = LaneChoiceSettings {
+            safe_switches_only: true,
+            ..s
+        };
+        // Lane 0 held and unsafe; after the hold lane 1 scores lower by far more than the
+        // switching cost, also unsafe. Is lane 1 taken?
+        let switches = |other_safe: bool, s: &LaneChoiceSettings| {
+            let mut sel = LaneSelector::default();
+            let a = [option(0, 0.0, true), option(1, 500.0, true)];
+            assert_eq!(sel.choose(0.0, 0, &a, s), 0);
+            let b = [option(0, 2e6, false), option(1, 1e6, other_safe)];
+            b[sel.choose(5.0, 0, &b, s)].lane == 1
+        };
+        assert!(switches(false, &s), "by default the lower score wins");
+        assert!(!switches(false, &only), "an unsafe lane for an unsafe one");
+        assert!(switches(true, &only), "a safe lane is taken");
     }
 
     #[test]
