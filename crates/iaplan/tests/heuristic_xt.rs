@@ -98,6 +98,15 @@ fn max_penetration(prof: &XtProfile, obs: &[ObstaclePrediction], p: &XtParams, s
     worst
 }
 
+/// The profile's front station stays behind `o`'s rear bumper (`o` is 4.8 m long, heading
+/// along the lane) at every step.
+fn assert_front_behind_rear(prof: &XtProfile, o: &ObstaclePrediction) {
+    for (k, (&s, pose)) in prof.s.iter().zip(&o.poses).enumerate() {
+        let rear = pose[0] - 0.5 * o.length;
+        assert!(s < rear, "k = {k}: front {s} past the rear {rear}");
+    }
+}
+
 fn search(
     s0: f64,
     v0: f64,
@@ -185,14 +194,7 @@ fn a_leader_closer_than_the_gap_is_stayed_behind_not_driven_through() {
     let rear = |k: usize| obs[0].poses[k][0] - 2.4;
     let prof = search(0.0, 29.7, 32.1, &obs, n, &XtParams::default());
     assert!(!prof.collision_free, "{prof:?}");
-    for k in 0..=n {
-        assert!(
-            prof.s[k] < rear(k),
-            "k = {k}: front {} past the rear {}",
-            prof.s[k],
-            rear(k)
-        );
-    }
+    assert_front_behind_rear(&prof, &obs[0]);
     assert!(
         prof.v[1] < prof.v[0] && prof.v[n] <= 25.0 + 1e-9,
         "{:?}",
@@ -244,30 +246,18 @@ fn a_car_cutting_in_ahead_is_stayed_behind_not_overtaken_before_it_is_over_the_l
     let obs = vec![cut_in];
     let rear = |k: usize| obs[0].poses[k][0] - 2.4;
     let p = XtParams::default();
-    let prof = search(0.0, 16.8, 20.0, &obs, n, &p);
+    let off = XtParams {
+        keep_behind_entering: false,
+        ..p
+    };
+    let run = |obs: &[ObstaclePrediction], p: &XtParams| search(0.0, 16.8, 20.0, obs, n, p);
+    let prof = run(&obs, &p);
     assert!(!prof.collision_free, "{prof:?}");
-    for k in 0..=n {
-        assert!(
-            prof.s[k] < rear(k),
-            "k = {k}: front {} past the rear {}",
-            prof.s[k],
-            rear(k)
-        );
-    }
+    assert_front_behind_rear(&prof, &obs[0]);
     assert!(prof.v[1] < prof.v[0], "{:?}", prof.v);
     // A car in the lane over the whole horizon is the rule of `keep_behind_leaders`, and the
     // entering car is not: without `keep_behind_entering` the search gets ahead of it.
-    let old = search(
-        0.0,
-        16.8,
-        20.0,
-        &obs,
-        n,
-        &XtParams {
-            keep_behind_entering: false,
-            ..p
-        },
-    );
+    let old = run(&obs, &off);
     assert!(
         old.v[1] > old.v[0] && old.s[n] > rear(n) + 4.8,
         "the nearer edge lets the search pass it: {:?}",
@@ -280,21 +270,7 @@ fn a_car_cutting_in_ahead_is_stayed_behind_not_overtaken_before_it_is_over_the_l
         q[1] = LANE_Y + LANE_W * (t / 2.0).min(1.0);
     }
     let leaving = [leaving];
-    assert_eq!(
-        search(0.0, 16.8, 20.0, &leaving, n, &p).s,
-        search(
-            0.0,
-            16.8,
-            20.0,
-            &leaving,
-            n,
-            &XtParams {
-                keep_behind_entering: false,
-                ..p
-            }
-        )
-        .s
-    );
+    assert_eq!(run(&leaving, &p).s, run(&leaving, &off).s);
 }
 
 #[test]

@@ -191,12 +191,13 @@ pub struct XtParams {
     /// front at `t = 0` stays ahead: the penetration into its interval is counted from behind
     /// only, however far the station goes, instead of from the nearer edge (a car that leaves
     /// the lane within the horizon keeps the nearer edge: the ego may pass it once it has
-    /// left; one that enters it is [`Self::keep_behind_entering`]'s). Default true. It changes only profiles that
-    /// are in collision anyway (a collision-free profile never enters an interval, and the
-    /// depth only grows), but it changes which of those is the least bad: with the nearer
-    /// edge, an ego that starts inside a leader's headway gap (a cut-in, a dense start) found
-    /// it cheaper to accelerate through the leader and out of its front edge than to brake,
-    /// because the gap `T·v` behind it is deeper than the car and its front gap.
+    /// left; one that enters it is [`Self::keep_behind_entering`]'s). Default true. It
+    /// changes only profiles that are in collision anyway (a collision-free profile never
+    /// enters an interval, and the depth only grows), but it changes which of those is the
+    /// least bad: with the nearer edge, an ego that starts inside a leader's headway gap (a
+    /// cut-in, a dense start) found it cheaper to accelerate through the leader and out of its
+    /// front edge than to brake, because the gap `T·v` behind it is deeper than the car and
+    /// its front gap.
     pub keep_behind_leaders: bool,
     /// The same for an obstacle that enters the lane within the horizon and stays in it from
     /// then on: its rear ahead of the ego's front at `t = 0`, its interval has no front edge
